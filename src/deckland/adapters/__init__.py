@@ -1,0 +1,1 @@
+"""Flight stacks and sensors outside the simulator (MAVLink, video, logs)."""

@@ -1,0 +1,1 @@
+"""Peer methods run on the same scenarios as the IBVS mission."""

@@ -1,0 +1,1 @@
+"""Subcommands of the ``deckland`` CLI; each module has ``register(subparsers)``."""

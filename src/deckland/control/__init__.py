@@ -1,0 +1,1 @@
+"""Pure control laws: IBVS, gimbal, deck-velocity estimator, path tracker, command mux."""

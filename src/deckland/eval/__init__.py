@@ -1,0 +1,1 @@
+"""Scenarios, Monte Carlo campaigns, metrics, reports and detector evaluation."""

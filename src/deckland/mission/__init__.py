@@ -1,0 +1,1 @@
+"""The landing mission: state machine, vehicle-passing trigger, abort and retry."""

@@ -1,0 +1,1 @@
+"""The embedded simulator: world, vehicle, multirotor, gimbal, renderer, lasers, runner."""

@@ -1,0 +1,1 @@
+"""Deck detection on pixels: ellipse candidates, pattern check, tracking, IBVS features."""
