@@ -1,0 +1,209 @@
+"""Campaign statistics, the Markdown report and its plots.
+
+Reads the one-row-per-trial results of :mod:`deckland.eval.campaign` (columns ``outcome``,
+``time_to_land_s``, ``touchdown_offset_m``, ``touchdown_rel_speed_mps``, ``truck_speed_mps``,
+``tries``) and compares them with the paper's figures (Keipour et al., Sensors 2022: 5.8-6.5 s
+from first detection to touchdown; Tzoumanikas et al. 2018: 7.65 s; Beul et al. 2017: 7.8 s).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+#: Published times from first detection to touchdown, seconds.
+PAPER_TIME_BAND_S = (5.8, 6.5)
+PEER_TIMES_S = {"Tzoumanikas et al. 2018": 7.65, "Beul et al. 2017": 7.8}
+#: Speed bin width for the success-against-speed table, km/h.
+SPEED_BIN_KMH = 5.0
+
+
+def wilson_interval(
+    successes: int, trials: int, z: float = 1.959963984540054
+) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (95 % by default)."""
+    if trials <= 0:
+        return (0.0, 1.0)
+    p = successes / trials
+    denom = 1.0 + z * z / trials
+    centre = (p + z * z / (2 * trials)) / denom
+    half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denom
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def _quantiles(values: pd.Series) -> dict[str, float | None]:
+    v = values.dropna().to_numpy(dtype=float)
+    if v.size == 0:
+        return {"median": None, "p10": None, "p90": None}
+    return {
+        "median": float(np.median(v)),
+        "p10": float(np.percentile(v, 10)),
+        "p90": float(np.percentile(v, 90)),
+    }
+
+
+def speed_bin_kmh(speed_mps: float) -> float:
+    """The centre of the speed bin (km/h) a truck speed falls in."""
+    return float(SPEED_BIN_KMH * round(speed_mps * 3.6 / SPEED_BIN_KMH))
+
+
+def campaign_summary(df: pd.DataFrame) -> dict[str, Any]:
+    """The campaign's figures (the ``--json`` object of ``deckland campaign``)."""
+    n = len(df)
+    landed_mask = df["outcome"] == "landed"
+    landed = int(landed_mask.sum())
+    by_outcome = {str(k): int(v) for k, v in df["outcome"].value_counts().sort_index().items()}
+    by_speed: dict[str, Any] = {}
+    if "truck_speed_mps" in df and n:
+        bins = df["truck_speed_mps"].map(speed_bin_kmh)
+        for b in sorted(bins.unique()):
+            sel = bins == b
+            k, m = int(landed_mask[sel].sum()), int(sel.sum())
+            lo, hi = wilson_interval(k, m)
+            by_speed[f"{b:g}"] = {
+                "trials": m,
+                "landed": k,
+                "success_rate": k / m,
+                "ci95": [lo, hi],
+            }
+    times = df.loc[landed_mask, "time_to_land_s"] if "time_to_land_s" in df else pd.Series([])
+    lo, hi = wilson_interval(landed, n)
+    return {
+        "trials": n,
+        "landed": landed,
+        "success_rate": landed / n if n else 0.0,
+        "success_ci95": [lo, hi],
+        "time_to_land_s": _quantiles(times),
+        "by_outcome": by_outcome,
+        "by_speed_kmh": by_speed,
+    }
+
+
+def _fmt(x: float | None, digits: int = 2) -> str:
+    return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f}"
+
+
+def method_table(results: dict[str, pd.DataFrame]) -> str:
+    """Markdown table comparing methods: success, median/p90 time to land, touchdown error."""
+    lines = [
+        "| method | trials | landed | success (95% CI) | median time (s) | p90 time (s) "
+        "| median touchdown offset (m) | median touchdown rel. speed (m/s) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for name, df in results.items():
+        s = campaign_summary(df)
+        ok = df[df["outcome"] == "landed"]
+        off = float(ok["touchdown_offset_m"].median()) if len(ok) else None
+        spd = float(ok["touchdown_rel_speed_mps"].median()) if len(ok) else None
+        lo, hi = s["success_ci95"]
+        lines.append(
+            f"| {name} | {s['trials']} | {s['landed']} | {100 * s['success_rate']:.1f}% "
+            f"({100 * lo:.1f}-{100 * hi:.1f}) | {_fmt(s['time_to_land_s']['median'])} "
+            f"| {_fmt(s['time_to_land_s']['p90'])} | {_fmt(off, 3)} | {_fmt(spd, 3)} |"
+        )
+    return "\n".join(lines)
+
+
+def write_campaign_report(df: pd.DataFrame, out_dir: str | Path, title: str) -> Path:
+    """Write ``report.md`` and its plots into ``out_dir``; returns the report's path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    s = campaign_summary(df)
+    landed = df[df["outcome"] == "landed"]
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    if s["by_speed_kmh"]:
+        xs = [float(k) for k in s["by_speed_kmh"]]
+        ys = [v["success_rate"] for v in s["by_speed_kmh"].values()]
+        cis = [v["ci95"] for v in s["by_speed_kmh"].values()]
+        err = np.array([[y - c[0], c[1] - y] for y, c in zip(ys, cis, strict=True)]).T
+        ax.errorbar(xs, ys, yerr=err, fmt="o-", capsize=4)
+    ax.set_xlabel("truck speed (km/h)")
+    ax.set_ylabel("landed fraction (95% Wilson CI)")
+    ax.set_ylim(0, 1.05)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out / "success_vs_speed.png", dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    if len(landed):
+        ax.hist(landed["time_to_land_s"].dropna(), bins=30, color="tab:blue", alpha=0.8)
+    ax.axvspan(*PAPER_TIME_BAND_S, color="tab:green", alpha=0.2, label="paper 5.8-6.5 s")
+    for (name, t), c in zip(PEER_TIMES_S.items(), ("tab:red", "tab:orange"), strict=True):
+        ax.axvline(t, color=c, ls="--", label=f"{name} {t} s")
+    ax.set_xlabel("time from first detection to touchdown (s)")
+    ax.set_ylabel("trials")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "time_to_land.png", dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(5, 5))
+    if {"touchdown_dx_m", "touchdown_dy_m"} <= set(df.columns):
+        ax.scatter(landed["touchdown_dx_m"], landed["touchdown_dy_m"], s=8)
+    ax.add_patch(Rectangle((-0.75, -0.75), 1.5, 1.5, fill=False, color="k", lw=1))
+    ax.set_aspect("equal")
+    ax.set_xlim(-1.0, 1.0)
+    ax.set_ylim(-1.0, 1.0)
+    ax.set_xlabel("touchdown offset along the deck's forward axis (m)")
+    ax.set_ylabel("touchdown offset, left (m)")
+    ax.set_title("touchdown points on the 1.5 m deck")
+    fig.tight_layout()
+    fig.savefig(out / "touchdown_scatter.png", dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    names = list(s["by_outcome"])
+    ax.bar(names, [s["by_outcome"][k] for k in names], color="tab:gray")
+    ax.set_ylabel("trials")
+    ax.set_title("outcomes")
+    fig.tight_layout()
+    fig.savefig(out / "outcomes.png", dpi=110)
+    plt.close(fig)
+
+    t = s["time_to_land_s"]
+    lo, hi = s["success_ci95"]
+    lines = [
+        f"# {title}",
+        "",
+        f"- trials: {s['trials']}, landed: {s['landed']} "
+        f"({100 * s['success_rate']:.1f}%, 95% CI {100 * lo:.1f}-{100 * hi:.1f}%)",
+        f"- time from first detection to touchdown (landed trials): median {_fmt(t['median'])} s, "
+        f"p10 {_fmt(t['p10'])} s, p90 {_fmt(t['p90'])} s "
+        f"(paper {PAPER_TIME_BAND_S[0]}-{PAPER_TIME_BAND_S[1]} s; "
+        + "; ".join(f"{k} {v} s" for k, v in PEER_TIMES_S.items())
+        + ")",
+        "- outcomes: " + ", ".join(f"{k} {v}" for k, v in s["by_outcome"].items()),
+        "",
+        "## Success against speed",
+        "",
+        "| speed (km/h) | trials | landed | success | 95% CI |",
+        "|---|---|---|---|---|",
+    ]
+    for k, v in s["by_speed_kmh"].items():
+        lines.append(
+            f"| {k} | {v['trials']} | {v['landed']} | {100 * v['success_rate']:.1f}% "
+            f"| {100 * v['ci95'][0]:.1f}-{100 * v['ci95'][1]:.1f}% |"
+        )
+    lines += [
+        "",
+        "![success against speed](success_vs_speed.png)",
+        "![time to land](time_to_land.png)",
+        "![touchdown points](touchdown_scatter.png)",
+        "![outcomes](outcomes.png)",
+        "",
+    ]
+    path = out / "report.md"
+    path.write_text("\n".join(lines))
+    return path

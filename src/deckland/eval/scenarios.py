@@ -1,0 +1,197 @@
+"""Scenario families sampled from a seed: the conditions one trial is flown in.
+
+A :class:`Scenario` holds the sampled physical conditions (vehicle speed, wind, sun, glare,
+noise, latency, distractors); :meth:`Scenario.sim_overrides` turns it into keyword overrides of
+:func:`deckland.sim.config.load_sim_config`. Sampling is a pure function of ``(family, seed)``.
+
+Families (ranges are uniform unless stated; ``FAMILIES`` holds the numbers):
+
+* ``indoor``: the paper's indoor trials (19 at 5-10 km/h, 17 landed): 5-10 km/h, no wind, no
+  sun (diffuse light: no shadows, no glare), small exposure changes, low noise.
+* ``outdoor``: the paper's MBZIRC-style outdoor trials (22 at 15 km/h, 19 landed; the three
+  failures were sun reflections that hid the pattern): 15 km/h with a human driver's few-percent
+  speed variation, sun anywhere 20-80 deg above the horizon, exposure 0.8-1.2, a specular glare
+  in 20 % of trials, light wind (0-4 m/s steady, gusts 0-1 m/s), command latency 20-80 ms.
+* ``stress``: beyond the paper: 15-50 km/h, wind 0-8 m/s with 0.5-2.5 m/s gusts, strong glare in
+  half of the trials, exposure 0.6-1.4, latency 50-150 ms, noisier lasers and images, more
+  distractor markings, a driver varying speed by 5-10 %.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+#: Salt that separates scenario sampling from the trial's simulation streams.
+_SCENARIO_SALT = 0x5CE7A210
+
+
+@dataclass(frozen=True)
+class FamilySpec:
+    """Sampling ranges of one family; each ``(low, high)`` is sampled uniformly."""
+
+    description: str
+    truck_speed_kmh: tuple[float, float]
+    speed_variation_frac: tuple[float, float]
+    wind_speed_mps: tuple[float, float]
+    gust_sigma_mps: tuple[float, float]
+    sun_elevation_deg: tuple[float, float]
+    ambient_fraction: tuple[float, float]
+    exposure: tuple[float, float]
+    glare_probability: float
+    glare_strength: tuple[float, float]
+    image_noise_sigma: tuple[float, float]
+    laser_noise_sigma_m: tuple[float, float]
+    laser_dropout_probability: tuple[float, float]
+    command_latency_s: tuple[float, float]
+    distractor_count: tuple[int, int]
+
+
+FAMILIES: dict[str, FamilySpec] = {
+    "indoor": FamilySpec(
+        description="5-10 km/h, no wind, diffuse light (no sun, shadows or glare)",
+        truck_speed_kmh=(5.0, 10.0),
+        speed_variation_frac=(0.0, 0.03),
+        wind_speed_mps=(0.0, 0.0),
+        gust_sigma_mps=(0.0, 0.0),
+        sun_elevation_deg=(90.0, 90.0),
+        ambient_fraction=(1.0, 1.0),
+        exposure=(0.9, 1.1),
+        glare_probability=0.0,
+        glare_strength=(0.0, 0.0),
+        image_noise_sigma=(1.0, 2.0),
+        laser_noise_sigma_m=(0.02, 0.05),
+        laser_dropout_probability=(0.0, 0.02),
+        command_latency_s=(0.02, 0.06),
+        distractor_count=(10, 30),
+    ),
+    "outdoor": FamilySpec(
+        description="15 km/h, sun 20-80 deg, glare in 20% of trials, light wind",
+        truck_speed_kmh=(15.0, 15.0),
+        speed_variation_frac=(0.02, 0.05),
+        wind_speed_mps=(0.0, 4.0),
+        gust_sigma_mps=(0.0, 1.0),
+        sun_elevation_deg=(20.0, 80.0),
+        ambient_fraction=(0.4, 0.7),
+        exposure=(0.8, 1.2),
+        glare_probability=0.2,
+        glare_strength=(80.0, 200.0),
+        image_noise_sigma=(1.5, 3.0),
+        laser_noise_sigma_m=(0.03, 0.06),
+        laser_dropout_probability=(0.01, 0.04),
+        command_latency_s=(0.02, 0.08),
+        distractor_count=(20, 50),
+    ),
+    "stress": FamilySpec(
+        description="15-50 km/h, wind to 8 m/s with gusts, strong glare, long latency",
+        truck_speed_kmh=(15.0, 50.0),
+        speed_variation_frac=(0.05, 0.10),
+        wind_speed_mps=(0.0, 8.0),
+        gust_sigma_mps=(0.5, 2.5),
+        sun_elevation_deg=(15.0, 85.0),
+        ambient_fraction=(0.3, 0.7),
+        exposure=(0.6, 1.4),
+        glare_probability=0.5,
+        glare_strength=(150.0, 255.0),
+        image_noise_sigma=(2.0, 5.0),
+        laser_noise_sigma_m=(0.05, 0.10),
+        laser_dropout_probability=(0.02, 0.08),
+        command_latency_s=(0.05, 0.15),
+        distractor_count=(40, 80),
+    ),
+}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One trial's sampled conditions (SI units; angles in radians)."""
+
+    family: str
+    truck_speed_mps: float
+    speed_variation_frac: float
+    wind_speed_mps: float
+    wind_direction_rad: float
+    gust_sigma_mps: float
+    sun_elevation_rad: float
+    sun_azimuth_rad: float
+    ambient_fraction: float
+    exposure: float
+    glare: bool
+    glare_strength: float
+    image_noise_sigma: float
+    laser_noise_sigma_m: float
+    laser_dropout_probability: float
+    command_latency_s: float
+    distractor_count: int
+
+    def sim_overrides(self) -> dict[str, Any]:
+        """Keyword overrides for :func:`deckland.sim.config.load_sim_config`."""
+        return {
+            "truck__speed_mps": self.truck_speed_mps,
+            "truck__speed_variation_frac": self.speed_variation_frac,
+            "wind__steady_speed_mps": self.wind_speed_mps,
+            "wind__direction_rad": self.wind_direction_rad,
+            "wind__gust_sigma_mps": self.gust_sigma_mps,
+            "imaging__sun_elevation_rad": self.sun_elevation_rad,
+            "imaging__sun_azimuth_rad": self.sun_azimuth_rad,
+            "imaging__ambient_fraction": self.ambient_fraction,
+            "imaging__exposure": self.exposure,
+            "imaging__glare_probability": 1.0 if self.glare else 0.0,
+            "imaging__glare_strength": self.glare_strength,
+            "imaging__noise_sigma": self.image_noise_sigma,
+            "lasers__noise_sigma_m": self.laser_noise_sigma_m,
+            "lasers__dropout_probability": self.laser_dropout_probability,
+            "multirotor__command_latency_s": self.command_latency_s,
+            "world__distractor_count": self.distractor_count,
+        }
+
+    def as_row(self) -> dict[str, Any]:
+        """Flat columns for the results table (``scn_`` prefix)."""
+        return {f"scn_{k}": v for k, v in asdict(self).items()}
+
+
+def family_names() -> list[str]:
+    """The known family names."""
+    return sorted(FAMILIES)
+
+
+def sample_scenario(family: str, seed: int) -> Scenario:
+    """Sample a scenario of ``family`` from ``seed`` (deterministic).
+
+    Raises:
+        ValueError: If the family is unknown or the seed negative.
+    """
+    spec = FAMILIES.get(family)
+    if spec is None:
+        raise ValueError(f"family: unknown family {family!r} (known: {', '.join(family_names())})")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"seed: must be an integer >= 0, got {seed!r}")
+    rng = np.random.default_rng(np.random.SeedSequence([seed, _SCENARIO_SALT]))
+
+    def u(r: tuple[float, float]) -> float:
+        return float(rng.uniform(r[0], r[1])) if r[1] > r[0] else float(r[0])
+
+    glare = bool(rng.random() < spec.glare_probability)
+    lo, hi = spec.distractor_count
+    return Scenario(
+        family=family,
+        truck_speed_mps=u(spec.truck_speed_kmh) / 3.6,
+        speed_variation_frac=u(spec.speed_variation_frac),
+        wind_speed_mps=u(spec.wind_speed_mps),
+        wind_direction_rad=float(rng.uniform(-math.pi, math.pi)),
+        gust_sigma_mps=u(spec.gust_sigma_mps),
+        sun_elevation_rad=math.radians(u(spec.sun_elevation_deg)),
+        sun_azimuth_rad=float(rng.uniform(-math.pi, math.pi)),
+        ambient_fraction=u(spec.ambient_fraction),
+        exposure=u(spec.exposure),
+        glare=glare,
+        glare_strength=u(spec.glare_strength) if glare else 0.0,
+        image_noise_sigma=u(spec.image_noise_sigma),
+        laser_noise_sigma_m=u(spec.laser_noise_sigma_m),
+        laser_dropout_probability=u(spec.laser_dropout_probability),
+        command_latency_s=u(spec.command_latency_s),
+        distractor_count=int(rng.integers(lo, hi + 1)),
+    )
