@@ -1,0 +1,160 @@
+"""Geometry of the deck seen by the gimbaled camera: poses, circle projection, back-projection.
+
+Frames (DESIGN.md): world ``W`` ENU, body ``B`` FLU, heading ``H`` (level, yaw-aligned), camera
+``C`` optical. Gimbal angles are relative to ``H``; the camera's optical centre sits at
+``b_t_c_m`` in the body frame. The deck is a horizontal plane (normal = world up) carrying a
+circle of known diameter. Pure functions only.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from deckland._validate import FloatArray, as_float_array, finite_float, positive_float
+from deckland.camera import PinholeCamera
+from deckland.frames import body_R_camera, heading_R_body, rot_z
+from deckland.messages import GimbalAngles
+
+__all__ = [
+    "CameraPose",
+    "ConicEllipse",
+    "back_project_to_plane",
+    "camera_pose_world",
+    "project_circle",
+]
+
+
+@dataclass(frozen=True)
+class CameraPose:
+    """Camera pose in the world.
+
+    Attributes:
+        w_R_c: (3, 3) rotation from the camera optical frame to ENU.
+        w_t_c_m: (3,) camera optical centre in ENU, metres.
+    """
+
+    w_R_c: FloatArray
+    w_t_c_m: FloatArray
+
+
+@dataclass(frozen=True)
+class ConicEllipse:
+    """An image ellipse in OpenCV RotatedRect convention (pixels).
+
+    Attributes:
+        center_px: (2,) centre of the ellipse (not the image of the circle's centre), pixels.
+        axes_px: (2,) full axis lengths ``(width, height)``; width is along ``angle_deg``.
+        angle_deg: Direction of the width axis from the image x axis, degrees.
+    """
+
+    center_px: FloatArray
+    axes_px: FloatArray
+    angle_deg: float
+
+
+def camera_pose_world(
+    position_w_m: object,
+    roll_rad: float,
+    pitch_rad: float,
+    yaw_rad: float,
+    gimbal: GimbalAngles,
+    b_t_c_m: object,
+) -> CameraPose:
+    """Camera pose from the UAV's pose and the gimbal angles (relative to ``H``).
+
+    Args:
+        position_w_m: (3,) body origin in ENU, metres.
+        roll_rad: Body roll, radians.
+        pitch_rad: Body pitch, radians.
+        yaw_rad: Body yaw (ENU, 0 = east), radians.
+        gimbal: Gimbal angles relative to the heading frame.
+        b_t_c_m: (3,) camera optical centre in the body frame, metres.
+
+    Returns:
+        The camera pose ``(w_R_c, w_t_c_m)``.
+    """
+    p = as_float_array(position_w_m, "position_w_m", (3,))
+    t = as_float_array(b_t_c_m, "b_t_c_m", (3,))
+    w_R_h = rot_z(finite_float(yaw_rad, "yaw_rad"))
+    h_R_b = heading_R_body(roll_rad, pitch_rad)
+    h_R_c = body_R_camera(gimbal.roll_rad, gimbal.pitch_rad, gimbal.yaw_rad)
+    return CameraPose(w_R_h @ h_R_c, p + w_R_h @ h_R_b @ t)
+
+
+def project_circle(
+    camera: PinholeCamera,
+    pose: CameraPose,
+    center_w_m: object,
+    diameter_m: float,
+) -> ConicEllipse | None:
+    """Exact image of a horizontal circle under the ideal pinhole ``K`` (distortion ignored).
+
+    The circle (centre ``center_w_m``, normal = world up) maps by the plane-to-image homography
+    ``G = K @ [c_R_w e1, c_R_w e2, c_R_w (c - t)]`` to the conic ``G^-T diag(1, 1, -r^2) G^-1``.
+
+    Args:
+        camera: Intrinsics.
+        pose: Camera pose in the world.
+        center_w_m: (3,) circle centre in ENU, metres.
+        diameter_m: Circle diameter, metres (> 0).
+
+    Returns:
+        The image ellipse, or None when part of the circle is not in front of the camera (its
+        image is then not a bounded ellipse).
+    """
+    c = as_float_array(center_w_m, "center_w_m", (3,))
+    r = positive_float(diameter_m, "diameter_m") / 2.0
+    c_R_w = pose.w_R_c.T
+    H = np.column_stack([c_R_w[:, 0], c_R_w[:, 1], c_R_w @ (c - pose.w_t_c_m)])
+    # Every circle point must have camera z > 0 (with a margin against a degenerate conic).
+    if H[2, 2] - r * math.hypot(H[2, 0], H[2, 1]) <= 1e-6 * max(1.0, abs(H[2, 2])):
+        return None
+    G = camera.K @ H
+    G_inv = np.linalg.inv(G)
+    C = G_inv.T @ np.diag([1.0, 1.0, -r * r]) @ G_inv
+    A = C[:2, :2]
+    b = C[:2, 2]
+    if np.linalg.det(A) <= 0.0:
+        return None
+    center = -np.linalg.solve(A, b)
+    k = float(C[2, 2] + b @ center)
+    eigval, eigvec = np.linalg.eigh(A)
+    if k * eigval[0] >= 0.0 or k * eigval[1] >= 0.0:
+        return None
+    semi = np.sqrt(-k / eigval)  # eigval ascending -> semi descending
+    major = eigvec[:, 0]
+    angle_deg = math.degrees(math.atan2(major[1], major[0]))
+    return ConicEllipse(center, 2.0 * semi, angle_deg)
+
+
+def back_project_to_plane(
+    camera: PinholeCamera, pixel: object, pose: CameraPose, plane_z_w_m: float
+) -> FloatArray | None:
+    """Intersect the viewing ray of a pixel with the horizontal plane ``z = plane_z_w_m``.
+
+    Args:
+        camera: Intrinsics (distortion is removed).
+        pixel: (2,) pixel coordinates.
+        pose: Camera pose in the world.
+        plane_z_w_m: Height of the plane in ENU, metres.
+
+    Returns:
+        (3,) intersection in ENU, metres, or None if the ray does not hit the plane in front of
+        the camera (or the inputs are not finite).
+    """
+    px = np.asarray(pixel, dtype=np.float64).reshape(-1)
+    if px.shape != (2,) or not np.all(np.isfinite(px)) or not math.isfinite(plane_z_w_m):
+        return None
+    xy = camera.pixel_to_normalized(px.reshape(1, 2))[0]
+    ray_w = pose.w_R_c @ np.array([xy[0], xy[1], 1.0])
+    dz = plane_z_w_m - pose.w_t_c_m[2]
+    if abs(ray_w[2]) < 1e-9:
+        return None
+    s = dz / ray_w[2]
+    if not s > 0.0 or not math.isfinite(s):
+        return None
+    out: FloatArray = pose.w_t_c_m + s * ray_w
+    return out

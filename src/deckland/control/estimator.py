@@ -1,0 +1,199 @@
+"""The deck's (vehicle's) velocity in the world for the IBVS feed-forward.
+
+Keipour et al. (Sensors 2022, Section 3.4) feed the vehicle's velocity forward, known on
+straight road segments. Here it is estimated from consecutive deck detections and the UAV's own
+odometry: each detection's centre is back-projected onto the deck plane (see
+:func:`deckland.control.deck_geometry.back_project_to_plane`), giving the deck's horizontal
+position in ENU, which a constant-velocity Kalman filter turns into a velocity. The known speed
+and direction (the paper's assumption) enter as an optional prior on the velocity state: the
+filter starts from it and, with no detections, returns it. GPS drift cancels in the velocity.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from deckland._validate import FloatArray, non_negative_float, positive_float, positive_int
+
+__all__ = ["DeckVelocityEstimator", "EstimatorConfig", "feed_forward_heading"]
+
+_LOG = logging.getLogger(__name__)
+
+#: 99.9 % quantile of the chi-square distribution with 2 degrees of freedom (innovation gate).
+_CHI2_2DOF_999 = 13.82
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """Constant-velocity Kalman filter parameters.
+
+    Attributes:
+        accel_sigma_mps2: White-acceleration process noise of the deck, m/s^2.
+        position_sigma_m: Standard deviation of one back-projected deck position, m.
+        prior_speed_mps: Known vehicle speed, m/s, or None for no prior.
+        prior_direction_rad: Known direction of travel (ENU yaw, 0 = east), radians.
+        prior_sigma_mps: Standard deviation of the velocity prior, m/s.
+        no_prior_sigma_mps: Initial velocity standard deviation without a prior, m/s.
+        max_rejections: Consecutive gated-out measurements after which the filter restarts.
+        max_gap_s: A gap between detections longer than this restarts the position state, s.
+    """
+
+    accel_sigma_mps2: float = 1.0
+    position_sigma_m: float = 0.15
+    prior_speed_mps: float | None = 15.0 / 3.6
+    prior_direction_rad: float = 0.0
+    prior_sigma_mps: float = 1.0
+    no_prior_sigma_mps: float = 10.0
+    max_rejections: int = 5
+    max_gap_s: float = 2.0
+
+    def __post_init__(self) -> None:
+        positive_float(self.accel_sigma_mps2, "accel_sigma_mps2")
+        positive_float(self.position_sigma_m, "position_sigma_m")
+        if self.prior_speed_mps is not None:
+            non_negative_float(self.prior_speed_mps, "prior_speed_mps")
+        if not math.isfinite(self.prior_direction_rad):
+            raise ValueError(f"prior_direction_rad: must be finite, got {self.prior_direction_rad}")
+        positive_float(self.prior_sigma_mps, "prior_sigma_mps")
+        positive_float(self.no_prior_sigma_mps, "no_prior_sigma_mps")
+        positive_int(self.max_rejections, "max_rejections")
+        positive_float(self.max_gap_s, "max_gap_s")
+
+    @property
+    def prior_velocity_w_mps(self) -> FloatArray:
+        """(2,) prior velocity in ENU (zero without a prior), m/s."""
+        if self.prior_speed_mps is None:
+            return np.zeros(2)
+        d = self.prior_direction_rad
+        return self.prior_speed_mps * np.array([math.cos(d), math.sin(d)])
+
+
+def feed_forward_heading(velocity_w_mps: FloatArray, yaw_rad: float) -> FloatArray:
+    """IBVS feed-forward ``[vx, vy, 0, 0]`` in the heading frame from an ENU velocity.
+
+    Args:
+        velocity_w_mps: (2,) or (3,) deck velocity in ENU, m/s (only x, y are used).
+        yaw_rad: UAV yaw in ENU, radians.
+
+    Returns:
+        (4,) ``[vx, vy, vz, yaw_rate]`` in the heading frame (``vz = yaw_rate = 0``).
+    """
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    vx, vy = float(velocity_w_mps[0]), float(velocity_w_mps[1])
+    return np.array([c * vx + s * vy, -s * vx + c * vy, 0.0, 0.0])
+
+
+class DeckVelocityEstimator:
+    """Constant-velocity Kalman filter on the deck's horizontal ENU position.
+
+    State ``[px, py, vx, vy]`` (m, m/s). Feed it back-projected deck positions with
+    :meth:`update`; read :attr:`velocity_w_mps`.
+    """
+
+    def __init__(self, config: EstimatorConfig) -> None:
+        self.config = config
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the track; the velocity returns to the prior."""
+        self._x: FloatArray = np.zeros(4)
+        self._x[2:] = self.config.prior_velocity_w_mps
+        self._P: FloatArray = np.diag([1e6, 1e6, 1.0, 1.0])
+        sigma = (
+            self.config.prior_sigma_mps
+            if self.config.prior_speed_mps is not None
+            else self.config.no_prior_sigma_mps
+        )
+        self._P[2, 2] = self._P[3, 3] = sigma * sigma
+        self._t_s: float | None = None
+        self._rejections = 0
+        self.n_updates = 0
+
+    @property
+    def velocity_w_mps(self) -> FloatArray:
+        """(2,) current velocity estimate in ENU, m/s (the prior before any detection)."""
+        return self._x[2:].copy()
+
+    @property
+    def velocity_sigma_mps(self) -> float:
+        """Root of the mean velocity variance, m/s."""
+        return float(math.sqrt(0.5 * (self._P[2, 2] + self._P[3, 3])))
+
+    def position_w_m(self, t_s: float) -> FloatArray | None:
+        """(2,) deck position predicted at ``t_s``, or None before the first detection."""
+        if self._t_s is None:
+            return None
+        dt = t_s - self._t_s
+        return self._x[:2] + self._x[2:] * dt
+
+    def _restart_position(self, z: FloatArray, t_s: float) -> None:
+        self._x[:2] = z
+        r2 = self.config.position_sigma_m**2
+        self._P[:2, :] = 0.0
+        self._P[:, :2] = 0.0
+        self._P[0, 0] = self._P[1, 1] = r2
+        self._t_s = t_s
+
+    def update(self, deck_position_w_m: object, t_s: float) -> bool:
+        """Fuse one back-projected deck position.
+
+        Args:
+            deck_position_w_m: (2,) or (3,) deck centre in ENU, metres (x, y used).
+            t_s: Exposure time of the image, seconds.
+
+        Returns:
+            True if the measurement was used; False if rejected (non-finite, out of order,
+            outside the innovation gate).
+        """
+        z = np.asarray(deck_position_w_m, dtype=np.float64).reshape(-1)[:2]
+        if z.shape != (2,) or not np.all(np.isfinite(z)) or not math.isfinite(t_s):
+            return False
+        if self._t_s is None:
+            self._restart_position(z, t_s)
+            self.n_updates += 1
+            return True
+        dt = t_s - self._t_s
+        if dt <= 0.0:
+            if dt < -self.config.max_gap_s:
+                _LOG.warning("detection time went back by %.3f s: estimator restarted", -dt)
+                self.reset()
+                self._restart_position(z, t_s)
+                self.n_updates += 1
+                return True
+            return False
+        if dt > self.config.max_gap_s:
+            self._restart_position(z, t_s)
+            self.n_updates += 1
+            return True
+        F = np.eye(4)
+        F[0, 2] = F[1, 3] = dt
+        q = self.config.accel_sigma_mps2**2
+        G = np.array([[0.5 * dt * dt, 0.0], [0.0, 0.5 * dt * dt], [dt, 0.0], [0.0, dt]])
+        x_pred = F @ self._x
+        P_pred = F @ self._P @ F.T + q * (G @ G.T)
+        S = P_pred[:2, :2] + np.eye(2) * self.config.position_sigma_m**2
+        innov = z - x_pred[:2]
+        d2 = float(innov @ np.linalg.solve(S, innov))
+        if d2 > _CHI2_2DOF_999:
+            self._rejections += 1
+            if self._rejections >= self.config.max_rejections:
+                _LOG.info("estimator: %d consecutive outliers, restarting", self._rejections)
+                self._restart_position(z, t_s)
+                self._rejections = 0
+                return True
+            return False
+        self._rejections = 0
+        K = P_pred[:, :2] @ np.linalg.inv(S)
+        x_new = x_pred + K @ innov
+        P_new = (np.eye(4) - K @ np.eye(2, 4)) @ P_pred
+        if not (np.all(np.isfinite(x_new)) and np.all(np.isfinite(P_new))):
+            return False
+        self._x = x_new
+        self._P = 0.5 * (P_new + P_new.T)
+        self._t_s = t_s
+        self.n_updates += 1
+        return True

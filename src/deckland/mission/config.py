@@ -1,0 +1,412 @@
+"""Mission parameters: one frozen dataclass, loadable from TOML (``configs/mission.toml``).
+
+The dataclass is flat (``dataclasses.replace`` and keyword construction stay simple); the TOML
+file groups the same keys in tables (``[map]``, ``[trigger]``, ...) for reading only: the loader
+merges every table and rejects unknown or repeated keys, naming them. Degrees and km/h appear
+only in the file: a key ``foo_deg`` sets the field ``foo_rad`` and ``foo_kmh`` sets ``foo_mps``,
+converted once here (DESIGN.md, "Degrees only at the edges").
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+import typing
+from dataclasses import dataclass
+from enum import Enum
+from pathlib import Path
+from typing import Any
+
+from deckland._validate import (
+    finite_float,
+    float_in_range,
+    non_negative_float,
+    positive_float,
+    positive_int,
+)
+from deckland.control.estimator import EstimatorConfig
+from deckland.control.gimbal import GimbalPitchController
+from deckland.control.limits import VehicleLimits
+from deckland.control.tracker import TrackerGains
+from deckland.mission.trigger import LaserTriggerConfig
+
+__all__ = ["MissionConfig", "SwitchMode", "load_mission_config"]
+
+
+class SwitchMode(Enum):
+    """How CATCH_UP hands over to SERVO (Keipour et al., Section 3.3)."""
+
+    TIME = "time"  # after catch_up_time_s (t_a)
+    VISION = "vision"  # when the deck is detected again
+
+
+@dataclass(frozen=True)
+class MissionConfig:
+    """Everything the mission knows before take-off (map, vehicle, gains, timeouts).
+
+    Heights ``*_height_m`` are ENU z of the ground-relative mission unless they say "above the
+    deck". All times in seconds of the mission clock.
+
+    Attributes:
+        hover_point_w_m: (x, y) ENU of the road point to hover over, metres (from the map).
+        road_direction_rad: Direction of travel of the vehicle at the hover point (ENU yaw).
+        hover_height_m: Hover height, ENU z, metres (the road is at ``ground_height_w_m``).
+        ground_height_w_m: ENU z of the road surface, metres.
+        deck_height_m: Height of the deck above the road, metres (MBZIRC 2017: 1.5).
+        deck_circle_diameter_m: Diameter of the deck's outer circle, metres.
+        hover_tolerance_m: Position tolerance to declare the hover point reached, metres.
+        hover_speed_tolerance_mps: Speed below which the hover counts as settled, m/s.
+        trigger_drop_m: Laser range drop meaning "vehicle below" (< deck height), metres.
+        trigger_confirm_readings: Consecutive low readings to fire the laser trigger.
+        trigger_baseline_readings: Readings in the laser trigger's median baseline.
+        trigger_max_gap_s: Dropout gap that resets a laser's low streak, s.
+        camera_trigger: Whether a deck detection while waiting also triggers.
+        camera_trigger_detections: Consecutive detections that fire the camera trigger.
+        min_detection_confidence: Detections below this confidence are ignored.
+        switch_mode: CATCH_UP -> SERVO by time (``t_a``) or by vision.
+        catch_up_time_s: ``t_a`` of the time switch, s.
+        catch_up_speed_margin_mps: Catch-up speed above the vehicle's, m/s.
+        catch_up_timeout_s: Vision switch: abort if the deck is not seen within this, s.
+        vision_switch_detections: Consecutive detections for the vision switch.
+        wait_gimbal_pitch_rad: Gimbal pitch while going to the hover point and waiting.
+        catch_up_gimbal_pitch_rad: Gimbal pitch during catch-up while the deck is not seen.
+        truck_speed_prior_mps: Known vehicle speed (paper's assumption), m/s.
+        use_speed_prior: Whether the estimator starts from the known speed and direction.
+        prior_sigma_mps: Standard deviation of that prior, m/s.
+        estimator_accel_sigma_mps2: Estimator process noise, m/s^2.
+        estimator_position_sigma_m: Estimator measurement noise, metres.
+        ibvs_gain: IBVS gain lambda, 1/s.
+        landing_height_m: Height of the body origin above the deck in the landing pose, m.
+        landing_gimbal_pitch_rad: Gimbal pitch in the landing pose (defines s*).
+        gimbal_gain: Gimbal pitch controller gain, in (0, 1].
+        gimbal_mount_pitch_offset_rad: Optical-axis pitch minus reported gimbal pitch.
+        feature_hold_s: Features older than this are not servoed on, s.
+        loss_timeout_s: Deck lost above the safe height longer than this aborts, s.
+        low_loss_timeout_s: Deck lost below the safe height longer than this -> BLIND_FINAL, s.
+        safe_height_m: Height above the deck separating "high" from "low" losses, metres.
+        servo_timeout_s: SERVO longer than this aborts, s.
+        turn_abort_rad: Abort (high up) when the vehicle's course leaves the road direction by
+            more than this (the vehicle is turning).
+        blind_final_duration_s: Longest blind final before the lidar must see landing height, s.
+        blind_descent_mps: Descent speed during the blind final, m/s.
+        lidar_landing_height_m: Down-lidar range (over the deck) that starts TOUCHDOWN, metres.
+        touchdown_descent_mps: Fast descent speed in TOUCHDOWN, m/s.
+        contact_range_m: Down-lidar range at contact (lidar height above the skids), metres.
+        contact_vz_mps: |vertical speed| below which a stalled descent means contact, m/s.
+        contact_min_s: Time in TOUCHDOWN before a stalled descent counts as contact, s.
+        touchdown_timeout_s: TOUCHDOWN longer than this without contact aborts, s.
+        touchdown_abort_range_m: Down range above this in TOUCHDOWN (deck gone) aborts, metres.
+        max_retries: Aborts allowed before FAILED (attempts = max_retries + 1).
+        abort_climb_mps: Climb speed in ABORT, m/s.
+        max_horizontal_speed_mps: Vehicle limit on the horizontal command norm, m/s.
+        max_vertical_speed_mps: Vehicle limit on |vz|, m/s.
+        max_yaw_rate_radps: Vehicle limit on |yaw rate|, rad/s.
+        min_gimbal_pitch_rad: Gimbal pitch lower limit (0 = forward).
+        max_gimbal_pitch_rad: Gimbal pitch upper limit (pi/2 = down).
+        hold_last_s: A non-finite command holds the last valid one this long, then hovers, s.
+        odometry_timeout_s: Odometry older than this counts as missing, s.
+        max_dt_s: Largest mission-clock step per tick (clock jumps are clamped), s.
+        cruise_speed_mps: Tracker cruise speed to the hover point, m/s.
+        position_gain_per_s: Tracker position gain, 1/s.
+        cross_track_gain_per_s: Tracker Hoffmann cross-track gain, 1/s.
+        vertical_gain_per_s: Tracker height gain, 1/s.
+        yaw_gain_per_s: Tracker yaw gain, 1/s.
+    """
+
+    # [map]
+    hover_point_w_m: tuple[float, float] = (0.0, 0.0)
+    road_direction_rad: float = 0.0
+    hover_height_m: float = 5.0
+    ground_height_w_m: float = 0.0
+    deck_height_m: float = 1.5
+    deck_circle_diameter_m: float = 1.0
+    hover_tolerance_m: float = 0.5
+    hover_speed_tolerance_mps: float = 0.5
+    # [trigger]
+    trigger_drop_m: float = 1.0
+    trigger_confirm_readings: int = 3
+    trigger_baseline_readings: int = 5
+    trigger_max_gap_s: float = 0.5
+    camera_trigger: bool = True
+    camera_trigger_detections: int = 2
+    min_detection_confidence: float = 0.5
+    # [catch_up]
+    switch_mode: SwitchMode = SwitchMode.VISION
+    catch_up_time_s: float = 1.5
+    catch_up_speed_margin_mps: float = 2.0
+    catch_up_timeout_s: float = 6.0
+    vision_switch_detections: int = 2
+    wait_gimbal_pitch_rad: float = math.pi / 2.0
+    catch_up_gimbal_pitch_rad: float = math.radians(60.0)
+    # [estimator]
+    truck_speed_prior_mps: float = 15.0 / 3.6
+    use_speed_prior: bool = True
+    prior_sigma_mps: float = 1.0
+    estimator_accel_sigma_mps2: float = 1.0
+    estimator_position_sigma_m: float = 0.15
+    # [servo]
+    ibvs_gain: float = 1.0
+    landing_height_m: float = 0.5
+    landing_gimbal_pitch_rad: float = math.pi / 2.0
+    gimbal_gain: float = 0.8
+    gimbal_mount_pitch_offset_rad: float = 0.0
+    feature_hold_s: float = 0.25
+    loss_timeout_s: float = 1.0
+    low_loss_timeout_s: float = 0.1
+    safe_height_m: float = 1.5
+    servo_timeout_s: float = 20.0
+    turn_abort_rad: float = math.radians(45.0)
+    # [blind_final]
+    blind_final_duration_s: float = 0.6
+    blind_descent_mps: float = 1.0
+    # [touchdown]
+    lidar_landing_height_m: float = 0.6
+    touchdown_descent_mps: float = 2.0
+    contact_range_m: float = 0.15
+    contact_vz_mps: float = 0.1
+    contact_min_s: float = 0.3
+    touchdown_timeout_s: float = 2.5
+    touchdown_abort_range_m: float = 1.5
+    # [abort]
+    max_retries: int = 2
+    abort_climb_mps: float = 2.0
+    # [limits]
+    max_horizontal_speed_mps: float = 17.0
+    max_vertical_speed_mps: float = 4.0
+    max_yaw_rate_radps: float = math.radians(100.0)
+    min_gimbal_pitch_rad: float = 0.0
+    max_gimbal_pitch_rad: float = math.pi / 2.0
+    hold_last_s: float = 0.2
+    odometry_timeout_s: float = 0.5
+    max_dt_s: float = 0.5
+    # [tracker]
+    cruise_speed_mps: float = 6.0
+    position_gain_per_s: float = 0.8
+    cross_track_gain_per_s: float = 1.0
+    vertical_gain_per_s: float = 1.0
+    yaw_gain_per_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        hp = self.hover_point_w_m
+        if not isinstance(hp, tuple) or len(hp) != 2:
+            raise ValueError(f"hover_point_w_m: expected (x, y), got {hp!r}")
+        for i, v in enumerate(hp):
+            finite_float(v, f"hover_point_w_m[{i}]")
+        if not isinstance(self.switch_mode, SwitchMode):
+            raise TypeError(f"switch_mode: expected SwitchMode, got {self.switch_mode!r}")
+        for name in ("camera_trigger", "use_speed_prior"):
+            if not isinstance(getattr(self, name), bool):
+                raise TypeError(f"{name}: expected a bool, got {getattr(self, name)!r}")
+        for name in (
+            "trigger_confirm_readings",
+            "trigger_baseline_readings",
+            "camera_trigger_detections",
+            "vision_switch_detections",
+        ):
+            positive_int(getattr(self, name), name)
+        if isinstance(self.max_retries, bool) or not isinstance(self.max_retries, int) or (
+            self.max_retries < 0
+        ):
+            raise ValueError(f"max_retries: must be an integer >= 0, got {self.max_retries!r}")
+        for name in ("road_direction_rad", "ground_height_w_m", "gimbal_mount_pitch_offset_rad"):
+            finite_float(getattr(self, name), name)
+        for name in (
+            "hover_height_m", "deck_height_m", "deck_circle_diameter_m", "hover_tolerance_m",
+            "hover_speed_tolerance_mps", "trigger_drop_m", "trigger_max_gap_s",
+            "catch_up_time_s", "catch_up_timeout_s", "prior_sigma_mps",
+            "estimator_accel_sigma_mps2", "estimator_position_sigma_m", "ibvs_gain",
+            "landing_height_m", "feature_hold_s", "loss_timeout_s", "low_loss_timeout_s",
+            "safe_height_m", "servo_timeout_s", "turn_abort_rad", "blind_final_duration_s",
+            "blind_descent_mps", "lidar_landing_height_m", "touchdown_descent_mps",
+            "contact_range_m", "contact_vz_mps", "touchdown_timeout_s",
+            "touchdown_abort_range_m", "abort_climb_mps", "max_horizontal_speed_mps",
+            "max_vertical_speed_mps", "max_yaw_rate_radps", "odometry_timeout_s", "max_dt_s",
+            "cruise_speed_mps", "position_gain_per_s", "cross_track_gain_per_s",
+            "vertical_gain_per_s", "yaw_gain_per_s",
+        ):
+            positive_float(getattr(self, name), name)
+        for name in (
+            "catch_up_speed_margin_mps", "truck_speed_prior_mps", "contact_min_s", "hold_last_s",
+        ):
+            non_negative_float(getattr(self, name), name)
+        float_in_range(self.min_detection_confidence, "min_detection_confidence", 0.0, 1.0)
+        if self.trigger_drop_m >= self.deck_height_m:
+            raise ValueError(
+                f"trigger_drop_m: must be below deck_height_m ({self.deck_height_m}) so the deck"
+                f" itself fires it, got {self.trigger_drop_m}"
+            )
+        if self.hover_height_m - self.ground_height_w_m <= self.deck_height_m + self.safe_height_m:
+            raise ValueError(
+                f"hover_height_m: must be above ground + deck_height_m + safe_height_m"
+                f" ({self.ground_height_w_m + self.deck_height_m + self.safe_height_m}),"
+                f" got {self.hover_height_m}"
+            )
+        if self.trigger_baseline_readings < 1:
+            raise ValueError("trigger_baseline_readings: must be >= 1")
+        if self.contact_range_m >= self.lidar_landing_height_m:
+            raise ValueError(
+                f"contact_range_m: must be below lidar_landing_height_m"
+                f" ({self.lidar_landing_height_m}), got {self.contact_range_m}"
+            )
+        if self.touchdown_abort_range_m <= self.lidar_landing_height_m:
+            raise ValueError(
+                f"touchdown_abort_range_m: must be above lidar_landing_height_m"
+                f" ({self.lidar_landing_height_m}), got {self.touchdown_abort_range_m}"
+            )
+        float_in_range(self.gimbal_gain, "gimbal_gain", 1e-6, 1.0)
+        # Build the sub-configs once so their own checks name the offending field.
+        self.vehicle_limits()
+        self.gimbal_controller(0.0)
+        self.laser_trigger_config()
+        self.estimator_config()
+        self.tracker_gains()
+
+    # --- views on the sub-configs of the control pieces -------------------------------------
+
+    @property
+    def deck_plane_z_w_m(self) -> float:
+        """ENU z of the deck's surface, metres."""
+        return self.ground_height_w_m + self.deck_height_m
+
+    def vehicle_limits(self) -> VehicleLimits:
+        """The command limits."""
+        return VehicleLimits(
+            max_horizontal_speed_mps=self.max_horizontal_speed_mps,
+            max_vertical_speed_mps=self.max_vertical_speed_mps,
+            max_yaw_rate_radps=self.max_yaw_rate_radps,
+            min_gimbal_pitch_rad=self.min_gimbal_pitch_rad,
+            max_gimbal_pitch_rad=self.max_gimbal_pitch_rad,
+        )
+
+    def gimbal_controller(self, desired_y_norm: float) -> GimbalPitchController:
+        """The gimbal pitch controller holding the deck centre at ``desired_y_norm``."""
+        return GimbalPitchController(
+            desired_y_norm=desired_y_norm,
+            gain=self.gimbal_gain,
+            mount_pitch_offset_rad=self.gimbal_mount_pitch_offset_rad,
+            min_pitch_rad=self.min_gimbal_pitch_rad,
+            max_pitch_rad=self.max_gimbal_pitch_rad,
+        )
+
+    def laser_trigger_config(self) -> LaserTriggerConfig:
+        """Parameters of the hardened Algorithm 1."""
+        return LaserTriggerConfig(
+            drop_m=self.trigger_drop_m,
+            confirm_readings=self.trigger_confirm_readings,
+            baseline_readings=self.trigger_baseline_readings,
+            min_baseline_readings=min(3, self.trigger_baseline_readings),
+            max_gap_s=self.trigger_max_gap_s,
+        )
+
+    def estimator_config(self) -> EstimatorConfig:
+        """Deck-velocity estimator parameters (prior along the road direction)."""
+        return EstimatorConfig(
+            accel_sigma_mps2=self.estimator_accel_sigma_mps2,
+            position_sigma_m=self.estimator_position_sigma_m,
+            prior_speed_mps=self.truck_speed_prior_mps if self.use_speed_prior else None,
+            prior_direction_rad=self.road_direction_rad,
+            prior_sigma_mps=self.prior_sigma_mps,
+        )
+
+    def tracker_gains(self) -> TrackerGains:
+        """Path tracker gains."""
+        return TrackerGains(
+            cruise_speed_mps=self.cruise_speed_mps,
+            position_gain_per_s=self.position_gain_per_s,
+            cross_track_gain_per_s=self.cross_track_gain_per_s,
+            vertical_gain_per_s=self.vertical_gain_per_s,
+            yaw_gain_per_s=self.yaw_gain_per_s,
+        )
+
+    # --- TOML --------------------------------------------------------------------------------
+
+    @classmethod
+    def from_mapping(cls, data: typing.Mapping[str, Any], source: str = "config") -> MissionConfig:
+        """Build from a (possibly table-grouped) mapping, as :func:`load_mission_config` does.
+
+        Raises:
+            ValueError: On an unknown or repeated key, naming it and ``source``.
+            TypeError: On a value of the wrong type, naming the key.
+        """
+        flat: dict[str, Any] = {}
+        where: dict[str, str] = {}
+
+        def put(key: str, value: Any, table: str) -> None:
+            if key in flat:
+                raise ValueError(
+                    f"{source}: key {key!r} given twice (in [{where[key]}] and [{table}])"
+                )
+            flat[key] = value
+            where[key] = table
+
+        for key, value in data.items():
+            if isinstance(value, dict):
+                for k, v in value.items():
+                    put(k, v, key)
+            else:
+                put(key, value, "top level")
+        hints = typing.get_type_hints(cls)
+        names = {f.name for f in dataclasses.fields(cls)}
+        kwargs: dict[str, Any] = {}
+        for key, value in flat.items():
+            name, conv = key, value
+            if key.endswith("_deg") and key[:-4] + "_rad" in names:
+                name, conv = key[:-4] + "_rad", math.radians(_number(value, f"{source}: {key}"))
+            elif key.endswith("_kmh") and key[:-4] + "_mps" in names:
+                name, conv = key[:-4] + "_mps", _number(value, f"{source}: {key}") / 3.6
+            if name not in names:
+                raise ValueError(
+                    f"{source}: unknown key {key!r} (in [{where[key]}]); known keys: "
+                    + ", ".join(sorted(names))
+                )
+            if name in kwargs:
+                raise ValueError(f"{source}: {name!r} set twice (e.g. as _deg and _rad)")
+            kwargs[name] = _coerce(hints[name], conv, f"{source}: {key}")
+        return cls(**kwargs)
+
+
+def _number(value: Any, label: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise TypeError(f"{label}: expected a number, got {value!r}")
+    return float(value)
+
+
+def _coerce(hint: Any, value: Any, label: str) -> Any:
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise TypeError(f"{label}: expected true/false, got {value!r}")
+        return value
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise TypeError(f"{label}: expected an integer, got {value!r}")
+        return value
+    if hint is float:
+        return _number(value, label)
+    if hint is SwitchMode:
+        try:
+            return SwitchMode(value)
+        except ValueError as exc:
+            raise ValueError(
+                f"{label}: expected one of {[m.value for m in SwitchMode]}, got {value!r}"
+            ) from exc
+    if typing.get_origin(hint) is tuple:
+        if not isinstance(value, list | tuple) or len(value) != 2:
+            raise TypeError(f"{label}: expected [x, y], got {value!r}")
+        return (_number(value[0], label), _number(value[1], label))
+    raise TypeError(f"{label}: unsupported field type {hint!r}")  # pragma: no cover
+
+
+def load_mission_config(path: str | Path) -> MissionConfig:
+    """Read a mission TOML file (see ``configs/mission.toml``).
+
+    Raises:
+        ValueError: On an unknown key, a bad value (naming the key) or invalid TOML.
+        OSError: If the file cannot be read.
+    """
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{p}: invalid TOML: {exc}") from exc
+    return MissionConfig.from_mapping(data, str(p))

@@ -1,0 +1,665 @@
+"""The landing mission's state machine (Keipour et al., Sensors 2022, Sections 3.1-3.5, Fig. 6).
+
+States (:class:`MissionState`) and transitions:
+
+* ``GOTO_HOVER`` -> ``WAIT_FOR_VEHICLE``: the hover point (``hover_point_w_m`` at
+  ``hover_height_m``, yaw along ``road_direction_rad``) is reached and the speed has settled.
+* ``WAIT_FOR_VEHICLE`` -> ``CATCH_UP``: the hardened Algorithm 1 fires on any laser, or (if
+  ``camera_trigger``) the deck is detected in ``camera_trigger_detections`` consecutive frames.
+  This instant is :attr:`MissionController.first_detection_t_s` (of the first attempt).
+* ``CATCH_UP`` (fly along the road at the vehicle's speed + margin, at hover height) -> ``SERVO``
+  after ``catch_up_time_s`` (``switch_mode = time``) or when the deck is detected in
+  ``vision_switch_detections`` consecutive frames (``vision``); ``vision`` aborts after
+  ``catch_up_timeout_s`` without the deck.
+* ``SERVO`` (IBVS with constant ``L(s*, Z*)`` + the estimated vehicle velocity as feed-forward;
+  the gimbal keeps the deck centre at ``s*``'s row): -> ``TOUCHDOWN`` when the down lidar reads
+  at most ``lidar_landing_height_m`` over the deck; deck lost below ``safe_height_m`` (height
+  above the deck) for ``low_loss_timeout_s`` -> ``BLIND_FINAL``; lost above it for
+  ``loss_timeout_s``, longer than ``servo_timeout_s`` in SERVO, or the vehicle turning by more
+  than ``turn_abort_rad`` while high -> ``ABORT``. While the deck is briefly lost the UAV keeps
+  the vehicle's velocity at constant height.
+* ``BLIND_FINAL`` (keep the vehicle's velocity, descend at ``blind_descent_mps``) -> ``TOUCHDOWN``
+  at the lidar's landing height; -> ``SERVO`` if the deck is detected again; -> ``ABORT`` after
+  ``blind_final_duration_s``.
+* ``TOUCHDOWN`` (keep the vehicle's velocity, descend at ``touchdown_descent_mps``) -> ``LANDED``
+  on contact: the down range at most ``contact_range_m``, or the descent stalled (odometry
+  ``|vz| < contact_vz_mps`` after ``contact_min_s``); -> ``ABORT`` after ``touchdown_timeout_s`` or
+  when the range exceeds ``touchdown_abort_range_m`` (the deck went away).
+* ``LANDED``: terminal, ``motors_off = True`` on every later command.
+* ``ABORT``: climb at ``abort_climb_mps`` to the hover height, then ``GOTO_HOVER`` for a retry;
+  after ``max_retries`` aborts it goes to ``FAILED`` instead.
+* ``FAILED``: terminal; the UAV returns to the hover point and holds there (never retries).
+
+Robustness: every command passes :class:`deckland.control.limits.CommandLimiter` (finite, within
+the limits). A non-finite or backward time stamp does not advance the mission clock (a forward
+jump advances it by at most ``max_dt_s``); missing or stale odometry gives hover (zero velocity)
+in the position-controlled states and keeps the last feed-forward in the final ones; NaN laser
+ranges are dropouts; a tracker exception counts as no detection.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+from enum import Enum
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from deckland._validate import FloatArray, as_float_array
+from deckland.camera import PinholeCamera
+from deckland.control.deck_geometry import back_project_to_plane, camera_pose_world
+from deckland.control.estimator import DeckVelocityEstimator, feed_forward_heading
+from deckland.control.gimbal import GimbalPitchController
+from deckland.control.ibvs import IbvsController
+from deckland.control.limits import CommandLimiter
+from deckland.control.mux import CommandCandidates, CommandMux, CommandSource
+from deckland.control.tracker import goto_velocity_w, line_velocity_w, track_command
+from deckland.frames import body_R_camera, camera_from_body, wrap_angle
+from deckland.messages import (
+    Command,
+    DeckDetection,
+    GimbalAngles,
+    GimbalCommand,
+    Observation,
+    Odometry,
+    VelocityCommand,
+)
+from deckland.mission.config import MissionConfig, SwitchMode
+from deckland.mission.landing_pose import LandingPose, landing_pose
+from deckland.mission.trigger import CameraTrigger, LaserDropTrigger, LaserTriggerEvent
+
+__all__ = [
+    "STATE_SOURCES",
+    "DeckTrackerLike",
+    "MissionController",
+    "MissionPilot",
+    "MissionState",
+    "MissionTelemetry",
+]
+
+_LOG = logging.getLogger(__name__)
+
+
+class MissionState(Enum):
+    """Mission states (see the module docstring for the transitions)."""
+
+    GOTO_HOVER = "goto_hover"
+    WAIT_FOR_VEHICLE = "wait_for_vehicle"
+    CATCH_UP = "catch_up"
+    SERVO = "servo"
+    BLIND_FINAL = "blind_final"
+    TOUCHDOWN = "touchdown"
+    LANDED = "landed"
+    ABORT = "abort"
+    FAILED = "failed"
+
+    @property
+    def terminal(self) -> bool:
+        """Whether the mission is over (LANDED or FAILED)."""
+        return self in (MissionState.LANDED, MissionState.FAILED)
+
+
+#: Which control law drives the vehicle in each state.
+STATE_SOURCES: dict[MissionState, CommandSource] = {
+    MissionState.GOTO_HOVER: CommandSource.TRACKER,
+    MissionState.WAIT_FOR_VEHICLE: CommandSource.TRACKER,
+    MissionState.CATCH_UP: CommandSource.TRACKER,
+    MissionState.SERVO: CommandSource.IBVS,
+    MissionState.BLIND_FINAL: CommandSource.BLIND,
+    MissionState.TOUCHDOWN: CommandSource.TOUCHDOWN,
+    MissionState.LANDED: CommandSource.MOTORS_OFF,
+    MissionState.ABORT: CommandSource.TRACKER,
+    MissionState.FAILED: CommandSource.TRACKER,
+}
+
+
+@runtime_checkable
+class DeckTrackerLike(Protocol):
+    """What the mission needs from the deck detector/tracker (vision.DeckTracker satisfies it)."""
+
+    def update(self, image: np.ndarray, t_s: float) -> DeckDetection | None:
+        """Detect the deck in one image exposed at ``t_s``."""
+        ...
+
+    def reset(self) -> None:
+        """Forget the track."""
+        ...
+
+
+@dataclass(frozen=True)
+class MissionTelemetry:
+    """What the mission did at the last tick (for logs and reports; not a control input).
+
+    Attributes:
+        t_s: Observation time, seconds.
+        clock_s: Mission clock, seconds.
+        state: State after the tick.
+        source: Control law that produced the command.
+        detected: Whether this tick's frame gave a deck detection.
+        feature_error_norm: ``||s - s*||`` of the newest features (NaN if none).
+        deck_velocity_w_mps: (2,) estimated vehicle velocity in ENU, m/s.
+        height_above_deck_m: Estimated height of the body above the deck (NaN if unknown).
+        tries: Attempts started (entries into CATCH_UP).
+        aborts: Aborts so far.
+        fallbacks: Non-finite commands replaced so far.
+    """
+
+    t_s: float
+    clock_s: float
+    state: MissionState
+    source: CommandSource
+    detected: bool
+    feature_error_norm: float
+    deck_velocity_w_mps: FloatArray
+    height_above_deck_m: float
+    tries: int
+    aborts: int
+    fallbacks: int
+
+
+def _valid_odometry(odom: Odometry | None, t_s: float, timeout_s: float) -> Odometry | None:
+    if odom is None:
+        return None
+    try:
+        p = np.asarray(odom.position_w_m, dtype=np.float64)
+        v = np.asarray(odom.velocity_w_mps, dtype=np.float64)
+        angles = (float(odom.roll_rad), float(odom.pitch_rad), float(odom.yaw_rad))
+        ot = float(odom.t_s)
+    except (TypeError, ValueError):
+        return None
+    if p.shape != (3,) or v.shape != (3,):
+        return None
+    if not (np.all(np.isfinite(p)) and np.all(np.isfinite(v)) and all(map(math.isfinite, angles))):
+        return None
+    if not math.isfinite(ot) or (math.isfinite(t_s) and t_s - ot > timeout_s):
+        return None
+    return odom
+
+
+def _valid_gimbal(g: GimbalAngles | None) -> GimbalAngles | None:
+    if g is None:
+        return None
+    try:
+        vals = (float(g.roll_rad), float(g.pitch_rad), float(g.yaw_rad))
+    except (TypeError, ValueError):
+        return None
+    return g if all(map(math.isfinite, vals)) else None
+
+
+class MissionController:
+    """The landing mission: observations in, limited commands out.
+
+    Static knowledge is explicit in the arguments: the map, vehicle and gains in ``config``, the
+    camera's intrinsics and its mount position, and the deck tracker. Nothing else is read.
+
+    Args:
+        config: Mission parameters.
+        camera: The camera's intrinsics (features are normalized with it).
+        b_t_c_m: (3,) camera optical centre in the body frame FLU, metres.
+        tracker: The deck detector/tracker (called once per arriving frame).
+
+    Raises:
+        ValueError: If the landing pose is impossible for this camera (see
+            :func:`deckland.mission.landing_pose.landing_pose`) or an argument is invalid.
+    """
+
+    def __init__(
+        self,
+        config: MissionConfig,
+        camera: PinholeCamera,
+        b_t_c_m: object,
+        tracker: DeckTrackerLike,
+    ) -> None:
+        if not isinstance(config, MissionConfig):
+            raise TypeError(f"config: expected MissionConfig, got {type(config).__name__}")
+        if not isinstance(camera, PinholeCamera):
+            raise TypeError(f"camera: expected PinholeCamera, got {type(camera).__name__}")
+        if not isinstance(tracker, DeckTrackerLike):
+            raise TypeError("tracker: needs update(image, t_s) and reset() (DeckTrackerLike)")
+        self.config = config
+        self.camera = camera
+        self.b_t_c_m: FloatArray = as_float_array(b_t_c_m, "b_t_c_m", (3,))
+        self.tracker = tracker
+        self.landing: LandingPose = landing_pose(
+            camera,
+            self.b_t_c_m,
+            config.deck_circle_diameter_m,
+            config.landing_height_m,
+            config.landing_gimbal_pitch_rad,
+            config.gimbal_mount_pitch_offset_rad,
+        )
+        self.ibvs = IbvsController(self.landing.s_star, self.landing.z_star_m, config.ibvs_gain)
+        half_h = 0.45 * camera.height_px / camera.fy_px
+        desired_y = float(np.clip(self.landing.s_star[0, 1], -half_h, half_h))
+        self.gimbal_controller: GimbalPitchController = config.gimbal_controller(desired_y)
+        self.limits = config.vehicle_limits()
+        self.gains = config.tracker_gains()
+        self.mux: CommandMux[MissionState] = CommandMux(STATE_SOURCES)
+        self.laser_trigger = LaserDropTrigger(config.laser_trigger_config())
+        self.camera_trigger = CameraTrigger(
+            config.camera_trigger_detections, config.min_detection_confidence
+        )
+        self.estimator = DeckVelocityEstimator(config.estimator_config())
+        self.reset()
+
+    # --- public state -----------------------------------------------------------------------
+
+    def reset(self) -> None:
+        """Start over from GOTO_HOVER (tracker, estimator and triggers reset too)."""
+        self.state = MissionState.GOTO_HOVER
+        self.tries = 0
+        self.aborts = 0
+        self.first_detection_t_s: float | None = None
+        self.last_trigger: LaserTriggerEvent | None = None
+        self.limiter = CommandLimiter(self.limits, self.config.hold_last_s)
+        self.estimator.reset()
+        self.laser_trigger.reset()
+        self.camera_trigger.reset()
+        try:
+            self.tracker.reset()
+        except Exception:  # a faulty tracker must not stop the mission
+            _LOG.exception("tracker.reset() failed")
+        self._clock_s = 0.0
+        self._last_t_s: float | None = None
+        self._state_entry_s = 0.0
+        self._last_det_clock_s = -math.inf
+        self._last_features: FloatArray | None = None
+        self._last_det_gimbal: GimbalAngles | None = None
+        self._det_streak = 0
+        self._gimbal_setpoint_rad = self.config.wait_gimbal_pitch_rad
+        self._last_odom: Odometry | None = None
+        self._last_yaw_rad = self.config.road_direction_rad
+        self._contact_since_s: float | None = None
+        self._telemetry: MissionTelemetry | None = None
+        self._last_command = Command(VelocityCommand(), GimbalCommand(self._gimbal_setpoint_rad))
+
+    @property
+    def telemetry(self) -> MissionTelemetry | None:
+        """What happened at the last tick (None before the first)."""
+        return self._telemetry
+
+    @property
+    def clock_s(self) -> float:
+        """Mission clock (monotonic, advanced by the clamped observation time steps), s."""
+        return self._clock_s
+
+    # --- the tick ---------------------------------------------------------------------------
+
+    def step(self, observation: Observation) -> Command:
+        """:meth:`update` returning a :class:`deckland.messages.Command` (the sim's protocol)."""
+        _, velocity, gimbal = self.update(observation)
+        return Command(velocity, gimbal)
+
+    def update(
+        self, observation: Observation
+    ) -> tuple[MissionState, VelocityCommand, GimbalCommand]:
+        """One control tick.
+
+        Args:
+            observation: Sensor data of this tick.
+
+        Returns:
+            ``(state after the tick, velocity command in H, gimbal command)``; both commands are
+            finite and within the vehicle's limits.
+        """
+        obs = observation
+        try:
+            t_s = float(obs.t_s)
+        except (TypeError, ValueError):
+            t_s = math.nan
+        if math.isfinite(t_s):
+            if self._last_t_s is not None:
+                self._clock_s += min(max(t_s - self._last_t_s, 0.0), self.config.max_dt_s)
+            self._last_t_s = t_s
+        clock = self._clock_s
+        odom = _valid_odometry(obs.odometry, t_s, self.config.odometry_timeout_s)
+        if odom is not None:
+            self._last_odom = odom
+            self._last_yaw_rad = float(odom.yaw_rad)
+        ranges = self._ranges(obs)
+        down_m = self._down_height_m(ranges, odom)
+        detection, frame_arrived = self._detect(obs, odom, clock)
+        h_deck = self._height_above_deck_m(odom, down_m)
+
+        self._transition(obs, odom, ranges, down_m, h_deck, detection, frame_arrived, clock)
+
+        candidates = self._candidates(odom, clock)
+        source, raw = self.mux.select(self.state, candidates)
+        motors_off = source is CommandSource.MOTORS_OFF
+        velocity = self.limiter.velocity(raw, clock, motors_off=motors_off)
+        gimbal = self.limiter.gimbal(self._gimbal_setpoint_rad)
+        self._last_command = Command(velocity, gimbal)
+        err = (
+            float(np.linalg.norm(self._last_features - self.landing.s_star))
+            if self._last_features is not None
+            else math.nan
+        )
+        self._telemetry = MissionTelemetry(
+            t_s=t_s,
+            clock_s=clock,
+            state=self.state,
+            source=source,
+            detected=detection is not None,
+            feature_error_norm=err,
+            deck_velocity_w_mps=self.estimator.velocity_w_mps,
+            height_above_deck_m=h_deck,
+            tries=self.tries,
+            aborts=self.aborts,
+            fallbacks=self.limiter.fallback_count,
+        )
+        return self.state, velocity, gimbal
+
+    # --- sensing ----------------------------------------------------------------------------
+
+    @staticmethod
+    def _ranges(obs: Observation) -> FloatArray:
+        try:
+            r = np.asarray(obs.laser_ranges_m, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            return np.full(3, np.nan)
+        if r.shape != (3,):
+            return np.full(3, np.nan)
+        return np.where(np.isfinite(r) & (r > 0.0), r, np.nan)
+
+    @staticmethod
+    def _down_height_m(ranges: FloatArray, odom: Odometry | None) -> float:
+        """Vertical distance below the down lidar (body -z), metres; NaN without a return."""
+        r = float(ranges[0])
+        if not math.isfinite(r):
+            return math.nan
+        if odom is None:
+            return r
+        return r * math.cos(float(odom.roll_rad)) * math.cos(float(odom.pitch_rad))
+
+    def _lidar_over_deck(self, odom: Odometry | None, down_m: float) -> bool:
+        """Whether the down lidar sees something well above the road (the deck)."""
+        if not math.isfinite(down_m):
+            return False
+        if odom is None:
+            return down_m < self.config.hover_height_m - self.config.ground_height_w_m - (
+                self.config.trigger_drop_m
+            )
+        above_ground = float(odom.position_w_m[2]) - self.config.ground_height_w_m
+        return down_m < above_ground - 0.5 * self.config.deck_height_m
+
+    def _height_above_deck_m(self, odom: Odometry | None, down_m: float) -> float:
+        if self._lidar_over_deck(odom, down_m):
+            return down_m
+        if odom is None:
+            return math.nan
+        return float(odom.position_w_m[2]) - self.config.deck_plane_z_w_m
+
+    def _detect(
+        self, obs: Observation, odom: Odometry | None, clock: float
+    ) -> tuple[DeckDetection | None, bool]:
+        frame = obs.frame
+        if frame is None:
+            return None, False
+        try:
+            det = self.tracker.update(frame.image, float(frame.t_s))
+        except Exception:  # a detector fault is a missed frame, never a crash in flight
+            _LOG.exception("deck tracker failed on frame %s", getattr(frame, "seq", "?"))
+            det = None
+        if det is not None and not (det.confidence >= self.config.min_detection_confidence):
+            det = None
+        gimbal = None
+        if det is not None:
+            gimbal = _valid_gimbal(det.gimbal) or _valid_gimbal(frame.gimbal)
+            gimbal = gimbal or _valid_gimbal(obs.gimbal)
+            if gimbal is None:
+                det = None
+        if det is None or gimbal is None:
+            self._det_streak = 0
+            return None, True
+        s = self.camera.pixel_to_normalized(det.features_px)
+        if not np.all(np.isfinite(s)):
+            self._det_streak = 0
+            return None, True
+        self._det_streak += 1
+        self._last_features = s
+        self._last_det_gimbal = gimbal
+        self._last_det_clock_s = clock
+        self._gimbal_setpoint_rad = self.gimbal_controller.command(float(s[0, 1]), gimbal.pitch_rad)
+        if odom is not None:
+            self._update_estimator(det, gimbal, odom)
+        return det, True
+
+    def _camera_gimbal(self, gimbal: GimbalAngles) -> GimbalAngles:
+        """Angles of the optical axis (reported gimbal angles + the mount pitch offset)."""
+        return GimbalAngles(
+            gimbal.roll_rad,
+            gimbal.pitch_rad + self.config.gimbal_mount_pitch_offset_rad,
+            gimbal.yaw_rad,
+        )
+
+    def _update_estimator(self, det: DeckDetection, gimbal: GimbalAngles, odom: Odometry) -> None:
+        dt = min(max(float(det.t_s) - float(odom.t_s), -0.5), 0.5)
+        if not math.isfinite(dt):
+            return
+        p = np.asarray(odom.position_w_m, dtype=np.float64)
+        p_exp = p + np.asarray(odom.velocity_w_mps, dtype=np.float64) * dt
+        try:
+            pose = camera_pose_world(
+                p_exp, odom.roll_rad, odom.pitch_rad, odom.yaw_rad,
+                self._camera_gimbal(gimbal), self.b_t_c_m,
+            )
+        except ValueError:
+            return
+        deck_w = back_project_to_plane(
+            self.camera, det.center_px, pose, self.config.deck_plane_z_w_m
+        )
+        if deck_w is not None:
+            self.estimator.update(deck_w, float(det.t_s))
+
+    # --- the state machine ------------------------------------------------------------------
+
+    def _enter(self, state: MissionState, clock: float) -> None:
+        if state is not self.state:
+            _LOG.info("mission: %s -> %s at clock %.3f s", self.state.name, state.name, clock)
+        self.state = state
+        self._state_entry_s = clock
+        self._contact_since_s = None
+        if state is MissionState.WAIT_FOR_VEHICLE:
+            self.laser_trigger.reset()
+            self.camera_trigger.reset()
+            self.estimator.reset()
+            self._gimbal_setpoint_rad = self.config.wait_gimbal_pitch_rad
+        elif state is MissionState.CATCH_UP:
+            self.tries += 1
+            self._det_streak = 0
+            self._gimbal_setpoint_rad = self.config.catch_up_gimbal_pitch_rad
+        elif state is MissionState.SERVO:
+            self._last_det_clock_s = max(self._last_det_clock_s, clock - 1e-9)
+        elif state is MissionState.ABORT:
+            self.aborts += 1
+            self._gimbal_setpoint_rad = self.config.wait_gimbal_pitch_rad
+        elif state is MissionState.GOTO_HOVER:
+            self._gimbal_setpoint_rad = self.config.wait_gimbal_pitch_rad
+
+    def _transition(
+        self,
+        obs: Observation,
+        odom: Odometry | None,
+        ranges: FloatArray,
+        down_m: float,
+        h_deck: float,
+        detection: DeckDetection | None,
+        frame_arrived: bool,
+        clock: float,
+    ) -> None:
+        cfg = self.config
+        st = self.state
+        in_state_s = clock - self._state_entry_s
+        landing_height = self._lidar_over_deck(odom, down_m) and down_m <= (
+            cfg.lidar_landing_height_m
+        )
+        if st is MissionState.GOTO_HOVER:
+            if odom is not None and self._at_hover(odom):
+                self._enter(MissionState.WAIT_FOR_VEHICLE, clock)
+        elif st is MissionState.WAIT_FOR_VEHICLE:
+            fired = False
+            event = self.laser_trigger.update(ranges, obs.laser_t_s)
+            if event is not None:
+                self.last_trigger = event
+                fired = True
+                _LOG.info("laser trigger: %s dropped %.2f -> %.2f m",
+                          event.laser_name, event.baseline_m, event.range_m)
+            if frame_arrived and cfg.camera_trigger and self.camera_trigger.update(detection):
+                fired = True
+            if fired:
+                if self.first_detection_t_s is None and math.isfinite(float(obs.t_s)):
+                    self.first_detection_t_s = float(obs.t_s)
+                self._enter(MissionState.CATCH_UP, clock)
+        elif st is MissionState.CATCH_UP:
+            if cfg.switch_mode is SwitchMode.TIME:
+                if in_state_s >= cfg.catch_up_time_s:
+                    self._enter(MissionState.SERVO, clock)
+            elif self._det_streak >= cfg.vision_switch_detections and detection is not None:
+                self._enter(MissionState.SERVO, clock)
+            elif in_state_s >= cfg.catch_up_timeout_s:
+                self._enter(MissionState.ABORT, clock)
+        elif st is MissionState.SERVO:
+            lost_s = clock - self._last_det_clock_s
+            low = math.isfinite(h_deck) and h_deck < cfg.safe_height_m
+            if landing_height:
+                self._enter(MissionState.TOUCHDOWN, clock)
+            elif low and lost_s > cfg.low_loss_timeout_s:
+                self._enter(MissionState.BLIND_FINAL, clock)
+            elif not low and lost_s > cfg.loss_timeout_s:
+                self._enter(MissionState.ABORT, clock)
+            elif in_state_s > cfg.servo_timeout_s:
+                self._enter(MissionState.ABORT, clock)
+            elif not low and self._vehicle_turning():
+                self._enter(MissionState.ABORT, clock)
+        elif st is MissionState.BLIND_FINAL:
+            if landing_height:
+                self._enter(MissionState.TOUCHDOWN, clock)
+            elif detection is not None:
+                self._enter(MissionState.SERVO, clock)
+            elif in_state_s > cfg.blind_final_duration_s:
+                self._enter(MissionState.ABORT, clock)
+        elif st is MissionState.TOUCHDOWN:
+            if self._contact(odom, ranges, in_state_s, clock):
+                self._enter(MissionState.LANDED, clock)
+            elif in_state_s > cfg.touchdown_timeout_s:
+                self._enter(MissionState.ABORT, clock)
+            elif math.isfinite(down_m) and down_m > cfg.touchdown_abort_range_m:
+                self._enter(MissionState.ABORT, clock)
+        elif st is MissionState.ABORT:
+            if odom is not None and float(odom.position_w_m[2]) >= (
+                cfg.hover_height_m - cfg.hover_tolerance_m
+            ):
+                if self.aborts > cfg.max_retries:
+                    self._enter(MissionState.FAILED, clock)
+                else:
+                    self._enter(MissionState.GOTO_HOVER, clock)
+
+    def _at_hover(self, odom: Odometry) -> bool:
+        cfg = self.config
+        p = np.asarray(odom.position_w_m, dtype=np.float64)
+        v = np.asarray(odom.velocity_w_mps, dtype=np.float64)
+        dxy = math.hypot(p[0] - cfg.hover_point_w_m[0], p[1] - cfg.hover_point_w_m[1])
+        return (
+            dxy <= cfg.hover_tolerance_m
+            and abs(p[2] - cfg.hover_height_m) <= cfg.hover_tolerance_m
+            and float(np.linalg.norm(v)) <= cfg.hover_speed_tolerance_mps
+            and abs(wrap_angle(float(odom.yaw_rad) - cfg.road_direction_rad)) < math.radians(10)
+        )
+
+    def _vehicle_turning(self) -> bool:
+        v = self.estimator.velocity_w_mps
+        if self.estimator.n_updates < 5 or math.hypot(v[0], v[1]) < 1.0:
+            return False
+        course = math.atan2(v[1], v[0])
+        return abs(wrap_angle(course - self.config.road_direction_rad)) > self.config.turn_abort_rad
+
+    def _contact(
+        self, odom: Odometry | None, ranges: FloatArray, in_state_s: float, clock: float
+    ) -> bool:
+        cfg = self.config
+        r = float(ranges[0])
+        touching = math.isfinite(r) and r <= cfg.contact_range_m
+        stalled = (
+            odom is not None
+            and in_state_s >= cfg.contact_min_s
+            and abs(float(odom.velocity_w_mps[2])) < cfg.contact_vz_mps
+        )
+        if touching or stalled:
+            if self._contact_since_s is None:
+                self._contact_since_s = clock
+            return True
+        self._contact_since_s = None
+        return False
+
+    # --- the control laws -------------------------------------------------------------------
+
+    def _feed_forward(self) -> FloatArray:
+        return feed_forward_heading(self.estimator.velocity_w_mps, self._last_yaw_rad)
+
+    def _ibvs(self, clock: float) -> FloatArray:
+        """IBVS + feed-forward on fresh features; the vehicle's velocity at constant height else."""
+        ff = self._feed_forward()
+        s = self._last_features
+        g = self._last_det_gimbal
+        if s is None or g is None or clock - self._last_det_clock_s > self.config.feature_hold_s:
+            return ff
+        cg = self._camera_gimbal(g)
+        b_R_c = body_R_camera(cg.roll_rad, cg.pitch_rad, cg.yaw_rad)
+        c_R_b, c_t_b_m = camera_from_body(b_R_c, self.b_t_c_m)
+        try:
+            return self.ibvs.command(s, c_R_b, c_t_b_m, ff)
+        except ValueError:
+            return ff
+
+    def _candidates(self, odom: Odometry | None, clock: float) -> CommandCandidates:
+        cfg = self.config
+        st = self.state
+        ff = self._feed_forward()
+        if st is MissionState.SERVO:
+            return CommandCandidates(ibvs=self._ibvs(clock))
+        if st is MissionState.BLIND_FINAL:
+            return CommandCandidates(blind=ff + np.array([0.0, 0.0, -cfg.blind_descent_mps, 0.0]))
+        if st is MissionState.TOUCHDOWN:
+            return CommandCandidates(
+                touchdown=ff + np.array([0.0, 0.0, -cfg.touchdown_descent_mps, 0.0])
+            )
+        if st is MissionState.LANDED:
+            return CommandCandidates()
+        if odom is None:  # position-controlled states need odometry: hover in place
+            return CommandCandidates()
+        p = np.asarray(odom.position_w_m, dtype=np.float64)
+        yaw = float(odom.yaw_rad)
+        hover_w = np.array([cfg.hover_point_w_m[0], cfg.hover_point_w_m[1], cfg.hover_height_m])
+        if st is MissionState.CATCH_UP:
+            speed = math.hypot(*self.estimator.velocity_w_mps) + cfg.catch_up_speed_margin_mps
+            v_w = line_velocity_w(
+                p, hover_w, cfg.road_direction_rad, speed, cfg.hover_height_m, self.gains
+            )
+        elif st is MissionState.ABORT:
+            v_w = np.array([0.0, 0.0, cfg.abort_climb_mps])
+        else:  # GOTO_HOVER, WAIT_FOR_VEHICLE, FAILED
+            v_w = goto_velocity_w(p, hover_w, self.gains)
+        return CommandCandidates(
+            tracker=track_command(v_w, yaw, cfg.road_direction_rad, self.gains)
+        )
+
+
+class MissionPilot:
+    """:class:`MissionController` behind the simulator's ``Controller`` protocol.
+
+    ``update(observation) -> Command``; the mission's state and telemetry stay reachable through
+    :attr:`mission`.
+    """
+
+    def __init__(self, mission: MissionController) -> None:
+        self.mission = mission
+
+    def update(self, observation: Observation) -> Command:
+        """One control tick as a :class:`deckland.messages.Command`."""
+        return self.mission.step(observation)
+
+    def reset(self) -> None:
+        """Restart the mission."""
+        self.mission.reset()
