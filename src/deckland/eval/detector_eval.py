@@ -1,0 +1,289 @@
+"""Scoring deck detections against the MBZIRC deck dataset's labels, with its authors' rule.
+
+Each sequence folder holds ``ground_truth.txt`` (tab separated, header ``Filename HasTarget
+TargetCenterX TargetCenterY TargetWidth TargetHeight TargetAngle``), one OpenCV RotatedRect of the
+deck's outer black circle per frame. The rule (dataset README): a detection matches a label when
+its centre is within ``0.1 * min(W, H)`` of the label's centre and ``|dW| <= 0.1 W`` and
+``|dH| <= 0.1 H`` (angle not checked).
+
+Axis order: a RotatedRect ``(w, h, a)`` and ``(h, w, a + 90)`` are the same ellipse, so the
+pairing of the detection's axes with the label's would depend on the angle conventions of two
+fitters. Every label in the dev split has ``W <= H`` (``cv2.fitEllipse``'s convention); we compare
+*sorted* axes: detection ``(min, max)`` against label ``(min(W, H), max(W, H))``. This is the
+order-insensitive comparison and equals the literal rule whenever both sides use the same
+convention.
+
+Outcome of one frame:
+
+- label ``HasTarget = 0``: a detection is a false positive (FP), none is a true negative;
+- label with an ellipse: a matching detection is a TP, a non-matching one is *wrong* (it counts
+  against precision and, as the label is missed, against recall), none is a false negative (FN);
+- label ``HasTarget = 1`` with ``-1`` values (deck present, no ellipse): ignored either way.
+
+``precision = TP / (TP + FP + wrong)``, ``recall = TP / labelled positives``.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+GROUND_TRUTH_FILE = "ground_truth.txt"
+_HEADER = (
+    "Filename",
+    "HasTarget",
+    "TargetCenterX",
+    "TargetCenterY",
+    "TargetWidth",
+    "TargetHeight",
+    "TargetAngle",
+)
+
+
+class LabelKind(enum.Enum):
+    """What a ground-truth row says about its frame."""
+
+    NO_DECK = "no_deck"
+    ELLIPSE = "ellipse"
+    UNLABELLED = "unlabelled"
+
+
+class Outcome(enum.Enum):
+    """Score of one frame."""
+
+    TP = "tp"
+    FP = "fp"
+    WRONG = "wrong"
+    FN = "fn"
+    TN = "tn"
+    IGNORED = "ignored"
+
+
+@dataclass(frozen=True)
+class EllipseLabel:
+    """One ground-truth row.
+
+    Attributes:
+        file: Image file name inside the sequence folder.
+        kind: Whether the frame has no deck, an ellipse label, or an unlabelled deck.
+        center_px: (x, y) centre, pixels (NaN unless ``kind`` is ``ELLIPSE``).
+        axes_px: (w, h) full axes, pixels.
+        angle_deg: RotatedRect angle, degrees.
+    """
+
+    file: str
+    kind: LabelKind
+    center_px: tuple[float, float] = (math.nan, math.nan)
+    axes_px: tuple[float, float] = (math.nan, math.nan)
+    angle_deg: float = math.nan
+
+
+@dataclass(frozen=True)
+class EllipseGuess:
+    """A detection in the units of the label (RotatedRect), or ``None`` for no detection."""
+
+    center_px: tuple[float, float]
+    axes_px: tuple[float, float]
+    angle_deg: float = 0.0
+
+
+def read_ground_truth(path: Path) -> list[EllipseLabel]:
+    """Parse one ``ground_truth.txt``.
+
+    Raises:
+        ValueError: If the header or a row is malformed (message names ``path`` and the line).
+    """
+    lines = [ln for ln in path.read_text().splitlines() if ln.strip()]
+    if not lines or tuple(lines[0].split()) != _HEADER:
+        raise ValueError(f"path: {path} does not start with the header {' '.join(_HEADER)}")
+    out: list[EllipseLabel] = []
+    for lineno, line in enumerate(lines[1:], start=2):
+        parts = line.split()
+        if len(parts) != len(_HEADER):
+            raise ValueError(f"path: {path}:{lineno}: expected 7 fields, got {len(parts)}")
+        name = parts[0]
+        try:
+            has, cx, cy, w, h, a = int(parts[1]), *(float(p) for p in parts[2:])
+        except ValueError as exc:
+            raise ValueError(f"path: {path}:{lineno}: bad number in {line!r}") from exc
+        if has == 0:
+            out.append(EllipseLabel(name, LabelKind.NO_DECK))
+        elif w <= 0.0 or h <= 0.0:
+            out.append(EllipseLabel(name, LabelKind.UNLABELLED))
+        else:
+            out.append(EllipseLabel(name, LabelKind.ELLIPSE, (cx, cy), (w, h), a))
+    return out
+
+
+def find_sequences(dataset_dir: Path) -> list[Path]:
+    """Sequence folders (those holding ``ground_truth.txt``) under ``dataset_dir``, sorted."""
+    if not dataset_dir.is_dir():
+        raise ValueError(f"dataset_dir: not a directory: {dataset_dir}")
+    seqs = sorted(p.parent for p in dataset_dir.rglob(GROUND_TRUTH_FILE))
+    if not seqs:
+        raise ValueError(f"dataset_dir: no {GROUND_TRUTH_FILE} under {dataset_dir}")
+    return seqs
+
+
+def matches(label: EllipseLabel, guess: EllipseGuess) -> bool:
+    """The dataset's matching rule, with order-insensitive axes (module docstring)."""
+    lw, lh = sorted(label.axes_px)
+    gw, gh = sorted(guess.axes_px)
+    dx = guess.center_px[0] - label.center_px[0]
+    dy = guess.center_px[1] - label.center_px[1]
+    return (
+        math.hypot(dx, dy) <= 0.1 * lw
+        and abs(gw - lw) <= 0.1 * lw
+        and abs(gh - lh) <= 0.1 * lh
+    )
+
+
+def score_frame(label: EllipseLabel, guess: EllipseGuess | None) -> Outcome:
+    """The outcome of one frame (module docstring)."""
+    if label.kind is LabelKind.UNLABELLED:
+        return Outcome.IGNORED
+    if label.kind is LabelKind.NO_DECK:
+        return Outcome.TN if guess is None else Outcome.FP
+    if guess is None:
+        return Outcome.FN
+    return Outcome.TP if matches(label, guess) else Outcome.WRONG
+
+
+@dataclass(frozen=True)
+class Counts:
+    """Frame outcomes of one sequence (or the total) and the derived scores."""
+
+    tp: int = 0
+    fp: int = 0
+    wrong: int = 0
+    fn: int = 0
+    tn: int = 0
+    ignored: int = 0
+
+    @property
+    def positives(self) -> int:
+        """Frames with an ellipse label."""
+        return self.tp + self.wrong + self.fn
+
+    @property
+    def precision(self) -> float:
+        """TP / (TP + FP + wrong); 1 when nothing was detected."""
+        den = self.tp + self.fp + self.wrong
+        return self.tp / den if den else 1.0
+
+    @property
+    def recall(self) -> float:
+        """TP / labelled positives; 1 when there are none."""
+        return self.tp / self.positives if self.positives else 1.0
+
+    @property
+    def f1(self) -> float:
+        """Harmonic mean of precision and recall."""
+        p, r = self.precision, self.recall
+        return 2.0 * p * r / (p + r) if p + r > 0.0 else 0.0
+
+    def __add__(self, other: Counts) -> Counts:
+        return Counts(
+            self.tp + other.tp,
+            self.fp + other.fp,
+            self.wrong + other.wrong,
+            self.fn + other.fn,
+            self.tn + other.tn,
+            self.ignored + other.ignored,
+        )
+
+    @classmethod
+    def from_outcomes(cls, outcomes: Iterable[Outcome]) -> Counts:
+        """Count a sequence of frame outcomes."""
+        n = dict.fromkeys(Outcome, 0)
+        for o in outcomes:
+            n[o] += 1
+        return cls(
+            n[Outcome.TP], n[Outcome.FP], n[Outcome.WRONG], n[Outcome.FN], n[Outcome.TN],
+            n[Outcome.IGNORED],
+        )
+
+    def as_dict(self) -> dict[str, float | int]:
+        """Counts and scores as a JSON-friendly dict."""
+        return {
+            "tp": self.tp,
+            "fp": self.fp,
+            "wrong": self.wrong,
+            "fn": self.fn,
+            "tn": self.tn,
+            "ignored": self.ignored,
+            "precision": self.precision,
+            "recall": self.recall,
+            "f1": self.f1,
+        }
+
+
+@dataclass(frozen=True)
+class FrameScore:
+    """One frame's label, detection and outcome."""
+
+    sequence: str
+    file: str
+    outcome: Outcome
+    label: EllipseLabel
+    guess: EllipseGuess | None
+
+
+@dataclass(frozen=True)
+class EvaluationResult:
+    """Per-sequence and total counts, and every frame's score."""
+
+    per_sequence: Mapping[str, Counts]
+    frames: tuple[FrameScore, ...]
+
+    @property
+    def total(self) -> Counts:
+        """Sum over sequences."""
+        out = Counts()
+        for c in self.per_sequence.values():
+            out = out + c
+        return out
+
+    def table(self) -> str:
+        """A fixed-width text table: one row per sequence and a total row."""
+        name_w = max([len("total"), *(len(s) for s in self.per_sequence)])
+        head = (
+            f"{'sequence':<{name_w}}  {'TP':>5} {'FP':>4} {'wrong':>5} {'FN':>4} "
+            f"{'prec':>6} {'recall':>6} {'F1':>6}"
+        )
+        rows = [head, "-" * len(head)]
+        items = [*self.per_sequence.items(), ("total", self.total)]
+        for i, (name, c) in enumerate(items):
+            if i == len(items) - 1:
+                rows.append("-" * len(head))
+            rows.append(
+                f"{name:<{name_w}}  {c.tp:>5} {c.fp:>4} {c.wrong:>5} {c.fn:>4} "
+                f"{c.precision:>6.3f} {c.recall:>6.3f} {c.f1:>6.3f}"
+            )
+        return "\n".join(rows)
+
+
+def evaluate(
+    labels: Mapping[str, list[EllipseLabel]],
+    guesses: Mapping[tuple[str, str], EllipseGuess | None],
+) -> EvaluationResult:
+    """Score detections against labels.
+
+    Args:
+        labels: Sequence name -> its ground-truth rows.
+        guesses: (sequence, file) -> detection or None; a missing key counts as no detection.
+    """
+    per_seq: dict[str, Counts] = {}
+    frames: list[FrameScore] = []
+    for seq, rows in labels.items():
+        outs = []
+        for lab in rows:
+            g = guesses.get((seq, lab.file))
+            o = score_frame(lab, g)
+            outs.append(o)
+            frames.append(FrameScore(seq, lab.file, o, lab, g))
+        per_seq[seq] = Counts.from_outcomes(outs)
+    return EvaluationResult(per_seq, tuple(frames))

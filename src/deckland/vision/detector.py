@@ -1,0 +1,651 @@
+"""Deck detector: the MBZIRC landing pattern's outer black circle as an image ellipse.
+
+Method (after Keipour et al., "Real-Time Ellipse Detection for Robotics Applications", RA-L
+2021: contour-based ellipse fitting with fit-quality rejection, then a pattern check):
+
+1. **Candidates** on an image shrunk by :attr:`DetectorParams.downscale`: a local-mean
+   threshold marks dark pixels; the outer boundaries of dark blobs (``cv2.findContours``,
+   ``RETR_CCOMP``) are split where they run along the image border (an ellipse cut by the border
+   is fitted on its visible arc only) and fitted with ``cv2.fitEllipse``, re-fitted on the inliers
+   of a residual test (occlusion by a foot or a shadow edge), and kept when the fit is tight and
+   the inlier arc spans enough of the ellipse.
+2. **Edge refinement** at full resolution: along rays of the candidate's normalised frame the
+   dark-to-bright outer edge of the ring is located with sub-pixel precision (maximum of the
+   outward intensity derivative) and the ellipse re-fitted robustly on those edge points.
+3. **Pattern check** on a polar resampling of the full-resolution image in the ellipse's
+   normalised frame (the affine map taking the unit circle to the ellipse, which sends the deck's
+   perpendicular cross arms to perpendicular directions): bright white square just outside, dark
+   ring just inside, bright disk inside the ring, dark centre (the cross's crossing) and a
+   four-fold angular pattern (the cross arms). Thresholds are ratios of the local white/black
+   contrast, chosen wide so that thinner rings and arms (another version of the pattern) and
+   glare pass; no threshold depends on a particular sequence.
+
+The ellipse returned is the ring's *outer* edge in OpenCV RotatedRect convention
+(``cv2.fitEllipse`` / ``cv2.ellipse``: pixel centres at integer coordinates, full axis lengths,
+angle of the width axis in degrees).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from deckland._validate import float_in_range, positive_float, positive_int
+from deckland.messages import DeckDetection
+from deckland.vision.features import Ellipse, ellipse_features_px
+
+_LOG = logging.getLogger(__name__)
+
+GrayImage = NDArray[np.uint8]
+RotatedRect = tuple[tuple[float, float], tuple[float, float], float]
+
+
+@dataclass(frozen=True)
+class DetectorParams:
+    """The detector's one parameter set (used unchanged on every sequence).
+
+    Attributes:
+        downscale: Candidate search runs on the image shrunk by this integer factor (1 = full
+            resolution); refinement and the pattern check always use full resolution.
+        threshold_block_px: Side of the local-mean window of the dark-pixel threshold, pixels
+            at the search scale (odd).
+        threshold_offset: A pixel is dark when it is this many grey levels below its local mean.
+        min_contour_points: Contours with fewer boundary pixels (search scale) are ignored.
+        min_axis_px: Smallest accepted minor axis (full axis length), full-resolution pixels.
+        max_axis_px: Largest accepted major axis, as a multiple of the image diagonal.
+        min_axis_ratio: Smallest accepted minor/major axis ratio (a deck seen at ~78 deg tilt).
+        fit_tolerance: Inlier distance of a contour point to the fitted ellipse, as a fraction
+            of the semi-minor axis (at least one search-scale pixel).
+        min_inlier_fraction: Share of a candidate's points that must be inliers.
+        min_arc_deg: The inliers must cover at least this much of the ellipse's normalised
+            angle (rejects short arcs, which fit huge ellipses, and accepts border-cut decks).
+        min_contrast: Smallest white-square minus black-ring grey-level difference.
+        min_visible_fraction: Share of the ellipse's rays that must fall inside the image.
+        min_ring_rays: Share of visible rays on which the ring must be darker than the square
+            outside by half the contrast (tolerates a foot or a glare spot on the ring).
+        max_white_mismatch: Largest |disk white - square white| as a fraction of the contrast.
+        min_disk_fraction: Smallest white share of the disk inside the ring (the rest is the
+            cross; a thinner cross only raises it).
+        min_confidence: Detections scoring below this are dropped.
+        max_candidates: At most this many fitted candidates (largest first) are checked.
+    """
+
+    downscale: int = 2
+    threshold_block_px: int = 25
+    threshold_offset: float = 10.0
+    min_contour_points: int = 16
+    min_axis_px: float = 12.0
+    max_axis_px: float = 2.0
+    min_axis_ratio: float = 0.18
+    fit_tolerance: float = 0.06
+    min_inlier_fraction: float = 0.6
+    min_arc_deg: float = 140.0
+    min_contrast: float = 25.0
+    min_visible_fraction: float = 0.25
+    min_ring_rays: float = 0.9
+    max_white_mismatch: float = 0.3
+    min_disk_fraction: float = 0.45
+    min_confidence: float = 0.2
+    max_candidates: int = 12
+
+    def __post_init__(self) -> None:
+        positive_int(self.downscale, "downscale")
+        positive_int(self.threshold_block_px, "threshold_block_px")
+        if self.threshold_block_px % 2 == 0 or self.threshold_block_px < 3:
+            raise ValueError(
+                f"threshold_block_px: must be odd and >= 3, got {self.threshold_block_px}"
+            )
+        positive_float(self.threshold_offset, "threshold_offset")
+        positive_int(self.min_contour_points, "min_contour_points")
+        positive_float(self.min_axis_px, "min_axis_px")
+        positive_float(self.max_axis_px, "max_axis_px")
+        float_in_range(self.min_axis_ratio, "min_axis_ratio", 0.0, 1.0)
+        positive_float(self.fit_tolerance, "fit_tolerance")
+        float_in_range(self.min_inlier_fraction, "min_inlier_fraction", 0.0, 1.0)
+        float_in_range(self.min_arc_deg, "min_arc_deg", 0.0, 360.0)
+        positive_float(self.min_contrast, "min_contrast")
+        float_in_range(self.min_visible_fraction, "min_visible_fraction", 0.0, 1.0)
+        float_in_range(self.min_ring_rays, "min_ring_rays", 0.0, 1.0)
+        positive_float(self.max_white_mismatch, "max_white_mismatch")
+        float_in_range(self.min_disk_fraction, "min_disk_fraction", 0.0, 1.0)
+        float_in_range(self.min_confidence, "min_confidence", 0.0, 1.0)
+        positive_int(self.max_candidates, "max_candidates")
+
+
+# --------------------------------------------------------------------------------------------
+# input
+
+
+def as_gray_image(image: object, name: str = "image") -> GrayImage:
+    """Validate an image and return it as a contiguous grayscale uint8 (H, W) array.
+
+    Args:
+        image: (H, W) uint8 grayscale, or (H, W, 3) uint8 BGR (converted), or (H, W, 1).
+        name: Argument name for error messages.
+
+    Raises:
+        TypeError: If ``image`` is not a numpy array of dtype uint8.
+        ValueError: If its shape is not (H, W), (H, W, 1) or (H, W, 3), or it is empty.
+    """
+    if not isinstance(image, np.ndarray):
+        raise TypeError(f"{name}: expected a numpy uint8 array, got {type(image).__name__}")
+    if image.dtype != np.uint8:
+        raise TypeError(f"{name}: expected dtype uint8, got {image.dtype}")
+    if image.ndim == 3 and image.shape[2] == 1:
+        image = image[:, :, 0]
+    if image.ndim == 3 and image.shape[2] == 3:
+        if image.shape[0] == 0 or image.shape[1] == 0:
+            raise ValueError(f"{name}: empty image of shape {image.shape}")
+        gray: GrayImage = np.asarray(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY), dtype=np.uint8)
+        return gray
+    if image.ndim != 2:
+        raise ValueError(f"{name}: expected shape (H, W) or (H, W, 3), got {image.shape}")
+    if image.shape[0] == 0 or image.shape[1] == 0:
+        raise ValueError(f"{name}: empty image of shape {image.shape}")
+    return np.ascontiguousarray(image)
+
+
+# --------------------------------------------------------------------------------------------
+# ellipse geometry (pure functions)
+
+
+def _frame(rect: RotatedRect) -> tuple[float, float, float, float, float, float]:
+    (cx, cy), (w, h), a = rect
+    t = math.radians(a)
+    return cx, cy, w / 2.0, h / 2.0, math.cos(t), math.sin(t)
+
+
+def normalized_coords(rect: RotatedRect, pts: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Points (N, 2) in the ellipse's normalised frame (the ellipse is the unit circle there)."""
+    cx, cy, a, b, c, s = _frame(rect)
+    dx = pts[:, 0] - cx
+    dy = pts[:, 1] - cy
+    out: NDArray[np.float64] = np.stack(((dx * c + dy * s) / a, (-dx * s + dy * c) / b), axis=1)
+    return out
+
+
+def ellipse_distance_px(rect: RotatedRect, pts: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Approximate distance (N,) of points to the ellipse: radial distance in pixels.
+
+    Measured along the ray from the centre, which equals the normal distance on a circle and
+    over-estimates it slightly elsewhere.
+    """
+    _, _, a, b, _, _ = _frame(rect)
+    uv = normalized_coords(rect, pts)
+    rr = np.hypot(uv[:, 0], uv[:, 1])
+    rr_safe = np.maximum(rr, 1e-9)
+    local = np.hypot(a * uv[:, 0] / rr_safe, b * uv[:, 1] / rr_safe)
+    out: NDArray[np.float64] = np.abs(rr - 1.0) * local
+    return out
+
+
+def _fit(pts: NDArray[np.float64]) -> RotatedRect | None:
+    if pts.shape[0] < 6:
+        return None
+    try:
+        (cx, cy), (w, h), a = cv2.fitEllipse(pts.astype(np.float32))
+    except cv2.error:
+        return None
+    if not all(math.isfinite(v) for v in (cx, cy, w, h, a)) or min(w, h) <= 0.0:
+        return None
+    return (float(cx), float(cy)), (float(w), float(h)), float(a)
+
+
+def arc_coverage_deg(rect: RotatedRect, pts: NDArray[np.float64], bins: int = 36) -> float:
+    """Share of the ellipse's normalised angle covered by ``pts``, degrees (bins of 10 deg)."""
+    uv = normalized_coords(rect, pts)
+    ang = np.arctan2(uv[:, 1], uv[:, 0])
+    idx = ((ang + math.pi) * (bins / (2.0 * math.pi))).astype(np.int64) % bins
+    return float(np.count_nonzero(np.bincount(idx, minlength=bins))) * 360.0 / bins
+
+
+def robust_fit(
+    pts: NDArray[np.float64], tolerance: float, min_tol_px: float, iterations: int = 3
+) -> tuple[RotatedRect, NDArray[np.bool_]] | None:
+    """Fit an ellipse, then re-fit on the inliers (distance < tolerance * semi-minor axis).
+
+    Returns:
+        The final ellipse and the inlier mask over ``pts``, or None if a fit failed.
+    """
+    rect = _fit(pts)
+    if rect is None:
+        return None
+    inl = np.ones(pts.shape[0], dtype=bool)
+    for _ in range(iterations):
+        tol = max(min_tol_px, tolerance * min(rect[1]) / 2.0)
+        d = ellipse_distance_px(rect, pts)
+        new_inl = d < tol
+        n_in = int(np.count_nonzero(new_inl))
+        if n_in == pts.shape[0] or n_in < 6 or np.array_equal(new_inl, inl):
+            inl = new_inl
+            break
+        refit = _fit(pts[new_inl])
+        if refit is None:
+            break
+        rect, inl = refit, new_inl
+    else:
+        tol = max(min_tol_px, tolerance * min(rect[1]) / 2.0)
+        inl = ellipse_distance_px(rect, pts) < tol
+    return rect, inl
+
+
+def scale_rect(rect: RotatedRect, factor: float) -> RotatedRect:
+    """Map a RotatedRect found on an image shrunk by ``factor`` back to full resolution.
+
+    Pixel centres of the shrunk image (``cv2.resize`` with ``INTER_AREA``) sit at
+    ``factor * (i + 0.5) - 0.5`` in full-resolution pixel coordinates.
+    """
+    (cx, cy), (w, h), a = rect
+    off = 0.5 * (factor - 1.0)
+    return (cx * factor + off, cy * factor + off), (w * factor, h * factor), a
+
+
+# --------------------------------------------------------------------------------------------
+# candidates
+
+
+def shrink_dark_preserving(gray: GrayImage, factor: int) -> GrayImage:
+    """Shrink by an integer factor taking the minimum of each ``factor x factor`` block.
+
+    Thin dark lines (the ring of a small, tilted deck is ~2 px thick at its minor-axis ends)
+    survive, where area averaging would blend them into the white around them. Output pixel
+    ``i`` covers full-resolution pixels ``factor * i ... factor * i + factor - 1``.
+    """
+    if factor == 1:
+        return gray
+    hgt, wid = gray.shape
+    hh, ww = hgt // factor, wid // factor
+    eroded = cv2.erode(gray, np.ones((factor, factor), np.uint8), anchor=(0, 0))
+    out: GrayImage = np.ascontiguousarray(eroded[: hh * factor : factor, : ww * factor : factor])
+    return out
+
+
+def _contour_point_sets(
+    contour: NDArray[np.int32], width: int, height: int, min_points: int
+) -> list[NDArray[np.float64]]:
+    """Point sets to fit from one contour.
+
+    All non-border points, plus each run between border crossings when the contour touches the
+    image border (a ring cut by the border gives its outer and inner arcs as separate runs).
+    """
+    pts = contour.reshape(-1, 2).astype(np.float64)
+    on_border = (
+        (pts[:, 0] <= 0.0)
+        | (pts[:, 1] <= 0.0)
+        | (pts[:, 0] >= width - 1.0)
+        | (pts[:, 1] >= height - 1.0)
+    )
+    if not on_border.any():
+        return [pts]
+    keep = ~on_border
+    if np.count_nonzero(keep) < min_points:
+        return []
+    # Runs of consecutive non-border points (the contour is cyclic).
+    start = int(np.argmax(on_border))
+    rolled = np.roll(keep, -start)
+    rolled_pts = np.roll(pts, -start, axis=0)
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], rolled.astype(np.int8), [0]))))
+    runs = [rolled_pts[s:e] for s, e in zip(edges[::2], edges[1::2], strict=True)]
+    runs = [r for r in runs if r.shape[0] >= min_points]
+    out = [pts[keep]]
+    if len(runs) > 1:
+        out.extend(runs)
+    return out
+
+
+def find_candidates(small: GrayImage, params: DetectorParams) -> list[RotatedRect]:
+    """Ellipse candidates (search-scale coordinates), largest first.
+
+    Args:
+        small: (h, w) uint8 image at the search scale.
+        params: Detector parameters.
+    """
+    h, w = small.shape
+    dark = cv2.adaptiveThreshold(
+        small,
+        255,
+        cv2.ADAPTIVE_THRESH_MEAN_C,
+        cv2.THRESH_BINARY_INV,
+        params.threshold_block_px,
+        params.threshold_offset,
+    )
+    contours, hierarchy = cv2.findContours(dark, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
+    if len(contours) == 0:
+        return []
+    hier = np.asarray(hierarchy).reshape(-1, 4)
+    scale = float(params.downscale)
+    min_axis = params.min_axis_px / scale
+    max_axis = params.max_axis_px * math.hypot(w, h)
+    min_points = params.min_contour_points
+    out: list[tuple[float, RotatedRect]] = []
+    for i, cnt in enumerate(contours):
+        if hier[i][3] != -1 or cnt.shape[0] < min_points:
+            continue
+        _, _, bw, bh = cv2.boundingRect(cnt)
+        if max(bw, bh) < min_axis:
+            continue
+        for pts in _contour_point_sets(np.asarray(cnt, dtype=np.int32), w, h, min_points):
+            res = robust_fit(pts, params.fit_tolerance, 0.75)
+            if res is None:
+                continue
+            rect, inl = res
+            ax_min, ax_max = sorted(rect[1])
+            if ax_min < min_axis or ax_max > max_axis or ax_min < params.min_axis_ratio * ax_max:
+                continue
+            n_in = int(np.count_nonzero(inl))
+            if n_in < min_points or n_in < params.min_inlier_fraction * pts.shape[0]:
+                continue
+            if arc_coverage_deg(rect, pts[inl]) < params.min_arc_deg:
+                continue
+            out.append((ax_min * ax_max, rect))
+    out.sort(key=lambda item: -item[0])
+    return [r for _, r in out]
+
+
+# --------------------------------------------------------------------------------------------
+# full-resolution refinement
+
+
+def refine_outer_edge(
+    gray: GrayImage, rect: RotatedRect, n_rays: int = 96, iterations: int = 2
+) -> RotatedRect | None:
+    """Sub-pixel re-fit of the ring's outer (dark inside, bright outside) edge.
+
+    Along ``n_rays`` rays of the ellipse's normalised frame, the intensity is sampled across the
+    current ellipse (window of +-max(3 px, 12 % of the ray's radius)); the edge is the maximum of
+    the outward derivative, refined by a parabola; rays with a weak edge or leaving the image
+    are dropped and the ellipse is re-fitted robustly.
+
+    Args:
+        gray: (H, W) uint8 full-resolution image.
+        rect: Current estimate (full-resolution RotatedRect).
+        n_rays: Number of rays.
+        iterations: Refinement passes.
+
+    Returns:
+        The refined ellipse, or None when too few rays found an edge.
+    """
+    hgt, wid = gray.shape
+    theta = np.linspace(0.0, 2.0 * math.pi, n_rays, endpoint=False)
+    n_s = 21
+    steps = np.linspace(-1.0, 1.0, n_s)
+    for _ in range(iterations):
+        cx, cy, a, b, c, s = _frame(rect)
+        ct, st = np.cos(theta), np.sin(theta)
+        # Ray directions in pixels per unit normalised radius.
+        dx = a * ct * c - b * st * s
+        dy = a * ct * s + b * st * c
+        length = np.hypot(dx, dy)
+        half_win_px = np.maximum(3.0, 0.12 * length)
+        r = 1.0 + steps[None, :] * (half_win_px / length)[:, None]
+        mx = (cx + r * dx[:, None]).astype(np.float32)
+        my = (cy + r * dy[:, None]).astype(np.float32)
+        inside = (mx >= 0) & (mx <= wid - 1) & (my >= 0) & (my <= hgt - 1)
+        prof = cv2.remap(gray, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        prof = prof.astype(np.float32)
+        deriv = prof[:, 2:] - prof[:, :-2]
+        ok_rows = inside.all(axis=1)
+        k = np.argmax(deriv, axis=1)
+        peak = deriv[np.arange(n_rays), k]
+        if not ok_rows.any():
+            return None
+        strong = ok_rows & (peak > max(6.0, 0.35 * float(np.median(peak[ok_rows]))))
+        # Parabolic sub-sample peak.
+        km = np.clip(k, 1, n_s - 4)
+        y0 = deriv[np.arange(n_rays), km - 1]
+        y1 = deriv[np.arange(n_rays), km]
+        y2 = deriv[np.arange(n_rays), km + 1]
+        den = y0 - 2.0 * y1 + y2
+        frac = np.where(np.abs(den) > 1e-6, 0.5 * (y0 - y2) / np.where(den == 0, 1, den), 0.0)
+        frac = np.clip(frac, -1.0, 1.0)
+        pos = km + 1 + frac  # derivative index i is centred on sample i + 1
+        t = -1.0 + 2.0 * pos / (n_s - 1)
+        rr = 1.0 + t * half_win_px / length
+        pts = np.stack((cx + rr * dx, cy + rr * dy), axis=1)[strong]
+        if pts.shape[0] < 12:
+            return None
+        res = robust_fit(pts.astype(np.float64), 0.04, 0.75)
+        if res is None:
+            return None
+        new_rect, inl = res
+        if np.count_nonzero(inl) < max(12, 0.5 * pts.shape[0]):
+            return None
+        rect = new_rect
+    return rect
+
+
+# --------------------------------------------------------------------------------------------
+# pattern check
+
+
+@dataclass(frozen=True)
+class PatternScore:
+    """Measurements of the deck pattern around one ellipse.
+
+    Grey levels are raw; ratios are relative to ``contrast = white_out - black_ring``.
+
+    Attributes:
+        visible: Share of rays whose ring and outer band are inside the image.
+        white_out: Median brightness of the band just outside the ellipse (white square).
+        black_ring: Median over rays of the darkest value just inside the ellipse (black ring).
+        ring_rays: Share of visible rays where outside minus ring exceeds half the contrast.
+        disk_white: (brightest value inside the ring - black_ring) / contrast, median over
+            rays: ~1 when the disk inside the ring is as white as the square outside.
+        disk_fraction: Share of the disk's samples brighter than mid-grey (the rest is cross).
+        centre_dark: (white_out - centre) / contrast: ~1 when the centre (cross) is black.
+        cross: Amplitude of the four-fold angular harmonic of the disk / contrast (the arms).
+        confidence: Combined score in [0, 1]; 0 when a hard check failed.
+    """
+
+    visible: float
+    white_out: float = 0.0
+    black_ring: float = 0.0
+    ring_rays: float = 0.0
+    disk_white: float = 0.0
+    disk_fraction: float = 0.0
+    centre_dark: float = 0.0
+    cross: float = 0.0
+    confidence: float = 0.0
+
+    @property
+    def contrast(self) -> float:
+        """White square minus black ring, grey levels."""
+        return self.white_out - self.black_ring
+
+
+_N_THETA = 48
+_RADII = np.linspace(0.0, 1.2, 61)
+_THETA = np.linspace(0.0, 2.0 * math.pi, _N_THETA, endpoint=False)
+_HARMONIC4 = np.exp(-4j * _THETA)
+
+
+def _band(lo: float, hi: float) -> NDArray[np.bool_]:
+    return (_RADII >= lo - 1e-9) & (_RADII <= hi + 1e-9)
+
+
+#: Radial bands (fractions of the outer radius) of the polar resampling.
+_B_OUT = _band(1.06, 1.16)  # white square just outside the ring
+_B_RING = _band(0.74, 0.98)  # black ring (any thickness down to ~3 % of the radius)
+_B_DISK = _band(0.3, 0.9)  # white disk with the cross
+_B_CROSS = _band(0.2, 0.6)  # where the cross arms cover a large share of each circle
+_B_CENTRE = _band(0.0, 0.06)  # the cross's crossing
+
+
+def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) -> PatternScore:
+    """Check the deck pattern around ``rect`` on a polar resampling of ``gray``.
+
+    Hard checks (confidence 0 when failed): enough of the ellipse visible, contrast above
+    :attr:`DetectorParams.min_contrast`, a dark ring on at least
+    :attr:`DetectorParams.min_ring_rays` of the rays, a disk inside as white as the square
+    outside (within :attr:`DetectorParams.max_white_mismatch`), and at least
+    :attr:`DetectorParams.min_disk_fraction` of the disk white. The cross (four-fold harmonic)
+    and the dark centre raise the confidence but are not required: they are hidden when the
+    deck is cut by the border, and shifted from the ellipse centre under strong perspective.
+
+    Args:
+        gray: (H, W) uint8 full-resolution image.
+        rect: Candidate outer-ring ellipse (full resolution).
+        params: Detector parameters.
+    """
+    hgt, wid = gray.shape
+    cx, cy, a, b, c, s = _frame(rect)
+    u = _RADII[None, :] * np.cos(_THETA)[:, None]
+    v = _RADII[None, :] * np.sin(_THETA)[:, None]
+    mx = (cx + a * u * c - b * v * s).astype(np.float32)
+    my = (cy + a * u * s + b * v * c).astype(np.float32)
+    inside = (mx >= 0) & (mx <= wid - 1) & (my >= 0) & (my <= hgt - 1)
+    vis = inside[:, _B_OUT].all(axis=1) & inside[:, _B_RING].all(axis=1)
+    visible = float(np.mean(vis))
+    if visible < params.min_visible_fraction:
+        return PatternScore(visible)
+    prof = cv2.remap(gray, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).astype(
+        np.float32
+    )
+    out_ray = np.median(prof[:, _B_OUT], axis=1)
+    ring_ray = prof[:, _B_RING].min(axis=1)
+    white_out = float(np.median(out_ray[vis]))
+    black_ring = float(np.median(ring_ray[vis]))
+    contrast = white_out - black_ring
+    if contrast < params.min_contrast:
+        return PatternScore(visible, white_out, black_ring)
+    ring_rays = float(np.mean((out_ray - ring_ray)[vis] > 0.5 * contrast))
+    disk_vis = inside[:, _B_DISK].all(axis=1)
+    if not disk_vis.any():
+        return PatternScore(visible, white_out, black_ring, ring_rays)
+    disk = prof[disk_vis][:, _B_DISK]
+    disk_white = (float(np.median(disk.max(axis=1))) - black_ring) / contrast
+    disk_fraction = float(np.mean(disk > black_ring + 0.5 * contrast))
+    cen_in = inside[:, _B_CENTRE]
+    centre_dark = (
+        (white_out - float(prof[:, _B_CENTRE][cen_in].mean())) / contrast if cen_in.any() else 0.0
+    )
+    cross_vis = inside[:, _B_CROSS].all(axis=1)
+    cross = 0.0
+    if np.mean(cross_vis) >= 0.75:
+        ang = prof[:, _B_CROSS].mean(axis=1)
+        ang = np.where(cross_vis, ang, float(np.mean(ang[cross_vis])))
+        cross = float(2.0 * np.abs(np.mean(ang * _HARMONIC4)) / contrast)
+    hard_ok = (
+        ring_rays >= params.min_ring_rays
+        and abs(disk_white - 1.0) <= params.max_white_mismatch
+        and disk_fraction >= params.min_disk_fraction
+    )
+    conf = 0.0
+    if hard_ok:
+        t_ring = (ring_rays - params.min_ring_rays) / max(1e-6, 1.0 - params.min_ring_rays)
+        t_white = 1.0 - abs(disk_white - 1.0) / params.max_white_mismatch
+        t_centre = float(np.clip(centre_dark, 0.0, 1.0))
+        t_cross = float(np.clip(cross / 0.3, 0.0, 1.0))
+        t_contrast = float(np.clip(contrast / (3.0 * params.min_contrast), 0.0, 1.0))
+        conf = (
+            (0.5 + 0.5 * t_ring)
+            * (0.5 + 0.5 * t_white)
+            * (0.6 + 0.4 * t_contrast)
+            * (0.55 + 0.25 * t_cross + 0.2 * t_centre)
+        )
+    return PatternScore(
+        visible,
+        white_out,
+        black_ring,
+        ring_rays,
+        disk_white,
+        disk_fraction,
+        centre_dark,
+        cross,
+        float(np.clip(conf, 0.0, 1.0)),
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# the detector
+
+
+class DeckDetector:
+    """Finds the deck's outer circle in one grayscale frame (module docstring).
+
+    Args:
+        params: Parameters; defaults are the documented single set.
+    """
+
+    def __init__(self, params: DetectorParams | None = None) -> None:
+        self.params = params if params is not None else DetectorParams()
+
+    def detect(self, image: np.ndarray, t_s: float = 0.0) -> DeckDetection | None:
+        """Detect the deck in a full frame.
+
+        Args:
+            image: (H, W) uint8 grayscale or (H, W, 3) uint8 BGR image.
+            t_s: Exposure time stamp copied into the detection, seconds.
+
+        Returns:
+            The best detection, or None when no candidate passes the pattern check.
+
+        Raises:
+            TypeError: If ``image`` is not a uint8 numpy array.
+            ValueError: If ``image`` has a bad shape or is empty.
+        """
+        gray = as_gray_image(image)
+        return self.detect_in_roi(gray, None, t_s)
+
+    def detect_in_roi(
+        self,
+        gray: GrayImage,
+        roi: tuple[int, int, int, int] | None,
+        t_s: float = 0.0,
+        downscale: int | None = None,
+    ) -> DeckDetection | None:
+        """Detect with the candidate search limited to ``roi``.
+
+        Args:
+            gray: (H, W) uint8 full frame (validated by the caller).
+            roi: (x0, y0, x1, y1) search window in pixels (clipped), or None for the full frame.
+                Refinement and the pattern check still see the full frame.
+            t_s: Time stamp, seconds.
+            downscale: Search-scale factor overriding ``params.downscale``.
+        """
+        p = self.params
+        hgt, wid = gray.shape
+        x0, y0, x1, y1 = (0, 0, wid, hgt) if roi is None else roi
+        x0, y0 = max(0, int(x0)), max(0, int(y0))
+        x1, y1 = min(wid, int(x1)), min(hgt, int(y1))
+        if x1 - x0 < 8 or y1 - y0 < 8:
+            return None
+        f = p.downscale if downscale is None else downscale
+        crop = gray[y0:y1, x0:x1]
+        small = shrink_dark_preserving(crop, f)
+        cands = find_candidates(small, p if f == p.downscale else _with_scale(p, f))
+        best: tuple[float, RotatedRect] | None = None
+        for rect in cands[: p.max_candidates]:
+            full = scale_rect(rect, float(f)) if f > 1 else rect
+            full = ((full[0][0] + x0, full[0][1] + y0), full[1], full[2])
+            refined = refine_outer_edge(gray, full)
+            if refined is None:
+                continue
+            score = pattern_score(gray, refined, p)
+            if score.confidence < p.min_confidence:
+                continue
+            if best is None or score.confidence > best[0]:
+                best = (score.confidence, refined)
+        if best is None:
+            return None
+        conf, rect = best
+        ell = Ellipse.from_rotated_rect(rect)
+        return DeckDetection(
+            t_s=float(t_s),
+            center_px=np.array(ell.center_px),
+            axes_px=np.array(ell.axes_px),
+            angle_deg=ell.angle_deg,
+            confidence=float(np.clip(conf, 0.0, 1.0)),
+            features_px=ellipse_features_px(ell),
+        )
+
+
+def _with_scale(p: DetectorParams, f: int) -> DetectorParams:
+    from dataclasses import replace
+
+    return replace(p, downscale=f)
