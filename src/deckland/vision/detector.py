@@ -62,6 +62,8 @@ class DetectorParams:
         fit_tolerance: Inlier distance of a contour point to the fitted ellipse, as a fraction
             of the semi-minor axis (at least one search-scale pixel).
         min_inlier_fraction: Share of a candidate's points that must be inliers.
+        min_solidity: Smallest area / convex-hull area of a blob not touching the border (the
+            blob of ring and cross is convex; a foot on the ring lowers it a little).
         min_arc_deg: The inliers must cover at least this much of the ellipse's normalised
             angle (rejects short arcs, which fit huge ellipses, and accepts border-cut decks).
         min_contrast: Smallest white-square minus black-ring grey-level difference.
@@ -77,13 +79,14 @@ class DetectorParams:
 
     downscale: int = 2
     threshold_block_px: int = 25
-    threshold_offset: float = 10.0
+    threshold_offset: float = 20.0
     min_contour_points: int = 16
     min_axis_px: float = 12.0
     max_axis_px: float = 2.0
     min_axis_ratio: float = 0.18
     fit_tolerance: float = 0.06
     min_inlier_fraction: float = 0.6
+    min_solidity: float = 0.7
     min_arc_deg: float = 140.0
     min_contrast: float = 25.0
     min_visible_fraction: float = 0.25
@@ -107,6 +110,7 @@ class DetectorParams:
         float_in_range(self.min_axis_ratio, "min_axis_ratio", 0.0, 1.0)
         positive_float(self.fit_tolerance, "fit_tolerance")
         float_in_range(self.min_inlier_fraction, "min_inlier_fraction", 0.0, 1.0)
+        float_in_range(self.min_solidity, "min_solidity", 0.0, 1.0)
         float_in_range(self.min_arc_deg, "min_arc_deg", 0.0, 360.0)
         positive_float(self.min_contrast, "min_contrast")
         float_in_range(self.min_visible_fraction, "min_visible_fraction", 0.0, 1.0)
@@ -205,32 +209,43 @@ def arc_coverage_deg(rect: RotatedRect, pts: NDArray[np.float64], bins: int = 36
 
 
 def robust_fit(
-    pts: NDArray[np.float64], tolerance: float, min_tol_px: float, iterations: int = 3
+    pts: NDArray[np.float64],
+    tolerance: float,
+    min_tol_px: float,
+    iterations: int = 3,
+    first: RotatedRect | None = None,
+    min_first_inliers: float = 0.0,
 ) -> tuple[RotatedRect, NDArray[np.bool_]] | None:
     """Fit an ellipse, then re-fit on the inliers (distance < tolerance * semi-minor axis).
+
+    Args:
+        pts: (N, 2) points, pixels.
+        tolerance: Inlier distance as a fraction of the semi-minor axis.
+        min_tol_px: Smallest inlier distance, pixels.
+        iterations: Largest number of re-fits.
+        first: An initial fit of ``pts`` if already computed.
+        min_first_inliers: Give up (None) when the first fit has fewer inliers than this share.
 
     Returns:
         The final ellipse and the inlier mask over ``pts``, or None if a fit failed.
     """
-    rect = _fit(pts)
+    rect = _fit(pts) if first is None else first
     if rect is None:
         return None
-    inl = np.ones(pts.shape[0], dtype=bool)
-    for _ in range(iterations):
+    n_pts = pts.shape[0]
+    inl = np.ones(n_pts, dtype=bool)
+    for it in range(iterations + 1):
         tol = max(min_tol_px, tolerance * min(rect[1]) / 2.0)
-        d = ellipse_distance_px(rect, pts)
-        new_inl = d < tol
+        new_inl = ellipse_distance_px(rect, pts) < tol
         n_in = int(np.count_nonzero(new_inl))
-        if n_in == pts.shape[0] or n_in < 6 or np.array_equal(new_inl, inl):
-            inl = new_inl
-            break
+        if it == 0 and n_in < min_first_inliers * n_pts:
+            return None
+        if n_in == n_pts or n_in < 6 or it == iterations or np.array_equal(new_inl, inl):
+            return rect, new_inl
         refit = _fit(pts[new_inl])
         if refit is None:
-            break
+            return rect, new_inl
         rect, inl = refit, new_inl
-    else:
-        tol = max(min_tol_px, tolerance * min(rect[1]) / 2.0)
-        inl = ellipse_distance_px(rect, pts) < tol
     return rect, inl
 
 
@@ -266,35 +281,38 @@ def shrink_dark_preserving(gray: GrayImage, factor: int) -> GrayImage:
 
 
 def _contour_point_sets(
-    contour: NDArray[np.int32], width: int, height: int, min_points: int
+    contour: NDArray[np.int32], width: int, height: int, min_points: int, min_solidity: float
 ) -> list[NDArray[np.float64]]:
     """Point sets to fit from one contour.
 
-    All non-border points, plus each run between border crossings when the contour touches the
-    image border (a ring cut by the border gives its outer and inner arcs as separate runs).
+    A contour that does not touch the image border gives all its points. One that does is cut
+    into the runs between its border stretches (a ring cut by the border gives its outer and
+    inner arcs as separate runs); a run is kept when it has ``min_points`` points and bulges
+    like an elliptic arc: the polygon of the run closed by its chord fills at least
+    ``min_solidity`` of its convex hull.
     """
-    pts = contour.reshape(-1, 2).astype(np.float64)
+    pts = contour.reshape(-1, 2)
     on_border = (
-        (pts[:, 0] <= 0.0)
-        | (pts[:, 1] <= 0.0)
-        | (pts[:, 0] >= width - 1.0)
-        | (pts[:, 1] >= height - 1.0)
+        (pts[:, 0] <= 0) | (pts[:, 1] <= 0) | (pts[:, 0] >= width - 1) | (pts[:, 1] >= height - 1)
     )
     if not on_border.any():
-        return [pts]
-    keep = ~on_border
-    if np.count_nonzero(keep) < min_points:
+        return [pts.astype(np.float64)]
+    if pts.shape[0] - np.count_nonzero(on_border) < min_points:
         return []
     # Runs of consecutive non-border points (the contour is cyclic).
     start = int(np.argmax(on_border))
-    rolled = np.roll(keep, -start)
-    rolled_pts = np.roll(pts, -start, axis=0)
-    edges = np.flatnonzero(np.diff(np.concatenate(([0], rolled.astype(np.int8), [0]))))
-    runs = [rolled_pts[s:e] for s, e in zip(edges[::2], edges[1::2], strict=True)]
-    runs = [r for r in runs if r.shape[0] >= min_points]
-    out = [pts[keep]]
-    if len(runs) > 1:
-        out.extend(runs)
+    keep = np.roll(~on_border, -start)
+    rolled = np.roll(pts, -start, axis=0)
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], keep.astype(np.int8), [0]))))
+    out = []
+    for s, e in zip(edges[::2], edges[1::2], strict=True):
+        if e - s < min_points:
+            continue
+        run = rolled[s:e]
+        hull_area = cv2.contourArea(cv2.convexHull(run))
+        if hull_area <= 0.0 or cv2.contourArea(run) < min_solidity * hull_area:
+            continue
+        out.append(run.astype(np.float64))
     return out
 
 
@@ -326,11 +344,29 @@ def find_candidates(small: GrayImage, params: DetectorParams) -> list[RotatedRec
     for i, cnt in enumerate(contours):
         if hier[i][3] != -1 or cnt.shape[0] < min_points:
             continue
-        _, _, bw, bh = cv2.boundingRect(cnt)
+        bx, by, bw, bh = cv2.boundingRect(cnt)
         if max(bw, bh) < min_axis:
             continue
-        for pts in _contour_point_sets(np.asarray(cnt, dtype=np.int32), w, h, min_points):
-            res = robust_fit(pts, params.fit_tolerance, 0.75)
+        closed = bx > 0 and by > 0 and bx + bw < w and by + bh < h
+        area = 0.0
+        if closed:
+            # A closed dark blob: the ring's outer boundary encloses a convex region.
+            area = cv2.contourArea(cnt)
+            if area < params.min_solidity * cv2.contourArea(cv2.convexHull(cnt)):
+                continue
+        for pts in _contour_point_sets(
+            np.asarray(cnt, dtype=np.int32), w, h, min_points, params.min_solidity
+        ):
+            first = _fit(pts)
+            if first is None:
+                continue
+            if closed:
+                ellipse_area = math.pi * first[1][0] * first[1][1] / 4.0
+                if not 0.7 * ellipse_area <= area <= 1.4 * ellipse_area:
+                    continue
+            elif max(first[1]) > 2.0 * max_axis:
+                continue
+            res = robust_fit(pts, params.fit_tolerance, 0.75, first=first, min_first_inliers=0.2)
             if res is None:
                 continue
             rect, inl = res
