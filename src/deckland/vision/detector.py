@@ -550,12 +550,17 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
     if contrast < params.min_contrast:
         return PatternScore(visible, white_out, black_ring)
     ring_rays = float(np.mean((out_ray - ring_ray)[vis] > 0.5 * contrast))
-    disk_vis = inside[:, _B_DISK].all(axis=1)
-    if not disk_vis.any():
+    # The disk may be cut by the border: use its samples inside the image, on the rays that
+    # keep at least a quarter of their disk stretch.
+    disk_in = inside[:, _B_DISK]
+    disk_rays = disk_in.sum(axis=1) >= max(3, disk_in.shape[1] // 4)
+    if np.count_nonzero(disk_rays) < 3:
         return PatternScore(visible, white_out, black_ring, ring_rays)
-    disk = prof[disk_vis][:, _B_DISK]
+    disk = np.where(disk_in, prof[:, _B_DISK], -1.0)[disk_rays]
     disk_white = (float(np.median(disk.max(axis=1))) - black_ring) / contrast
-    disk_fraction = float(np.mean(disk > black_ring + 0.5 * contrast))
+    disk_fraction = float(
+        np.count_nonzero(disk > black_ring + 0.5 * contrast) / np.count_nonzero(disk_in[disk_rays])
+    )
     cen_in = inside[:, _B_CENTRE]
     centre_dark = (
         (white_out - float(prof[:, _B_CENTRE][cen_in].mean())) / contrast if cen_in.any() else 0.0
