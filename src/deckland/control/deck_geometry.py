@@ -23,7 +23,10 @@ __all__ = [
     "ConicEllipse",
     "back_project_to_plane",
     "camera_pose_world",
+    "conic_from_ellipse",
+    "ellipse_from_conic",
     "project_circle",
+    "rotate_ellipse",
 ]
 
 
@@ -114,20 +117,81 @@ def project_circle(
         return None
     G = camera.K @ H
     G_inv = np.linalg.inv(G)
-    C = G_inv.T @ np.diag([1.0, 1.0, -r * r]) @ G_inv
+    return ellipse_from_conic(G_inv.T @ np.diag([1.0, 1.0, -r * r]) @ G_inv)
+
+
+def conic_from_ellipse(center_px: object, axes_px: object, angle_deg: float) -> FloatArray:
+    """(3, 3) symmetric conic matrix ``C`` with ``x^T C x = 0`` on the ellipse (homogeneous px).
+
+    Args:
+        center_px: (2,) centre, pixels.
+        axes_px: (2,) full axis lengths ``(width, height)``, pixels (> 0).
+        angle_deg: Direction of the width axis from the image x axis, degrees.
+    """
+    c = as_float_array(center_px, "center_px", (2,))
+    ax = as_float_array(axes_px, "axes_px", (2,))
+    if np.any(ax <= 0.0):
+        raise ValueError(f"axes_px: both axes must be > 0, got {ax!r}")
+    a = math.radians(finite_float(angle_deg, "angle_deg"))
+    u = np.array([math.cos(a), math.sin(a)])
+    v = np.array([-math.sin(a), math.cos(a)])
+    A = np.outer(u, u) / (0.5 * ax[0]) ** 2 + np.outer(v, v) / (0.5 * ax[1]) ** 2
+    C = np.zeros((3, 3))
+    C[:2, :2] = A
+    C[:2, 2] = C[2, :2] = -A @ c
+    C[2, 2] = float(c @ A @ c) - 1.0
+    return C
+
+
+def ellipse_from_conic(C: FloatArray) -> ConicEllipse | None:
+    """The ellipse of a conic matrix, or None if the conic is not a real bounded ellipse."""
+    if not np.all(np.isfinite(C)):
+        return None
     A = C[:2, :2]
     b = C[:2, 2]
     if np.linalg.det(A) <= 0.0:
         return None
-    center = -np.linalg.solve(A, b)
+    center = np.asarray(-np.linalg.solve(A, b), dtype=np.float64)
     k = float(C[2, 2] + b @ center)
     eigval, eigvec = np.linalg.eigh(A)
     if k * eigval[0] >= 0.0 or k * eigval[1] >= 0.0:
         return None
-    semi = np.sqrt(-k / eigval)  # eigval ascending -> semi descending
+    semi = np.asarray(np.sqrt(-k / eigval), dtype=np.float64)  # ascending eigval: semi desc.
     major = eigvec[:, 0]
     angle_deg = math.degrees(math.atan2(major[1], major[0]))
     return ConicEllipse(center, 2.0 * semi, angle_deg)
+
+
+def rotate_ellipse(
+    camera: PinholeCamera,
+    center_px: object,
+    axes_px: object,
+    angle_deg: float,
+    v_R_c: object,
+) -> ConicEllipse | None:
+    """The ellipse as a camera rotated by ``v_R_c`` about its optical centre would see it.
+
+    A pure rotation maps the image by the homography ``K v_R_c K^-1`` (ideal pinhole), so the
+    conic maps exactly; this is how the mission "de-rotates" a detection into a virtual camera
+    with the landing pose's orientation.
+
+    Args:
+        camera: Intrinsics (distortion ignored: the ellipse is taken as fitted).
+        center_px: (2,) ellipse centre, pixels.
+        axes_px: (2,) full axes, pixels.
+        angle_deg: Width-axis angle, degrees.
+        v_R_c: (3, 3) rotation from the real camera frame to the virtual camera frame.
+
+    Returns:
+        The ellipse in the virtual image (pixels), or None if it is not a bounded ellipse there
+        (the circle crosses the virtual camera's focal plane).
+    """
+    R = as_float_array(v_R_c, "v_R_c", (3, 3))
+    K = camera.K
+    Hm = K @ R @ np.linalg.inv(K)
+    H_inv = np.linalg.inv(Hm)
+    C = conic_from_ellipse(center_px, axes_px, angle_deg)
+    return ellipse_from_conic(H_inv.T @ C @ H_inv)
 
 
 def back_project_to_plane(

@@ -130,6 +130,27 @@ class DeckVelocityEstimator:
         dt = t_s - self._t_s
         return self._x[:2] + self._x[2:] * dt
 
+    def seed(self, deck_position_w_m: object, t_s: float, sigma_m: float) -> bool:
+        """Set a rough deck position (e.g. from the laser trigger) before any detection.
+
+        The velocity keeps its prior; the next detections refine both through the filter.
+
+        Args:
+            deck_position_w_m: (2,) or (3,) deck centre in ENU, metres (x, y used).
+            t_s: Time of that position, seconds.
+            sigma_m: Its standard deviation, metres (> 0).
+
+        Returns:
+            False (and nothing changes) if an input is not finite.
+        """
+        z = np.asarray(deck_position_w_m, dtype=np.float64).reshape(-1)[:2]
+        if z.shape != (2,) or not np.all(np.isfinite(z)) or not math.isfinite(t_s):
+            return False
+        self._restart_position(z, t_s)
+        sigma = positive_float(sigma_m, "sigma_m")
+        self._P[0, 0] = self._P[1, 1] = sigma * sigma
+        return True
+
     def _restart_position(self, z: FloatArray, t_s: float) -> None:
         self._x[:2] = z
         r2 = self.config.position_sigma_m**2

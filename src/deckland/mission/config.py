@@ -67,6 +67,12 @@ class MissionConfig:
         switch_mode: CATCH_UP -> SERVO by time (``t_a``) or by vision.
         catch_up_time_s: ``t_a`` of the time switch, s.
         catch_up_speed_margin_mps: Catch-up speed above the vehicle's, m/s.
+        catch_up_gain_per_s: Catch-up position gain toward the aim point behind the deck, 1/s.
+        catch_up_standoff_m: The catch-up aims this far behind the predicted deck centre, m.
+        laser_tilt_rad: Tilt of the side lasers from the down laser, about the body x axis.
+        front_to_deck_m: Along-road distance from the vehicle's front (what the lasers see
+            first) back to the deck centre, metres; places the deck at the laser trigger.
+        trigger_position_sigma_m: Uncertainty of that trigger-based deck position, metres.
         catch_up_timeout_s: Vision switch: abort if the deck is not seen within this, s.
         vision_switch_detections: Consecutive detections for the vision switch.
         wait_gimbal_pitch_rad: Gimbal pitch while going to the hover point and waiting.
@@ -79,6 +85,9 @@ class MissionConfig:
         ibvs_gain: IBVS gain lambda, 1/s.
         landing_height_m: Height of the body origin above the deck in the landing pose, m.
         landing_gimbal_pitch_rad: Gimbal pitch in the landing pose (defines s*).
+        servo_virtual_camera: Servo on the detection de-rotated into a virtual camera at the
+            landing pose's gimbal angles (True), or on the raw features with the current gimbal
+            angles (False; the gimbal's tracking then hides most of the horizontal error).
         gimbal_gain: Gimbal pitch controller gain, in (0, 1].
         gimbal_mount_pitch_offset_rad: Optical-axis pitch minus reported gimbal pitch.
         feature_hold_s: Features older than this are not servoed on, s.
@@ -88,6 +97,8 @@ class MissionConfig:
         servo_timeout_s: SERVO longer than this aborts, s.
         turn_abort_rad: Abort (high up) when the vehicle's course leaves the road direction by
             more than this (the vehicle is turning).
+        descent_cone_slope: SERVO descends only while the estimated horizontal distance to the
+            deck is below ``0.3 m + slope * height above the deck`` (else it holds height).
         blind_final_duration_s: Longest blind final before the lidar must see landing height, s.
         blind_descent_mps: Descent speed during the blind final, m/s.
         lidar_landing_height_m: Down-lidar range (over the deck) that starts TOUCHDOWN, metres.
@@ -135,6 +146,11 @@ class MissionConfig:
     switch_mode: SwitchMode = SwitchMode.VISION
     catch_up_time_s: float = 1.5
     catch_up_speed_margin_mps: float = 2.0
+    catch_up_gain_per_s: float = 1.0
+    catch_up_standoff_m: float = 1.0
+    laser_tilt_rad: float = math.radians(30.0)
+    front_to_deck_m: float = 2.2
+    trigger_position_sigma_m: float = 1.5
     catch_up_timeout_s: float = 6.0
     vision_switch_detections: int = 2
     wait_gimbal_pitch_rad: float = math.pi / 2.0
@@ -146,9 +162,10 @@ class MissionConfig:
     estimator_accel_sigma_mps2: float = 1.0
     estimator_position_sigma_m: float = 0.15
     # [servo]
-    ibvs_gain: float = 1.0
+    ibvs_gain: float = 2.0
     landing_height_m: float = 0.5
     landing_gimbal_pitch_rad: float = math.pi / 2.0
+    servo_virtual_camera: bool = True
     gimbal_gain: float = 0.8
     gimbal_mount_pitch_offset_rad: float = 0.0
     feature_hold_s: float = 0.25
@@ -157,6 +174,7 @@ class MissionConfig:
     safe_height_m: float = 1.5
     servo_timeout_s: float = 20.0
     turn_abort_rad: float = math.radians(45.0)
+    descent_cone_slope: float = 1.2
     # [blind_final]
     blind_final_duration_s: float = 0.6
     blind_descent_mps: float = 1.0
@@ -195,7 +213,7 @@ class MissionConfig:
             finite_float(v, f"hover_point_w_m[{i}]")
         if not isinstance(self.switch_mode, SwitchMode):
             raise TypeError(f"switch_mode: expected SwitchMode, got {self.switch_mode!r}")
-        for name in ("camera_trigger", "use_speed_prior"):
+        for name in ("camera_trigger", "use_speed_prior", "servo_virtual_camera"):
             if not isinstance(getattr(self, name), bool):
                 raise TypeError(f"{name}: expected a bool, got {getattr(self, name)!r}")
         for name in (
@@ -214,7 +232,8 @@ class MissionConfig:
         for name in (
             "hover_height_m", "deck_height_m", "deck_circle_diameter_m", "hover_tolerance_m",
             "hover_speed_tolerance_mps", "trigger_drop_m", "trigger_max_gap_s",
-            "catch_up_time_s", "catch_up_timeout_s", "prior_sigma_mps",
+            "catch_up_time_s", "catch_up_timeout_s", "prior_sigma_mps", "catch_up_gain_per_s",
+            "laser_tilt_rad", "trigger_position_sigma_m", "descent_cone_slope",
             "estimator_accel_sigma_mps2", "estimator_position_sigma_m", "ibvs_gain",
             "landing_height_m", "feature_hold_s", "loss_timeout_s", "low_loss_timeout_s",
             "safe_height_m", "servo_timeout_s", "turn_abort_rad", "blind_final_duration_s",
@@ -228,6 +247,7 @@ class MissionConfig:
             positive_float(getattr(self, name), name)
         for name in (
             "catch_up_speed_margin_mps", "truck_speed_prior_mps", "contact_min_s", "hold_last_s",
+            "catch_up_standoff_m", "front_to_deck_m",
         ):
             non_negative_float(getattr(self, name), name)
         float_in_range(self.min_detection_confidence, "min_detection_confidence", 0.0, 1.0)

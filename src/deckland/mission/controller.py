@@ -39,6 +39,7 @@ ranges are dropouts; a tracker exception counts as no detection.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from dataclasses import dataclass
@@ -49,7 +50,11 @@ import numpy as np
 
 from deckland._validate import FloatArray, as_float_array
 from deckland.camera import PinholeCamera
-from deckland.control.deck_geometry import back_project_to_plane, camera_pose_world
+from deckland.control.deck_geometry import (
+    back_project_to_plane,
+    camera_pose_world,
+    rotate_ellipse,
+)
 from deckland.control.estimator import DeckVelocityEstimator, feed_forward_heading
 from deckland.control.gimbal import GimbalPitchController
 from deckland.control.ibvs import IbvsController
@@ -67,7 +72,7 @@ from deckland.messages import (
     VelocityCommand,
 )
 from deckland.mission.config import MissionConfig, SwitchMode
-from deckland.mission.landing_pose import LandingPose, landing_pose
+from deckland.mission.landing_pose import LandingPose, features_from_ellipse, landing_pose
 from deckland.mission.trigger import CameraTrigger, LaserDropTrigger, LaserTriggerEvent
 
 __all__ = [
@@ -100,6 +105,22 @@ class MissionState(Enum):
         """Whether the mission is over (LANDED or FAILED)."""
         return self in (MissionState.LANDED, MissionState.FAILED)
 
+
+#: States in which detections feed the deck-velocity estimator.
+_ESTIMATING_STATES = frozenset(
+    {
+        MissionState.WAIT_FOR_VEHICLE,
+        MissionState.CATCH_UP,
+        MissionState.SERVO,
+        MissionState.BLIND_FINAL,
+        MissionState.TOUCHDOWN,
+    }
+)
+
+#: States in which the gimbal tracks the deck.
+_GIMBAL_TRACKING_STATES = frozenset(
+    {MissionState.CATCH_UP, MissionState.SERVO, MissionState.BLIND_FINAL, MissionState.TOUCHDOWN}
+)
 
 #: Which control law drives the vehicle in each state.
 STATE_SOURCES: dict[MissionState, CommandSource] = {
@@ -138,7 +159,7 @@ class MissionTelemetry:
         state: State after the tick.
         source: Control law that produced the command.
         detected: Whether this tick's frame gave a deck detection.
-        feature_error_norm: ``||s - s*||`` of the newest features (NaN if none).
+        feature_error_norm: ``||s - s*||`` of the newest servo features (NaN if none).
         deck_velocity_w_mps: (2,) estimated vehicle velocity in ENU, m/s.
         height_above_deck_m: Estimated height of the body above the deck (NaN if unknown).
         tries: Attempts started (entries into CATCH_UP).
@@ -231,6 +252,10 @@ class MissionController:
             config.gimbal_mount_pitch_offset_rad,
         )
         self.ibvs = IbvsController(self.landing.s_star, self.landing.z_star_m, config.ibvs_gain)
+        self._ideal_camera = dataclasses.replace(camera, distortion=(0.0, 0.0, 0.0, 0.0, 0.0))
+        self._h_R_virtual = body_R_camera(
+            0.0, config.landing_gimbal_pitch_rad + config.gimbal_mount_pitch_offset_rad, 0.0
+        )
         half_h = 0.45 * camera.height_px / camera.fy_px
         desired_y = float(np.clip(self.landing.s_star[0, 1], -half_h, half_h))
         self.gimbal_controller: GimbalPitchController = config.gimbal_controller(desired_y)
@@ -266,9 +291,11 @@ class MissionController:
         self._state_entry_s = 0.0
         self._last_det_clock_s = -math.inf
         self._last_features: FloatArray | None = None
+        self._last_detection: DeckDetection | None = None
         self._last_det_gimbal: GimbalAngles | None = None
         self._det_streak = 0
         self._gimbal_setpoint_rad = self.config.wait_gimbal_pitch_rad
+        self._gimbal_track_rad = self.config.wait_gimbal_pitch_rad
         self._last_odom: Odometry | None = None
         self._last_yaw_rad = self.config.road_direction_rad
         self._contact_since_s: float | None = None
@@ -325,17 +352,15 @@ class MissionController:
 
         self._transition(obs, odom, ranges, down_m, h_deck, detection, frame_arrived, clock)
 
-        candidates = self._candidates(odom, clock)
+        self._gimbal_setpoint_rad = self._gimbal_pitch(odom, clock)
+        candidates = self._candidates(odom, h_deck, clock)
         source, raw = self.mux.select(self.state, candidates)
         motors_off = source is CommandSource.MOTORS_OFF
         velocity = self.limiter.velocity(raw, clock, motors_off=motors_off)
         gimbal = self.limiter.gimbal(self._gimbal_setpoint_rad)
         self._last_command = Command(velocity, gimbal)
-        err = (
-            float(np.linalg.norm(self._last_features - self.landing.s_star))
-            if self._last_features is not None
-            else math.nan
-        )
+        servo = self._servo_features()
+        err = float(np.linalg.norm(servo[0] - self.landing.s_star)) if servo else math.nan
         self._telemetry = MissionTelemetry(
             t_s=t_s,
             clock_s=clock,
@@ -419,10 +444,11 @@ class MissionController:
             return None, True
         self._det_streak += 1
         self._last_features = s
+        self._last_detection = det
         self._last_det_gimbal = gimbal
         self._last_det_clock_s = clock
-        self._gimbal_setpoint_rad = self.gimbal_controller.command(float(s[0, 1]), gimbal.pitch_rad)
-        if odom is not None:
+        self._gimbal_track_rad = self.gimbal_controller.command(float(s[0, 1]), gimbal.pitch_rad)
+        if odom is not None and self.state in _ESTIMATING_STATES:
             self._update_estimator(det, gimbal, odom)
         return det, True
 
@@ -465,18 +491,13 @@ class MissionController:
             self.laser_trigger.reset()
             self.camera_trigger.reset()
             self.estimator.reset()
-            self._gimbal_setpoint_rad = self.config.wait_gimbal_pitch_rad
         elif state is MissionState.CATCH_UP:
             self.tries += 1
             self._det_streak = 0
-            self._gimbal_setpoint_rad = self.config.catch_up_gimbal_pitch_rad
         elif state is MissionState.SERVO:
             self._last_det_clock_s = max(self._last_det_clock_s, clock - 1e-9)
         elif state is MissionState.ABORT:
             self.aborts += 1
-            self._gimbal_setpoint_rad = self.config.wait_gimbal_pitch_rad
-        elif state is MissionState.GOTO_HOVER:
-            self._gimbal_setpoint_rad = self.config.wait_gimbal_pitch_rad
 
     def _transition(
         self,
@@ -511,6 +532,8 @@ class MissionController:
             if fired:
                 if self.first_detection_t_s is None and math.isfinite(float(obs.t_s)):
                     self.first_detection_t_s = float(obs.t_s)
+                if event is not None and odom is not None and self.estimator.n_updates == 0:
+                    self._seed_from_laser(event, odom, float(obs.t_s))
                 self._enter(MissionState.CATCH_UP, clock)
         elif st is MissionState.CATCH_UP:
             if cfg.switch_mode is SwitchMode.TIME:
@@ -556,6 +579,18 @@ class MissionController:
                 else:
                     self._enter(MissionState.GOTO_HOVER, clock)
 
+    def _seed_from_laser(self, event: LaserTriggerEvent, odom: Odometry, t_s: float) -> None:
+        """Rough deck position when a laser fires: its hit point, moved back to the deck."""
+        cfg = self.config
+        p = np.asarray(odom.position_w_m, dtype=np.float64)
+        yaw = float(odom.yaw_rad)
+        h = max(float(p[2]) - cfg.deck_plane_z_w_m, 0.0)
+        side = (0.0, 1.0, -1.0)[event.laser_index]
+        lateral = side * h * math.tan(cfg.laser_tilt_rad)
+        hit = p[:2] + lateral * np.array([-math.sin(yaw), math.cos(yaw)])
+        d = np.array([math.cos(cfg.road_direction_rad), math.sin(cfg.road_direction_rad)])
+        self.estimator.seed(hit - cfg.front_to_deck_m * d, t_s, cfg.trigger_position_sigma_m)
+
     def _at_hover(self, odom: Odometry) -> bool:
         cfg = self.config
         p = np.asarray(odom.position_w_m, dtype=np.float64)
@@ -598,27 +633,131 @@ class MissionController:
     def _feed_forward(self) -> FloatArray:
         return feed_forward_heading(self.estimator.velocity_w_mps, self._last_yaw_rad)
 
+    def _servo_features(self) -> tuple[FloatArray, FloatArray] | None:
+        """``(s, h_R_c)``: the features to servo on and the orientation of their camera in H.
+
+        With ``servo_virtual_camera`` the detected ellipse is de-rotated into a virtual camera
+        with the landing pose's gimbal angles (exact for a pure rotation), so the gimbal's
+        tracking does not hide the vehicle's position error from IBVS; otherwise (or if the
+        de-rotation fails) the detected features with the real camera's angles are used.
+        """
+        s = self._last_features
+        g = self._last_det_gimbal
+        if s is None or g is None:
+            return None
+        cg = self._camera_gimbal(g)
+        h_R_c = body_R_camera(cg.roll_rad, cg.pitch_rad, cg.yaw_rad)
+        det = self._last_detection
+        if self.config.servo_virtual_camera and det is not None:
+            try:
+                v_R_c = self._h_R_virtual.T @ h_R_c
+                ell = rotate_ellipse(
+                    self.camera, det.center_px, det.axes_px, det.angle_deg, v_R_c
+                )
+                if ell is not None:
+                    s_v = features_from_ellipse(ell, self._ideal_camera)
+                    if np.all(np.isfinite(s_v)):
+                        return s_v, self._h_R_virtual
+            except (ValueError, np.linalg.LinAlgError):
+                pass
+        return s, h_R_c
+
     def _ibvs(self, clock: float) -> FloatArray:
         """IBVS + feed-forward on fresh features; the vehicle's velocity at constant height else."""
         ff = self._feed_forward()
-        s = self._last_features
-        g = self._last_det_gimbal
-        if s is None or g is None or clock - self._last_det_clock_s > self.config.feature_hold_s:
+        if clock - self._last_det_clock_s > self.config.feature_hold_s:
             return ff
-        cg = self._camera_gimbal(g)
-        b_R_c = body_R_camera(cg.roll_rad, cg.pitch_rad, cg.yaw_rad)
-        c_R_b, c_t_b_m = camera_from_body(b_R_c, self.b_t_c_m)
+        servo = self._servo_features()
+        if servo is None:
+            return ff
+        s, h_R_c = servo
+        c_R_b, c_t_b_m = camera_from_body(h_R_c, self.b_t_c_m)
         try:
             return self.ibvs.command(s, c_R_b, c_t_b_m, ff)
         except ValueError:
             return ff
 
-    def _candidates(self, odom: Odometry | None, clock: float) -> CommandCandidates:
+    def _deck_relative_w(self, odom: Odometry | None) -> FloatArray | None:
+        """(2,) predicted deck position minus the UAV's, ENU metres (None if unknown)."""
+        if odom is None or self._last_t_s is None:
+            return None
+        deck = self.estimator.position_w_m(self._last_t_s)
+        if deck is None or not np.all(np.isfinite(deck)):
+            return None
+        return np.asarray(deck - np.asarray(odom.position_w_m, dtype=np.float64)[:2])
+
+    def _gimbal_pitch(self, odom: Odometry | None, clock: float) -> float:
+        """Gimbal pitch set-point for the current state."""
+        cfg = self.config
+        st = self.state
+        if st is MissionState.LANDED:
+            return self._gimbal_setpoint_rad
+        if st not in _GIMBAL_TRACKING_STATES:
+            return cfg.wait_gimbal_pitch_rad
+        if clock - self._last_det_clock_s <= cfg.loss_timeout_s:
+            return self._gimbal_track_rad
+        if st is not MissionState.CATCH_UP and st is not MissionState.SERVO:
+            return self._gimbal_track_rad
+        rel = self._deck_relative_w(odom)
+        if rel is None or odom is None:
+            return cfg.catch_up_gimbal_pitch_rad if st is MissionState.CATCH_UP else (
+                self._gimbal_track_rad
+            )
+        # point the optical axis at the predicted deck (in the heading frame's x-z plane)
+        yaw = float(odom.yaw_rad)
+        ahead = math.cos(yaw) * rel[0] + math.sin(yaw) * rel[1]
+        cam_z = float(odom.position_w_m[2]) + float(self.b_t_c_m[2]) - cfg.deck_plane_z_w_m
+        pitch = math.atan2(max(cam_z, 0.1), ahead - float(self.b_t_c_m[0]))
+        return self.gimbal_controller.clamp(pitch - cfg.gimbal_mount_pitch_offset_rad)
+
+    def _catch_up_velocity_w(self, odom: Odometry) -> FloatArray:
+        """Fly toward a point ``catch_up_standoff_m`` behind the predicted deck, along the road.
+
+        The velocity is the deck's plus a proportional correction; the along-road speed is capped
+        at the deck's speed + ``catch_up_speed_margin_mps`` (and never backwards), the height
+        held at the hover height. Without any deck position: straight along the road at the
+        capped speed (Hoffmann line through the hover point).
+        """
+        cfg = self.config
+        p = np.asarray(odom.position_w_m, dtype=np.float64)
+        v_deck = self.estimator.velocity_w_mps
+        speed_cap = float(np.hypot(*v_deck)) + cfg.catch_up_speed_margin_mps
+        hover_w = np.array([cfg.hover_point_w_m[0], cfg.hover_point_w_m[1], cfg.hover_height_m])
+        rel = self._deck_relative_w(odom)
+        if rel is None:
+            return line_velocity_w(
+                p, hover_w, cfg.road_direction_rad, speed_cap, cfg.hover_height_m, self.gains
+            )
+        d = np.array([math.cos(cfg.road_direction_rad), math.sin(cfg.road_direction_rad)])
+        n = np.array([-d[1], d[0]])
+        aim = rel - cfg.catch_up_standoff_m * d
+        v = v_deck + cfg.catch_up_gain_per_s * aim
+        along = min(max(float(v @ d), 0.0), speed_cap)
+        across = float(np.clip(v @ n, -speed_cap, speed_cap))
+        out = np.zeros(3)
+        out[:2] = along * d + across * n
+        out[2] = self.gains.vertical_gain_per_s * (cfg.hover_height_m - float(p[2]))
+        return out
+
+    def _descent_guard(self, v: FloatArray, odom: Odometry | None, h_deck: float) -> FloatArray:
+        """No descent in SERVO while the deck is estimated far to the side (outside the cone)."""
+        if v[2] >= 0.0:
+            return v
+        rel = self._deck_relative_w(odom)
+        if rel is None or not math.isfinite(h_deck):
+            return v
+        if float(np.hypot(*rel)) > 0.3 + self.config.descent_cone_slope * max(h_deck, 0.0):
+            out = v.copy()
+            out[2] = 0.0
+            return out
+        return v
+
+    def _candidates(self, odom: Odometry | None, h_deck: float, clock: float) -> CommandCandidates:
         cfg = self.config
         st = self.state
         ff = self._feed_forward()
         if st is MissionState.SERVO:
-            return CommandCandidates(ibvs=self._ibvs(clock))
+            return CommandCandidates(ibvs=self._descent_guard(self._ibvs(clock), odom, h_deck))
         if st is MissionState.BLIND_FINAL:
             return CommandCandidates(blind=ff + np.array([0.0, 0.0, -cfg.blind_descent_mps, 0.0]))
         if st is MissionState.TOUCHDOWN:
@@ -633,10 +772,7 @@ class MissionController:
         yaw = float(odom.yaw_rad)
         hover_w = np.array([cfg.hover_point_w_m[0], cfg.hover_point_w_m[1], cfg.hover_height_m])
         if st is MissionState.CATCH_UP:
-            speed = math.hypot(*self.estimator.velocity_w_mps) + cfg.catch_up_speed_margin_mps
-            v_w = line_velocity_w(
-                p, hover_w, cfg.road_direction_rad, speed, cfg.hover_height_m, self.gains
-            )
+            v_w = self._catch_up_velocity_w(odom)
         elif st is MissionState.ABORT:
             v_w = np.array([0.0, 0.0, cfg.abort_climb_mps])
         else:  # GOTO_HOVER, WAIT_FOR_VEHICLE, FAILED
