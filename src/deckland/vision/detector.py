@@ -54,7 +54,9 @@ class DetectorParams:
             resolution); refinement and the pattern check always use full resolution.
         threshold_block_px: Side of the local-mean window of the dark-pixel threshold, pixels
             at the search scale (odd).
-        threshold_offset: A pixel is dark when it is this many grey levels below its local mean.
+        threshold_offsets: A pixel is dark when it is this many grey levels below its local mean;
+            the offsets are tried in turn until a candidate passes the pattern check (a high
+            offset keeps grass and asphalt texture out, a low one finds grey rings in glare).
         min_contour_points: Contours with fewer boundary pixels (search scale) are ignored.
         min_axis_px: Smallest accepted minor axis (full axis length), full-resolution pixels.
         max_axis_px: Largest accepted major axis, as a multiple of the image diagonal.
@@ -79,7 +81,7 @@ class DetectorParams:
 
     downscale: int = 2
     threshold_block_px: int = 25
-    threshold_offset: float = 20.0
+    threshold_offsets: tuple[float, ...] = (20.0, 10.0)
     min_contour_points: int = 16
     min_axis_px: float = 12.0
     max_axis_px: float = 2.0
@@ -103,7 +105,10 @@ class DetectorParams:
             raise ValueError(
                 f"threshold_block_px: must be odd and >= 3, got {self.threshold_block_px}"
             )
-        positive_float(self.threshold_offset, "threshold_offset")
+        if not self.threshold_offsets:
+            raise ValueError("threshold_offsets: must not be empty")
+        for off in self.threshold_offsets:
+            positive_float(off, "threshold_offsets")
         positive_int(self.min_contour_points, "min_contour_points")
         positive_float(self.min_axis_px, "min_axis_px")
         positive_float(self.max_axis_px, "max_axis_px")
@@ -316,12 +321,16 @@ def _contour_point_sets(
     return out
 
 
-def find_candidates(small: GrayImage, params: DetectorParams) -> list[RotatedRect]:
+def find_candidates(
+    small: GrayImage, params: DetectorParams, offset: float, scale: int
+) -> list[RotatedRect]:
     """Ellipse candidates (search-scale coordinates), largest first.
 
     Args:
         small: (h, w) uint8 image at the search scale.
         params: Detector parameters.
+        offset: Threshold offset below the local mean, grey levels.
+        scale: Shrink factor of ``small`` relative to full resolution.
     """
     h, w = small.shape
     dark = cv2.adaptiveThreshold(
@@ -330,13 +339,12 @@ def find_candidates(small: GrayImage, params: DetectorParams) -> list[RotatedRec
         cv2.ADAPTIVE_THRESH_MEAN_C,
         cv2.THRESH_BINARY_INV,
         params.threshold_block_px,
-        params.threshold_offset,
+        offset,
     )
     contours, hierarchy = cv2.findContours(dark, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
     if len(contours) == 0:
         return []
     hier = np.asarray(hierarchy).reshape(-1, 4)
-    scale = float(params.downscale)
     min_axis = params.min_axis_px / scale
     max_axis = params.max_axis_px * math.hypot(w, h)
     min_points = params.min_contour_points
@@ -659,19 +667,22 @@ class DeckDetector:
         f = p.downscale if downscale is None else downscale
         crop = gray[y0:y1, x0:x1]
         small = shrink_dark_preserving(crop, f)
-        cands = find_candidates(small, p if f == p.downscale else _with_scale(p, f))
         best: tuple[float, RotatedRect] | None = None
-        for rect in cands[: p.max_candidates]:
-            full = scale_rect(rect, float(f)) if f > 1 else rect
-            full = ((full[0][0] + x0, full[0][1] + y0), full[1], full[2])
-            refined = refine_outer_edge(gray, full)
-            if refined is None:
-                continue
-            score = pattern_score(gray, refined, p)
-            if score.confidence < p.min_confidence:
-                continue
-            if best is None or score.confidence > best[0]:
-                best = (score.confidence, refined)
+        for offset in p.threshold_offsets:
+            cands = find_candidates(small, p, offset, f)
+            for rect in cands[: p.max_candidates]:
+                full = scale_rect(rect, float(f)) if f > 1 else rect
+                full = ((full[0][0] + x0, full[0][1] + y0), full[1], full[2])
+                refined = refine_outer_edge(gray, full)
+                if refined is None:
+                    continue
+                score = pattern_score(gray, refined, p)
+                if score.confidence < p.min_confidence:
+                    continue
+                if best is None or score.confidence > best[0]:
+                    best = (score.confidence, refined)
+            if best is not None:
+                break
         if best is None:
             return None
         conf, rect = best
@@ -684,9 +695,3 @@ class DeckDetector:
             confidence=float(np.clip(conf, 0.0, 1.0)),
             features_px=ellipse_features_px(ell),
         )
-
-
-def _with_scale(p: DetectorParams, f: int) -> DetectorParams:
-    from dataclasses import replace
-
-    return replace(p, downscale=f)
