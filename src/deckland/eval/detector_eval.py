@@ -26,10 +26,17 @@ Outcome of one frame:
 from __future__ import annotations
 
 import enum
+import json
 import math
+import time
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+
+import cv2
+
+from deckland.messages import DeckDetection
+from deckland.vision import DeckDetector, DeckTracker
 
 GROUND_TRUTH_FILE = "ground_truth.txt"
 _HEADER = (
@@ -287,3 +294,138 @@ def evaluate(
             frames.append(FrameScore(seq, lab.file, o, lab, g))
         per_seq[seq] = Counts.from_outcomes(outs)
     return EvaluationResult(per_seq, tuple(frames))
+
+
+# --------------------------------------------------------------------------------------------
+# detections as JSON lines (the format of ``deckland detect --jsonl``)
+
+#: Keys of one JSON line; ``center_px``, ``axes_px``, ``angle_deg`` and ``confidence`` are null
+#: when ``detected`` is false.
+RECORD_KEYS = (
+    "sequence",
+    "file",
+    "detected",
+    "center_px",
+    "axes_px",
+    "angle_deg",
+    "confidence",
+    "time_ms",
+)
+
+
+def detection_record(
+    sequence: str, file: str, detection: DeckDetection | None, time_ms: float
+) -> dict[str, object]:
+    """One JSON-line record (keys :data:`RECORD_KEYS`) for a frame's detection or None."""
+    if detection is None:
+        return {
+            "sequence": sequence,
+            "file": file,
+            "detected": False,
+            "center_px": None,
+            "axes_px": None,
+            "angle_deg": None,
+            "confidence": None,
+            "time_ms": round(float(time_ms), 4),
+        }
+    return {
+        "sequence": sequence,
+        "file": file,
+        "detected": True,
+        "center_px": [round(float(v), 4) for v in detection.center_px],
+        "axes_px": [round(float(v), 4) for v in detection.axes_px],
+        "angle_deg": round(float(detection.angle_deg), 4),
+        "confidence": round(float(detection.confidence), 4),
+        "time_ms": round(float(time_ms), 4),
+    }
+
+
+def read_detections_jsonl(path: Path) -> dict[tuple[str, str], EllipseGuess | None]:
+    """Parse ``deckland detect --jsonl`` output into (sequence, file) -> detection or None.
+
+    Raises:
+        ValueError: On a malformed line (naming ``path`` and the line number).
+    """
+    out: dict[tuple[str, str], EllipseGuess | None] = {}
+    for lineno, line in enumerate(path.read_text().splitlines(), start=1):
+        if not line.strip():
+            continue
+        try:
+            rec = json.loads(line)
+            key = (str(rec["sequence"]), str(rec["file"]))
+            if rec["detected"]:
+                cx, cy = (float(v) for v in rec["center_px"])
+                w, h = (float(v) for v in rec["axes_px"])
+                out[key] = EllipseGuess((cx, cy), (w, h), float(rec.get("angle_deg") or 0.0))
+            else:
+                out[key] = None
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"detections: {path}:{lineno}: bad record ({exc})") from exc
+    return out
+
+
+def guess_from_detection(detection: DeckDetection | None) -> EllipseGuess | None:
+    """The RotatedRect of a detection, for :func:`evaluate`."""
+    if detection is None:
+        return None
+    return EllipseGuess(
+        (float(detection.center_px[0]), float(detection.center_px[1])),
+        (float(detection.axes_px[0]), float(detection.axes_px[1])),
+        float(detection.angle_deg),
+    )
+
+
+def run_on_dataset(
+    dataset_dir: Path, detector: DeckDetector | None = None, track: bool = False
+) -> tuple[dict[str, list[EllipseLabel]], list[dict[str, object]]]:
+    """Run the detector (or a tracker per sequence, frames in label order) on a dataset.
+
+    Args:
+        dataset_dir: Folder whose sub-folders hold ``ground_truth.txt`` and the frames.
+        detector: Detector to use; default parameters if None.
+        track: Use :class:`DeckTracker` (time stamps ``index / 30`` s) instead of per-frame
+            full detection.
+
+    Returns:
+        The labels per sequence and one :func:`detection_record` per labelled frame.
+    """
+    det = detector if detector is not None else DeckDetector()
+    labels: dict[str, list[EllipseLabel]] = {}
+    records: list[dict[str, object]] = []
+    for seq_dir in find_sequences(dataset_dir):
+        name = seq_dir.relative_to(dataset_dir).as_posix()
+        rows = read_ground_truth(seq_dir / GROUND_TRUTH_FILE)
+        labels[name] = rows
+        tracker = DeckTracker(det) if track else None
+        for i, lab in enumerate(rows):
+            image = cv2.imread(str(seq_dir / lab.file), cv2.IMREAD_GRAYSCALE)
+            if image is None:
+                raise ValueError(f"dataset_dir: cannot read image {seq_dir / lab.file}")
+            t0 = time.perf_counter()
+            found = tracker.update(image, i / 30.0) if tracker is not None else det.detect(image)
+            ms = 1e3 * (time.perf_counter() - t0)
+            records.append(detection_record(name, lab.file, found, ms))
+    return labels, records
+
+
+def guesses_from_records(
+    records: Iterable[Mapping[str, object]],
+) -> dict[tuple[str, str], EllipseGuess | None]:
+    """(sequence, file) -> detection, from :func:`detection_record` dicts."""
+    out: dict[tuple[str, str], EllipseGuess | None] = {}
+    for rec in records:
+        key = (str(rec["sequence"]), str(rec["file"]))
+        if rec["detected"]:
+            c = rec["center_px"]
+            a = rec["axes_px"]
+            if not isinstance(c, list | tuple) or not isinstance(a, list | tuple):
+                raise ValueError(f"records: center_px/axes_px must be lists in {key}")
+            ang = rec["angle_deg"]
+            out[key] = EllipseGuess(
+                (float(c[0]), float(c[1])),
+                (float(a[0]), float(a[1])),
+                float(ang) if isinstance(ang, int | float) else 0.0,
+            )
+        else:
+            out[key] = None
+    return out

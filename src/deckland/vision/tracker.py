@@ -1,0 +1,167 @@
+"""Deck tracker: detection in a region of interest predicted from the recent detections.
+
+Each :meth:`DeckTracker.update` predicts the deck's ellipse at the new time stamp with a
+constant-velocity model of its centre and axes (from the last two detections), searches for
+candidates only in a window around the prediction (cheaper and less exposed to look-alikes
+elsewhere in the frame), and falls back to the full frame when the window gives nothing. The
+deck is *lost* when no detection has been made for ``lost_timeout_s``. Time going backwards
+(a replayed log, a restarted clock) resets the tracker instead of failing.
+
+The five IBVS features come from :class:`deckland.vision.features.FeatureOrderer`, so their
+corner order stays continuous from frame to frame while the deck is tracked (it is reset when
+the deck is lost).
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from deckland._validate import finite_float, non_negative_float, positive_float
+from deckland.messages import DeckDetection
+from deckland.vision.detector import DeckDetector, as_gray_image
+from deckland.vision.features import Ellipse, FeatureOrderer
+
+
+class SearchMode(enum.Enum):
+    """Where the last update searched for the deck."""
+
+    NONE = "none"
+    ROI = "roi"
+    FULL = "full"
+
+
+@dataclass(frozen=True)
+class _Track:
+    t_s: float
+    center_px: tuple[float, float]
+    axes_px: tuple[float, float]  # (minor, major) full axes
+
+
+class DeckTracker:
+    """Tracks the deck across frames (module docstring).
+
+    Args:
+        detector: The single-frame detector; a default :class:`DeckDetector` if None.
+        lost_timeout_s: The deck is reported lost when not detected for this long, seconds.
+        roi_margin: Half-size of the search window around the predicted ellipse, as a multiple
+            of its semi-major axis (plus the predicted motion's uncertainty).
+        max_prediction_s: Constant-velocity prediction is used over at most this gap; older
+            velocities are not trusted (the window is centred on the last detection).
+    """
+
+    def __init__(
+        self,
+        detector: DeckDetector | None = None,
+        lost_timeout_s: float = 0.5,
+        roi_margin: float = 0.6,
+        max_prediction_s: float = 0.5,
+    ) -> None:
+        self.detector = detector if detector is not None else DeckDetector()
+        self.lost_timeout_s = non_negative_float(lost_timeout_s, "lost_timeout_s")
+        self.roi_margin = positive_float(roi_margin, "roi_margin")
+        self.max_prediction_s = positive_float(max_prediction_s, "max_prediction_s")
+        self._history: list[_Track] = []
+        self._last_t_s: float | None = None
+        self._orderer = FeatureOrderer()
+        self.last_mode = SearchMode.NONE
+        self.last_roi: tuple[int, int, int, int] | None = None
+
+    def reset(self) -> None:
+        """Forget every previous detection (the next update searches the full frame)."""
+        self._history.clear()
+        self._last_t_s = None
+        self._orderer.reset()
+        self.last_mode = SearchMode.NONE
+        self.last_roi = None
+
+    @property
+    def is_lost(self) -> bool:
+        """True when the deck was not detected within ``lost_timeout_s`` of the last update."""
+        if not self._history or self._last_t_s is None:
+            return True
+        return self._last_t_s - self._history[-1].t_s > self.lost_timeout_s
+
+    def predict(self, t_s: float) -> tuple[tuple[float, float], tuple[float, float]] | None:
+        """Predicted (centre, (minor, major) axes) at ``t_s``, pixels, or None if not tracking."""
+        if not self._history:
+            return None
+        last = self._history[-1]
+        if len(self._history) < 2:
+            return last.center_px, last.axes_px
+        prev = self._history[-2]
+        dt_hist = last.t_s - prev.t_s
+        dt = min(t_s - last.t_s, self.max_prediction_s)
+        if dt_hist <= 0.0 or last.t_s - prev.t_s > self.max_prediction_s:
+            return last.center_px, last.axes_px
+        k = dt / dt_hist
+        cx = last.center_px[0] + k * (last.center_px[0] - prev.center_px[0])
+        cy = last.center_px[1] + k * (last.center_px[1] - prev.center_px[1])
+        a0 = max(1.0, last.axes_px[0] + k * (last.axes_px[0] - prev.axes_px[0]))
+        a1 = max(a0, last.axes_px[1] + k * (last.axes_px[1] - prev.axes_px[1]))
+        return (cx, cy), (a0, a1)
+
+    def _roi(
+        self, t_s: float, width: int, height: int
+    ) -> tuple[tuple[int, int, int, int], float] | None:
+        pred = self.predict(t_s)
+        if pred is None:
+            return None
+        (cx, cy), (_, major) = pred
+        last = self._history[-1]
+        motion = math.hypot(cx - last.center_px[0], cy - last.center_px[1])
+        half = 0.5 * major * (1.0 + self.roi_margin) + 0.5 * motion + 8.0
+        x0, y0 = max(0, math.floor(cx - half)), max(0, math.floor(cy - half))
+        x1, y1 = min(width, math.ceil(cx + half)), min(height, math.ceil(cy + half))
+        if x1 - x0 < 16 or y1 - y0 < 16:
+            return None
+        return (x0, y0, x1, y1), pred[1][0]
+
+    def update(self, image: np.ndarray, t_s: float) -> DeckDetection | None:
+        """Detect the deck in a new frame.
+
+        Args:
+            image: (H, W) uint8 grayscale or (H, W, 3) uint8 BGR frame.
+            t_s: Exposure time stamp, seconds (non-decreasing; going backwards resets).
+
+        Returns:
+            The detection or None.
+
+        Raises:
+            TypeError: If ``image`` is not a uint8 numpy array or ``t_s`` not a number.
+            ValueError: If ``image`` has a bad shape or is empty, or ``t_s`` is not finite.
+        """
+        gray = as_gray_image(image)
+        t = finite_float(t_s, "t_s")
+        if self._last_t_s is not None and t < self._last_t_s:
+            self.reset()
+        if self.is_lost and self._history:
+            self._history.clear()
+            self._orderer.reset()
+        self._last_t_s = t
+        hgt, wid = gray.shape
+        det = None
+        roi = self._roi(t, wid, hgt)
+        self.last_roi = None
+        if roi is not None:
+            window, minor = roi
+            self.last_roi = window
+            # Small decks are searched at full resolution inside the window.
+            scale = self.detector.params.downscale if minor >= 60.0 else 1
+            det = self.detector.detect_in_roi(gray, window, t, downscale=scale)
+            self.last_mode = SearchMode.ROI
+        if det is None:
+            det = self.detector.detect_in_roi(gray, None, t)
+            self.last_mode = SearchMode.FULL
+        if det is None:
+            return None
+        w, h = float(det.axes_px[0]), float(det.axes_px[1])
+        self._history.append(
+            _Track(t, (float(det.center_px[0]), float(det.center_px[1])), (min(w, h), max(w, h)))
+        )
+        del self._history[:-2]
+        ell = Ellipse((float(det.center_px[0]), float(det.center_px[1])), (w, h), det.angle_deg)
+        return replace(det, features_px=self._orderer.features_px(ell))
