@@ -68,7 +68,9 @@ class KinematicWorld:
 
     def surface_z(self, x: float, y: float) -> float:
         c = self.truck_center_w()
-        inside = abs(x - c[0]) <= self.truck_length_m / 2 and abs(y - c[1]) <= self.truck_width_m / 2
+        inside = (
+            abs(x - c[0]) <= self.truck_length_m / 2 and abs(y - c[1]) <= self.truck_width_m / 2
+        )
         return self.deck_height_m if inside else 0.0
 
     def laser_ranges(self) -> np.ndarray:

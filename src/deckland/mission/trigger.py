@@ -165,10 +165,13 @@ class LaserDropTrigger:
                 self.reset()
             else:
                 return None
-        self._last_t_s = t
-        r = np.asarray(ranges_m, dtype=np.float64).reshape(-1)
+        try:
+            r = np.asarray(ranges_m, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            return None
         if r.shape != (len(LASER_NAMES),):
             return None
+        self._last_t_s = t
         event: LaserTriggerEvent | None = None
         for i, ch in enumerate(self._channels):
             base = ch.feed(float(r[i]), t)
