@@ -1,0 +1,640 @@
+"""Planar-scene renderer: exact homographies of the ground and deck, shaded truck boxes, effects.
+
+A scene of planes renders exactly by homographies: the ground albedo (one large image, see
+:func:`deckland.sim.world.build_ground`) is warped into the camera with one
+``cv2.warpPerspective`` per frame, the deck texture with a second warp into the deck's region
+only, and the truck body is drawn as flat-shaded box faces in painter's order (separating-axis
+ordering, exact for the disjoint boxes of :func:`deckland.sim.truck.truck_boxes`).
+
+Image formation: ``pixel = albedo * light / 255 * exposure * 0.85`` where ``light`` is Lambert
+shading (``ambient + (1 - ambient) * max(0, n . sun)``, with the ground in shadow at
+``ambient``); shadows of the truck and the UAV are cast onto the ground and deck along the sun;
+then an optional specular glare spot on the deck, vignetting, motion blur along the image motion
+during the exposure, and sensor noise.
+
+Pixel convention (as :mod:`deckland.camera`): pixel ``(i, j)`` covers ``[i, i+1) x [j, j+1)``
+so its centre is ``(i + 0.5, j + 0.5)``; a world point projects where
+:meth:`deckland.camera.PinholeCamera.project` says. Lens distortion is not rendered.
+
+Usage (controller-independent, e.g. in tests)::
+
+    r = Renderer(config, np.random.default_rng(0))
+    w_R_c, w_t_c = camera_pose_w(uav_pos, w_R_b, yaw, GimbalAngles(pitch_rad=pi/2), b_t_c)
+    image = r.render(w_R_c, w_t_c, truck_state, uav_position_w_m=uav_pos)   # (360, 640) uint8
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from deckland._validate import FloatArray, as_float_array
+from deckland.frames import body_R_camera, rot_z
+from deckland.messages import GimbalAngles
+from deckland.sim.config import SimConfig
+from deckland.sim.deck import deck_texture, texture_px_to_deck_m
+from deckland.sim.truck import Box, TruckState, truck_boxes
+from deckland.sim.world import GroundMap, build_ground
+
+_SHIFT = 4  # sub-pixel bits for cv2 drawing
+_SCALE = float(1 << _SHIFT)
+_NEAR_M = 0.05
+_SKY_VALUE = 215
+_GAIN = 0.85
+#: Deck texture resolution, pixels per metre (1.5 m deck -> 600 px: sharper than the camera
+#: needs above 1 m range).
+DECK_PX_PER_M = 400.0
+
+# UAV silhouette for its shadow: body plate and four propeller discs in the body frame (metres).
+_UAV_SHADOW_BODY: tuple[FloatArray, ...] = (
+    np.array([[0.15, 0.15], [-0.15, 0.15], [-0.15, -0.15], [0.15, -0.15]]),
+    *(
+        np.column_stack([0.23 * sx + 0.18 * np.cos(a), 0.23 * sy + 0.18 * np.sin(a)])
+        for sx in (-1, 1) for sy in (-1, 1)
+        for a in [np.linspace(0.0, 2 * np.pi, 10, endpoint=False)]
+    ),
+    np.array([[0.33, 0.02], [-0.33, 0.02], [-0.33, -0.02], [0.33, -0.02]]),
+)
+
+
+def camera_pose_w(
+    uav_position_w_m: FloatArray,
+    w_R_b: FloatArray,
+    yaw_rad: float,
+    gimbal: GimbalAngles,
+    b_t_c_m: FloatArray,
+) -> tuple[FloatArray, FloatArray]:
+    """Camera pose in the world from the UAV pose and the gimbal angles.
+
+    Args:
+        uav_position_w_m: (3,) body origin, ENU metres.
+        w_R_b: (3, 3) body attitude (FLU in ENU).
+        yaw_rad: Body yaw (the heading frame ``H`` is ``Rz(yaw)``).
+        gimbal: Camera angles relative to ``H`` (positive pitch looks down).
+        b_t_c_m: (3,) optical centre in the body frame, metres.
+
+    Returns:
+        ``(w_R_c, w_t_c_m)``: optical-frame orientation and centre in the world.
+    """
+    w_R_c = rot_z(yaw_rad) @ body_R_camera(gimbal.roll_rad, gimbal.pitch_rad, gimbal.yaw_rad)
+    w_t_c = np.asarray(uav_position_w_m, dtype=np.float64) + w_R_b @ np.asarray(b_t_c_m, float)
+    return w_R_c, w_t_c
+
+
+def sun_direction_w(elevation_rad: float, azimuth_rad: float) -> FloatArray:
+    """(3,) unit vector from the scene towards the sun (ENU)."""
+    ce = math.cos(elevation_rad)
+    return np.array([ce * math.cos(azimuth_rad), ce * math.sin(azimuth_rad),
+                     math.sin(elevation_rad)])
+
+
+#: OpenCV's anti-aliased polygon fill covers about 0.65 px beyond each edge; polygons are
+#: shrunk by this much first so that filled areas match the true polygon (to ~0.1 px).
+_AA_BLOAT_PX = 0.65
+
+
+def _shrink_convex(poly: FloatArray, d: float = _AA_BLOAT_PX) -> list[tuple[float, float]] | None:
+    """Offset a convex polygon (N, 2) inward by ``d``; None if it vanishes (plain Python: tiny)."""
+    pts = [(float(x), float(y)) for x, y in poly]
+    clean = [pts[0]]
+    for q in pts[1:]:
+        if abs(q[0] - clean[-1][0]) + abs(q[1] - clean[-1][1]) > 1e-6:
+            clean.append(q)
+    if len(clean) > 1 and abs(clean[0][0] - clean[-1][0]) + abs(clean[0][1] - clean[-1][1]) <= 1e-6:
+        clean.pop()
+    n = len(clean)
+    if n < 3:
+        return None
+    area2 = 0.0
+    for i in range(n):
+        x0, y0 = clean[i]
+        x1, y1 = clean[(i + 1) % n]
+        area2 += x0 * y1 - x1 * y0
+    if abs(area2) < 1e-9:
+        return None
+    sgn = 1.0 if area2 > 0 else -1.0
+    lines = []  # (point on offset edge, unit direction)
+    for i in range(n):
+        x0, y0 = clean[i]
+        x1, y1 = clean[(i + 1) % n]
+        ln = math.hypot(x1 - x0, y1 - y0)
+        dx, dy = (x1 - x0) / ln, (y1 - y0) / ln
+        nx, ny = -sgn * dy, sgn * dx
+        lines.append((x0 + d * nx, y0 + d * ny, dx, dy))
+    out = []
+    for i in range(n):
+        ox, oy, ux, uy = lines[i - 1]
+        px, py, vx, vy = lines[i]
+        cross = ux * vy - uy * vx
+        if abs(cross) < 1e-9:
+            out.append((px, py))
+            continue
+        t = ((px - ox) * vy - (py - oy) * vx) / cross
+        out.append((ox + t * ux, oy + t * uy))
+    a2 = 0.0
+    for i in range(n):
+        x0, y0 = out[i]
+        x1, y1 = out[(i + 1) % n]
+        a2 += x0 * y1 - x1 * y0
+    if a2 * sgn <= 0:
+        return None
+    return out
+
+
+def _fixed(polys: list[FloatArray]) -> list[np.ndarray]:
+    """Shrink (see :data:`_AA_BLOAT_PX`) and convert to cv2 fixed-point int32 (N, 1, 2)."""
+    fixed = []
+    for poly in polys:
+        q = _shrink_convex(poly)
+        if q is not None:
+            fixed.append(np.round(np.array(q) * _SCALE).astype(np.int32).reshape(-1, 1, 2))
+    return fixed
+
+
+def _fill(img: np.ndarray, polys: list[FloatArray], value: int) -> None:
+    """Anti-aliased fill of convex polygons given in dst-index coordinates (float)."""
+    fixed = _fixed(polys)
+    if fixed:
+        cv2.fillPoly(img, fixed, int(value), cv2.LINE_AA, _SHIFT)
+
+
+def _clip_near(points_c: FloatArray, near: float = _NEAR_M) -> FloatArray:
+    """Sutherland-Hodgman clip of a closed polygon (N, 3) in the camera frame to z >= near."""
+    out: list[FloatArray] = []
+    n = points_c.shape[0]
+    for i in range(n):
+        a, b = points_c[i], points_c[(i + 1) % n]
+        ina, inb = a[2] >= near, b[2] >= near
+        if ina:
+            out.append(a)
+        if ina != inb:
+            t = (near - a[2]) / (b[2] - a[2])
+            out.append(a + t * (b - a))
+    return np.array(out) if out else np.zeros((0, 3))
+
+
+class Renderer:
+    """Renders grayscale camera frames of the arena, the truck and the deck.
+
+    Args:
+        config: Simulator configuration (world, truck, camera intrinsics, imaging).
+        rng: Random generator for per-frame noise, exposure variation and the per-trial glare
+            decision.
+        ground: Ground albedo map; default :func:`build_ground` of ``config.world`` (cached).
+    """
+
+    def __init__(
+        self, config: SimConfig, rng: np.random.Generator, ground: GroundMap | None = None
+    ) -> None:
+        self.config = config
+        self._rng = rng
+        cam = config.camera.camera
+        self.camera = cam
+        self.width_px, self.height_px = cam.width_px, cam.height_px
+        self.K = cam.K
+        self.K_inv = np.linalg.inv(self.K)
+        self.ground = ground if ground is not None else build_ground(config.world)
+        self._A_ground = self.ground.texture_px_to_world_m()
+        geo = config.truck.deck
+        self.deck_texture = deck_texture(geo, DECK_PX_PER_M, white=250, black=12)
+        self._A_deck = texture_px_to_deck_m(geo, DECK_PX_PER_M)
+        self._deck_ones = np.full_like(self.deck_texture, 255)
+        self.boxes: tuple[Box, ...] = truck_boxes(config.truck)
+        self._corners_t = np.vstack([b.corners() for b in self.boxes])
+        self._bounds = sorted({(k, v) for b in self.boxes for k in range(3)
+                               for v in (b.lo_t_m[k], b.hi_t_m[k])})
+        self._order_cache: dict[tuple[bool, ...], list[int]] = {}
+        im = config.imaging
+        self.sun_w = sun_direction_w(im.sun_elevation_rad, im.sun_azimuth_rad)
+        self._ambient = im.ambient_fraction
+        self._T_half = np.array([[1.0, 0.0, -0.5], [0.0, 1.0, -0.5], [0.0, 0.0, 1.0]])
+        h, w = self.height_px, self.width_px
+        self._albedo = np.empty((h, w), np.uint8)
+        self._light = np.empty((h, w), np.uint8)
+        self._out = np.empty((h, w), np.uint8)
+        yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+        r2 = ((xx + 0.5 - cam.cx_px) ** 2 + (yy + 0.5 - cam.cy_px) ** 2) / (
+            cam.cx_px**2 + cam.cy_px**2
+        )
+        self._vignette = np.clip(255.0 * (1.0 - im.vignetting * r2), 0, 255).astype(np.uint8)
+        self._noise_pad = 32
+        if im.noise_sigma > 0:
+            nz = rng.normal(0.0, im.noise_sigma, size=(h + self._noise_pad, w + self._noise_pad))
+            nz = np.rint(nz)
+            self._noise_pos = np.clip(nz, 0, 255).astype(np.uint8)
+            self._noise_neg = np.clip(-nz, 0, 255).astype(np.uint8)
+        self.glare_active = bool(rng.random() < im.glare_probability)
+        self._exposure_x = 0.0
+        self._ground_light = self._lambert(np.array([0.0, 0.0, 1.0]))
+
+    # ------------------------------------------------------------------ helpers
+    def _lambert(self, normal_w: FloatArray) -> int:
+        a = self._ambient
+        return round(255.0 * (a + (1.0 - a) * max(0.0, float(normal_w @ self.sun_w))))
+
+    def project_w(self, points_w_m: FloatArray, c_R_w: FloatArray, w_t_c: FloatArray
+                  ) -> FloatArray:
+        """(N, 3) world points to (N, 2) pixel coordinates (camera.py convention), no clipping."""
+        pc = (np.asarray(points_w_m, dtype=np.float64) - w_t_c) @ c_R_w.T
+        uv = pc @ self.K.T
+        return uv[:, :2] / uv[:, 2:3]
+
+    def _poly_px(self, points_w: FloatArray, c_R_w: FloatArray, w_t_c: FloatArray
+                 ) -> FloatArray | None:
+        """Clip a world polygon to the near plane; (N, 2) float dst-index coordinates."""
+        pc = (points_w - w_t_c) @ c_R_w.T
+        if np.all(pc[:, 2] < _NEAR_M):
+            return None
+        if np.any(pc[:, 2] < _NEAR_M):
+            pc = _clip_near(pc)
+            if pc.shape[0] < 3:
+                return None
+        uv = pc @ self.K.T
+        px = uv[:, :2] / uv[:, 2:3] - 0.5
+        np.clip(px, -1e5, 1e5, out=px)
+        out: FloatArray = px
+        return out
+
+    def _plane_homography(self, c_R_w: FloatArray, w_t_c: FloatArray, w_R_p: FloatArray,
+                          w_t_p: FloatArray) -> FloatArray:
+        """Plane (x, y, 1) in plane frame p -> camera pixel (camera.py convention)."""
+        cols = np.column_stack([c_R_w @ w_R_p[:, 0], c_R_w @ w_R_p[:, 1],
+                                c_R_w @ (w_t_p - w_t_c)])
+        return self.K @ cols
+
+    def motion_blur_px(self, w_R_c0: FloatArray, w_t_c0: FloatArray, w_R_c1: FloatArray,
+                       w_t_c1: FloatArray) -> tuple[float, float]:
+        """Image motion (du, dv) of the ground point under the principal point between poses.
+
+        Pass the camera pose at the start and end of the exposure.
+        """
+        ray = w_R_c1 @ np.array([0.0, 0.0, 1.0])
+        if ray[2] > -1e-3:
+            dist = 50.0
+        else:
+            dist = min(200.0, -w_t_c1[2] / ray[2])
+        p = w_t_c1 + dist * ray
+        uv0 = self.project_w(p[np.newaxis], w_R_c0.T, w_t_c0)[0]
+        uv1 = self.project_w(p[np.newaxis], w_R_c1.T, w_t_c1)[0]
+        d = uv1 - uv0
+        if not np.all(np.isfinite(d)):
+            return 0.0, 0.0
+        return float(d[0]), float(d[1])
+
+    # ------------------------------------------------------------------ rendering
+    def render(
+        self,
+        w_R_c: FloatArray,
+        w_t_c_m: FloatArray,
+        truck: TruckState | None,
+        *,
+        uav_position_w_m: FloatArray | None = None,
+        uav_yaw_rad: float = 0.0,
+        blur_px: tuple[float, float] = (0.0, 0.0),
+        effects: bool = True,
+    ) -> np.ndarray:
+        """Render one grayscale frame.
+
+        Args:
+            w_R_c: (3, 3) optical-frame orientation in ENU.
+            w_t_c_m: (3,) optical centre in ENU, metres.
+            truck: Truck truth state (None: no truck in the scene).
+            uav_position_w_m: (3,) UAV body position for its shadow (None: no UAV shadow).
+            uav_yaw_rad: UAV yaw for the shadow's orientation.
+            blur_px: Image motion during the exposure, pixels (see :meth:`motion_blur_px`).
+            effects: False renders the clean image: no noise, vignetting, blur, glare or
+                exposure variation (geometry tests).
+
+        Returns:
+            (height, width) uint8 image (a new array).
+        """
+        R = as_float_array(w_R_c, "w_R_c", (3, 3))
+        t = as_float_array(w_t_c_m, "w_t_c_m", (3,))
+        c_R_w = R.T
+        w, h = self.width_px, self.height_px
+        im = self.config.imaging
+        alb, light = self._albedo, self._light
+        # ground plane z = 0: texture index -> ground (x, y) -> pixel -> dst index
+        H = self._T_half @ self._plane_homography(c_R_w, t, np.eye(3), np.zeros(3))
+        M = H @ self._A_ground
+        cv2.warpPerspective(self.ground.image, M, (w, h), dst=alb, flags=cv2.INTER_LINEAR,
+                            borderMode=cv2.BORDER_CONSTANT, borderValue=self.ground.mean_value)
+        light.fill(self._ground_light)
+        # sky: pixels whose ray does not descend
+        self._fill_sky(R, t)
+        # shadows on the ground
+        if truck is not None:
+            self._truck_shadows(truck, c_R_w, t)
+        deck_plane = truck is not None and self._uav_shadow_on_deck(uav_position_w_m, truck)
+        if uav_position_w_m is not None and not deck_plane:
+            self._uav_shadow(uav_position_w_m, uav_yaw_rad, 0.0, c_R_w, t, None)
+        deck_quad: np.ndarray | None = None
+        if truck is not None:
+            deck_quad = self._draw_truck(truck, c_R_w, t)
+            if uav_position_w_m is not None and deck_plane and deck_quad is not None:
+                self._uav_shadow(uav_position_w_m, uav_yaw_rad, self.config.truck.deck.height_m,
+                                 c_R_w, t, truck)
+        gain = _GAIN * im.exposure
+        if effects and im.exposure_variation_frac > 0:
+            self._exposure_x = 0.97 * self._exposure_x + math.sqrt(1 - 0.97**2) * float(
+                self._rng.standard_normal())
+            gain *= 1.0 + im.exposure_variation_frac * self._exposure_x
+        out = self._out
+        cv2.multiply(alb, light, dst=out, scale=gain / 255.0)
+        if not effects:
+            return out.copy()
+        if self.glare_active and truck is not None and deck_quad is not None:
+            self._glare(truck, c_R_w, t, out)
+        if im.vignetting > 0:
+            cv2.multiply(out, self._vignette, dst=out, scale=1.0 / 255.0)
+        if im.motion_blur:
+            bl = math.hypot(blur_px[0], blur_px[1])
+            if bl >= 1.5:
+                out = self._blur(out, blur_px)
+        if im.noise_sigma > 0:
+            oy, ox = self._rng.integers(0, self._noise_pad, size=2)
+            cv2.add(out, self._noise_pos[oy:oy + h, ox:ox + w], dst=out)
+            cv2.subtract(out, self._noise_neg[oy:oy + h, ox:ox + w], dst=out)
+        return out.copy()
+
+    def _fill_sky(self, w_R_c: FloatArray, w_t_c: FloatArray) -> None:
+        # d_z(u, v) = row 2 of (w_R_c @ K^-1) . (u, v, 1), with u = i + 0.5
+        a, b, c = (w_R_c @ self.K_inv)[2]
+        c = c + 0.5 * a + 0.5 * b  # in dst index coordinates
+        w, h = self.width_px, self.height_px
+        corners = np.array([[-1.0, -1.0], [w + 1.0, -1.0], [w + 1.0, h + 1.0], [-1.0, h + 1.0]])
+
+        def f(p: FloatArray) -> float:
+            return float(a * p[0] + b * p[1] + c)
+
+        vals = [f(p) for p in corners]
+        if all(v < 0 for v in vals):
+            return
+        poly: list[FloatArray] = []
+        for i in range(4):
+            p, q = corners[i], corners[(i + 1) % 4]
+            fp, fq = vals[i], vals[(i + 1) % 4]
+            if fp >= 0:
+                poly.append(p)
+            if (fp >= 0) != (fq >= 0):
+                s = fp / (fp - fq)
+                poly.append(p + s * (q - p))
+        if len(poly) < 3:
+            return
+        fx = _fixed([np.array(poly)])
+        if fx:
+            cv2.fillPoly(self._albedo, fx, _SKY_VALUE, cv2.LINE_AA, _SHIFT)
+            cv2.fillPoly(self._light, fx, 255, cv2.LINE_AA, _SHIFT)
+
+    def _truck_shadows(self, truck: TruckState, c_R_w: FloatArray, w_t_c: FloatArray) -> None:
+        s = self.sun_w
+        shade = round(255.0 * self._ambient)
+        polys = []
+        for box in self.boxes:
+            if box.name not in ("chassis", "cab", "deck"):
+                continue  # wheels and posts: inside the chassis shadow or too thin to matter
+            cw = truck.to_world(box.corners())
+            ground = cw[:, :2] - (cw[:, 2:3] / s[2]) * s[np.newaxis, :2]
+            hull = cv2.convexHull(ground.astype(np.float32)).reshape(-1, 2).astype(np.float64)
+            p = self._poly_px(np.column_stack([hull, np.zeros(hull.shape[0])]), c_R_w, w_t_c)
+            if p is not None:
+                polys.append(p)
+        _fill(self._light, polys, shade)
+
+    def _uav_shadow_on_deck(self, uav_p: FloatArray | None, truck: TruckState) -> bool:
+        if uav_p is None:
+            return False
+        hgt = self.config.truck.deck.height_m
+        if uav_p[2] <= hgt:
+            return False
+        s = self.sun_w
+        q = np.asarray(uav_p, float) - ((uav_p[2] - hgt) / s[2]) * s
+        qt = truck.to_truck(q)
+        return self.config.truck.deck.contains_d(qt[0] - self.config.truck.deck_center_x_m,
+                                                 qt[1], -0.3)
+
+    def _uav_shadow(self, uav_p: FloatArray, yaw: float, plane_z: float, c_R_w: FloatArray,
+                    w_t_c: FloatArray, truck: TruckState | None) -> None:
+        s = self.sun_w
+        if uav_p[2] <= plane_z:
+            return
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        polys = []
+        for shape in _UAV_SHADOW_BODY:
+            xy = np.column_stack([cy * shape[:, 0] - sy * shape[:, 1],
+                                  sy * shape[:, 0] + cy * shape[:, 1]])
+            pts = np.column_stack([xy + uav_p[:2], np.full(len(xy), uav_p[2])])
+            pts = pts - ((pts[:, 2:3] - plane_z) / s[2]) * s[np.newaxis, :]
+            if truck is not None:  # clip to the deck square (deck frame)
+                geo = self.config.truck.deck
+                pt = truck.to_truck(pts)
+                pt[:, 0] -= self.config.truck.deck_center_x_m
+                hs = 0.5 * geo.side_m
+                sq = np.array([[hs, hs], [-hs, hs], [-hs, -hs], [hs, -hs]], np.float32)
+                area, inter = cv2.intersectConvexConvex(
+                    cv2.convexHull(pt[:, :2].astype(np.float32)), sq)
+                if area <= 0 or inter is None:
+                    continue
+                ipts: FloatArray = inter.reshape(-1, 2).astype(np.float64)
+                ipts[:, 0] += self.config.truck.deck_center_x_m
+                pts = truck.to_world(np.column_stack([ipts, np.full(len(ipts), plane_z)]))
+            p = self._poly_px(pts, c_R_w, w_t_c)
+            if p is not None:
+                polys.append(p)
+        _fill(self._light, polys, round(255.0 * self._ambient))
+
+    def _draw_truck(self, truck: TruckState, c_R_w: FloatArray, w_t_c: FloatArray
+                    ) -> FloatArray | None:
+        """Draw the truck boxes far to near; returns the deck top's pixel polygon if drawn."""
+        cam_t = truck.to_truck(w_t_c)
+        key = tuple(bool(cam_t[k] > v) for k, v in self._bounds)
+        order = self._order_cache.get(key)
+        if order is None:
+            order = _paint_order(self.boxes, cam_t)
+            if len(self._order_cache) < 4096:
+                self._order_cache[key] = order
+        w_R_t = truck.w_R_t()
+        lits = [(self._lambert(w_R_t @ np.eye(3)[k] * -1.0), self._lambert(w_R_t @ np.eye(3)[k]))
+                for k in range(3)]
+        # all corners at once: world -> camera -> pixels
+        pc = (truck.to_world(self._corners_t) - w_t_c) @ c_R_w.T
+        front = pc[:, 2] >= _NEAR_M
+        uvw = pc @ self.K.T
+        with np.errstate(divide="ignore", invalid="ignore"):
+            uv = uvw[:, :2] / uvw[:, 2:3] - 0.5
+        w, h = self.width_px, self.height_px
+        deck_poly: FloatArray | None = None
+        for i in order:
+            box = self.boxes[i]
+            sl = slice(8 * i, 8 * i + 8)
+            all_front = bool(front[sl].all())
+            if all_front:
+                bu = uv[sl]
+                if (bu[:, 0].max() < -1 or bu[:, 0].min() > w + 1 or bu[:, 1].max() < -1
+                        or bu[:, 1].min() > h + 1):
+                    continue  # outside the view
+            elif not front[sl].any():
+                continue
+            for axis in range(3):
+                for side in (0, 1):
+                    bound = box.hi_t_m[axis] if side else box.lo_t_m[axis]
+                    if (cam_t[axis] > bound) != bool(side):
+                        continue  # back face
+                    idx = list(_FACE_IDX[axis][side])
+                    if all_front:
+                        poly: FloatArray | None = uv[sl][idx]
+                    else:
+                        poly = self._poly_px(truck.to_world(self._corners_t[sl][idx]), c_R_w,
+                                             w_t_c)
+                    if poly is None:
+                        continue
+                    lit = lits[axis][side]
+                    if box.name == "deck" and axis == 2 and side == 1:
+                        if self._draw_deck_top(truck, c_R_w, w_t_c, poly):
+                            _fill(self._light, [poly], lit)
+                            deck_poly = poly
+                        continue
+                    fx = _fixed([poly])
+                    if fx:
+                        cv2.fillPoly(self._albedo, fx, box.albedo, cv2.LINE_AA, _SHIFT)
+                        cv2.fillPoly(self._light, fx, lit, cv2.LINE_AA, _SHIFT)
+        return deck_poly
+
+    def _draw_deck_top(self, truck: TruckState, c_R_w: FloatArray, w_t_c: FloatArray,
+                       poly: FloatArray) -> bool:
+        w, h = self.width_px, self.height_px
+        pts = poly
+        x0 = max(0, math.floor(pts[:, 0].min()) - 1)
+        y0 = max(0, math.floor(pts[:, 1].min()) - 1)
+        x1 = min(w, math.ceil(pts[:, 0].max()) + 2)
+        y1 = min(h, math.ceil(pts[:, 1].max()) + 2)
+        if x1 <= x0 or y1 <= y0:
+            return False
+        cfg = self.config.truck
+        w_R_d = truck.w_R_t()
+        w_t_d = truck.to_world(np.array([cfg.deck_center_x_m, 0.0, cfg.deck.height_m]))
+        H = self._T_half @ self._plane_homography(c_R_w, w_t_c, w_R_d, w_t_d)
+        T_roi = np.array([[1.0, 0.0, -x0], [0.0, 1.0, -y0], [0.0, 0.0, 1.0]])
+        M = T_roi @ H @ self._A_deck
+        roi_w, roi_h = x1 - x0, y1 - y0
+        # texture and coverage both warped with a zero border: bilinear sampling puts the
+        # coverage's 50 % level exactly on the deck's edge (premultiplied alpha compositing)
+        tex = cv2.warpPerspective(self.deck_texture, M, (roi_w, roi_h), flags=cv2.INTER_LINEAR,
+                                  borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        alpha = cv2.warpPerspective(self._deck_ones, M, (roi_w, roi_h), flags=cv2.INTER_LINEAR,
+                                    borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        if poly.shape[0] != 4:  # clipped by the near plane: drop mirrored samples behind
+            mask = np.zeros((roi_h, roi_w), np.uint8)
+            _fill(mask, [poly - np.array([x0, y0])], 255)
+            cv2.multiply(alpha, mask, dst=alpha, scale=1.0 / 255.0)
+        roi = self._albedo[y0:y1, x0:x1]
+        cv2.multiply(roi, cv2.bitwise_not(alpha), dst=roi, scale=1.0 / 255.0)
+        cv2.add(roi, tex, dst=roi)
+        return True
+
+    def _glare(self, truck: TruckState, c_R_w: FloatArray, w_t_c: FloatArray,
+               out: np.ndarray) -> None:
+        """Specular sun reflection on the deck (Gaussian spot, saturating)."""
+        cfg = self.config.truck
+        hgt = cfg.deck.height_m
+        s = self.sun_w
+        if w_t_c[2] <= hgt:
+            return
+        tpar = (w_t_c[2] - hgt) / s[2]
+        p = np.array([w_t_c[0] + tpar * s[0], w_t_c[1] + tpar * s[1], hgt])
+        pt = truck.to_truck(p)
+        rad = self.config.imaging.glare_radius_m
+        if not cfg.deck.contains_d(pt[0] - cfg.deck_center_x_m, pt[1], -2.0 * rad):
+            return
+        pc = c_R_w @ (p - w_t_c)
+        if pc[2] < _NEAR_M:
+            return
+        uv = self.K @ pc
+        u, v = uv[0] / uv[2] - 0.5, uv[1] / uv[2] - 0.5
+        sig = max(1.0, rad * self.camera.fx_px / pc[2])
+        r = int(3 * sig) + 1
+        w, h = self.width_px, self.height_px
+        x0, x1 = max(0, int(u) - r), min(w, int(u) + r + 1)
+        y0, y1 = max(0, int(v) - r), min(h, int(v) + r + 1)
+        if x1 <= x0 or y1 <= y0:
+            return
+        yy, xx = np.mgrid[y0:y1, x0:x1]
+        blob = self.config.imaging.glare_strength * np.exp(
+            -((xx - u) ** 2 + (yy - v) ** 2) / (2.0 * sig * sig))
+        # only on the deck: its polygon as a mask
+        wall = cfg.deck.corners_d_m() + np.array([cfg.deck_center_x_m, 0.0, hgt])
+        poly = self._poly_px(truck.to_world(wall), c_R_w, w_t_c)
+        if poly is None:
+            return
+        mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        _fill(mask, [poly - np.array([x0, y0])], 255)
+        add = np.clip(blob * (mask / 255.0), 0, 255).astype(np.uint8)
+        roi = out[y0:y1, x0:x1]
+        cv2.add(roi, add, dst=roi)
+
+    def _blur(self, img: np.ndarray, blur_px: tuple[float, float]) -> np.ndarray:
+        du, dv = blur_px
+        ln = math.hypot(du, dv)
+        k = int(min(31.0, math.ceil(ln))) | 1
+        kern = np.zeros((k, k), np.float32)
+        c = k // 2
+        ex, ey = du / ln, dv / ln
+        n = max(2, math.ceil(min(ln, 31.0) * 2))
+        for i in range(n):
+            f = (i / (n - 1) - 0.5) * min(ln, 31.0)
+            x, y = c + f * ex, c + f * ey
+            ix, iy = round(x), round(y)
+            if 0 <= ix < k and 0 <= iy < k:
+                kern[iy, ix] += 1.0
+        kern /= kern.sum()
+        return np.asarray(cv2.filter2D(img, -1, kern, borderType=cv2.BORDER_REPLICATE))
+
+
+# corner indices of each box face, bits (x, y, z) = (1, 2, 4); faces ordered as a loop
+_FACE_IDX: tuple[tuple[tuple[int, int, int, int], tuple[int, int, int, int]], ...] = (
+    ((0, 2, 6, 4), (1, 3, 7, 5)),  # x = lo, x = hi
+    ((0, 1, 5, 4), (2, 3, 7, 6)),  # y = lo, y = hi
+    ((0, 1, 3, 2), (4, 5, 7, 6)),  # z = lo, z = hi
+)
+
+
+def _paint_order(boxes: tuple[Box, ...], cam_t: FloatArray) -> list[int]:
+    """Far-to-near drawing order: topological sort of the pairwise separating-plane order.
+
+    Ties and (impossible for disjoint boxes, but guarded) cycles fall back to the farthest box
+    by centre distance.
+    """
+    n = len(boxes)
+    before: list[set[int]] = [set() for _ in range(n)]  # before[j]: boxes drawn before j
+    for i in range(n):
+        for j in range(i + 1, n):
+            o = _box_order(boxes[i], boxes[j], cam_t)
+            if o < 0:
+                before[j].add(i)
+            elif o > 0:
+                before[i].add(j)
+    dist = [float(np.sum((0.5 * (np.array(b.lo_t_m) + np.array(b.hi_t_m)) - cam_t) ** 2))
+            for b in boxes]
+    done: list[int] = []
+    left = set(range(n))
+    while left:
+        ready = [i for i in left if not (before[i] & left)]
+        pick = max(ready or left, key=lambda i: dist[i])
+        done.append(pick)
+        left.discard(pick)
+    return done
+
+
+def _box_order(a: Box, b: Box, cam_t: FloatArray) -> int:
+    """-1 if ``a`` must be drawn before ``b`` (``a`` is farther), +1 if after, 0 if unordered."""
+    for k in range(3):
+        if a.hi_t_m[k] <= b.lo_t_m[k] + 1e-9:  # a below b along k
+            return -1 if cam_t[k] > a.hi_t_m[k] else 1
+        if b.hi_t_m[k] <= a.lo_t_m[k] + 1e-9:
+            return 1 if cam_t[k] > b.hi_t_m[k] else -1
+    ca = 0.5 * (np.array(a.lo_t_m) + np.array(a.hi_t_m))
+    cb = 0.5 * (np.array(b.lo_t_m) + np.array(b.hi_t_m))
+    da, db = float(np.sum((ca - cam_t) ** 2)), float(np.sum((cb - cam_t) ** 2))
+    return -1 if da > db else (1 if da < db else 0)

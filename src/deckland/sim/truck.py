@@ -1,0 +1,253 @@
+"""The vehicle carrying the deck: body geometry (boxes), its motion along the road, ray casts.
+
+Truck frame ``T``: origin on the ground below the body centre, x forward (heading), y left,
+z up. The deck frame ``D`` (see :mod:`deckland.sim.deck`) sits at
+``(deck_center_x_m, 0, deck.height_m)`` in ``T`` with the same axes.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from deckland._validate import FloatArray
+from deckland.sim.config import TruckConfig
+from deckland.sim.world import Track
+
+
+@dataclass(frozen=True)
+class Box:
+    """Axis-aligned box in the truck frame.
+
+    Attributes:
+        name: Part name ("chassis", "cab", "wheel", "post", "deck").
+        lo_t_m: (3,) minimum corner, metres.
+        hi_t_m: (3,) maximum corner, metres.
+        albedo: Grey level of its faces (0-255).
+    """
+
+    name: str
+    lo_t_m: tuple[float, float, float]
+    hi_t_m: tuple[float, float, float]
+    albedo: int
+
+    def corners(self) -> FloatArray:
+        """(8, 3) corners in the truck frame; index bits (x, y, z) = (i & 1, i & 2, i & 4)."""
+        lo, hi = self.lo_t_m, self.hi_t_m
+        return np.array(
+            [[(hi if i & 1 else lo)[0], (hi if i & 2 else lo)[1], (hi if i & 4 else lo)[2]]
+             for i in range(8)]
+        )
+
+
+@lru_cache(maxsize=32)
+def truck_boxes(cfg: TruckConfig) -> tuple[Box, ...]:
+    """The truck body as boxes, the deck plate last (its top face is the textured deck)."""
+    hl, hw = 0.5 * cfg.length_m, 0.5 * cfg.width_m
+    d = cfg.deck
+    deck_lo_z = d.height_m - cfg.deck_thickness_m
+    boxes = [
+        Box("chassis", (-hl, -hw, cfg.chassis_bottom_m), (hl, hw, cfg.chassis_top_m), 70),
+        Box("cab", (hl - cfg.cab_length_m, -hw + 0.05, cfg.chassis_top_m),
+            (hl, hw - 0.05, cfg.cab_top_m), 115),
+    ]
+    wx = hl - 0.6
+    for sx in (-1.0, 1.0):
+        for sy in (-1.0, 1.0):
+            y0, y1 = sorted((sy * (hw - 0.32), sy * (hw - 0.04)))
+            boxes.append(Box("wheel", (sx * wx - 0.33, y0, 0.0), (sx * wx + 0.33, y1,
+                                                                   cfg.chassis_bottom_m), 28))
+    hs = 0.5 * d.side_m
+    for sx in (-1.0, 1.0):
+        for sy in (-1.0, 1.0):
+            px = cfg.deck_center_x_m + sx * (hs - 0.08)
+            py = sy * (min(hs, hw) - 0.08)
+            boxes.append(Box("post", (px - 0.03, py - 0.03, cfg.chassis_top_m),
+                             (px + 0.03, py + 0.03, deck_lo_z), 55))
+    boxes.append(Box("deck", (cfg.deck_center_x_m - hs, -hs, deck_lo_z),
+                     (cfg.deck_center_x_m + hs, hs, d.height_m), 190))
+    return tuple(boxes)
+
+
+@dataclass(frozen=True)
+class TruckState:
+    """Ground truth of the truck (never shown to controllers).
+
+    Attributes:
+        t_s: Time, seconds.
+        s_m: Arc length of the centreline point it is at, metres (wrapped).
+        position_w_m: (3,) truck-frame origin in ENU (on the ground), metres.
+        heading_rad: Yaw in ENU, radians.
+        velocity_w_mps: (3,) velocity of the truck frame origin, m/s.
+        yaw_rate_radps: Yaw rate, rad/s.
+        speed_mps: Speed along the road, m/s.
+    """
+
+    t_s: float
+    s_m: float
+    position_w_m: FloatArray
+    heading_rad: float
+    velocity_w_mps: FloatArray
+    yaw_rate_radps: float
+    speed_mps: float
+
+    def w_R_t(self) -> FloatArray:
+        """(3, 3) truck-to-world rotation."""
+        c, s = math.cos(self.heading_rad), math.sin(self.heading_rad)
+        return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+    def to_truck(self, p_w_m: FloatArray) -> FloatArray:
+        """World points (..., 3) to the truck frame."""
+        c, s = math.cos(self.heading_rad), math.sin(self.heading_rad)
+        d = np.asarray(p_w_m, dtype=np.float64) - self.position_w_m
+        out = np.empty_like(d)
+        out[..., 0] = c * d[..., 0] + s * d[..., 1]
+        out[..., 1] = -s * d[..., 0] + c * d[..., 1]
+        out[..., 2] = d[..., 2]
+        return out
+
+    def to_world(self, p_t_m: FloatArray) -> FloatArray:
+        """Truck-frame points (..., 3) to the world."""
+        c, s = math.cos(self.heading_rad), math.sin(self.heading_rad)
+        p = np.asarray(p_t_m, dtype=np.float64)
+        out = np.empty_like(p)
+        out[..., 0] = c * p[..., 0] - s * p[..., 1] + self.position_w_m[0]
+        out[..., 1] = s * p[..., 0] + c * p[..., 1] + self.position_w_m[1]
+        out[..., 2] = p[..., 2] + self.position_w_m[2]
+        return out
+
+    def point_velocity_w(self, p_w_m: FloatArray) -> FloatArray:
+        """(3,) world velocity of a point rigidly attached to the truck, m/s."""
+        r = np.asarray(p_w_m, dtype=np.float64) - self.position_w_m
+        w = self.yaw_rate_radps
+        out: FloatArray = self.velocity_w_mps + np.array([-w * r[1], w * r[0], 0.0])
+        return out
+
+
+def deck_center_w(state: TruckState, cfg: TruckConfig) -> FloatArray:
+    """(3,) world position of the deck centre (top surface), metres."""
+    return state.to_world(np.array([cfg.deck_center_x_m, 0.0, cfg.deck.height_m]))
+
+
+class Truck:
+    """A human-driven truck following the road centreline.
+
+    Speed varies slowly (Ornstein-Uhlenbeck, relative ``speed_variation_frac``) and the driver
+    wanders laterally (OU, ``lateral_wander_m``).
+
+    Args:
+        cfg: Truck parameters.
+        track: Road centreline.
+        rng: Random generator for speed and wander variation.
+    """
+
+    def __init__(self, cfg: TruckConfig, track: Track, rng: np.random.Generator) -> None:
+        self.cfg = cfg
+        self.track = track
+        self._rng = rng
+        self._s = cfg.start_s_m
+        self._t = 0.0
+        self._speed_x = 0.0  # OU state, unit variance
+        self._lat_x = 0.0
+        self._lat_prev = 0.0
+        self._noise = rng.standard_normal((4096, 2))
+        self._k = 0
+        self._state = self._make_state(0.0)
+
+    @property
+    def state(self) -> TruckState:
+        """Current truth state."""
+        return self._state
+
+    def _make_state(self, lat_rate: float) -> TruckState:
+        cfg = self.cfg
+        speed = max(0.0, cfg.speed_mps * (1.0 + cfg.speed_variation_frac * self._speed_x))
+        p, h = self.track.point_at(self._s)
+        lat = cfg.lateral_wander_m * self._lat_x
+        nx, ny = -math.sin(h), math.cos(h)
+        yaw_rate = speed * self.track.curvature_at(self._s)
+        heading = h + (math.atan2(lat_rate, speed) if speed > 0.1 else 0.0)
+        vel = np.array([speed * math.cos(h) + lat_rate * nx, speed * math.sin(h) + lat_rate * ny,
+                        0.0])
+        return TruckState(self._t, self._s % self.track.length_m,
+                          np.array([p[0] + lat * nx, p[1] + lat * ny, 0.0]), heading, vel,
+                          yaw_rate, speed)
+
+    def step(self, dt_s: float) -> TruckState:
+        """Advance by ``dt_s`` seconds and return the new state."""
+        cfg = self.cfg
+        if self._k >= self._noise.shape[0]:
+            self._noise = self._rng.standard_normal((4096, 2))
+            self._k = 0
+        n1, n2 = self._noise[self._k]
+        self._k += 1
+        a1 = dt_s / cfg.speed_variation_tau_s
+        self._speed_x += -a1 * self._speed_x + math.sqrt(2.0 * a1) * n1
+        a2 = dt_s / cfg.lateral_wander_tau_s
+        lat_old = cfg.lateral_wander_m * self._lat_x
+        self._lat_x += -a2 * self._lat_x + math.sqrt(2.0 * a2) * n2
+        lat_rate = (cfg.lateral_wander_m * self._lat_x - lat_old) / dt_s
+        # smooth the white-noise derivative (a driver does not jerk the wheel)
+        self._lat_prev += 0.02 * (lat_rate - self._lat_prev)
+        self._s += self._state.speed_mps * dt_s
+        self._t += dt_s
+        self._state = self._make_state(self._lat_prev)
+        return self._state
+
+
+def ray_cast(
+    origin_w_m: FloatArray,
+    direction_w: FloatArray,
+    truck: TruckState | None,
+    boxes: tuple[Box, ...],
+    max_range_m: float = math.inf,
+) -> tuple[float, str]:
+    """Distance along a ray to the first hit on the ground plane or a truck box.
+
+    Args:
+        origin_w_m: (3,) ray origin, ENU metres.
+        direction_w: (3,) unit direction, ENU.
+        truck: Truck pose (None: ground only).
+        boxes: Truck boxes (:func:`truck_boxes`).
+        max_range_m: Beyond this the ray is a miss.
+
+    Returns:
+        ``(range_m, what)``: ``what`` is "ground", a box name, or "none" (range inf).
+    """
+    ox, oy, oz = float(origin_w_m[0]), float(origin_w_m[1]), float(origin_w_m[2])
+    dx, dy, dz = float(direction_w[0]), float(direction_w[1]), float(direction_w[2])
+    best, what = math.inf, "none"
+    if dz < -1e-12:
+        t = -oz / dz
+        if t >= 0.0:
+            best, what = t, "ground"
+    if truck is not None:
+        c, s = math.cos(truck.heading_rad), math.sin(truck.heading_rad)
+        rx, ry = ox - float(truck.position_w_m[0]), oy - float(truck.position_w_m[1])
+        o = (c * rx + s * ry, -s * rx + c * ry, oz - float(truck.position_w_m[2]))
+        d = (c * dx + s * dy, -s * dx + c * dy, dz)
+        for box in boxes:
+            t0, t1 = 0.0, best
+            hit = True
+            for k in range(3):
+                if abs(d[k]) < 1e-12:
+                    if o[k] < box.lo_t_m[k] or o[k] > box.hi_t_m[k]:
+                        hit = False
+                        break
+                    continue
+                inv = 1.0 / d[k]
+                ta, tb = (box.lo_t_m[k] - o[k]) * inv, (box.hi_t_m[k] - o[k]) * inv
+                if ta > tb:
+                    ta, tb = tb, ta
+                t0, t1 = max(t0, ta), min(t1, tb)
+                if t0 > t1:
+                    hit = False
+                    break
+            if hit and t0 < best:
+                best, what = t0, box.name
+    if best > max_range_m:
+        return math.inf, "none"
+    return best, what
