@@ -3,8 +3,8 @@
 The dataclass is flat (``dataclasses.replace`` and keyword construction stay simple); the TOML
 file groups the same keys in tables (``[map]``, ``[trigger]``, ...) for reading only: the loader
 merges every table and rejects unknown or repeated keys, naming them. Degrees and km/h appear
-only in the file: a key ``foo_deg`` sets the field ``foo_rad`` and ``foo_kmh`` sets ``foo_mps``,
-converted once here (DESIGN.md, "Degrees only at the edges").
+only in the file: a key ``foo_deg`` sets the field ``foo_rad``, ``foo_degps`` sets ``foo_radps``
+and ``foo_kmh`` sets ``foo_mps``, converted once here (DESIGN.md, "Degrees only at the edges").
 """
 
 from __future__ import annotations
@@ -373,6 +373,9 @@ class MissionConfig:
             name, conv = key, value
             if key.endswith("_deg") and key[:-4] + "_rad" in names:
                 name, conv = key[:-4] + "_rad", math.radians(_number(value, f"{source}: {key}"))
+            elif key.endswith("_degps") and key[:-6] + "_radps" in names:
+                name = key[:-6] + "_radps"
+                conv = math.radians(_number(value, f"{source}: {key}"))
             elif key.endswith("_kmh") and key[:-4] + "_mps" in names:
                 name, conv = key[:-4] + "_mps", _number(value, f"{source}: {key}") / 3.6
             if name not in names:

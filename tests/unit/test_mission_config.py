@@ -1,0 +1,77 @@
+"""MissionConfig: defaults, TOML loading, validation naming the field."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import pytest
+
+from deckland.mission.config import MissionConfig, SwitchMode, load_mission_config
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def test_shipped_toml_equals_the_defaults() -> None:
+    loaded = load_mission_config(REPO / "configs" / "mission.toml")
+    default = MissionConfig()
+    for f in dataclasses.fields(MissionConfig):
+        a, b = getattr(loaded, f.name), getattr(default, f.name)
+        if isinstance(b, float):
+            assert a == pytest.approx(b, rel=1e-12), f.name
+        else:
+            assert a == b, f.name
+
+
+def test_units_are_converted_once() -> None:
+    cfg = MissionConfig.from_mapping(
+        {"map": {"road_direction_deg": 90.0, "hover_point_w_m": [3, -4]},
+         "estimator": {"truck_speed_prior_kmh": 36.0},
+         "limits": {"max_yaw_rate_degps": 180.0},
+         "catch_up": {"switch_mode": "time"}}
+    )
+    assert cfg.road_direction_rad == pytest.approx(math.pi / 2)
+    assert cfg.truck_speed_prior_mps == pytest.approx(10.0)
+    assert cfg.max_yaw_rate_radps == pytest.approx(math.pi)
+    assert cfg.hover_point_w_m == (3.0, -4.0)
+    assert cfg.switch_mode is SwitchMode.TIME
+    assert cfg.estimator_config().prior_velocity_w_mps == pytest.approx([0.0, 10.0], abs=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("data", "match"),
+    [
+        ({"servo": {"ibvs_gian": 1.0}}, "ibvs_gian"),
+        ({"a": {"ibvs_gain": 1.0}, "b": {"ibvs_gain": 2.0}}, "ibvs_gain"),
+        ({"road_direction_deg": 1.0, "road_direction_rad": 1.0}, "road_direction_rad"),
+        ({"ibvs_gain": -1.0}, "ibvs_gain"),
+        ({"switch_mode": "sometimes"}, "switch_mode"),
+        ({"trigger_drop_m": 2.0}, "trigger_drop_m"),
+        ({"hover_height_m": 2.0}, "hover_height_m"),
+        ({"contact_range_m": 0.9}, "contact_range_m"),
+        ({"max_retries": -1}, "max_retries"),
+        ({"gimbal_gain": 1.5}, "gimbal_gain"),
+    ],
+)
+def test_bad_values_name_the_field(data: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        MissionConfig.from_mapping(data)
+
+
+@pytest.mark.parametrize(
+    ("data", "match"),
+    [({"camera_trigger": 1}, "camera_trigger"), ({"trigger_confirm_readings": 2.5},
+                                                  "trigger_confirm_readings"),
+     ({"ibvs_gain": "fast"}, "ibvs_gain"), ({"hover_point_w_m": [1.0]}, "hover_point_w_m")],
+)
+def test_bad_types_name_the_field(data: dict, match: str) -> None:
+    with pytest.raises(TypeError, match=match):
+        MissionConfig.from_mapping(data)
+
+
+def test_invalid_toml_is_a_value_error(tmp_path: Path) -> None:
+    p = tmp_path / "bad.toml"
+    p.write_text("[map\nhover_height_m = 5", encoding="utf-8")
+    with pytest.raises(ValueError, match="invalid TOML"):
+        load_mission_config(p)

@@ -1,0 +1,373 @@
+"""State-machine transitions of MissionController on synthetic observations."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from deckland.camera import PinholeCamera
+from deckland.control.deck_geometry import camera_pose_world, project_circle
+from deckland.messages import (
+    CameraFrame,
+    Command,
+    DeckDetection,
+    GimbalAngles,
+    Observation,
+    Odometry,
+)
+from deckland.mission.config import MissionConfig, SwitchMode
+from deckland.mission.controller import MissionController, MissionPilot, MissionState
+from deckland.vision.features import Ellipse, ellipse_features_px
+
+CAM = PinholeCamera.from_diagonal_fov()
+B_T_C_M = np.array([0.10, 0.0, -0.12])
+DT = 1.0 / 30.0
+ROAD_RANGE = 4.9
+TRUCK_MPS = 15.0 / 3.6
+
+
+class ScriptedTracker:
+    """Returns whatever the test put in ``next`` (a detection, None, or an exception)."""
+
+    def __init__(self) -> None:
+        self.next: DeckDetection | Exception | None = None
+        self.calls = 0
+        self.resets = 0
+
+    def update(self, image: np.ndarray, t_s: float) -> DeckDetection | None:
+        self.calls += 1
+        if isinstance(self.next, Exception):
+            raise self.next
+        return self.next
+
+    def reset(self) -> None:
+        self.resets += 1
+
+
+def deck_detection(p_w: np.ndarray, yaw: float, pitch: float, deck_w: np.ndarray,
+                   t_s: float) -> DeckDetection | None:
+    g = GimbalAngles(0.0, pitch, 0.0)
+    pose = camera_pose_world(p_w, 0.0, 0.0, yaw, g, B_T_C_M)
+    ell = project_circle(CAM, pose, deck_w, 1.0)
+    if ell is None:
+        return None
+    e = Ellipse((float(ell.center_px[0]), float(ell.center_px[1])),
+                (float(ell.axes_px[0]), float(ell.axes_px[1])), float(ell.angle_deg))
+    return DeckDetection(t_s, np.array(ell.center_px), np.array(ell.axes_px),
+                         float(ell.angle_deg), 0.9, ellipse_features_px(e), g)
+
+
+class Rig:
+    def __init__(self, **overrides: object) -> None:
+        self.cfg = MissionConfig(**overrides)  # type: ignore[arg-type]
+        self.tracker = ScriptedTracker()
+        self.mc = MissionController(self.cfg, CAM, B_T_C_M, self.tracker)
+        self.t = 0.0
+        self.p = np.array([0.0, 0.0, 5.0])
+        self.v = np.zeros(3)
+        self.yaw = 0.0
+        self.pitch = math.pi / 2
+        self.ranges = np.full(3, ROAD_RANGE)
+        self.history: list[tuple[MissionState, Command]] = []
+
+    def tick(self, *, frame: bool = True, odom: bool = True, ranges: np.ndarray | None = None,
+             deck_rel: np.ndarray | None = None, n: int = 1):
+        out = None
+        for _ in range(n):
+            if deck_rel is not None:
+                self.tracker.next = deck_detection(self.p, self.yaw, self.pitch,
+                                                   self.p + deck_rel, self.t)
+            elif not isinstance(self.tracker.next, Exception):
+                self.tracker.next = None  # no deck in this frame
+            o = Odometry(self.t, self.p.copy(), self.v.copy(), 0.0, 0.0, self.yaw) if odom else None
+            fr = CameraFrame(np.zeros((2, 2), np.uint8), self.t,
+                             GimbalAngles(0.0, self.pitch, 0.0)) if frame else None
+            r = self.ranges if ranges is None else ranges
+            obs = Observation(self.t, o, np.asarray(r, float), self.t, fr,
+                              GimbalAngles(0.0, self.pitch, 0.0))
+            out = self.mc.update(obs)
+            self.history.append((out[0], Command(out[1], out[2])))
+            self.t += DT
+        assert out is not None
+        return out
+
+    @property
+    def state(self) -> MissionState:
+        return self.mc.state
+
+    def to_wait(self) -> None:
+        self.tick()
+        assert self.state is MissionState.WAIT_FOR_VEHICLE
+
+    def to_catch_up(self) -> None:
+        self.to_wait()
+        self.tick(n=8)
+        low = np.array([ROAD_RANGE - 1.5, ROAD_RANGE / math.cos(math.radians(30))] * 1 + [6.0])
+        self.tick(ranges=low, n=3)
+        assert self.state is MissionState.CATCH_UP
+
+    def to_servo(self, deck_rel=(0.5, 0.0, -3.5)) -> None:
+        self.to_catch_up()
+        self.tick(deck_rel=np.array(deck_rel), n=2)
+        assert self.state is MissionState.SERVO
+
+
+def test_goto_hover_waits_for_position_and_settled_speed() -> None:
+    rig = Rig(hover_point_w_m=(10.0, 0.0))
+    _, v, g = rig.tick()
+    assert rig.state is MissionState.GOTO_HOVER
+    assert v.vx_mps == pytest.approx(6.0)  # cruise toward the point ahead
+    assert g.pitch_rad == pytest.approx(math.pi / 2)
+    rig.p = np.array([10.2, 0.1, 5.1])
+    rig.v = np.array([1.0, 0.0, 0.0])  # still moving
+    rig.tick()
+    assert rig.state is MissionState.GOTO_HOVER
+    rig.v = np.zeros(3)
+    rig.tick()
+    assert rig.state is MissionState.WAIT_FOR_VEHICLE
+
+
+def test_no_odometry_means_hover_in_place() -> None:
+    rig = Rig(hover_point_w_m=(10.0, 0.0))
+    _, v, _ = rig.tick(odom=False)
+    assert rig.state is MissionState.GOTO_HOVER
+    assert v.as_array().tolist() == [0.0, 0.0, 0.0, 0.0]
+
+
+def test_laser_trigger_starts_catch_up_and_records_first_detection() -> None:
+    rig = Rig()
+    rig.to_wait()
+    rig.tick(n=8)
+    low = np.array([ROAD_RANGE - 1.5, ROAD_RANGE, ROAD_RANGE])
+    rig.tick(ranges=low, n=2)
+    assert rig.state is MissionState.WAIT_FOR_VEHICLE
+    t_fire = rig.t
+    _, v, _ = rig.tick(ranges=low)
+    assert rig.state is MissionState.CATCH_UP
+    assert rig.mc.first_detection_t_s == pytest.approx(t_fire)
+    assert rig.mc.tries == 1
+    assert rig.mc.last_trigger is not None and rig.mc.last_trigger.laser_name == "down"
+    # the deck is placed front_to_deck_m behind the laser hit: the UAV waits for it to come
+    deck = rig.mc.estimator.position_w_m(t_fire)
+    assert deck is not None and deck[0] == pytest.approx(-2.2)
+    assert 0.0 <= v.vx_mps < TRUCK_MPS
+
+
+def test_single_spike_does_not_trigger() -> None:
+    rig = Rig()
+    rig.to_wait()
+    rig.tick(n=8)
+    rig.tick(ranges=np.array([0.3, ROAD_RANGE, ROAD_RANGE]))
+    rig.tick(ranges=np.array([np.nan, np.inf, -1.0]))
+    rig.tick(n=10)
+    assert rig.state is MissionState.WAIT_FOR_VEHICLE
+    assert rig.mc.first_detection_t_s is None
+
+
+def test_camera_trigger() -> None:
+    rig = Rig()
+    rig.to_wait()
+    rig.tick(deck_rel=np.array([0.0, 0.0, -3.5]))
+    assert rig.state is MissionState.WAIT_FOR_VEHICLE
+    rig.tick(deck_rel=np.array([0.1, 0.0, -3.5]))
+    assert rig.state is MissionState.CATCH_UP
+
+
+def test_camera_trigger_can_be_disabled() -> None:
+    rig = Rig(camera_trigger=False)
+    rig.to_wait()
+    rig.tick(deck_rel=np.array([0.0, 0.0, -3.5]), n=5)
+    assert rig.state is MissionState.WAIT_FOR_VEHICLE
+
+
+def test_time_switch_after_t_a() -> None:
+    rig = Rig(switch_mode=SwitchMode.TIME, catch_up_time_s=1.0)
+    rig.to_catch_up()
+    rig.tick(n=29)  # no deck seen: still catching up before t_a
+    assert rig.state is MissionState.CATCH_UP
+    rig.tick(n=2)
+    assert rig.state is MissionState.SERVO
+
+
+def test_vision_switch_and_its_timeout() -> None:
+    rig = Rig(switch_mode=SwitchMode.VISION, catch_up_timeout_s=2.0)
+    rig.to_catch_up()
+    rig.tick(n=20)
+    assert rig.state is MissionState.CATCH_UP
+    rig.tick(deck_rel=np.array([2.0, 0.0, -3.5]))
+    assert rig.state is MissionState.CATCH_UP  # one detection is not enough
+    rig.tick(deck_rel=np.array([2.0, 0.0, -3.5]))
+    assert rig.state is MissionState.SERVO
+
+    rig2 = Rig(switch_mode=SwitchMode.VISION, catch_up_timeout_s=2.0)
+    rig2.to_catch_up()
+    rig2.tick(n=58)
+    assert rig2.state is MissionState.CATCH_UP
+    rig2.tick(n=3)
+    # aborted; already at the hover height, so the climb ends at once and the retry starts
+    assert MissionState.ABORT in [st for st, _ in rig2.history]
+    assert rig2.state is MissionState.GOTO_HOVER and rig2.mc.aborts == 1
+
+
+def test_servo_command_moves_toward_the_deck_with_feed_forward() -> None:
+    rig = Rig()
+    rig.to_servo()
+    _, v, g = rig.tick(deck_rel=np.array([1.0, 0.3, -3.5]))
+    assert rig.state is MissionState.SERVO
+    assert v.vx_mps > TRUCK_MPS * 0.9  # feed-forward plus the correction toward the deck
+    assert v.vy_mps > 0.0
+    assert v.vz_mps < 0.0
+    assert g.pitch_rad < math.pi / 2  # the gimbal looks ahead at the deck
+    assert rig.mc.telemetry is not None and math.isfinite(rig.mc.telemetry.feature_error_norm)
+
+
+def test_servo_holds_height_when_the_deck_is_far_to_the_side() -> None:
+    rig = Rig()
+    rig.to_servo(deck_rel=(6.0, 0.0, -3.5))
+    _, v, _ = rig.tick(deck_rel=np.array([6.0, 0.0, -3.5]), n=10)
+    assert v.vz_mps == pytest.approx(0.0)  # outside the descent cone
+
+
+def test_loss_high_aborts_after_timeout() -> None:
+    rig = Rig(loss_timeout_s=1.0)
+    rig.to_servo()
+    _, v, _ = rig.tick(n=25)  # 0.83 s without the deck
+    assert rig.state is MissionState.SERVO
+    # while lost it keeps the vehicle's velocity at constant height
+    assert v.vx_mps == pytest.approx(rig.mc.estimator.velocity_w_mps[0]) and v.vz_mps == 0.0
+    rig.tick(n=8)
+    assert MissionState.ABORT in [st for st, _ in rig.history[-8:]]
+    assert rig.mc.aborts == 1
+
+
+def test_loss_low_goes_blind_then_lidar_touchdown_then_landed() -> None:
+    rig = Rig(low_loss_timeout_s=0.1, safe_height_m=1.5)
+    rig.to_servo()
+    rig.p = np.array([rig.p[0], 0.0, 1.5 + 1.0])  # 1 m above the deck
+    rig.ranges = np.array([0.9, 1.1, 1.1])
+    rig.tick(deck_rel=np.array([0.0, 0.0, -1.0]))
+    assert rig.state is MissionState.SERVO
+    rig.tick(n=2)
+    assert rig.state is MissionState.SERVO
+    _, v, _ = rig.tick(n=2)
+    assert rig.state is MissionState.BLIND_FINAL
+    assert v.vz_mps == pytest.approx(-1.0)
+    assert v.vx_mps == pytest.approx(rig.mc.estimator.velocity_w_mps[0])  # keeps the deck's
+    assert v.vx_mps > 2.0
+    rig.ranges = np.array([0.55, 0.6, 0.6])  # lidar landing height over the deck
+    rig.p[2] = 1.5 + 0.65
+    _, v, _ = rig.tick()
+    assert rig.state is MissionState.TOUCHDOWN
+    assert v.vz_mps == pytest.approx(-2.0) and not v.motors_off
+    rig.v = np.array([TRUCK_MPS, 0.0, -1.5])
+    rig.tick(n=5)
+    assert rig.state is MissionState.TOUCHDOWN  # still descending
+    rig.v = np.array([TRUCK_MPS, 0.0, 0.0])  # on the deck: the descent stalls
+    rig.ranges = np.full(3, np.nan)  # below the lidar's minimum range
+    rig.tick(n=5)
+    assert rig.state is MissionState.LANDED
+    _, v, _ = rig.tick(ranges=np.array([9.0, 9.0, 9.0]), odom=False)
+    assert rig.state is MissionState.LANDED and v.motors_off
+    assert v.as_array().tolist() == [0.0] * 4
+
+
+def test_lidar_landing_height_from_servo_directly() -> None:
+    rig = Rig()
+    rig.to_servo()
+    rig.p[2] = 1.5 + 0.6
+    rig.tick(deck_rel=np.array([0.0, 0.0, -0.6]), ranges=np.array([0.5, 0.6, 0.6]))
+    assert rig.state is MissionState.TOUCHDOWN
+
+
+def test_ground_below_is_not_landing_height() -> None:
+    # a low UAV over the road (the lidar sees the ground, not the deck) never starts TOUCHDOWN
+    rig = Rig()
+    rig.to_servo()
+    rig.p[2] = 0.55
+    rig.tick(deck_rel=np.array([0.0, 0.0, 1.0]), ranges=np.array([0.45, 0.5, 0.5]), n=3)
+    assert rig.state is not MissionState.TOUCHDOWN
+
+
+def test_blind_final_timeout_aborts() -> None:
+    rig = Rig(blind_final_duration_s=0.5)
+    rig.to_servo()
+    rig.p[2] = 1.5 + 1.0
+    rig.tracker.next = None
+    rig.tick(n=5)
+    assert rig.state is MissionState.BLIND_FINAL
+    rig.tick(n=12)
+    assert rig.state is MissionState.BLIND_FINAL
+    rig.tick(n=4)
+    assert MissionState.ABORT in [st for st, _ in rig.history[-4:]]
+
+
+def test_abort_climbs_then_retries_until_exhausted() -> None:
+    rig = Rig(max_retries=1, loss_timeout_s=0.5)
+    rig.to_servo()
+    rig.p[2] = 3.0  # 1.5 m above the deck: a high loss
+    rig.tracker.next = None
+    rig.tick(n=20)
+    assert rig.state is MissionState.ABORT
+    _, v, g = rig.tick()
+    assert v.vz_mps == pytest.approx(2.0) and g.pitch_rad == pytest.approx(math.pi / 2)
+    rig.p = np.array([rig.p[0], 0.0, 4.6])
+    rig.tick()
+    assert rig.state is MissionState.GOTO_HOVER  # retry 1
+    rig.p = np.array([0.0, 0.0, 5.0])
+    rig.to_servo()
+    assert rig.mc.tries == 2
+    rig.p[2] = 3.0
+    rig.tracker.next = None
+    rig.tick(n=20)
+    assert rig.state is MissionState.ABORT
+    rig.p[2] = 5.0
+    rig.tick()
+    assert rig.state is MissionState.FAILED  # retries exhausted
+    assert rig.mc.aborts == 2
+    # FAILED is terminal: triggers are ignored, the UAV returns to the hover point
+    rig.p = np.array([5.0, 0.0, 5.0])
+    _, v, _ = rig.tick(ranges=np.array([1.0, 1.0, 1.0]), deck_rel=np.array([0.0, 0, -3.5]), n=5)
+    assert rig.state is MissionState.FAILED
+    assert v.vx_mps < 0.0
+
+
+def test_tracker_exception_is_a_missed_frame() -> None:
+    rig = Rig()
+    rig.to_wait()
+    rig.tracker.next = RuntimeError("detector crashed")
+    _, v, _ = rig.tick(n=3)
+    assert rig.state is MissionState.WAIT_FOR_VEHICLE
+    assert np.all(np.isfinite(v.as_array()))
+
+
+def test_time_going_backwards_does_not_advance_timers() -> None:
+    rig = Rig(switch_mode=SwitchMode.TIME, catch_up_time_s=1.0)
+    rig.to_catch_up()
+    clock = rig.mc.clock_s
+    rig.t -= 5.0  # the clock jumps back
+    rig.tick(n=10)
+    assert rig.mc.clock_s == pytest.approx(clock + 9 * DT)
+    assert rig.state is MissionState.CATCH_UP
+
+
+def test_pilot_wraps_the_controller_as_a_sim_controller() -> None:
+    rig = Rig()
+    pilot = MissionPilot(rig.mc)
+    obs = Observation(0.0, Odometry(0.0, np.array([0.0, 0.0, 5.0]), np.zeros(3), 0, 0, 0))
+    cmd = pilot.update(obs)
+    assert isinstance(cmd, Command)
+    assert rig.mc.state is MissionState.WAIT_FOR_VEHICLE
+    pilot.reset()
+    assert rig.mc.state is MissionState.GOTO_HOVER and rig.tracker.resets == 2
+
+
+def test_construction_checks() -> None:
+    with pytest.raises(TypeError, match="tracker"):
+        MissionController(MissionConfig(), CAM, B_T_C_M, object())  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="landing pose"):
+        MissionController(MissionConfig(landing_gimbal_pitch_rad=0.0), CAM, B_T_C_M,
+                          ScriptedTracker())
+    with pytest.raises(ValueError, match="b_t_c_m"):
+        MissionController(MissionConfig(), CAM, [0.0, 0.0], ScriptedTracker())
