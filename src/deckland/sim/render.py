@@ -57,6 +57,11 @@ _UAV_SHADOW_BODY: tuple[FloatArray, ...] = (
     ),
     np.array([[0.33, 0.02], [-0.33, 0.02], [-0.33, -0.02], [0.33, -0.02]]),
 )
+_UAV_SHADOW_ALL: FloatArray = np.vstack(_UAV_SHADOW_BODY)
+_UAV_SHADOW_SPANS: tuple[tuple[int, int], ...] = tuple(
+    (int(a), int(a) + len(sh)) for a, sh in zip(
+        np.cumsum([0] + [len(sh) for sh in _UAV_SHADOW_BODY])[:-1], _UAV_SHADOW_BODY, strict=True)
+)
 
 
 def camera_pose_w(
@@ -228,6 +233,18 @@ class Renderer:
         self.glare_active = bool(rng.random() < im.glare_probability)
         self._exposure_x = 0.0
         self._ground_light = self._lambert(np.array([0.0, 0.0, 1.0]))
+        fr = np.array([[cam.fx_px, 0.0, cam.cx_px], [-cam.fx_px, 0.0, cam.width_px - cam.cx_px],
+                       [0.0, cam.fy_px, cam.cy_px], [0.0, -cam.fy_px, cam.height_px - cam.cy_px]])
+        self._frustum_normals = fr / np.linalg.norm(fr, axis=1, keepdims=True)
+        # bounding sphere of the truck and its shadow: body half-diagonal plus shadow length
+        tc = config.truck
+        top = tc.deck.height_m
+        shadow_len = top / max(math.tan(im.sun_elevation_rad), 0.05)
+        self._shadow_shift = 0.5 * shadow_len * np.array([self.sun_w[0], self.sun_w[1], 0.0]) / (
+            max(1e-9, math.hypot(self.sun_w[0], self.sun_w[1])))
+        self._truck_radius = (math.sqrt((0.5 * tc.length_m + abs(tc.deck_center_x_m)) ** 2
+                                        + (0.5 * max(tc.width_m, tc.deck.side_m)) ** 2
+                                        + (0.5 * top + 0.1) ** 2) + 0.5 * shadow_len + 0.2)
 
     # ------------------------------------------------------------------ helpers
     def _lambert(self, normal_w: FloatArray) -> int:
@@ -283,6 +300,18 @@ class Renderer:
             return 0.0, 0.0
         return float(d[0]), float(d[1])
 
+    def _truck_sphere_centre(self, truck: TruckState) -> FloatArray:
+        c: FloatArray = truck.position_w_m + np.array([0.0, 0.0, 0.75]) - self._shadow_shift
+        return c
+
+    def _sphere_visible(self, centre_w: FloatArray, radius_m: float, c_R_w: FloatArray,
+                        w_t_c: FloatArray) -> bool:
+        """Whether a sphere may intersect the view frustum (conservative)."""
+        pc = c_R_w @ (np.asarray(centre_w, float) - w_t_c)
+        if pc[2] < -radius_m:
+            return False
+        return bool(np.all(self._frustum_normals @ pc >= -radius_m))
+
     # ------------------------------------------------------------------ rendering
     def render(
         self,
@@ -324,12 +353,18 @@ class Renderer:
         light.fill(self._ground_light)
         # sky: pixels whose ray does not descend
         self._fill_sky(R, t)
-        # shadows on the ground
+        # shadows on the ground (skip what cannot be in view)
+        if truck is not None and not self._sphere_visible(
+                self._truck_sphere_centre(truck), self._truck_radius, c_R_w, t):
+            truck = None
         if truck is not None:
             self._truck_shadows(truck, c_R_w, t)
         deck_plane = truck is not None and self._uav_shadow_on_deck(uav_position_w_m, truck)
-        if uav_position_w_m is not None and not deck_plane:
-            self._uav_shadow(uav_position_w_m, uav_yaw_rad, 0.0, c_R_w, t, None)
+        if uav_position_w_m is not None and not deck_plane and uav_position_w_m[2] > 0.0:
+            s_w = self.sun_w
+            centre = np.asarray(uav_position_w_m, float) - (uav_position_w_m[2] / s_w[2]) * s_w
+            if self._sphere_visible(centre, 0.8, c_R_w, t):
+                self._uav_shadow(uav_position_w_m, uav_yaw_rad, 0.0, c_R_w, t, None)
         deck_quad: np.ndarray | None = None
         if truck is not None:
             deck_quad = self._draw_truck(truck, c_R_w, t)
@@ -421,6 +456,21 @@ class Renderer:
         if uav_p[2] <= plane_z:
             return
         cy, sy = math.cos(yaw), math.sin(yaw)
+        shade = round(255.0 * self._ambient)
+        if truck is None:  # fast path on the ground: one batch projection, one fill
+            allp = _UAV_SHADOW_ALL
+            xy = np.column_stack([cy * allp[:, 0] - sy * allp[:, 1],
+                                  sy * allp[:, 0] + cy * allp[:, 1]]) + uav_p[:2]
+            xy -= ((uav_p[2] - plane_z) / s[2]) * s[np.newaxis, :2]
+            pc = (np.column_stack([xy, np.full(len(xy), plane_z)]) - w_t_c) @ c_R_w.T
+            if np.all(pc[:, 2] > _NEAR_M):
+                uvw = pc @ self.K.T
+                uv = uvw[:, :2] / uvw[:, 2:3] - 0.5
+                np.clip(uv, -1e5, 1e5, out=uv)
+                fx = np.round(uv * _SCALE).astype(np.int32)
+                cv2.fillPoly(self._light, [fx[a:b].reshape(-1, 1, 2) for a, b in _UAV_SHADOW_SPANS],
+                             shade, cv2.LINE_AA, _SHIFT)
+                return
         polys = []
         for shape in _UAV_SHADOW_BODY:
             xy = np.column_stack([cy * shape[:, 0] - sy * shape[:, 1],
@@ -443,7 +493,7 @@ class Renderer:
             p = self._poly_px(pts, c_R_w, w_t_c)
             if p is not None:
                 polys.append(p)
-        _fill(self._light, polys, round(255.0 * self._ambient))
+        _fill(self._light, polys, shade)
 
     def _draw_truck(self, truck: TruckState, c_R_w: FloatArray, w_t_c: FloatArray
                     ) -> FloatArray | None:

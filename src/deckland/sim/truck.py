@@ -155,16 +155,18 @@ class Truck:
         self._lat_prev = 0.0
         self._noise = rng.standard_normal((4096, 2))
         self._k = 0
-        self._state = self._make_state(0.0)
+        self._state: TruckState | None = self._make_state(0.0)
 
     @property
     def state(self) -> TruckState:
-        """Current truth state."""
+        """Current truth state (built lazily after each step)."""
+        if self._state is None:
+            self._state = self._make_state(self._lat_prev)
         return self._state
 
     def _make_state(self, lat_rate: float) -> TruckState:
         cfg = self.cfg
-        speed = max(0.0, cfg.speed_mps * (1.0 + cfg.speed_variation_frac * self._speed_x))
+        speed = self._speed()
         p, h = self.track.point_at(self._s)
         lat = cfg.lateral_wander_m * self._lat_x
         nx, ny = -math.sin(h), math.cos(h)
@@ -176,8 +178,8 @@ class Truck:
                           np.array([p[0] + lat * nx, p[1] + lat * ny, 0.0]), heading, vel,
                           yaw_rate, speed)
 
-    def step(self, dt_s: float) -> TruckState:
-        """Advance by ``dt_s`` seconds and return the new state."""
+    def step(self, dt_s: float) -> None:
+        """Advance by ``dt_s`` seconds (read :attr:`state` for the new state)."""
         cfg = self.cfg
         if self._k >= self._noise.shape[0]:
             self._noise = self._rng.standard_normal((4096, 2))
@@ -192,10 +194,13 @@ class Truck:
         lat_rate = (cfg.lateral_wander_m * self._lat_x - lat_old) / dt_s
         # smooth the white-noise derivative (a driver does not jerk the wheel)
         self._lat_prev += 0.02 * (lat_rate - self._lat_prev)
-        self._s += self._state.speed_mps * dt_s
+        self._s += self._speed() * dt_s
         self._t += dt_s
-        self._state = self._make_state(self._lat_prev)
-        return self._state
+        self._state = None
+
+    def _speed(self) -> float:
+        cfg = self.cfg
+        return max(0.0, cfg.speed_mps * (1.0 + cfg.speed_variation_frac * self._speed_x))
 
 
 def ray_cast(

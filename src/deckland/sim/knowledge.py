@@ -1,0 +1,77 @@
+"""Static knowledge a mission may be given: calibration, the track map, sensor mounting.
+
+None of this is live truth: it is what a team knows before the flight (camera calibration and
+mount, where the road is, how the lasers are mounted, the deck's published dimensions, the
+vehicle's limits). ``eval`` hands it to the mission; the simulator never passes truth.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from deckland._validate import FloatArray
+from deckland.camera import PinholeCamera
+from deckland.sim.config import GimbalMode, SimConfig
+from deckland.sim.deck import DeckGeometry
+from deckland.sim.sensors import laser_directions_b
+from deckland.sim.world import Track
+
+
+@dataclass(frozen=True)
+class StaticKnowledge:
+    """Calibration and map.
+
+    Attributes:
+        camera: Camera intrinsics.
+        b_t_c_m: (3,) camera optical centre in the body frame, metres.
+        gimbal_mode: Stabilised gimbal or fixed camera.
+        fixed_pitch_rad: Mount pitch of a fixed camera (positive down), radians.
+        laser_directions_b: (3, 3) unit directions (rows: down, left, right) in the body frame.
+        laser_tilt_rad: Roll of the side lasers, radians.
+        b_t_l_m: (3,) laser origin in the body frame, metres.
+        track: The road map (centreline of the figure 8).
+        road_width_m: Road width, metres.
+        deck: Published deck dimensions (height above ground included).
+        control_hz: Rate at which the controller is called.
+        camera_hz: Camera frame rate.
+        max_horizontal_speed_mps: Vehicle limit, m/s.
+        max_vertical_speed_mps: Vehicle limit, m/s.
+        max_yaw_rate_radps: Vehicle limit, rad/s.
+    """
+
+    camera: PinholeCamera
+    b_t_c_m: tuple[float, float, float]
+    gimbal_mode: GimbalMode
+    fixed_pitch_rad: float
+    laser_directions_b: FloatArray
+    laser_tilt_rad: float
+    b_t_l_m: tuple[float, float, float]
+    track: Track
+    road_width_m: float
+    deck: DeckGeometry
+    control_hz: float
+    camera_hz: float
+    max_horizontal_speed_mps: float
+    max_vertical_speed_mps: float
+    max_yaw_rate_radps: float
+
+
+def static_knowledge(config: SimConfig) -> StaticKnowledge:
+    """What the mission may know about a simulated scenario before it flies."""
+    return StaticKnowledge(
+        camera=config.camera.camera,
+        b_t_c_m=config.camera.b_t_c_m,
+        gimbal_mode=config.gimbal.mode,
+        fixed_pitch_rad=config.gimbal.fixed_pitch_rad,
+        laser_directions_b=laser_directions_b(config.lasers.tilt_rad),
+        laser_tilt_rad=config.lasers.tilt_rad,
+        b_t_l_m=config.lasers.b_t_l_m,
+        track=Track.from_config(config.world),
+        road_width_m=config.world.road_width_m,
+        deck=config.truck.deck,
+        control_hz=config.control_hz,
+        camera_hz=config.camera.rate_hz,
+        max_horizontal_speed_mps=config.multirotor.max_horizontal_speed_mps,
+        max_vertical_speed_mps=config.multirotor.max_vertical_speed_mps,
+        max_yaw_rate_radps=config.multirotor.max_yaw_rate_radps,
+    )

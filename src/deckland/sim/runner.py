@@ -1,0 +1,377 @@
+"""The closed-loop runner: fixed-rate physics, sensors at their own rates, the controller.
+
+Sensors run at their rates and latencies, the controller at the control rate; truth is
+recorded beside the observations.
+
+A trial is a pure function of ``(config, controller, seed, duration)``: every random component
+draws from its own generator spawned from ``SeedSequence(seed)``, so the same seed gives an
+identical :class:`SimResult` (and dataframe).
+
+Per physics step ``k`` (``t = k / physics_hz``):
+
+1. if ``k`` is a sensor's sample step, the sensor samples the current truth (the camera renders
+   the frame exposed now) and queues the reading for delivery after its latency;
+2. if ``k`` is a control step, readings due by now are delivered, an
+   :class:`~deckland.messages.Observation` is built from them (sensor data only), the controller
+   is called, its command enters the command delay line, and a :class:`TickRecord` is stored;
+3. the truck, wind, multirotor (with the command due now) and gimbal advance by one step;
+4. contact rules are checked (:mod:`deckland.sim.contact`).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field, fields
+from typing import Protocol
+
+import numpy as np
+import pandas as pd
+
+from deckland.messages import (
+    CameraFrame,
+    Command,
+    GimbalAngles,
+    Observation,
+    Odometry,
+)
+from deckland.sim.config import SimConfig
+from deckland.sim.contact import ContactChecker, ContactEvent, ContactOutcome, CrashCause
+from deckland.sim.dynamics import Gimbal, Multirotor, Wind
+from deckland.sim.render import Renderer, camera_pose_w
+from deckland.sim.sensors import Lasers, OdometrySensor
+from deckland.sim.truck import Truck, deck_center_w, truck_boxes
+from deckland.sim.world import Track
+
+log = logging.getLogger(__name__)
+
+
+class Controller(Protocol):
+    """Anything the simulator can fly: sees only observations, returns commands."""
+
+    def update(self, observation: Observation) -> Command:
+        """One control tick."""
+        ...
+
+
+@dataclass(frozen=True)
+class TickRecord:
+    """One control tick: truth, what the controller observed, and its command (flat, SI).
+
+    Truth columns start with ``uav_``, ``truck_``, ``deck_``, ``wind_``, ``gimbal_``;
+    observation columns with ``odom_``, ``laser_``, ``frame_``; command columns with ``cmd_``.
+    """
+
+    t_s: float
+    uav_x_m: float
+    uav_y_m: float
+    uav_z_m: float
+    uav_vx_mps: float
+    uav_vy_mps: float
+    uav_vz_mps: float
+    uav_roll_rad: float
+    uav_pitch_rad: float
+    uav_yaw_rad: float
+    uav_yaw_rate_radps: float
+    truck_x_m: float
+    truck_y_m: float
+    truck_heading_rad: float
+    truck_vx_mps: float
+    truck_vy_mps: float
+    truck_speed_mps: float
+    truck_s_m: float
+    deck_x_m: float
+    deck_y_m: float
+    deck_z_m: float
+    deck_vx_mps: float
+    deck_vy_mps: float
+    wind_x_mps: float
+    wind_y_mps: float
+    wind_z_mps: float
+    gimbal_pitch_rad: float
+    odom_valid: bool
+    odom_x_m: float
+    odom_y_m: float
+    odom_z_m: float
+    odom_vx_mps: float
+    odom_vy_mps: float
+    odom_vz_mps: float
+    odom_yaw_rad: float
+    laser_down_m: float
+    laser_left_m: float
+    laser_right_m: float
+    laser_t_s: float
+    frame_arrived: bool
+    frame_seq: int
+    frame_t_s: float
+    cmd_vx_mps: float
+    cmd_vy_mps: float
+    cmd_vz_mps: float
+    cmd_yaw_rate_radps: float
+    cmd_motors_off: bool
+    cmd_gimbal_pitch_rad: float
+
+
+_COLUMNS = tuple(f.name for f in fields(TickRecord))
+
+
+@dataclass
+class SimResult:
+    """Outcome and records of one simulated trial.
+
+    Attributes:
+        outcome: How the flight ended (``NONE`` if it was still flying at the end).
+        cause: Crash cause (``NONE`` unless crashed).
+        touchdown_t_s: Time of the contact event, seconds (NaN if none).
+        touchdown_offset_m: Horizontal distance UAV centre to deck centre at contact, metres.
+        touchdown_rel_speed_mps: Speed relative to the contacted surface at contact, m/s.
+        touchdown_rel_vertical_mps: Vertical part (positive = descending), m/s.
+        touchdown_rel_horizontal_mps: Horizontal part, m/s.
+        seed: The trial's seed.
+        sim_time_s: Simulated time at the end, seconds.
+        ticks: One record per control tick.
+        video: ``(t_s, image)`` of every rendered frame when ``record_video`` was set.
+        frames_rendered: Number of camera frames rendered.
+        wall_time_s: Wall-clock duration of the run, seconds.
+    """
+
+    outcome: ContactOutcome
+    cause: CrashCause
+    touchdown_t_s: float
+    touchdown_offset_m: float
+    touchdown_rel_speed_mps: float
+    touchdown_rel_vertical_mps: float
+    touchdown_rel_horizontal_mps: float
+    seed: int
+    sim_time_s: float
+    ticks: list[TickRecord] = field(default_factory=list)
+    video: list[tuple[float, np.ndarray]] = field(default_factory=list)
+    frames_rendered: int = 0
+    wall_time_s: float = math.nan
+
+    def to_dataframe(self) -> pd.DataFrame:
+        """One row per control tick, flat columns with units in their names."""
+        rows = [tuple(getattr(r, c) for c in _COLUMNS) for r in self.ticks]
+        return pd.DataFrame.from_records(rows, columns=list(_COLUMNS))
+
+
+@dataclass
+class _Pending:
+    """Sensor readings waiting out their latency (private plumbing)."""
+
+    odometry: deque[tuple[int, Odometry]] = field(default_factory=deque)
+    lasers: deque[tuple[int, float, np.ndarray]] = field(default_factory=deque)
+    frames: deque[tuple[int, CameraFrame]] = field(default_factory=deque)
+    commands: deque[tuple[int, Command]] = field(default_factory=deque)
+
+
+def run_simulation(
+    config: SimConfig,
+    controller: Controller,
+    seed: int,
+    duration_s: float,
+    *,
+    record_video: bool = False,
+    stop_on_contact: bool = True,
+    progress: Callable[[float], None] | None = None,
+) -> SimResult:
+    """Fly ``controller`` in the simulated scenario for ``duration_s`` seconds.
+
+    Args:
+        config: Scenario.
+        controller: Called at ``config.control_hz`` with an :class:`Observation`.
+        seed: Trial seed (>= 0); same seed, same result.
+        duration_s: Simulated duration, seconds.
+        record_video: Keep every rendered frame in :attr:`SimResult.video`.
+        stop_on_contact: End at the first contact event; otherwise a landed UAV rides on the
+            deck (magnets hold) and a crashed/off-deck UAV stays where it stopped.
+        progress: Called with the completed fraction (0..1) about once per simulated second.
+
+    Returns:
+        The trial's :class:`SimResult`.
+
+    Raises:
+        ValueError: If ``seed`` is negative or ``duration_s`` is not positive.
+    """
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise ValueError(f"seed: must be a non-negative integer, got {seed!r}")
+    if not (isinstance(duration_s, int | float) and math.isfinite(duration_s)
+            and duration_s > 0):
+        raise ValueError(f"duration_s: must be a positive number, got {duration_s!r}")
+    wall0 = time.perf_counter()
+    ss = np.random.SeedSequence(int(seed))
+    (g_truck, g_wind, g_gimbal, g_lasers, g_odom, g_render) = (
+        np.random.default_rng(s) for s in ss.spawn(6))
+    dt = config.physics_dt_s
+    n_steps = round(duration_s * config.physics_hz)
+    k_ctrl = config.steps_per(config.control_hz)
+    k_cam = config.steps_per(config.camera.rate_hz)
+    k_las = config.steps_per(config.lasers.rate_hz)
+    k_odo = config.steps_per(config.odometry.rate_hz)
+    lat_cam = round(config.camera.latency_s * config.physics_hz)
+    lat_las = round(config.lasers.latency_s * config.physics_hz)
+    lat_odo = round(config.odometry.latency_s * config.physics_hz)
+    lat_cmd = round(config.multirotor.command_latency_s * config.physics_hz)
+    k_blur = max(1, round(config.imaging.exposure_time_s * config.physics_hz))
+
+    track = Track.from_config(config.world)
+    truck = Truck(config.truck, track, g_truck)
+    boxes = truck_boxes(config.truck)
+    uav = Multirotor(config.multirotor)
+    gimbal = Gimbal(config.gimbal, g_gimbal)
+    wind = Wind(config.wind, g_wind)
+    lasers = Lasers(config.lasers, boxes, g_lasers)
+    odo = OdometrySensor(config.odometry, g_odom)
+    renderer = Renderer(config, g_render)
+    contact = ContactChecker(config.contact, config.multirotor, config.truck, boxes)
+    b_t_c = np.array(config.camera.b_t_c_m)
+
+    pend = _Pending()
+    exposure_start: tuple[np.ndarray, np.ndarray, float, GimbalAngles] | None = None
+    low_z = (config.truck.deck.height_m + 0.05 + config.multirotor.leg_depth_m
+             + config.multirotor.leg_half_span_m)
+    result = SimResult(ContactOutcome.NONE, CrashCause.NONE, math.nan, math.nan, math.nan,
+                       math.nan, math.nan, int(seed), 0.0)
+    last_odom: Odometry | None = None
+    last_laser = np.full(3, np.nan)
+    last_laser_t = math.nan
+    active_cmd = Command()
+    wind_now = (0.0, 0.0, 0.0)
+    seq = 0
+    event: ContactEvent | None = None
+    attached: tuple[np.ndarray, float] | None = None  # (position in truck frame, yaw offset)
+    frozen = False
+    next_progress = config.physics_hz
+
+    for k in range(n_steps + 1):
+        t = k * dt
+        need = (k % k_odo == 0 or k % k_las == 0 or k % k_cam == 0 or k % k_ctrl == 0
+                or (k + k_blur) % k_cam == 0)
+        if need:
+            w_R_b = uav.w_R_b()
+            pos = np.array(uav.p)
+            g_true = gimbal.angles(w_R_b, uav.yaw)
+            if (k + k_blur) % k_cam == 0:
+                exposure_start = (pos, w_R_b, uav.yaw, g_true)
+        # 1. sensors sample the truth now
+        if k % k_odo == 0:
+            pend.odometry.append((k + lat_odo, odo.measure(t, pos, np.array(uav.v), w_R_b)))
+        if k % k_las == 0:
+            pend.lasers.append((k + lat_las, t, lasers.measure(pos, w_R_b, truck.state)))
+        if k % k_cam == 0:
+            w_R_c, w_t_c = camera_pose_w(pos, w_R_b, uav.yaw, g_true, b_t_c)
+            blur = (0.0, 0.0)
+            if exposure_start is not None and config.imaging.motion_blur:
+                p0, R0, y0, g0 = exposure_start
+                w_R_c0, w_t_c0 = camera_pose_w(p0, R0, y0, g0, b_t_c)
+                blur = renderer.motion_blur_px(w_R_c0, w_t_c0, w_R_c, w_t_c)
+            img = renderer.render(w_R_c, w_t_c, truck.state, uav_position_w_m=pos,
+                                  uav_yaw_rad=uav.yaw, blur_px=blur)
+            result.frames_rendered += 1
+            if record_video:
+                result.video.append((t, img))
+            pend.frames.append((k + lat_cam, CameraFrame(img, t, gimbal.measured(g_true), seq)))
+            seq += 1
+        # 2. control tick
+        if k % k_ctrl == 0:
+            while pend.odometry and pend.odometry[0][0] <= k:
+                last_odom = pend.odometry.popleft()[1]
+            while pend.lasers and pend.lasers[0][0] <= k:
+                _, last_laser_t, last_laser = pend.lasers.popleft()
+            frame: CameraFrame | None = None
+            while pend.frames and pend.frames[0][0] <= k:
+                frame = pend.frames.popleft()[1]
+            obs = Observation(t, last_odom, last_laser.copy(), last_laser_t, frame,
+                              gimbal.measured(g_true))
+            cmd = controller.update(obs)
+            if not isinstance(cmd, Command):
+                raise TypeError(f"controller.update: must return a Command, got {cmd!r}")
+            pend.commands.append((k + lat_cmd, cmd))
+            result.ticks.append(_record(t, uav, w_R_b, truck, config, wind_now, gimbal,
+                                        last_odom, last_laser, last_laser_t, frame, cmd))
+        if event is not None and stop_on_contact:
+            break
+        if k == n_steps:
+            break
+        # 3. advance the world
+        while pend.commands and pend.commands[0][0] <= k:
+            active_cmd = pend.commands.popleft()[1]
+        truck.step(dt)
+        v = active_cmd.velocity
+        if attached is not None:
+            st = truck.state
+            p_att = st.to_world(attached[0])
+            uav.p = [float(x) for x in p_att]
+            vw = st.point_velocity_w(p_att)
+            uav.v = [float(x) for x in vw]
+            uav.yaw = math.remainder(st.heading_rad + attached[1], 2 * math.pi)
+        elif not frozen:
+            airspeed = math.hypot(uav.v[0] - wind_now[0], uav.v[1] - wind_now[1])
+            wind_now = wind.step(dt, airspeed)
+            uav.step(dt, (v.vx_mps, v.vy_mps, v.vz_mps, v.yaw_rate_radps), v.motors_off,
+                     wind_now)
+        gimbal.step(dt, active_cmd.gimbal.pitch_rad)
+        # 4. contact
+        if event is None and uav.p[2] < low_z:
+            ev = contact.check(np.array(uav.p), np.array(uav.v), uav.w_R_b(),
+                               truck.state)
+            if ev is not None:
+                event = ev
+                result.outcome, result.cause = ev.outcome, ev.cause
+                result.touchdown_t_s = (k + 1) * dt
+                result.touchdown_offset_m = ev.offset_m
+                result.touchdown_rel_speed_mps = ev.rel_speed_mps
+                result.touchdown_rel_vertical_mps = ev.rel_vertical_speed_mps
+                result.touchdown_rel_horizontal_mps = ev.rel_horizontal_speed_mps
+                log.debug("contact at t=%.3f s: %s (%s)", result.touchdown_t_s,
+                          ev.outcome.value, ev.cause.value)
+                if ev.outcome is ContactOutcome.LANDED:
+                    st = truck.state
+                    p_t = st.to_truck(np.array(uav.p))
+                    p_t[2] = config.truck.deck.height_m + config.multirotor.leg_depth_m
+                    attached = (p_t, uav.yaw - st.heading_rad)
+                else:
+                    frozen = True
+                    uav.v = [0.0, 0.0, 0.0]
+                    uav.p[2] = max(uav.p[2], config.multirotor.leg_depth_m)
+        if progress is not None and k >= next_progress:
+            progress(min(1.0, k / n_steps))
+            next_progress += config.physics_hz
+    result.sim_time_s = result.ticks[-1].t_s if result.ticks else 0.0
+    result.wall_time_s = time.perf_counter() - wall0
+    if progress is not None:
+        progress(1.0)
+    return result
+
+
+def _record(t: float, uav: Multirotor, w_R_b: np.ndarray, truck: Truck, config: SimConfig,
+            wind_now: tuple[float, float, float], gimbal: Gimbal, odom: Odometry | None,
+            laser: np.ndarray, laser_t: float, frame: CameraFrame | None, cmd: Command
+            ) -> TickRecord:
+    st = truck.state
+    dc = deck_center_w(st, config.truck)
+    dv = st.point_velocity_w(dc)
+    # roll/pitch/yaw from w_R_b without the validation overhead
+    pitch = math.asin(max(-1.0, min(1.0, -float(w_R_b[2, 0]))))
+    roll = math.atan2(float(w_R_b[2, 1]), float(w_R_b[2, 2]))
+    nan = math.nan
+    o = odom
+    v = cmd.velocity
+    return TickRecord(
+        t, uav.p[0], uav.p[1], uav.p[2], uav.v[0], uav.v[1], uav.v[2], roll, pitch, uav.yaw,
+        uav.yaw_rate, float(st.position_w_m[0]), float(st.position_w_m[1]), st.heading_rad,
+        float(st.velocity_w_mps[0]), float(st.velocity_w_mps[1]), st.speed_mps, st.s_m,
+        float(dc[0]), float(dc[1]), float(dc[2]), float(dv[0]), float(dv[1]),
+        wind_now[0], wind_now[1], wind_now[2], gimbal.pitch_rad,
+        o is not None,
+        float(o.position_w_m[0]) if o else nan, float(o.position_w_m[1]) if o else nan,
+        float(o.position_w_m[2]) if o else nan, float(o.velocity_w_mps[0]) if o else nan,
+        float(o.velocity_w_mps[1]) if o else nan, float(o.velocity_w_mps[2]) if o else nan,
+        o.yaw_rad if o else nan,
+        float(laser[0]), float(laser[1]), float(laser[2]), laser_t,
+        frame is not None, frame.seq if frame else -1, frame.t_s if frame else nan,
+        v.vx_mps, v.vy_mps, v.vz_mps, v.yaw_rate_radps, v.motors_off, cmd.gimbal.pitch_rad,
+    )
