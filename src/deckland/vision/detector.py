@@ -77,10 +77,16 @@ class DetectorParams:
             cross; a thinner cross only raises it).
         min_confidence: Detections scoring below this are dropped.
         max_candidates: At most this many fitted candidates (largest first) are checked.
+        full_resolution_fallback: When the shrunk image gives no deck, search once more at
+            full resolution for small decks (a steep view's minor axis below ~20 px, where the
+            shrunk image merges the ring with the square's dark edge).
+        full_resolution_max_axis_px: Largest minor axis (pixels) accepted in that last pass.
+        full_resolution_offset: Threshold offset of that pass (higher: full-resolution texture
+            gives many more blobs).
     """
 
     downscale: int = 2
-    threshold_block_px: int = 25
+    threshold_block_px: int = 15
     threshold_offsets: tuple[float, ...] = (20.0, 10.0)
     min_contour_points: int = 16
     min_axis_px: float = 12.0
@@ -97,6 +103,9 @@ class DetectorParams:
     min_disk_fraction: float = 0.45
     min_confidence: float = 0.2
     max_candidates: int = 12
+    full_resolution_fallback: bool = True
+    full_resolution_max_axis_px: float = 40.0
+    full_resolution_offset: float = 30.0
 
     def __post_init__(self) -> None:
         positive_int(self.downscale, "downscale")
@@ -124,6 +133,8 @@ class DetectorParams:
         float_in_range(self.min_disk_fraction, "min_disk_fraction", 0.0, 1.0)
         float_in_range(self.min_confidence, "min_confidence", 0.0, 1.0)
         positive_int(self.max_candidates, "max_candidates")
+        positive_float(self.full_resolution_max_axis_px, "full_resolution_max_axis_px")
+        positive_float(self.full_resolution_offset, "full_resolution_offset")
 
 
 # --------------------------------------------------------------------------------------------
@@ -322,7 +333,11 @@ def _contour_point_sets(
 
 
 def find_candidates(
-    small: GrayImage, params: DetectorParams, offset: float, scale: int
+    small: GrayImage,
+    params: DetectorParams,
+    offset: float,
+    scale: int,
+    max_minor_px: float | None = None,
 ) -> list[RotatedRect]:
     """Ellipse candidates (search-scale coordinates), largest first.
 
@@ -331,14 +346,18 @@ def find_candidates(
         params: Detector parameters.
         offset: Threshold offset below the local mean, grey levels.
         scale: Shrink factor of ``small`` relative to full resolution.
+        max_minor_px: If given, only candidates with a smaller minor axis (full-resolution
+            pixels) are kept.
     """
     h, w = small.shape
+    # The window covers the same full-resolution area at every scale.
+    block = max(3, (params.threshold_block_px * params.downscale) // scale) | 1
     dark = cv2.adaptiveThreshold(
         small,
         255,
         cv2.ADAPTIVE_THRESH_MEAN_C,
         cv2.THRESH_BINARY_INV,
-        params.threshold_block_px,
+        block,
         offset,
     )
     contours, hierarchy = cv2.findContours(dark, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
@@ -346,14 +365,15 @@ def find_candidates(
         return []
     hier = np.asarray(hierarchy).reshape(-1, 4)
     min_axis = params.min_axis_px / scale
+    max_bbox = math.inf if max_minor_px is None else 1.5 * max_minor_px / scale + 2.0
     max_axis = params.max_axis_px * math.hypot(w, h)
     min_points = params.min_contour_points
     out: list[tuple[float, RotatedRect]] = []
-    for i, cnt in enumerate(contours):
-        if hier[i][3] != -1 or cnt.shape[0] < min_points:
-            continue
+    lengths = np.fromiter((c.shape[0] for c in contours), dtype=np.int64, count=len(contours))
+    for i in np.flatnonzero((hier[:, 3] == -1) & (lengths >= min_points)):
+        cnt = contours[i]
         bx, by, bw, bh = cv2.boundingRect(cnt)
-        if max(bw, bh) < min_axis:
+        if max(bw, bh) < min_axis or min(bw, bh) > max_bbox:
             continue
         closed = bx > 0 and by > 0 and bx + bw < w and by + bh < h
         area = 0.0
@@ -380,6 +400,8 @@ def find_candidates(
             rect, inl = res
             ax_min, ax_max = sorted(rect[1])
             if ax_min < min_axis or ax_max > max_axis or ax_min < params.min_axis_ratio * ax_max:
+                continue
+            if max_minor_px is not None and ax_min * scale > max_minor_px:
                 continue
             n_in = int(np.count_nonzero(inl))
             if n_in < min_points or n_in < params.min_inlier_fraction * pts.shape[0]:
@@ -564,10 +586,16 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
     disk_rays = disk_in.sum(axis=1) >= max(3, disk_in.shape[1] // 4)
     if np.count_nonzero(disk_rays) < 3:
         return PatternScore(visible, white_out, black_ring, ring_rays)
+    # Per-ray white and black levels (global ones where the ray's ring is out of the image), so
+    # that a shadow across the deck darkens the disk and its reference levels together.
+    ray_white = np.where(vis, out_ray, white_out)[disk_rays]
+    ray_black = np.where(vis, ring_ray, black_ring)[disk_rays]
+    ray_contrast = np.maximum(ray_white - ray_black, 0.25 * contrast)
     disk = np.where(disk_in, prof[:, _B_DISK], -1.0)[disk_rays]
-    disk_white = (float(np.median(disk.max(axis=1))) - black_ring) / contrast
+    disk_white = float(np.median((disk.max(axis=1) - ray_black) / ray_contrast))
     disk_fraction = float(
-        np.count_nonzero(disk > black_ring + 0.5 * contrast) / np.count_nonzero(disk_in[disk_rays])
+        np.count_nonzero(disk > (ray_black + 0.5 * ray_contrast)[:, None])
+        / np.count_nonzero(disk_in[disk_rays])
     )
     cen_in = inside[:, _B_CENTRE]
     centre_dark = (
@@ -666,12 +694,18 @@ class DeckDetector:
             return None
         f = p.downscale if downscale is None else downscale
         crop = gray[y0:y1, x0:x1]
-        small = shrink_dark_preserving(crop, f)
+        passes = [(f, off) for off in p.threshold_offsets]
+        if f > 1 and p.full_resolution_fallback:
+            passes.append((1, p.full_resolution_offset))
+        shrunk: dict[int, GrayImage] = {}
         best: tuple[float, RotatedRect] | None = None
-        for offset in p.threshold_offsets:
-            cands = find_candidates(small, p, offset, f)
+        for scale, offset in passes:
+            if scale not in shrunk:
+                shrunk[scale] = shrink_dark_preserving(crop, scale)
+            max_axis = p.full_resolution_max_axis_px if scale < f else None
+            cands = find_candidates(shrunk[scale], p, offset, scale, max_axis)
             for rect in cands[: p.max_candidates]:
-                full = scale_rect(rect, float(f)) if f > 1 else rect
+                full = scale_rect(rect, float(scale)) if scale > 1 else rect
                 full = ((full[0][0] + x0, full[0][1] + y0), full[1], full[2])
                 refined = refine_outer_edge(gray, full)
                 if refined is None:
