@@ -371,7 +371,7 @@ def find_candidates(
     out: list[tuple[float, RotatedRect]] = []
     lengths = np.fromiter((c.shape[0] for c in contours), dtype=np.int64, count=len(contours))
     for i in np.flatnonzero((hier[:, 3] == -1) & (lengths >= min_points)):
-        cnt = contours[i]
+        cnt = contours[int(i)]
         bx, by, bw, bh = cv2.boundingRect(cnt)
         if max(bw, bh) < min_axis or min(bw, bh) > max_bbox:
             continue
