@@ -83,7 +83,8 @@ def check(state: MissionState, v, g) -> None:
     assert not v.motors_off or state is MissionState.LANDED
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=300, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
 @given(start=st.sampled_from(list(MissionState)), seq=st.lists(ticks(), min_size=1, max_size=25))
 def test_fuzzed_observations_give_finite_limited_commands(start: MissionState, seq) -> None:
     tracker = FuzzTracker()
@@ -97,7 +98,7 @@ def test_fuzzed_observations_give_finite_limited_commands(start: MissionState, s
         assert tm is not None and tm.state is state
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=60, deadline=None, derandomize=True)
 @given(jumps=st.lists(st.floats(-50.0, 50.0), min_size=5, max_size=60))
 def test_time_jumps_keep_the_mission_clock_monotonic(jumps: list[float]) -> None:
     mc = MissionController(CONFIG, CAM, B_T_C_M, FuzzTracker())

@@ -324,3 +324,31 @@ def test_body_R_camera_down_looking_axes() -> None:
     np.testing.assert_allclose(R[:, 2], [0, 0, -1], atol=1e-12)
     np.testing.assert_allclose(R[:, 0], [0, -1, 0], atol=1e-12)
     np.testing.assert_allclose(R[:, 1], [-1, 0, 0], atol=1e-12)
+
+
+# --- heading bias -------------------------------------------------------------------------
+
+
+def test_heading_bias_is_learnt_from_steady_flight() -> None:
+    from deckland.control.heading import HeadingBiasConfig, HeadingBiasEstimator
+
+    bias = math.radians(2.5)
+    est = HeadingBiasEstimator(HeadingBiasConfig(response_tau_s=0.4))
+    rng = np.random.default_rng(0)
+    yaw_true = 0.3
+    v_h = np.zeros(2)
+    cmd = np.array([5.0, 0.5])
+    for _ in range(300):  # 10 s at 30 Hz
+        v_h += (cmd - v_h) * (DT_H / 0.4)
+        v_w = rot_z(yaw_true)[:2, :2] @ v_h + rng.normal(0.0, 0.05, 2)
+        est.update(cmd, v_w, yaw_true + bias, DT_H)
+    assert est.bias_rad == pytest.approx(bias, abs=math.radians(0.3))
+    # hovering gives no information: the estimate stays
+    before = est.bias_rad
+    for _ in range(100):
+        est.update(np.zeros(2), rng.normal(0.0, 0.05, 2), yaw_true + bias, DT_H)
+    assert est.bias_rad == before
+    assert est.update(np.array([np.nan, 0.0]), np.zeros(2), 0.0, DT_H) == before
+
+
+DT_H = 1.0 / 30.0

@@ -155,6 +155,87 @@ class KinematicWorld:
                 self.v_w_mps[2] = max(self.v_w_mps[2], 0.0)
 
 
+@dataclasses.dataclass
+class NoisyWorld(KinematicWorld):
+    """The kinematic world with the simulator's sensor imperfections (configs/mbzirc2017.toml).
+
+    Camera latency 50 ms, 0.5 px ellipse noise, odometry with a 1 m GPS offset, 0.1 m position
+    noise, 0.05 m/s velocity noise and a 2 deg compass bias, lasers with 5 cm noise, 2 %
+    dropouts and 0.5 % spurious returns, one control tick of command latency, 0.4 s velocity
+    loop.
+    """
+
+    seed: int = 0
+    velocity_tau_s: float = 0.4
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self.rng = np.random.default_rng(self.seed)
+        self.gps_offset = np.array([*self.rng.normal(0.0, 1.0, 2), self.rng.normal(0.0, 0.3)])
+        self.yaw_bias = math.radians(self.rng.normal(0.0, 2.0))
+        self.past: list[tuple[float, np.ndarray, float, float, float]] = []
+        self.pending = np.zeros(4)
+        self.pending_pitch = math.pi / 2
+        self.pending_off = False
+
+    def observe(self) -> tuple[Odometry, np.ndarray]:
+        odom = Odometry(
+            t_s=self.t_s,
+            position_w_m=self.p_w_m + self.gps_offset + self.rng.normal(0.0, 0.1, 3),
+            velocity_w_mps=self.v_w_mps + self.rng.normal(0.0, 0.05, 3),
+            roll_rad=0.0,
+            pitch_rad=0.0,
+            yaw_rad=self.yaw_rad + self.yaw_bias,
+        )
+        r = self.laser_ranges() + self.rng.normal(0.0, 0.05, 3)
+        u = self.rng.random(3)
+        r[u < 0.02] = math.nan
+        spurious = (u >= 0.02) & (u < 0.025)
+        r[spurious] = self.rng.uniform(0.2, 3.0, int(spurious.sum()))
+        self.past.append((self.t_s, self.p_w_m.copy(), self.yaw_rad, self.gimbal_pitch_rad,
+                          self.deck_center_w()[0]))
+        return odom, r
+
+    def exposure(self) -> tuple[float, float]:
+        """Exposure time and gimbal pitch of the frame delivered now (50 ms old)."""
+        t_exp = self.t_s - 0.05
+        best = min(self.past, key=lambda e: abs(e[0] - t_exp)) if self.past else None
+        if best is None:
+            return self.t_s, self.gimbal_pitch_rad
+        return best[0], best[3]
+
+    def detect(self) -> DeckDetection | None:
+        t_exp = self.t_s - 0.05
+        if not self.past:
+            return None
+        t_e, p, yaw, pitch, _ = min(self.past, key=lambda e: abs(e[0] - t_exp))
+        g = GimbalAngles(0.0, pitch, 0.0)
+        pose = camera_pose_world(p, 0.0, 0.0, yaw, g, B_T_C_M)
+        deck = np.array([self.truck_x0_m + self.truck_speed_mps * t_e + self.deck_offset_x_m,
+                         self.truck_y_m, self.deck_height_m])
+        ell = project_circle(CAM, pose, deck, self.circle_diameter_m)
+        if ell is None:
+            return None
+        cx, cy = ell.center_px + self.rng.normal(0.0, 0.5, 2)
+        if not (0 <= cx <= CAM.width_px and 0 <= cy <= CAM.height_px):
+            return None
+        axes = np.asarray(ell.axes_px) * (1.0 + self.rng.normal(0.0, 0.005, 2))
+        if max(axes) > 1.5 * CAM.width_px or min(axes) < 8.0:
+            return None
+        e = Ellipse((float(cx), float(cy)), (float(axes[0]), float(axes[1])),
+                    float(ell.angle_deg))
+        return DeckDetection(t_e, np.array([cx, cy]), axes, float(ell.angle_deg), 0.9,
+                             ellipse_features_px(e), g)
+
+    def step(self, vx: float, vy: float, vz: float, wz: float, pitch_cmd: float,
+             motors_off: bool) -> None:
+        # one tick of command latency
+        cmd, pitch, off = self.pending, self.pending_pitch, self.pending_off
+        self.pending, self.pending_pitch, self.pending_off = (
+            np.array([vx, vy, vz, wz]), pitch_cmd, motors_off)
+        super().step(cmd[0], cmd[1], cmd[2], cmd[3], pitch, off)
+
+
 class GeometricTracker:
     def __init__(self, world: KinematicWorld) -> None:
         self.world = world
@@ -175,7 +256,9 @@ def run_mission(config: MissionConfig, world: KinematicWorld, t_max_s: float = 6
     image = np.zeros((2, 2), dtype=np.uint8)
     while world.t_s < t_max_s:
         odom, ranges = world.observe()
-        frame = CameraFrame(image, world.t_s, GimbalAngles(0.0, world.gimbal_pitch_rad, 0.0))
+        t_exp, pitch_exp = (world.exposure() if isinstance(world, NoisyWorld)
+                            else (world.t_s, world.gimbal_pitch_rad))
+        frame = CameraFrame(image, t_exp, GimbalAngles(0.0, pitch_exp, 0.0))
         obs = Observation(world.t_s, odom, ranges, world.t_s, frame,
                           GimbalAngles(0.0, world.gimbal_pitch_rad, 0.0))
         state, v, g = mc.update(obs)
@@ -214,3 +297,34 @@ def test_mission_lands_on_moving_truck(mode: SwitchMode) -> None:
         assert math.hypot(a[0], a[1]) <= limits.max_horizontal_speed_mps + 1e-9
         assert abs(a[2]) <= limits.max_vertical_speed_mps + 1e-9
         assert 0.0 <= g.pitch_rad <= math.pi / 2 + 1e-12
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_mission_lands_with_sensor_noise_and_latency(seed: int) -> None:
+    config = MissionConfig()
+    world = NoisyWorld(seed=seed)
+    mc, states, _ = run_mission(config, world)
+    assert world.landed, f"seed {seed}: states {sorted({s.name for s in states})}"
+    assert world.touchdown_rel_m is not None
+    assert float(np.hypot(*world.touchdown_rel_m[:2])) < 0.3
+    assert world.touchdown_rel_speed_mps < 1.0
+    assert mc.tries == 1
+    # the compass bias was learnt during catch-up and servoing
+    assert abs(mc.heading_bias.bias_rad - world.yaw_bias) < math.radians(1.0)
+    assert mc.first_detection_t_s is not None
+    assert world.t_s - mc.first_detection_t_s < 6.5  # the paper: 5.8-6.5 s
+
+
+def test_without_heading_bias_estimation_a_compass_bias_offsets_the_landing() -> None:
+    # 3 deg compass bias: the feed-forward is rotated, the UAV drifts sideways (the reason for
+    # control/heading.py); with the estimate it lands on the centre
+    offsets = {}
+    for on in (False, True):
+        world = NoisyWorld(seed=4)
+        world.yaw_bias = math.radians(3.0)
+        world.gps_offset = np.zeros(3)
+        run_mission(MissionConfig(estimate_heading_bias=on), world)
+        assert world.landed and world.touchdown_rel_m is not None
+        offsets[on] = float(np.hypot(*world.touchdown_rel_m[:2]))
+    assert offsets[True] < 0.15
+    assert offsets[False] > 2 * offsets[True]

@@ -258,6 +258,8 @@ def test_loss_low_goes_blind_then_lidar_touchdown_then_landed() -> None:
     assert v.vx_mps > 2.0
     rig.ranges = np.array([0.55, 0.6, 0.6])  # lidar landing height over the deck
     rig.p[2] = 1.5 + 0.65
+    rig.tick()
+    assert rig.state is MissionState.BLIND_FINAL  # one reading is not enough
     _, v, _ = rig.tick()
     assert rig.state is MissionState.TOUCHDOWN
     assert v.vz_mps == pytest.approx(-2.0) and not v.motors_off
@@ -277,8 +279,17 @@ def test_lidar_landing_height_from_servo_directly() -> None:
     rig = Rig()
     rig.to_servo()
     rig.p[2] = 1.5 + 0.6
-    rig.tick(deck_rel=np.array([0.0, 0.0, -0.6]), ranges=np.array([0.5, 0.6, 0.6]))
+    rig.tick(deck_rel=np.array([0.0, 0.0, -0.6]), ranges=np.array([0.5, 0.6, 0.6]), n=2)
     assert rig.state is MissionState.TOUCHDOWN
+
+
+def test_single_spurious_lidar_return_does_not_start_touchdown() -> None:
+    rig = Rig()
+    rig.to_servo()
+    for k in range(6):  # a spurious short return every other reading, high above the deck
+        r = np.array([0.5 if k % 2 == 0 else 3.4, 5.0, 5.0])
+        rig.tick(deck_rel=np.array([0.0, 0.0, -3.5]), ranges=r)
+        assert rig.state is MissionState.SERVO
 
 
 def test_ground_below_is_not_landing_height() -> None:

@@ -102,6 +102,8 @@ class MissionConfig:
         blind_final_duration_s: Longest blind final before the lidar must see landing height, s.
         blind_descent_mps: Descent speed during the blind final, m/s.
         lidar_landing_height_m: Down-lidar range (over the deck) that starts TOUCHDOWN, metres.
+        lidar_confirm_readings: Consecutive new down-lidar readings needed for the landing
+            height (and for the TOUCHDOWN abort range): rejects single spurious returns.
         touchdown_descent_mps: Fast descent speed in TOUCHDOWN, m/s.
         contact_range_m: Down-lidar range at contact (lidar height above the skids), metres.
         contact_vz_mps: |vertical speed| below which a stalled descent means contact, m/s.
@@ -110,6 +112,8 @@ class MissionConfig:
         touchdown_abort_range_m: Down range above this in TOUCHDOWN (deck gone) aborts, metres.
         max_retries: Aborts allowed before FAILED (attempts = max_retries + 1).
         abort_climb_mps: Climb speed in ABORT, m/s.
+        estimate_heading_bias: Estimate the compass bias from GPS course vs command in flight.
+        velocity_response_tau_s: Time constant of the flight controller's velocity response, s.
         max_horizontal_speed_mps: Vehicle limit on the horizontal command norm, m/s.
         max_vertical_speed_mps: Vehicle limit on |vz|, m/s.
         max_yaw_rate_radps: Vehicle limit on |yaw rate|, rad/s.
@@ -162,7 +166,7 @@ class MissionConfig:
     estimator_accel_sigma_mps2: float = 1.0
     estimator_position_sigma_m: float = 0.15
     # [servo]
-    ibvs_gain: float = 2.0
+    ibvs_gain: float = 2.5
     landing_height_m: float = 0.5
     landing_gimbal_pitch_rad: float = math.pi / 2.0
     servo_virtual_camera: bool = True
@@ -180,6 +184,7 @@ class MissionConfig:
     blind_descent_mps: float = 1.0
     # [touchdown]
     lidar_landing_height_m: float = 0.6
+    lidar_confirm_readings: int = 2
     touchdown_descent_mps: float = 2.0
     contact_range_m: float = 0.15
     contact_vz_mps: float = 0.1
@@ -189,6 +194,9 @@ class MissionConfig:
     # [abort]
     max_retries: int = 2
     abort_climb_mps: float = 2.0
+    # [heading]
+    estimate_heading_bias: bool = True
+    velocity_response_tau_s: float = 0.4
     # [limits]
     max_horizontal_speed_mps: float = 17.0
     max_vertical_speed_mps: float = 4.0
@@ -213,7 +221,9 @@ class MissionConfig:
             finite_float(v, f"hover_point_w_m[{i}]")
         if not isinstance(self.switch_mode, SwitchMode):
             raise TypeError(f"switch_mode: expected SwitchMode, got {self.switch_mode!r}")
-        for name in ("camera_trigger", "use_speed_prior", "servo_virtual_camera"):
+        for name in (
+            "camera_trigger", "use_speed_prior", "servo_virtual_camera", "estimate_heading_bias"
+        ):
             if not isinstance(getattr(self, name), bool):
                 raise TypeError(f"{name}: expected a bool, got {getattr(self, name)!r}")
         for name in (
@@ -221,6 +231,7 @@ class MissionConfig:
             "trigger_baseline_readings",
             "camera_trigger_detections",
             "vision_switch_detections",
+            "lidar_confirm_readings",
         ):
             positive_int(getattr(self, name), name)
         if isinstance(self.max_retries, bool) or not isinstance(self.max_retries, int) or (
@@ -242,7 +253,7 @@ class MissionConfig:
             "touchdown_abort_range_m", "abort_climb_mps", "max_horizontal_speed_mps",
             "max_vertical_speed_mps", "max_yaw_rate_radps", "odometry_timeout_s", "max_dt_s",
             "cruise_speed_mps", "position_gain_per_s", "cross_track_gain_per_s",
-            "vertical_gain_per_s", "yaw_gain_per_s",
+            "vertical_gain_per_s", "yaw_gain_per_s", "velocity_response_tau_s",
         ):
             positive_float(getattr(self, name), name)
         for name in (

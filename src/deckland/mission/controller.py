@@ -13,7 +13,8 @@ States (:class:`MissionState`) and transitions:
   ``catch_up_timeout_s`` without the deck.
 * ``SERVO`` (IBVS with constant ``L(s*, Z*)`` + the estimated vehicle velocity as feed-forward;
   the gimbal keeps the deck centre at ``s*``'s row): -> ``TOUCHDOWN`` when the down lidar reads
-  at most ``lidar_landing_height_m`` over the deck; deck lost below ``safe_height_m`` (height
+  at most ``lidar_landing_height_m`` over the deck in ``lidar_confirm_readings`` consecutive
+  readings; deck lost below ``safe_height_m`` (height
   above the deck) for ``low_loss_timeout_s`` -> ``BLIND_FINAL``; lost above it for
   ``loss_timeout_s``, longer than ``servo_timeout_s`` in SERVO, or the vehicle turning by more
   than ``turn_abort_rad`` while high -> ``ABORT``. While the deck is briefly lost the UAV keeps
@@ -35,6 +36,10 @@ the limits). A non-finite or backward time stamp does not advance the mission cl
 jump advances it by at most ``max_dt_s``); missing or stale odometry gives hover (zero velocity)
 in the position-controlled states and keeps the last feed-forward in the final ones; NaN laser
 ranges are dropouts; a tracker exception counts as no detection.
+
+Heading: with ``estimate_heading_bias`` the reported yaw is corrected by the compass bias
+estimated in flight (:mod:`deckland.control.heading`) wherever a world vector is expressed in the
+heading frame (feed-forward, tracker, back-projection of the deck).
 """
 
 from __future__ import annotations
@@ -57,6 +62,7 @@ from deckland.control.deck_geometry import (
 )
 from deckland.control.estimator import DeckVelocityEstimator, feed_forward_heading
 from deckland.control.gimbal import GimbalPitchController
+from deckland.control.heading import HeadingBiasConfig, HeadingBiasEstimator
 from deckland.control.ibvs import IbvsController
 from deckland.control.limits import CommandLimiter
 from deckland.control.mux import CommandCandidates, CommandMux, CommandSource
@@ -180,6 +186,11 @@ class MissionTelemetry:
     fallbacks: int
 
 
+#: Odometry beyond these magnitudes is treated as corrupted (missing).
+_MAX_POSITION_M = 1e6
+_MAX_SPEED_MPS = 1e3
+
+
 def _valid_odometry(odom: Odometry | None, t_s: float, timeout_s: float) -> Odometry | None:
     if odom is None:
         return None
@@ -194,6 +205,8 @@ def _valid_odometry(odom: Odometry | None, t_s: float, timeout_s: float) -> Odom
         return None
     if not (np.all(np.isfinite(p)) and np.all(np.isfinite(v)) and all(map(math.isfinite, angles))):
         return None
+    if np.max(np.abs(p)) > _MAX_POSITION_M or np.max(np.abs(v)) > _MAX_SPEED_MPS:
+        return None  # physically absurd: a corrupted message
     if not math.isfinite(ot) or (math.isfinite(t_s) and t_s - ot > timeout_s):
         return None
     return odom
@@ -267,6 +280,9 @@ class MissionController:
             config.camera_trigger_detections, config.min_detection_confidence
         )
         self.estimator = DeckVelocityEstimator(config.estimator_config())
+        self.heading_bias = HeadingBiasEstimator(
+            HeadingBiasConfig(response_tau_s=config.velocity_response_tau_s)
+        )
         self.reset()
 
     # --- public state -----------------------------------------------------------------------
@@ -299,6 +315,11 @@ class MissionController:
         self._last_odom: Odometry | None = None
         self._last_yaw_rad = self.config.road_direction_rad
         self._contact_since_s: float | None = None
+        self._lidar_t_s: float | None = None
+        self._last_cmd_h: FloatArray = np.zeros(4)
+        self.heading_bias.reset()
+        self._landing_streak = 0
+        self._far_streak = 0
         self._telemetry: MissionTelemetry | None = None
         self._last_command = Command(VelocityCommand(), GimbalCommand(self._gimbal_setpoint_rad))
 
@@ -336,15 +357,21 @@ class MissionController:
             t_s = float(obs.t_s)
         except (TypeError, ValueError):
             t_s = math.nan
+        dt_s = 0.0
         if math.isfinite(t_s):
             if self._last_t_s is not None:
-                self._clock_s += min(max(t_s - self._last_t_s, 0.0), self.config.max_dt_s)
+                dt_s = min(max(t_s - self._last_t_s, 0.0), self.config.max_dt_s)
+                self._clock_s += dt_s
             self._last_t_s = t_s
         clock = self._clock_s
         odom = _valid_odometry(obs.odometry, t_s, self.config.odometry_timeout_s)
         if odom is not None:
             self._last_odom = odom
-            self._last_yaw_rad = float(odom.yaw_rad)
+            if self.config.estimate_heading_bias:
+                self.heading_bias.update(
+                    self._last_cmd_h[:2], odom.velocity_w_mps, float(odom.yaw_rad), dt_s
+                )
+            self._last_yaw_rad = self._yaw(odom)
         ranges = self._ranges(obs)
         down_m = self._down_height_m(ranges, odom)
         detection, frame_arrived = self._detect(obs, odom, clock)
@@ -357,6 +384,7 @@ class MissionController:
         source, raw = self.mux.select(self.state, candidates)
         motors_off = source is CommandSource.MOTORS_OFF
         velocity = self.limiter.velocity(raw, clock, motors_off=motors_off)
+        self._last_cmd_h = velocity.as_array()
         gimbal = self.limiter.gimbal(self._gimbal_setpoint_rad)
         self._last_command = Command(velocity, gimbal)
         servo = self._servo_features()
@@ -452,6 +480,10 @@ class MissionController:
             self._update_estimator(det, gimbal, odom)
         return det, True
 
+    def _yaw(self, odom: Odometry) -> float:
+        """Reported yaw corrected by the estimated compass bias, radians."""
+        return float(odom.yaw_rad) - self.heading_bias.bias_rad
+
     def _camera_gimbal(self, gimbal: GimbalAngles) -> GimbalAngles:
         """Angles of the optical axis (reported gimbal angles + the mount pitch offset)."""
         return GimbalAngles(
@@ -468,7 +500,7 @@ class MissionController:
         p_exp = p + np.asarray(odom.velocity_w_mps, dtype=np.float64) * dt
         try:
             pose = camera_pose_world(
-                p_exp, odom.roll_rad, odom.pitch_rad, odom.yaw_rad,
+                p_exp, odom.roll_rad, odom.pitch_rad, self._yaw(odom),
                 self._camera_gimbal(gimbal), self.b_t_c_m,
             )
         except ValueError:
@@ -513,9 +545,8 @@ class MissionController:
         cfg = self.config
         st = self.state
         in_state_s = clock - self._state_entry_s
-        landing_height = self._lidar_over_deck(odom, down_m) and down_m <= (
-            cfg.lidar_landing_height_m
-        )
+        self._update_lidar_streaks(obs, odom, down_m)
+        landing_height = self._landing_streak >= cfg.lidar_confirm_readings
         if st is MissionState.GOTO_HOVER:
             if odom is not None and self._at_hover(odom):
                 self._enter(MissionState.WAIT_FOR_VEHICLE, clock)
@@ -568,7 +599,7 @@ class MissionController:
                 self._enter(MissionState.LANDED, clock)
             elif in_state_s > cfg.touchdown_timeout_s:
                 self._enter(MissionState.ABORT, clock)
-            elif math.isfinite(down_m) and down_m > cfg.touchdown_abort_range_m:
+            elif self._far_streak >= cfg.lidar_confirm_readings:
                 self._enter(MissionState.ABORT, clock)
         elif st is MissionState.ABORT:
             if odom is not None and float(odom.position_w_m[2]) >= (
@@ -579,11 +610,33 @@ class MissionController:
                 else:
                     self._enter(MissionState.GOTO_HOVER, clock)
 
+    def _update_lidar_streaks(self, obs: Observation, odom: Odometry | None, down_m: float) -> None:
+        """Count consecutive *new* down-lidar readings at landing height / beyond abort range.
+
+        One spurious short return must not start TOUCHDOWN, so both need
+        ``lidar_confirm_readings`` consecutive readings; dropouts (NaN) are neutral.
+        """
+        try:
+            t_l = float(obs.laser_t_s)
+        except (TypeError, ValueError):
+            return
+        if not math.isfinite(t_l) or (self._lidar_t_s is not None and t_l == self._lidar_t_s):
+            return
+        self._lidar_t_s = t_l
+        if not math.isfinite(down_m):
+            return
+        cfg = self.config
+        if self._lidar_over_deck(odom, down_m) and down_m <= cfg.lidar_landing_height_m:
+            self._landing_streak += 1
+        else:
+            self._landing_streak = 0
+        self._far_streak = self._far_streak + 1 if down_m > cfg.touchdown_abort_range_m else 0
+
     def _seed_from_laser(self, event: LaserTriggerEvent, odom: Odometry, t_s: float) -> None:
         """Rough deck position when a laser fires: its hit point, moved back to the deck."""
         cfg = self.config
         p = np.asarray(odom.position_w_m, dtype=np.float64)
-        yaw = float(odom.yaw_rad)
+        yaw = self._yaw(odom)
         h = max(float(p[2]) - cfg.deck_plane_z_w_m, 0.0)
         side = (0.0, 1.0, -1.0)[event.laser_index]
         lateral = side * h * math.tan(cfg.laser_tilt_rad)
@@ -600,7 +653,7 @@ class MissionController:
             dxy <= cfg.hover_tolerance_m
             and abs(p[2] - cfg.hover_height_m) <= cfg.hover_tolerance_m
             and float(np.linalg.norm(v)) <= cfg.hover_speed_tolerance_mps
-            and abs(wrap_angle(float(odom.yaw_rad) - cfg.road_direction_rad)) < math.radians(10)
+            and abs(wrap_angle(self._yaw(odom) - cfg.road_direction_rad)) < math.radians(10)
         )
 
     def _vehicle_turning(self) -> bool:
@@ -704,7 +757,7 @@ class MissionController:
                 self._gimbal_track_rad
             )
         # point the optical axis at the predicted deck (in the heading frame's x-z plane)
-        yaw = float(odom.yaw_rad)
+        yaw = self._yaw(odom)
         ahead = math.cos(yaw) * rel[0] + math.sin(yaw) * rel[1]
         cam_z = float(odom.position_w_m[2]) + float(self.b_t_c_m[2]) - cfg.deck_plane_z_w_m
         pitch = math.atan2(max(cam_z, 0.1), ahead - float(self.b_t_c_m[0]))
@@ -769,7 +822,7 @@ class MissionController:
         if odom is None:  # position-controlled states need odometry: hover in place
             return CommandCandidates()
         p = np.asarray(odom.position_w_m, dtype=np.float64)
-        yaw = float(odom.yaw_rad)
+        yaw = self._yaw(odom)
         hover_w = np.array([cfg.hover_point_w_m[0], cfg.hover_point_w_m[1], cfg.hover_height_m])
         if st is MissionState.CATCH_UP:
             v_w = self._catch_up_velocity_w(odom)
