@@ -157,7 +157,7 @@ class MultirotorConfig:
     max_vertical_accel_mps2: float = 4.0
     max_jerk_mps3: float = 30.0
     velocity_gain_per_s: float = 2.5
-    velocity_integral_gain_per_s2: float = 1.0
+    disturbance_observer_bandwidth_per_s: float = 1.0
     attitude_tau_s: float = 0.08
     yaw_tau_s: float = 0.15
     drag_quadratic_per_m: float = 0.015
@@ -175,8 +175,8 @@ class MultirotorConfig:
                   "velocity_gain_per_s", "attitude_tau_s", "yaw_tau_s", "leg_half_span_m",
                   "leg_depth_m", "body_radius_m"):
             _pos(self, n)
-        for n in ("velocity_integral_gain_per_s2", "drag_quadratic_per_m", "drag_linear_per_s",
-                  "command_latency_s"):
+        for n in ("disturbance_observer_bandwidth_per_s", "drag_quadratic_per_m",
+                  "drag_linear_per_s", "command_latency_s"):
             _nonneg(self, n)
         v = finite_float(self.max_tilt_rad, "multirotor.max_tilt_rad")
         if not 0.0 < v < math.radians(80.0):

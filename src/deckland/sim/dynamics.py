@@ -5,7 +5,8 @@ velocity mode:
 
 1. the set-point ``(vx, vy, vz, yaw_rate)`` in the heading frame ``H`` is clamped to the speed
    limits and rotated to ENU with the current yaw;
-2. a PI velocity loop gives the desired acceleration, clamped to the tilt limit horizontally
+2. a P velocity loop plus a disturbance observer (the flight controller's integral action)
+   gives the desired acceleration, clamped to the tilt limit horizontally
    (``(g + a_z) tan(max_tilt)``) and ``max_vertical_accel_mps2`` vertically, then shaped by a jerk
    limit;
 3. the thrust direction follows the commanded specific force ``a_cmd + g z`` with the attitude
@@ -85,7 +86,7 @@ class Multirotor:
         self.p = [float(v) for v in cfg.initial_position_w_m]
         self.v = [0.0, 0.0, 0.0]
         self.a_cmd = [0.0, 0.0, 0.0]
-        self.integ = [0.0, 0.0, 0.0]
+        self.dist = [0.0, 0.0, 0.0]  # disturbance-observer state, m/s^2
         self.n = [0.0, 0.0, 1.0]
         self.yaw = float(cfg.initial_yaw_rad)
         self.yaw_rate = 0.0
@@ -126,16 +127,11 @@ class Multirotor:
         wz = max(-c.max_yaw_rate_radps, min(c.max_yaw_rate_radps, wz))
         cy, sy = math.cos(self.yaw), math.sin(self.yaw)
         sp = (cy * vx - sy * vy, sy * vx + cy * vy, vz)
-        # 2. PI velocity loop with anti-windup, accel and jerk limits
+        # 2. P velocity loop plus a disturbance observer (drag, wind: the flight controller's
+        #    integral action without transient wind-up), accel and jerk limits
         a_h_lim = g * self._tan_tilt
-        ilim = (0.5 * a_h_lim, 0.5 * a_h_lim, 0.5 * c.max_vertical_accel_mps2)
-        ki, kp = c.velocity_integral_gain_per_s2, c.velocity_gain_per_s
-        ad = [0.0, 0.0, 0.0]
-        for i in range(3):
-            e = sp[i] - self.v[i]
-            if ki > 0.0:
-                self.integ[i] = max(-ilim[i] / ki, min(ilim[i] / ki, self.integ[i] + e * dt_s))
-            ad[i] = kp * e + ki * self.integ[i]
+        kp = c.velocity_gain_per_s
+        ad = [kp * (sp[i] - self.v[i]) - self.dist[i] for i in range(3)]
         ad[2] = max(-c.max_vertical_accel_mps2, min(c.max_vertical_accel_mps2, ad[2]))
         a_h_max = (g + ad[2]) * self._tan_tilt
         ah = math.hypot(ad[0], ad[1])
@@ -167,9 +163,14 @@ class Multirotor:
         kd = c.drag_linear_per_s + c.drag_quadratic_per_m * sp_air
         acc = (thrust * self.n[0] - kd * rx, thrust * self.n[1] - kd * ry,
                thrust * self.n[2] - g - kd * rz)
+        k_obs = min(1.0, c.disturbance_observer_bandwidth_per_s * dt_s)
+        dlim = (a_h_lim, a_h_lim, c.max_vertical_accel_mps2)
         for i in range(3):
             self.v[i] += acc[i] * dt_s
             self.p[i] += self.v[i] * dt_s
+            # observed disturbance: actual minus commanded acceleration, low-passed
+            dd = self.dist[i] + k_obs * (acc[i] - a[i] - self.dist[i])
+            self.dist[i] = max(-dlim[i], min(dlim[i], dd))
         k_yaw = min(1.0, dt_s / c.yaw_tau_s)
         self.yaw_rate += k_yaw * (wz - self.yaw_rate)
         self.yaw = math.remainder(self.yaw + self.yaw_rate * dt_s, 2.0 * math.pi)
