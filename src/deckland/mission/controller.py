@@ -308,6 +308,7 @@ class MissionController:
         self._last_det_clock_s = -math.inf
         self._last_features: FloatArray | None = None
         self._last_detection: DeckDetection | None = None
+        self._servo: tuple[FloatArray, FloatArray] | None = None
         self._last_det_gimbal: GimbalAngles | None = None
         self._det_streak = 0
         self._gimbal_setpoint_rad = self.config.wait_gimbal_pitch_rad
@@ -387,7 +388,7 @@ class MissionController:
         self._last_cmd_h = velocity.as_array()
         gimbal = self.limiter.gimbal(self._gimbal_setpoint_rad)
         self._last_command = Command(velocity, gimbal)
-        servo = self._servo_features()
+        servo = self._servo
         err = float(np.linalg.norm(servo[0] - self.landing.s_star)) if servo else math.nan
         self._telemetry = MissionTelemetry(
             t_s=t_s,
@@ -474,6 +475,7 @@ class MissionController:
         self._last_features = s
         self._last_detection = det
         self._last_det_gimbal = gimbal
+        self._servo = self._servo_features()
         self._last_det_clock_s = clock
         self._gimbal_track_rad = self.gimbal_controller.command(float(s[0, 1]), gimbal.pitch_rad)
         if odom is not None and self.state in _ESTIMATING_STATES:
@@ -720,7 +722,7 @@ class MissionController:
         ff = self._feed_forward()
         if clock - self._last_det_clock_s > self.config.feature_hold_s:
             return ff
-        servo = self._servo_features()
+        servo = self._servo
         if servo is None:
             return ff
         s, h_R_c = servo
