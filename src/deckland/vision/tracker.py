@@ -138,7 +138,8 @@ class DeckTracker:
         t = finite_float(t_s, "t_s")
         if self._last_t_s is not None and t < self._last_t_s:
             self.reset()
-        if self.is_lost and self._history:
+        if self._history and t - self._history[-1].t_s > self.lost_timeout_s:
+            # Lost: forget the track, search the full frame.
             self._history.clear()
             self._orderer.reset()
         self._last_t_s = t
