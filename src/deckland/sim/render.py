@@ -206,6 +206,10 @@ class Renderer:
         self.deck_texture = deck_texture(geo, DECK_PX_PER_M, white=250, black=12)
         self._A_deck = texture_px_to_deck_m(geo, DECK_PX_PER_M)
         self._deck_ones = np.full_like(self.deck_texture, 255)
+        g = np.arange(-48, 49, dtype=np.float32) / 16.0  # +-3 sigma in 97 samples
+        gauss = np.exp(-0.5 * (g[:, None] ** 2 + g[None, :] ** 2))
+        self._glare_template = np.clip(
+            np.rint(config.imaging.glare_strength * gauss), 0, 255).astype(np.uint8)
         self.boxes: tuple[Box, ...] = truck_boxes(config.truck)
         self._corners_t = np.vstack([b.corners() for b in self.boxes])
         self._bounds = sorted({(k, v) for b in self.boxes for k in range(3)
@@ -505,9 +509,15 @@ class Renderer:
             order = _paint_order(self.boxes, cam_t)
             if len(self._order_cache) < 4096:
                 self._order_cache[key] = order
-        w_R_t = truck.w_R_t()
-        lits = [(self._lambert(w_R_t @ np.eye(3)[k] * -1.0), self._lambert(w_R_t @ np.eye(3)[k]))
-                for k in range(3)]
+        ch, sh = math.cos(truck.heading_rad), math.sin(truck.heading_rad)
+        ax = (ch, sh, 0.0), (-sh, ch, 0.0), (0.0, 0.0, 1.0)
+        sw = self.sun_w
+        amb = self._ambient
+        lits = []
+        for n in ax:
+            d = n[0] * sw[0] + n[1] * sw[1] + n[2] * sw[2]
+            lits.append((round(255.0 * (amb + (1.0 - amb) * max(0.0, -d))),
+                         round(255.0 * (amb + (1.0 - amb) * max(0.0, d)))))
         # all corners at once: world -> camera -> pixels
         pc = (truck.to_world(self._corners_t) - w_t_c) @ c_R_w.T
         front = pc[:, 2] >= _NEAR_M
@@ -515,17 +525,25 @@ class Renderer:
         with np.errstate(divide="ignore", invalid="ignore"):
             uv = uvw[:, :2] / uvw[:, 2:3] - 0.5
         w, h = self.width_px, self.height_px
+        nb = len(self.boxes)
+        fr = front.reshape(nb, 8)
+        all_fr = [bool(x) for x in np.asarray(fr.all(axis=1))]
+        any_fr = [bool(x) for x in np.asarray(fr.any(axis=1))]
+        uvb = uv.reshape(nb, 8, 2)
+        with np.errstate(invalid="ignore"):
+            lo = uvb.min(axis=1)
+            hi = uvb.max(axis=1)
+            out_view = [bool(x) for x in ((hi[:, 0] < -1) | (lo[:, 0] > w + 1)
+                                          | (hi[:, 1] < -1) | (lo[:, 1] > h + 1))]
         deck_poly: FloatArray | None = None
         for i in order:
             box = self.boxes[i]
             sl = slice(8 * i, 8 * i + 8)
-            all_front = bool(front[sl].all())
+            all_front = all_fr[i]
             if all_front:
-                bu = uv[sl]
-                if (bu[:, 0].max() < -1 or bu[:, 0].min() > w + 1 or bu[:, 1].max() < -1
-                        or bu[:, 1].min() > h + 1):
+                if out_view[i]:
                     continue  # outside the view
-            elif not front[sl].any():
+            elif not any_fr[i]:
                 continue
             for axis in range(3):
                 for side in (0, 1):
@@ -610,9 +628,11 @@ class Renderer:
         y0, y1 = max(0, int(v) - r), min(h, int(v) + r + 1)
         if x1 <= x0 or y1 <= y0:
             return
-        yy, xx = np.mgrid[y0:y1, x0:x1]
-        blob = self.config.imaging.glare_strength * np.exp(
-            -((xx - u) ** 2 + (yy - v) ** 2) / (2.0 * sig * sig))
+        # Gaussian spot: the precomputed template (3 sigma wide) resized and placed
+        size = 2 * r + 1
+        spot = cv2.resize(self._glare_template, (size, size), interpolation=cv2.INTER_LINEAR)
+        sx0, sy0 = x0 - (int(u) - r), y0 - (int(v) - r)
+        blob = spot[sy0:sy0 + (y1 - y0), sx0:sx0 + (x1 - x0)]
         # only on the deck: its polygon as a mask
         wall = cfg.deck.corners_d_m() + np.array([cfg.deck_center_x_m, 0.0, hgt])
         poly = self._poly_px(truck.to_world(wall), c_R_w, w_t_c)
@@ -620,7 +640,7 @@ class Renderer:
             return
         mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
         _fill(mask, [poly - np.array([x0, y0])], 255)
-        add = np.clip(blob * (mask / 255.0), 0, 255).astype(np.uint8)
+        add = cv2.multiply(blob, mask, scale=1.0 / 255.0)
         roi = out[y0:y1, x0:x1]
         cv2.add(roi, add, dst=roi)
 

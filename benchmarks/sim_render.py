@@ -1,0 +1,68 @@
+"""Renderer throughput: 640x360 frames per second on one core, for typical mission views.
+
+Run: .venv/bin/python benchmarks/sim_render.py [--frames N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import cv2
+import numpy as np
+
+from deckland.messages import GimbalAngles
+from deckland.sim.config import load_sim_config
+from deckland.sim.render import Renderer, camera_pose_w
+from deckland.sim.truck import Truck
+from deckland.sim.world import Track, build_ground
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--frames", type=int, default=400)
+    args = ap.parse_args()
+    cv2.setNumThreads(1)
+    cfg = load_sim_config(imaging__glare_probability=1.0)
+    t0 = time.perf_counter()
+    build_ground(cfg.world)
+    print(f"ground texture build (once per world, cached): {time.perf_counter() - t0:.2f} s")
+    r = Renderer(cfg, np.random.default_rng(0))
+    track = Track.from_config(cfg.world)
+    truck = Truck(cfg.truck, track, np.random.default_rng(1))
+    b_t_c = np.array(cfg.camera.b_t_c_m)
+    views = {
+        # name: (offset in truck frame (x fwd, y left, z up), yaw offset, gimbal pitch deg)
+        "hover, no truck in view": ((40.0, 0.0, 6.0), 0.0, 90.0),
+        "hover, truck below": ((0.0, 0.0, 6.0), 0.0, 90.0),
+        "catch-up behind, 45 deg": ((-6.0, 0.0, 4.0), 0.0, 45.0),
+        "servoing close, 80 deg": ((-0.6, 0.0, 2.5), 0.0, 80.0),
+        "fixed 45 deg, low, oblique": ((-10.0, -3.0, 3.0), 0.3, 20.0),
+    }
+    total_n, total_t = 0, 0.0
+    for name, (off, dyaw, pitch) in views.items():
+        n = args.frames
+        dt_acc = 0.0
+        for i in range(n):
+            truck.step(1.0 / 30.0)
+            st = truck.state
+            c, s = math.cos(st.heading_rad), math.sin(st.heading_rad)
+            p = st.position_w_m + np.array([c * off[0] - s * off[1], s * off[0] + c * off[1],
+                                            off[2]])
+            yaw = st.heading_rad + dyaw
+            w_R_c, w_t_c = camera_pose_w(p, np.eye(3), yaw,
+                                         GimbalAngles(0.0, math.radians(pitch), 0.0), b_t_c)
+            t1 = time.perf_counter()
+            r.render(w_R_c, w_t_c, st, uav_position_w_m=p, uav_yaw_rad=yaw,
+                     blur_px=(2.0, 0.5) if i % 4 == 0 else (0.0, 0.0))
+            dt_acc += time.perf_counter() - t1
+        print(f"{name:32s} {n / dt_acc:7.1f} frames/s  ({1000 * dt_acc / n:.2f} ms/frame)")
+        total_n += n
+        total_t += dt_acc
+    print(f"{'all views':32s} {total_n / total_t:7.1f} frames/s "
+          "(1 core, cv2.setNumThreads(1), 640x360, all effects on, blur every 4th frame)")
+
+
+if __name__ == "__main__":
+    main()
