@@ -205,3 +205,37 @@ def test_truck_occludes_ground_and_deck_is_on_top() -> None:
     assert 60 < img[v, u] < 120
     u, v = px(np.array([0.0, 3.0, 0.0]))  # bare ground beside the truck
     assert abs(int(img[v, u]) - round(40 * 0.85)) <= 2
+
+
+def test_deck_outer_ellipse_label_matches_projection_and_pixels() -> None:
+    cfg = config()
+    r = Renderer(cfg, np.random.default_rng(4), ground=flat_ground())
+    truck = truck_at(2.0, 1.0, 0.5)
+    deck_c = deck_corners_w(cfg, truck).mean(axis=0)
+    # fronto-parallel: a circle of diameter f * D / distance around the projected centre
+    w_R_c, w_t_c = camera_pose_w(deck_c + np.array([0.0, 0.0, 3.0]), np.eye(3), 0.5,
+                                 GimbalAngles(0.0, math.pi / 2, 0.0), np.zeros(3))
+    lab = r.deck_outer_ellipse_px(w_R_c, w_t_c, truck)
+    assert lab is not None
+    centre, axes, _ = lab
+    f = cfg.camera.camera.fx_px
+    np.testing.assert_allclose(axes, [f * 1.0 / 3.0] * 2, rtol=1e-4)
+    np.testing.assert_allclose(centre, [320.0, 180.0], atol=1e-3)
+    # oblique: pixels just inside the label's ellipse are black ring, just outside white
+    w_R_c, w_t_c = camera_pose_w(deck_c + np.array([-1.5, 0.5, 2.5]), np.eye(3), 0.3,
+                                 GimbalAngles(0.05, 1.0, 0.0), np.zeros(3))
+    img = r.render(w_R_c, w_t_c, truck, effects=False)
+    lab = r.deck_outer_ellipse_px(w_R_c, w_t_c, truck)
+    assert lab is not None
+    (cx, cy), (ax, ay), ang = lab
+    t = np.linspace(0, 2 * np.pi, 90, endpoint=False)
+    c, s = math.cos(math.radians(ang)), math.sin(math.radians(ang))
+
+    def ring(scale: float) -> np.ndarray:
+        x = 0.5 * ax * scale * np.cos(t)
+        y = 0.5 * ay * scale * np.sin(t)
+        return np.column_stack([cx + c * x - s * y, cy + s * x + c * y])
+
+    inside = bilinear(img, ring(0.96)[None])[0]
+    outside = bilinear(img, ring(1.04)[None])[0]
+    assert inside.max() < 60 and outside.min() > 150

@@ -317,6 +317,60 @@ class Renderer:
         return bool(np.all(self._frustum_normals @ pc >= -radius_m))
 
     # ------------------------------------------------------------------ rendering
+    def render_view(
+        self,
+        uav_position_w_m: FloatArray,
+        w_R_b: FloatArray,
+        yaw_rad: float,
+        gimbal: GimbalAngles,
+        truck: TruckState | None,
+        **kwargs: object,
+    ) -> np.ndarray:
+        """Render from a UAV pose and gimbal angles (composes :func:`camera_pose_w`).
+
+        Args:
+            uav_position_w_m: (3,) body origin, ENU metres.
+            w_R_b: (3, 3) body attitude.
+            yaw_rad: Body yaw (heading frame), radians.
+            gimbal: Camera angles relative to the heading frame.
+            truck: Truck truth state or None.
+            **kwargs: Passed to :meth:`render` (``blur_px``, ``effects``).
+
+        Returns:
+            (height, width) uint8 image; the UAV's own shadow is included.
+        """
+        w_R_c, w_t_c = camera_pose_w(uav_position_w_m, w_R_b, yaw_rad, gimbal,
+                                     np.asarray(self.config.camera.b_t_c_m, dtype=np.float64))
+        return self.render(w_R_c, w_t_c, truck, uav_position_w_m=uav_position_w_m,
+                           uav_yaw_rad=yaw_rad, **kwargs)  # type: ignore[arg-type]
+
+    def deck_outer_ellipse_px(
+        self, w_R_c: FloatArray, w_t_c_m: FloatArray, truck: TruckState
+    ) -> tuple[FloatArray, FloatArray, float] | None:
+        """Image ellipse of the deck's outer black circle (the dataset's label), exact.
+
+        Returns:
+            ``(center_px (2,), axes_px (2,) full lengths, angle_deg)`` in OpenCV RotatedRect
+            convention, in :mod:`deckland.camera` pixel coordinates (pixel centres at
+            ``i + 0.5``; subtract 0.5 for ``cv2.ellipse``'s integer-centre convention), or None
+            if part of the circle is behind the camera.
+        """
+        cfg = self.config.truck
+        a = np.linspace(0.0, 2.0 * np.pi, 72, endpoint=False)
+        rad = cfg.deck.circle_outer_radius_m
+        pts_t = np.column_stack([cfg.deck_center_x_m + rad * np.cos(a), rad * np.sin(a),
+                                 np.full(a.shape, cfg.deck.height_m)])
+        pc = (truck.to_world(pts_t) - np.asarray(w_t_c_m, float)) @ np.asarray(w_R_c, float)
+        if np.any(pc[:, 2] <= _NEAR_M):
+            return None
+        uv = self.project_w(truck.to_world(pts_t), np.asarray(w_R_c, float).T,
+                            np.asarray(w_t_c_m, float))
+        # the projection of a circle is an ellipse: fit exact points (cv2's RotatedRect
+        # convention, as the dataset labels), centred for float32 precision
+        m = uv.mean(axis=0)
+        (cx, cy), (ax, ay), ang = cv2.fitEllipse((uv - m).astype(np.float32))
+        return np.array([cx + m[0], cy + m[1]]), np.array([ax, ay]), float(ang)
+
     def render(
         self,
         w_R_c: FloatArray,
