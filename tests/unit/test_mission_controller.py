@@ -382,3 +382,17 @@ def test_construction_checks() -> None:
                           ScriptedTracker())
     with pytest.raises(ValueError, match="b_t_c_m"):
         MissionController(MissionConfig(), CAM, [0.0, 0.0], ScriptedTracker())
+
+
+def test_telemetry_record_is_flat_and_numeric() -> None:
+    rig = Rig()
+    rig.to_servo()
+    rig.tick(deck_rel=np.array([0.5, 0.0, -3.5]))
+    tm = rig.mc.telemetry
+    assert tm is not None
+    rec = tm.as_record()
+    assert rec["mission_state"] == "servo" and rec["mission_source"] == "ibvs"
+    assert rec["mission_detected"] is True and rec["mission_tries"] == 1
+    assert rec["mission_height_above_deck_m"] == pytest.approx(3.5)
+    assert all(k.startswith("mission_") for k in rec)
+    assert math.isfinite(float(rec["mission_feature_error_norm"]))

@@ -171,6 +171,7 @@ class MissionTelemetry:
         tries: Attempts started (entries into CATCH_UP).
         aborts: Aborts so far.
         fallbacks: Non-finite commands replaced so far.
+        heading_bias_rad: Estimated compass bias (reported minus true yaw), radians.
     """
 
     t_s: float
@@ -184,6 +185,25 @@ class MissionTelemetry:
     tries: int
     aborts: int
     fallbacks: int
+    heading_bias_rad: float
+
+    def as_record(self) -> dict[str, float | int | bool | str]:
+        """Flat ``mission_*`` columns for a per-tick log (one row of a DataFrame)."""
+        return {
+            "mission_t_s": self.t_s,
+            "mission_clock_s": self.clock_s,
+            "mission_state": self.state.value,
+            "mission_source": self.source.value,
+            "mission_detected": self.detected,
+            "mission_feature_error_norm": self.feature_error_norm,
+            "mission_deck_vx_mps": float(self.deck_velocity_w_mps[0]),
+            "mission_deck_vy_mps": float(self.deck_velocity_w_mps[1]),
+            "mission_height_above_deck_m": self.height_above_deck_m,
+            "mission_tries": self.tries,
+            "mission_aborts": self.aborts,
+            "mission_fallbacks": self.fallbacks,
+            "mission_heading_bias_rad": self.heading_bias_rad,
+        }
 
 
 #: Odometry beyond these magnitudes is treated as corrupted (missing).
@@ -313,16 +333,13 @@ class MissionController:
         self._det_streak = 0
         self._gimbal_setpoint_rad = self.config.wait_gimbal_pitch_rad
         self._gimbal_track_rad = self.config.wait_gimbal_pitch_rad
-        self._last_odom: Odometry | None = None
         self._last_yaw_rad = self.config.road_direction_rad
-        self._contact_since_s: float | None = None
         self._lidar_t_s: float | None = None
         self._last_cmd_h: FloatArray = np.zeros(4)
         self.heading_bias.reset()
         self._landing_streak = 0
         self._far_streak = 0
         self._telemetry: MissionTelemetry | None = None
-        self._last_command = Command(VelocityCommand(), GimbalCommand(self._gimbal_setpoint_rad))
 
     @property
     def telemetry(self) -> MissionTelemetry | None:
@@ -367,7 +384,6 @@ class MissionController:
         clock = self._clock_s
         odom = _valid_odometry(obs.odometry, t_s, self.config.odometry_timeout_s)
         if odom is not None:
-            self._last_odom = odom
             if self.config.estimate_heading_bias:
                 self.heading_bias.update(
                     self._last_cmd_h[:2], odom.velocity_w_mps, float(odom.yaw_rad), dt_s
@@ -387,7 +403,6 @@ class MissionController:
         velocity = self.limiter.velocity(raw, clock, motors_off=motors_off)
         self._last_cmd_h = velocity.as_array()
         gimbal = self.limiter.gimbal(self._gimbal_setpoint_rad)
-        self._last_command = Command(velocity, gimbal)
         servo = self._servo
         err = float(np.linalg.norm(servo[0] - self.landing.s_star)) if servo else math.nan
         self._telemetry = MissionTelemetry(
@@ -402,6 +417,7 @@ class MissionController:
             tries=self.tries,
             aborts=self.aborts,
             fallbacks=self.limiter.fallback_count,
+            heading_bias_rad=self.heading_bias.bias_rad,
         )
         return self.state, velocity, gimbal
 
@@ -520,7 +536,6 @@ class MissionController:
             _LOG.info("mission: %s -> %s at clock %.3f s", self.state.name, state.name, clock)
         self.state = state
         self._state_entry_s = clock
-        self._contact_since_s = None
         if state is MissionState.WAIT_FOR_VEHICLE:
             self.laser_trigger.reset()
             self.camera_trigger.reset()
@@ -597,7 +612,7 @@ class MissionController:
             elif in_state_s > cfg.blind_final_duration_s:
                 self._enter(MissionState.ABORT, clock)
         elif st is MissionState.TOUCHDOWN:
-            if self._contact(odom, ranges, in_state_s, clock):
+            if self._contact(odom, ranges, in_state_s):
                 self._enter(MissionState.LANDED, clock)
             elif in_state_s > cfg.touchdown_timeout_s:
                 self._enter(MissionState.ABORT, clock)
@@ -665,9 +680,8 @@ class MissionController:
         course = math.atan2(v[1], v[0])
         return abs(wrap_angle(course - self.config.road_direction_rad)) > self.config.turn_abort_rad
 
-    def _contact(
-        self, odom: Odometry | None, ranges: FloatArray, in_state_s: float, clock: float
-    ) -> bool:
+    def _contact(self, odom: Odometry | None, ranges: FloatArray, in_state_s: float) -> bool:
+        """Touching (down range at most ``contact_range_m``) or the descent has stalled."""
         cfg = self.config
         r = float(ranges[0])
         touching = math.isfinite(r) and r <= cfg.contact_range_m
@@ -676,12 +690,7 @@ class MissionController:
             and in_state_s >= cfg.contact_min_s
             and abs(float(odom.velocity_w_mps[2])) < cfg.contact_vz_mps
         )
-        if touching or stalled:
-            if self._contact_since_s is None:
-                self._contact_since_s = clock
-            return True
-        self._contact_since_s = None
-        return False
+        return touching or stalled
 
     # --- the control laws -------------------------------------------------------------------
 
