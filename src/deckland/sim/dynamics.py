@@ -237,6 +237,11 @@ class Wind:
         self._noise = rng.standard_normal((4096, 3)) if sig > 0 else np.zeros((1, 3))
         self._k = 0
 
+    def current(self) -> tuple[float, float, float]:
+        """Air velocity now (steady plus gust), ENU, m/s."""
+        return (self.steady[0] + self.gust[0], self.steady[1] + self.gust[1],
+                self.steady[2] + self.gust[2])
+
     def step(self, dt_s: float, airspeed_mps: float) -> tuple[float, float, float]:
         """Advance the gust state; returns the air velocity in ENU, m/s."""
         if self.cfg.gust_sigma_mps > 0.0:

@@ -239,7 +239,7 @@ def run_simulation(
     last_laser = np.full(3, np.nan)
     last_laser_t = math.nan
     active_cmd = Command()
-    wind_now = (0.0, 0.0, 0.0)
+    wind_now = wind.current()
     seq = 0
     event: ContactEvent | None = None
     attached: tuple[np.ndarray, float] | None = None  # (position in truck frame, yaw offset)
