@@ -66,6 +66,8 @@ class DetectorParams:
         min_inlier_fraction: Share of a candidate's points that must be inliers.
         min_solidity: Smallest area / convex-hull area of a blob not touching the border (the
             blob of ring and cross is convex; a foot on the ring lowers it a little).
+        min_broken_solidity: Blobs between this and ``min_solidity`` are fitted on their
+            points near the convex hull (a ring broken by glare or by an occluder).
         min_arc_deg: The inliers must cover at least this much of the ellipse's normalised
             angle (rejects short arcs, which fit huge ellipses, and accepts border-cut decks).
         min_contrast: Smallest white-square minus black-ring grey-level difference.
@@ -76,6 +78,8 @@ class DetectorParams:
         min_disk_fraction: Smallest white share of the disk inside the ring (the rest is the
             cross; a thinner cross only raises it).
         min_confidence: Detections scoring below this are dropped.
+        accept_confidence: A candidate scoring this much ends the search (candidates are
+            checked largest first).
         max_candidates: At most this many fitted candidates (largest first) are checked.
         full_resolution_fallback: When the shrunk image gives no deck, search once more at
             full resolution for small decks (a steep view's minor axis below ~20 px, where the
@@ -95,6 +99,7 @@ class DetectorParams:
     fit_tolerance: float = 0.06
     min_inlier_fraction: float = 0.6
     min_solidity: float = 0.7
+    min_broken_solidity: float = 0.4
     min_arc_deg: float = 140.0
     min_contrast: float = 25.0
     min_visible_fraction: float = 0.25
@@ -102,6 +107,7 @@ class DetectorParams:
     max_white_mismatch: float = 0.3
     min_disk_fraction: float = 0.45
     min_confidence: float = 0.2
+    accept_confidence: float = 0.9
     max_candidates: int = 12
     full_resolution_fallback: bool = True
     full_resolution_max_axis_px: float = 40.0
@@ -125,6 +131,7 @@ class DetectorParams:
         positive_float(self.fit_tolerance, "fit_tolerance")
         float_in_range(self.min_inlier_fraction, "min_inlier_fraction", 0.0, 1.0)
         float_in_range(self.min_solidity, "min_solidity", 0.0, 1.0)
+        float_in_range(self.min_broken_solidity, "min_broken_solidity", 0.0, 1.0)
         float_in_range(self.min_arc_deg, "min_arc_deg", 0.0, 360.0)
         positive_float(self.min_contrast, "min_contrast")
         float_in_range(self.min_visible_fraction, "min_visible_fraction", 0.0, 1.0)
@@ -132,6 +139,7 @@ class DetectorParams:
         positive_float(self.max_white_mismatch, "max_white_mismatch")
         float_in_range(self.min_disk_fraction, "min_disk_fraction", 0.0, 1.0)
         float_in_range(self.min_confidence, "min_confidence", 0.0, 1.0)
+        float_in_range(self.accept_confidence, "accept_confidence", 0.0, 1.0)
         positive_int(self.max_candidates, "max_candidates")
         positive_float(self.full_resolution_max_axis_px, "full_resolution_max_axis_px")
         positive_float(self.full_resolution_offset, "full_resolution_offset")
@@ -332,12 +340,44 @@ def _contour_point_sets(
     return out
 
 
+def hull_arc_points(contour: NDArray[np.int32], tol_px: float) -> NDArray[np.float64] | None:
+    """Points (N, 2) of a contour lying within ``tol_px`` of its convex hull.
+
+    For a C-shaped blob (a ring broken by glare, or cut open by an occluder) these are the
+    points of the outer arc; the points inside its concavities are dropped.
+    """
+    pts = contour.reshape(-1, 2)
+    n = pts.shape[0]
+    try:
+        hull_idx = cv2.convexHull(contour, returnPoints=False)
+        defects = cv2.convexityDefects(contour, hull_idx)
+    except cv2.error:
+        return None
+    keep = np.ones(n, dtype=bool)
+    if defects is not None:
+        dd = np.asarray(defects).reshape(-1, 4)
+        fp = pts.astype(np.float64)
+        for s_i, e_i, _, _ in dd[dd[:, 3] >= tol_px * 256.0]:
+            idx = np.arange(s_i, e_i if e_i >= s_i else e_i + n) % n
+            a, b = fp[s_i], fp[e_i]
+            ab = b - a
+            norm = math.hypot(ab[0], ab[1])
+            if norm < 1e-9:
+                continue
+            rel = fp[idx] - a
+            dist = np.abs(ab[0] * rel[:, 1] - ab[1] * rel[:, 0]) / norm
+            keep[idx[dist > tol_px]] = False
+    out: NDArray[np.float64] = pts[keep].astype(np.float64)
+    return out
+
+
 def find_candidates(
     small: GrayImage,
     params: DetectorParams,
     offset: float,
     scale: int,
     max_minor_px: float | None = None,
+    broken_rings: bool = False,
 ) -> list[RotatedRect]:
     """Ellipse candidates (search-scale coordinates), largest first.
 
@@ -348,6 +388,7 @@ def find_candidates(
         scale: Shrink factor of ``small`` relative to full resolution.
         max_minor_px: If given, only candidates with a smaller minor axis (full-resolution
             pixels) are kept.
+        broken_rings: Also fit the hull arcs of C-shaped blobs (:func:`hull_arc_points`).
     """
     h, w = small.shape
     # The window covers the same full-resolution area at every scale.
@@ -377,14 +418,29 @@ def find_candidates(
             continue
         closed = bx > 0 and by > 0 and bx + bw < w and by + bh < h
         area = 0.0
+        point_sets: list[NDArray[np.float64]]
         if closed:
             # A closed dark blob: the ring's outer boundary encloses a convex region.
             area = cv2.contourArea(cnt)
-            if area < params.min_solidity * cv2.contourArea(cv2.convexHull(cnt)):
+            solidity = area / max(1.0, cv2.contourArea(cv2.convexHull(cnt)))
+            if solidity >= params.min_solidity:
+                point_sets = [cnt.reshape(-1, 2).astype(np.float64)]
+            elif (
+                broken_rings
+                and solidity >= params.min_broken_solidity
+                and cnt.shape[0] >= 2 * min_points
+            ):
+                # A ring broken by glare or an occluder: its outer arc is on the hull.
+                arc = hull_arc_points(np.asarray(cnt, dtype=np.int32), 1.5)
+                point_sets = [] if arc is None or arc.shape[0] < min_points else [arc]
+                closed = False
+            else:
                 continue
-        for pts in _contour_point_sets(
-            np.asarray(cnt, dtype=np.int32), w, h, min_points, params.min_solidity
-        ):
+        else:
+            point_sets = _contour_point_sets(
+                np.asarray(cnt, dtype=np.int32), w, h, min_points, params.min_solidity
+            )
+        for pts in point_sets:
             first = _fit(pts)
             if first is None:
                 continue
@@ -392,9 +448,15 @@ def find_candidates(
                 ellipse_area = math.pi * first[1][0] * first[1][1] / 4.0
                 if not 0.7 * ellipse_area <= area <= 1.4 * ellipse_area:
                     continue
-            elif max(first[1]) > 2.0 * max_axis:
+            f_min, f_max = sorted(first[1])
+            if (
+                f_max > 1.5 * max_axis
+                or f_min < 0.5 * min_axis
+                or f_min < 0.5 * params.min_axis_ratio * f_max
+            ):
+                # Far outside the accepted shapes: a re-fit on inliers will not bring it back.
                 continue
-            res = robust_fit(pts, params.fit_tolerance, 0.75, first=first, min_first_inliers=0.2)
+            res = robust_fit(pts, params.fit_tolerance, 0.75, first=first, min_first_inliers=0.35)
             if res is None:
                 continue
             rect, inl = res
@@ -703,7 +765,9 @@ class DeckDetector:
             if scale not in shrunk:
                 shrunk[scale] = shrink_dark_preserving(crop, scale)
             max_axis = p.full_resolution_max_axis_px if scale < f else None
-            cands = find_candidates(shrunk[scale], p, offset, scale, max_axis)
+            cands = find_candidates(
+                shrunk[scale], p, offset, scale, max_axis, broken_rings=offset != passes[0][1]
+            )
             for rect in cands[: p.max_candidates]:
                 full = scale_rect(rect, float(scale)) if scale > 1 else rect
                 full = ((full[0][0] + x0, full[0][1] + y0), full[1], full[2])
@@ -715,6 +779,8 @@ class DeckDetector:
                     continue
                 if best is None or score.confidence > best[0]:
                     best = (score.confidence, refined)
+                if score.confidence >= p.accept_confidence:
+                    break  # there is one deck: stop at an unambiguous one
             if best is not None:
                 break
         if best is None:
