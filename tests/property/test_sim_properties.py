@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from deckland.frames import rotation_from_rpy
 from deckland.messages import GimbalAngles
 from deckland.sim.config import LaserConfig, load_sim_config
-from deckland.sim.render import Renderer, camera_pose_w
+from deckland.sim.render import IMAGE_GAIN, Renderer, camera_pose_w
 from deckland.sim.sensors import Lasers
 from deckland.sim.truck import TruckConfig, TruckState, ray_cast, truck_boxes
 from deckland.sim.world import GroundMap, Track
@@ -82,6 +82,6 @@ def test_sky_is_above_and_ground_below_the_horizon(yaw: float, pitch: float, rol
     ground = d / norm < -0.01  # clearly below the horizon (> ~3 px from it)
     sky = d / norm > 0.01
     assert ground.any()  # pitch >= 0.2 rad: the lower image always sees ground
-    assert np.all(img[ground] == round(40 * 0.85))
+    assert np.all(img[ground] == round(40 * IMAGE_GAIN))
     if sky.any():
         assert img[sky].min() > 150

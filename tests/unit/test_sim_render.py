@@ -12,7 +12,7 @@ from deckland.frames import rotation_from_rpy
 from deckland.messages import GimbalAngles
 from deckland.sim.config import SimConfig, load_sim_config
 from deckland.sim.deck import pattern_reflectance
-from deckland.sim.render import Renderer, camera_pose_w
+from deckland.sim.render import IMAGE_GAIN, Renderer, camera_pose_w
 from deckland.sim.truck import TruckState
 from deckland.sim.world import GroundMap
 
@@ -200,11 +200,12 @@ def test_truck_occludes_ground_and_deck_is_on_top() -> None:
         return int(uv[0, 0]), int(uv[0, 1])
 
     u, v = px(np.array([cfg.truck.deck_center_x_m + 0.6, 0.0, 1.5]))  # white part of deck
-    assert img[v, u] > 180
+    assert img[v, u] > 240
     u, v = px(np.array([1.2, 0.0, 1.35]))  # cab roof (ahead of the deck)
-    assert 60 < img[v, u] < 120
+    cab = next(b for b in r.boxes if b.name == "cab")
+    assert abs(int(img[v, u]) - round(cab.albedo * IMAGE_GAIN)) <= 2
     u, v = px(np.array([0.0, 3.0, 0.0]))  # bare ground beside the truck
-    assert abs(int(img[v, u]) - round(40 * 0.85)) <= 2
+    assert abs(int(img[v, u]) - round(40 * IMAGE_GAIN)) <= 2
 
 
 def test_deck_outer_ellipse_label_matches_projection_and_pixels() -> None:

@@ -6,7 +6,7 @@ A scene of planes renders exactly by homographies: the ground albedo (one large 
 only, and the truck body is drawn as flat-shaded box faces in painter's order (separating-axis
 ordering, exact for the disjoint boxes of :func:`deckland.sim.truck.truck_boxes`).
 
-Image formation: ``pixel = albedo * light / 255 * exposure * 0.85`` where ``light`` is Lambert
+Image formation: ``pixel = albedo * light / 255 * exposure * 1.1`` where ``light`` is Lambert
 shading (``ambient + (1 - ambient) * max(0, n . sun)``, with the ground in shadow at
 ``ambient``); shadows of the truck and the UAV are cast onto the ground and deck along the sun;
 then an optional specular glare spot on the deck, vignetting, motion blur along the image motion
@@ -42,7 +42,9 @@ _SHIFT = 4  # sub-pixel bits for cv2 drawing
 _SCALE = float(1 << _SHIFT)
 _NEAR_M = 0.05
 _SKY_VALUE = 215
-_GAIN = 0.85
+#: Camera response: grey level = albedo * light / 255 * exposure * IMAGE_GAIN (white deck
+#: in full sun saturates, as on the real outdoor frames).
+IMAGE_GAIN = 1.1
 #: Deck texture resolution, pixels per metre (1.5 m deck -> 600 px: sharper than the camera
 #: needs above 1 m range).
 DECK_PX_PER_M = 400.0
@@ -203,7 +205,7 @@ class Renderer:
         self.ground = ground if ground is not None else build_ground(config.world)
         self._A_ground = self.ground.texture_px_to_world_m()
         geo = config.truck.deck
-        self.deck_texture = deck_texture(geo, DECK_PX_PER_M, white=250, black=12)
+        self.deck_texture = deck_texture(geo, DECK_PX_PER_M, white=250, black=30)
         self._A_deck = texture_px_to_deck_m(geo, DECK_PX_PER_M)
         self._deck_ones = np.full_like(self.deck_texture, 255)
         g = np.arange(-48, 49, dtype=np.float32) / 16.0  # +-3 sigma in 97 samples
@@ -429,7 +431,7 @@ class Renderer:
             if uav_position_w_m is not None and deck_plane and deck_quad is not None:
                 self._uav_shadow(uav_position_w_m, uav_yaw_rad, self.config.truck.deck.height_m,
                                  c_R_w, t, truck)
-        gain = _GAIN * im.exposure
+        gain = IMAGE_GAIN * im.exposure
         if effects and im.exposure_variation_frac > 0:
             self._exposure_x = 0.97 * self._exposure_x + math.sqrt(1 - 0.97**2) * float(
                 self._rng.standard_normal())

@@ -260,10 +260,12 @@ def _build_ground_cached(world: WorldConfig) -> GroundMap:
     h_m = world.arena_y_m + 2.0 * world.ground_margin_m
     cols, rows = round(w_m * ppm), round(h_m * ppm)
     gm = GroundMap(np.zeros((1, 1), np.uint8), ppm, -0.5 * w_m, 0.5 * h_m, 0)
-    field_ = np.full((rows, cols), 118.0, np.float32)
-    for cell_m, amp in ((12.0, 9.0), (3.0, 7.0), (0.6, 6.0), (0.12, 7.0)):
+    # grass/dirt: levels and pixel-scale texture matched to the real frames (mean ~135-160,
+    # high-pass std ~10-15 grey levels after the camera's sampling)
+    field_ = np.full((rows, cols), 142.0, np.float32)
+    for cell_m, amp in ((12.0, 10.0), (3.0, 8.0), (0.6, 8.0), (0.12, 10.0)):
         field_ += _value_noise(rng, (rows, cols), cell_m * ppm, amp)
-    field_ += _tiled_grain(rng, (rows, cols), 6.0)
+    field_ += _tiled_grain(rng, (rows, cols), 16.0)
     img = np.clip(field_, 0, 255).astype(np.uint8)
     # road
     line = track.sample(0.2)
@@ -271,8 +273,8 @@ def _build_ground_cached(world: WorldConfig) -> GroundMap:
     road = np.zeros_like(img)
     _draw_polyline(road, pts, 255, world.road_width_m * ppm, closed=True)
     asphalt = np.clip(
-        92.0 + _value_noise(rng, (rows, cols), 1.0 * ppm, 5.0)
-        + _tiled_grain(rng, (rows, cols), 4.0), 0, 255
+        112.0 + _value_noise(rng, (rows, cols), 1.0 * ppm, 6.0)
+        + _tiled_grain(rng, (rows, cols), 9.0), 0, 255
     ).astype(np.uint8)
     alpha = road.astype(np.float32) / 255.0
     img = (img * (1.0 - alpha) + asphalt * alpha).astype(np.uint8)
