@@ -85,3 +85,22 @@ def test_sky_is_above_and_ground_below_the_horizon(yaw: float, pitch: float, rol
     assert np.all(img[ground] == round(40 * IMAGE_GAIN))
     if sky.any():
         assert img[sky].min() > 150
+
+
+FULL = Renderer(load_sim_config(imaging__glare_probability=1.0), np.random.default_rng(5))
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.floats(-6, 6), st.floats(-6, 6), st.floats(0.05, 12.0), st.floats(-math.pi, math.pi),
+       st.floats(-0.5, 1.6), st.floats(-0.4, 0.4), st.floats(-math.pi, math.pi),
+       st.floats(-20, 20), st.floats(-20, 20))
+def test_any_pose_near_the_truck_renders_a_valid_frame(
+    x: float, y: float, z: float, yaw: float, pitch: float, roll: float, heading: float,
+    bx: float, by: float
+) -> None:
+    truck = TruckState(0.0, 0.0, np.array([0.0, 0.0, 0.0]), heading, np.zeros(3), 0.0, 0.0)
+    pos = np.array([x, y, z])
+    img = FULL.render_view(pos, rotation_from_rpy(roll, 0.0, yaw), yaw,
+                           GimbalAngles(roll, pitch, 0.0), truck, blur_px=(bx, by))
+    assert img.shape == (360, 640) and img.dtype == np.uint8
+    assert 0 < float(img.mean()) < 255

@@ -240,3 +240,22 @@ def test_deck_outer_ellipse_label_matches_projection_and_pixels() -> None:
     inside = bilinear(img, ring(0.96)[None])[0]
     outside = bilinear(img, ring(1.04)[None])[0]
     assert inside.max() < 60 and outside.min() > 150
+
+
+def test_motion_blur_extent_is_the_image_motion_during_exposure() -> None:
+    cfg = config()
+    r = Renderer(cfg, np.random.default_rng(5), ground=flat_ground())
+    g = GimbalAngles(0.0, math.pi / 2, 0.0)
+    w_R_c0, w_t_c0 = camera_pose_w(np.array([0.0, 0.0, 5.0]), np.eye(3), 0.0, g, np.zeros(3))
+    w_R_c1, w_t_c1 = camera_pose_w(np.array([0.04, 0.0, 5.0]), np.eye(3), 0.0, g, np.zeros(3))
+    du, dv = r.motion_blur_px(w_R_c0, w_t_c0, w_R_c1, w_t_c1)
+    f = cfg.camera.camera.fx_px
+    # moving forward (+x, image up when looking down with yaw 0): the ground moves down
+    assert du == pytest.approx(0.0, abs=1e-9)
+    assert dv == pytest.approx(f * 0.04 / 5.0, rel=1e-9)
+    # a yaw rotation of 0.01 rad moves the image-centre ground point by f * 0 (it is on the
+    # axis) but a pitch change of 0.01 rad moves it by f * tan(0.01)
+    g2 = GimbalAngles(0.0, math.pi / 2 - 0.01, 0.0)
+    w_R_c2, w_t_c2 = camera_pose_w(np.array([0.0, 0.0, 5.0]), np.eye(3), 0.0, g2, np.zeros(3))
+    du, dv = r.motion_blur_px(w_R_c0, w_t_c0, w_R_c2, w_t_c2)
+    assert math.hypot(du, dv) == pytest.approx(f * math.tan(0.01), rel=1e-6)
