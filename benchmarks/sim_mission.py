@@ -10,11 +10,14 @@ import statistics
 import time
 
 import cv2
+import numpy as np
 
 from deckland.messages import Command, Observation
-from deckland.sim.config import load_sim_config
+from deckland.sim.config import SimConfig, load_sim_config
+from deckland.sim.dynamics import Multirotor, Wind
 from deckland.sim.runner import run_simulation
-from deckland.sim.world import build_ground
+from deckland.sim.truck import Truck
+from deckland.sim.world import Track, build_ground
 
 
 class Hover:
@@ -22,6 +25,20 @@ class Hover:
 
     def update(self, observation: Observation) -> Command:
         return Command()
+
+
+def physics_only(cfg: SimConfig, duration_s: float) -> float:
+    """Wall time of the plant alone (truck, wind, multirotor) for ``duration_s``."""
+    truck = Truck(cfg.truck, Track.from_config(cfg.world), np.random.default_rng(0))
+    uav = Multirotor(cfg.multirotor)
+    wind = Wind(cfg.wind, np.random.default_rng(1))
+    dt = cfg.physics_dt_s
+    t0 = time.perf_counter()
+    for _ in range(round(duration_s * cfg.physics_hz)):
+        truck.step(dt)
+        w = wind.step(dt, 0.0)
+        uav.step(dt, (1.0, 0.0, 0.0, 0.1), False, w)
+    return time.perf_counter() - t0
 
 
 def main() -> None:
@@ -45,6 +62,9 @@ def main() -> None:
               f"{res.frames_rendered} frames, {len(res.ticks)} control ticks, "
               f"{round(args.duration * cfg.physics_hz)} physics steps -> "
               f"{args.duration / wall:.1f}x real time")
+    wall = physics_only(cfg, args.duration)
+    print(f"plant only (truck + wind + multirotor), {round(args.duration * cfg.physics_hz)} "
+          f"steps: {wall:.3f} s")
     print(f"median real-time factor: {statistics.median(rtf):.1f}x "
           f"(physics {cfg.physics_hz:.0f} Hz, control {cfg.control_hz:.0f} Hz, "
           f"camera {cfg.camera.rate_hz:.0f} Hz)")

@@ -399,8 +399,12 @@ class Renderer:
         Returns:
             (height, width) uint8 image (a new array).
         """
-        R = as_float_array(w_R_c, "w_R_c", (3, 3))
-        t = as_float_array(w_t_c_m, "w_t_c_m", (3,))
+        R = np.asarray(w_R_c, dtype=np.float64)
+        t = np.asarray(w_t_c_m, dtype=np.float64)
+        if R.shape != (3, 3) or t.shape != (3,) or not (np.isfinite(R).all()
+                                                       and np.isfinite(t).all()):
+            as_float_array(R, "w_R_c", (3, 3))  # raises with the precise message
+            as_float_array(t, "w_t_c_m", (3,))
         c_R_w = R.T
         w, h = self.width_px, self.height_px
         im = self.config.imaging
