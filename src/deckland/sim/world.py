@@ -14,6 +14,7 @@ stretch is straight); the truck's live position is truth and is not.
 from __future__ import annotations
 
 import bisect
+import dataclasses
 import math
 from dataclasses import dataclass
 from enum import Enum
@@ -240,8 +241,11 @@ def _draw_polyline(img: np.ndarray, pts_px: FloatArray, value: int, width_px: fl
     cv2.polylines(img, [p], closed, int(value), max(1, round(width_px)), cv2.LINE_AA, sh)
 
 
-def build_ground(world: WorldConfig, track: Track | None = None) -> GroundMap:
+def build_ground(world: WorldConfig) -> GroundMap:
     """Ground albedo image of the arena (cached per configuration).
+
+    The base (noise, road, lane lines: ~1 s) is cached per world without the distractors, so
+    worlds differing only in ``distractor_count`` cost a copy plus the drawing (~20 ms).
 
     Contents: mottled grass/dirt noise at several scales, darker asphalt road 3 m wide along the
     track with white edge lines and a dashed centre line, and distractors a circle detector may
@@ -251,8 +255,8 @@ def build_ground(world: WorldConfig, track: Track | None = None) -> GroundMap:
     return _build_ground_cached(world)
 
 
-@lru_cache(maxsize=4)
-def _build_ground_cached(world: WorldConfig) -> GroundMap:
+@lru_cache(maxsize=2)
+def _base_ground_cached(world: WorldConfig) -> GroundMap:
     track = Track.from_config(world)
     rng = np.random.default_rng(np.random.SeedSequence([world.texture_seed, 2017]))
     ppm = world.ground_px_per_m
@@ -292,6 +296,18 @@ def _build_ground_cached(world: WorldConfig) -> GroundMap:
         for st in starts:
             seg = line[st:st + 16, :2]
             _draw_polyline(img, gm.world_to_px(seg), 200, 0.10 * ppm)
+    img.setflags(write=False)
+    return GroundMap(img, ppm, gm.x_min_m, gm.y_max_m, int(np.mean(img[::16, ::16])))
+
+
+@lru_cache(maxsize=8)
+def _build_ground_cached(world: WorldConfig) -> GroundMap:
+    base = _base_ground_cached(dataclasses.replace(world, distractor_count=0))
+    img = base.image.copy()
+    ppm = world.ground_px_per_m
+    gm = base
+    line = Track.from_config(world).sample(0.2)
+    rng = np.random.default_rng(np.random.SeedSequence([world.texture_seed, 2017, 1]))
     # distractors
     hx, hy = 0.5 * world.arena_x_m, 0.5 * world.arena_y_m
     for _ in range(world.distractor_count):
