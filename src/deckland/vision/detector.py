@@ -371,15 +371,13 @@ def hull_arc_points(contour: NDArray[np.int32], tol_px: float) -> NDArray[np.flo
     return out
 
 
-def find_candidates(
-    small: GrayImage,
-    params: DetectorParams,
-    offset: float,
-    scale: int,
-    max_minor_px: float | None = None,
-    broken_rings: bool = False,
-) -> list[RotatedRect]:
-    """Ellipse candidates (search-scale coordinates), largest first.
+class ContourCandidates:
+    """Dark-blob contours of one search image, turned into ellipse candidates in two stages.
+
+    Stage 1 (:meth:`closed`) fits the blobs that do not touch the border and are convex: a
+    fully visible ring. Stage 2 (:meth:`open`) fits the arcs of blobs cut by the border and,
+    optionally, the hull arcs of broken rings; it costs more and is only run when stage 1 gave
+    no deck.
 
     Args:
         small: (h, w) uint8 image at the search scale.
@@ -388,91 +386,146 @@ def find_candidates(
         scale: Shrink factor of ``small`` relative to full resolution.
         max_minor_px: If given, only candidates with a smaller minor axis (full-resolution
             pixels) are kept.
-        broken_rings: Also fit the hull arcs of C-shaped blobs (:func:`hull_arc_points`).
     """
-    h, w = small.shape
-    # The window covers the same full-resolution area at every scale.
-    block = max(3, (params.threshold_block_px * params.downscale) // scale) | 1
-    dark = cv2.adaptiveThreshold(
-        small,
-        255,
-        cv2.ADAPTIVE_THRESH_MEAN_C,
-        cv2.THRESH_BINARY_INV,
-        block,
-        offset,
-    )
-    contours, hierarchy = cv2.findContours(dark, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
-    if len(contours) == 0:
-        return []
-    hier = np.asarray(hierarchy).reshape(-1, 4)
-    min_axis = params.min_axis_px / scale
-    max_bbox = math.inf if max_minor_px is None else 1.5 * max_minor_px / scale + 2.0
-    max_axis = params.max_axis_px * math.hypot(w, h)
-    min_points = params.min_contour_points
-    out: list[tuple[float, RotatedRect]] = []
-    lengths = np.fromiter((c.shape[0] for c in contours), dtype=np.int64, count=len(contours))
-    for i in np.flatnonzero((hier[:, 3] == -1) & (lengths >= min_points)):
-        cnt = contours[int(i)]
-        bx, by, bw, bh = cv2.boundingRect(cnt)
-        if max(bw, bh) < min_axis or min(bw, bh) > max_bbox:
-            continue
-        closed = bx > 0 and by > 0 and bx + bw < w and by + bh < h
-        area = 0.0
-        point_sets: list[NDArray[np.float64]]
-        if closed:
-            # A closed dark blob: the ring's outer boundary encloses a convex region.
-            area = cv2.contourArea(cnt)
-            solidity = area / max(1.0, cv2.contourArea(cv2.convexHull(cnt)))
-            if solidity >= params.min_solidity:
-                point_sets = [cnt.reshape(-1, 2).astype(np.float64)]
-            elif (
-                broken_rings
-                and solidity >= params.min_broken_solidity
-                and cnt.shape[0] >= 2 * min_points
-            ):
-                # A ring broken by glare or an occluder: its outer arc is on the hull.
-                arc = hull_arc_points(np.asarray(cnt, dtype=np.int32), 1.5)
-                point_sets = [] if arc is None or arc.shape[0] < min_points else [arc]
-                closed = False
-            else:
+
+    def __init__(
+        self,
+        small: GrayImage,
+        params: DetectorParams,
+        offset: float,
+        scale: int,
+        max_minor_px: float | None = None,
+    ) -> None:
+        self.params = params
+        self.scale = scale
+        self.max_minor_px = max_minor_px
+        self.height, self.width = small.shape
+        # The window covers the same full-resolution area at every scale.
+        block = max(3, (params.threshold_block_px * params.downscale) // scale) | 1
+        dark = cv2.adaptiveThreshold(
+            small, 255, cv2.ADAPTIVE_THRESH_MEAN_C, cv2.THRESH_BINARY_INV, block, offset
+        )
+        contours, hierarchy = cv2.findContours(dark, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
+        self.min_axis = params.min_axis_px / scale
+        self.max_axis = params.max_axis_px * math.hypot(self.width, self.height)
+        max_bbox = math.inf if max_minor_px is None else 1.5 * max_minor_px / scale + 2.0
+        self._closed: list[tuple[NDArray[np.int32], float]] = []
+        self._solid: list[NDArray[np.int32]] = []
+        self._broken: list[NDArray[np.int32]] = []
+        self._border: list[NDArray[np.int32]] = []
+        if len(contours) == 0:
+            return
+        hier = np.asarray(hierarchy).reshape(-1, 4)
+        n_pts = np.fromiter((c.shape[0] for c in contours), dtype=np.int64, count=len(contours))
+        for i in np.flatnonzero((hier[:, 3] == -1) & (n_pts >= params.min_contour_points)):
+            cnt = np.asarray(contours[int(i)], dtype=np.int32)
+            bx, by, bw, bh = cv2.boundingRect(cnt)
+            if max(bw, bh) < self.min_axis or min(bw, bh) > max_bbox:
                 continue
-        else:
-            point_sets = _contour_point_sets(
-                np.asarray(cnt, dtype=np.int32), w, h, min_points, params.min_solidity
-            )
-        for pts in point_sets:
+            if bx > 0 and by > 0 and bx + bw < self.width and by + bh < self.height:
+                area = cv2.contourArea(cnt)
+                solidity = area / max(1.0, cv2.contourArea(cv2.convexHull(cnt)))
+                if solidity >= params.min_solidity:
+                    self._closed.append((cnt, area))
+                elif (
+                    solidity >= params.min_broken_solidity
+                    and cnt.shape[0] >= 2 * params.min_contour_points
+                ):
+                    self._broken.append(cnt)
+            else:
+                self._border.append(cnt)
+
+    def closed(self) -> list[RotatedRect]:
+        """Stage 1: candidates from convex blobs inside the image, largest first."""
+        out = []
+        for cnt, area in self._closed:
+            pts = cnt.reshape(-1, 2).astype(np.float64)
             first = _fit(pts)
             if first is None:
                 continue
-            if closed:
-                ellipse_area = math.pi * first[1][0] * first[1][1] / 4.0
-                if not 0.7 * ellipse_area <= area <= 1.4 * ellipse_area:
-                    continue
-            f_min, f_max = sorted(first[1])
-            if (
-                f_max > 1.5 * max_axis
-                or f_min < 0.5 * min_axis
-                or f_min < 0.5 * params.min_axis_ratio * f_max
-            ):
-                # Far outside the accepted shapes: a re-fit on inliers will not bring it back.
+            ellipse_area = math.pi * first[1][0] * first[1][1] / 4.0
+            if not 0.7 * ellipse_area <= area <= 1.4 * ellipse_area:
                 continue
-            res = robust_fit(pts, params.fit_tolerance, 0.75, first=first, min_first_inliers=0.35)
-            if res is None:
+            cand = self._fit_candidate(pts, first)
+            if cand is not None:
+                out.append(cand)
+        return _largest_first(out)
+
+    def open(self, broken_rings: bool = False) -> list[RotatedRect]:
+        """Stage 2: arcs of border-cut blobs (and of broken rings), largest first."""
+        p = self.params
+        sets: list[NDArray[np.float64]] = []
+        for cnt in self._border:
+            sets.extend(
+                _contour_point_sets(
+                    cnt, self.width, self.height, p.min_contour_points, p.min_solidity
+                )
+            )
+        if broken_rings:
+            for cnt in self._broken:
+                # A ring broken by glare or an occluder: its outer arc is on the hull.
+                arc = hull_arc_points(cnt, 1.5)
+                if arc is not None and arc.shape[0] >= p.min_contour_points:
+                    sets.append(arc)
+        out = []
+        for pts in sets:
+            first = _fit(pts)
+            if first is None:
                 continue
-            rect, inl = res
-            ax_min, ax_max = sorted(rect[1])
-            if ax_min < min_axis or ax_max > max_axis or ax_min < params.min_axis_ratio * ax_max:
-                continue
-            if max_minor_px is not None and ax_min * scale > max_minor_px:
-                continue
-            n_in = int(np.count_nonzero(inl))
-            if n_in < min_points or n_in < params.min_inlier_fraction * pts.shape[0]:
-                continue
-            if arc_coverage_deg(rect, pts[inl]) < params.min_arc_deg:
-                continue
-            out.append((ax_min * ax_max, rect))
-    out.sort(key=lambda item: -item[0])
-    return [r for _, r in out]
+            cand = self._fit_candidate(pts, first)
+            if cand is not None:
+                out.append(cand)
+        return _largest_first(out)
+
+    def _fit_candidate(
+        self, pts: NDArray[np.float64], first: RotatedRect
+    ) -> RotatedRect | None:
+        p = self.params
+        f_min, f_max = sorted(first[1])
+        if (
+            f_max > 1.5 * self.max_axis
+            or f_min < 0.5 * self.min_axis
+            or f_min < 0.5 * p.min_axis_ratio * f_max
+        ):
+            return None  # far outside the accepted shapes: re-fits will not bring it back
+        res = robust_fit(pts, p.fit_tolerance, 0.75, first=first, min_first_inliers=0.35)
+        if res is None:
+            return None
+        rect, inl = res
+        ax_min, ax_max = sorted(rect[1])
+        if (
+            ax_min < self.min_axis
+            or ax_max > self.max_axis
+            or ax_min < p.min_axis_ratio * ax_max
+            or (self.max_minor_px is not None and ax_min * self.scale > self.max_minor_px)
+        ):
+            return None
+        n_in = int(np.count_nonzero(inl))
+        if n_in < p.min_contour_points or n_in < p.min_inlier_fraction * pts.shape[0]:
+            return None
+        if arc_coverage_deg(rect, pts[inl]) < p.min_arc_deg:
+            return None
+        return rect
+
+
+def _largest_first(rects: list[RotatedRect]) -> list[RotatedRect]:
+    return sorted(rects, key=lambda r: -r[1][0] * r[1][1])
+
+
+def find_candidates(
+    small: GrayImage,
+    params: DetectorParams,
+    offset: float,
+    scale: int,
+    max_minor_px: float | None = None,
+    broken_rings: bool = False,
+) -> list[RotatedRect]:
+    """All ellipse candidates of both stages (search-scale coordinates), largest first.
+
+    See :class:`ContourCandidates` for the arguments.
+    """
+    cc = ContourCandidates(small, params, offset, scale, max_minor_px)
+    return _largest_first(cc.closed() + cc.open(broken_rings))
 
 
 # --------------------------------------------------------------------------------------------
@@ -765,22 +818,27 @@ class DeckDetector:
             if scale not in shrunk:
                 shrunk[scale] = shrink_dark_preserving(crop, scale)
             max_axis = p.full_resolution_max_axis_px if scale < f else None
-            cands = find_candidates(
-                shrunk[scale], p, offset, scale, max_axis, broken_rings=offset != passes[0][1]
-            )
-            for rect in cands[: p.max_candidates]:
-                full = scale_rect(rect, float(scale)) if scale > 1 else rect
-                full = ((full[0][0] + x0, full[0][1] + y0), full[1], full[2])
-                refined = refine_outer_edge(gray, full)
-                if refined is None:
-                    continue
-                score = pattern_score(gray, refined, p)
-                if score.confidence < p.min_confidence:
-                    continue
-                if best is None or score.confidence > best[0]:
-                    best = (score.confidence, refined)
-                if score.confidence >= p.accept_confidence:
-                    break  # there is one deck: stop at an unambiguous one
+            cc = ContourCandidates(shrunk[scale], p, offset, scale, max_axis)
+            for stage in (1, 2):
+                if stage == 1:
+                    cands = cc.closed()
+                else:
+                    cands = cc.open(broken_rings=offset != passes[0][1])
+                for rect in cands[: p.max_candidates]:
+                    full = scale_rect(rect, float(scale)) if scale > 1 else rect
+                    full = ((full[0][0] + x0, full[0][1] + y0), full[1], full[2])
+                    refined = refine_outer_edge(gray, full)
+                    if refined is None:
+                        continue
+                    score = pattern_score(gray, refined, p)
+                    if score.confidence < p.min_confidence:
+                        continue
+                    if best is None or score.confidence > best[0]:
+                        best = (score.confidence, refined)
+                    if score.confidence >= p.accept_confidence:
+                        break  # there is one deck: stop at an unambiguous one
+                if best is not None:
+                    break
             if best is not None:
                 break
         if best is None:
