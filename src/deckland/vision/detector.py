@@ -451,11 +451,11 @@ class ContourCandidates:
                 out.append(cand)
         return _largest_first(out)
 
-    def open(self, broken_rings: bool = False) -> list[RotatedRect]:
-        """Stage 2: arcs of border-cut blobs (and of broken rings), largest first."""
+    def open(self, border: bool = True, broken_rings: bool = False) -> list[RotatedRect]:
+        """Stage 2: arcs of border-cut blobs and/or of broken rings, largest first."""
         p = self.params
         sets: list[NDArray[np.float64]] = []
-        for cnt in self._border:
+        for cnt in self._border if border else []:
             sets.extend(
                 _contour_point_sets(
                     cnt, self.width, self.height, p.min_contour_points, p.min_solidity
@@ -525,7 +525,7 @@ def find_candidates(
     See :class:`ContourCandidates` for the arguments.
     """
     cc = ContourCandidates(small, params, offset, scale, max_minor_px)
-    return _largest_first(cc.closed() + cc.open(broken_rings))
+    return _largest_first(cc.closed() + cc.open(True, broken_rings))
 
 
 # --------------------------------------------------------------------------------------------
@@ -814,16 +814,20 @@ class DeckDetector:
             passes.append((1, p.full_resolution_offset))
         shrunk: dict[int, GrayImage] = {}
         best: tuple[float, RotatedRect] | None = None
-        for scale, offset in passes:
+        for k, (scale, offset) in enumerate(passes):
             if scale not in shrunk:
                 shrunk[scale] = shrink_dark_preserving(crop, scale)
             max_axis = p.full_resolution_max_axis_px if scale < f else None
             cc = ContourCandidates(shrunk[scale], p, offset, scale, max_axis)
+            first_pass = k == 0
             for stage in (1, 2):
                 if stage == 1:
                     cands = cc.closed()
+                elif scale == f:
+                    # Broken rings only in the low-offset pass; no stage 2 at full resolution.
+                    cands = cc.open(border=True, broken_rings=not first_pass)
                 else:
-                    cands = cc.open(broken_rings=offset != passes[0][1])
+                    continue
                 for rect in cands[: p.max_candidates]:
                     full = scale_rect(rect, float(scale)) if scale > 1 else rect
                     full = ((full[0][0] + x0, full[0][1] + y0), full[1], full[2])
