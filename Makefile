@@ -16,7 +16,8 @@ $(STAMP): $(BIN)/python pyproject.toml
 
 demo: $(STAMP)
 	$(BIN)/deckland --version
-	$(BIN)/deckland --help
+	$(BIN)/deckland fly --out runs/demo
+	@echo "demo: report runs/demo/report.png, camera video runs/demo/camera.mp4, log runs/demo/log.parquet"
 
 test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

@@ -20,9 +20,11 @@ from deckland import __version__
 
 
 def command_modules() -> list[str]:
-    """Names of the subcommand modules under ``deckland.commands``, sorted."""
+    """Names of the subcommand modules under ``deckland.commands`` (``_private`` ones skipped)."""
     return sorted(
-        m.name for m in pkgutil.iter_modules(deckland.commands.__path__) if not m.ispkg
+        m.name
+        for m in pkgutil.iter_modules(deckland.commands.__path__)
+        if not m.ispkg and not m.name.startswith("_")
     )
 
 

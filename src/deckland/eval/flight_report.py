@@ -1,0 +1,181 @@
+"""Artifacts of one flight: ``report.png``, ``camera.mp4`` and the per-tick Parquet log."""
+
+from __future__ import annotations
+
+import logging
+import math
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pandas as pd
+
+from deckland.eval.trial import TrialRun
+from deckland.messages import DeckDetection
+
+log = logging.getLogger(__name__)
+
+#: Mission states in timeline order (colours follow this order).
+_STATE_ORDER = (
+    "goto_hover",
+    "wait_for_vehicle",
+    "catch_up",
+    "servo",
+    "blind_final",
+    "touchdown",
+    "landed",
+    "abort",
+    "failed",
+)
+
+
+def write_log(run: TrialRun, path: str | Path) -> Path:
+    """The per-tick log (truth, observations, commands, mission telemetry) as Parquet."""
+    p = Path(path)
+    run.to_dataframe().to_parquet(p, index=False)
+    return p
+
+
+def write_report_png(run: TrialRun, path: str | Path) -> Path:
+    """Top view, altitude, commanded vs actual velocity, feature error and state timeline."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from deckland.sim.world import Track
+
+    df = run.to_dataframe()
+    t = df["t_s"].to_numpy()
+    fig, axes = plt.subplots(3, 2, figsize=(13, 11))
+    ax = axes[0, 0]
+    track = Track.from_config(run.setup.sim.world)
+    pts = track.sample(0.5)
+    ax.plot(pts[:, 0], pts[:, 1], color="0.8", lw=6, label="road")
+    ax.plot(df["truck_x_m"], df["truck_y_m"], color="tab:orange", label="vehicle")
+    ax.plot(df["uav_x_m"], df["uav_y_m"], color="tab:blue", label="UAV")
+    hp = run.setup.mission.hover_point_w_m
+    ax.plot(*hp, "k+", ms=12, label="hover point")
+    xs = np.concatenate([df["uav_x_m"], df["truck_x_m"]])
+    ys = np.concatenate([df["uav_y_m"], df["truck_y_m"]])
+    pad = 8.0
+    ax.set_xlim(xs.min() - pad, xs.max() + pad)
+    ax.set_ylim(ys.min() - pad, ys.max() + pad)
+    ax.set_aspect("equal")
+    ax.set_title("top view (ENU)")
+    ax.set_xlabel("x east (m)")
+    ax.set_ylabel("y north (m)")
+    ax.legend(fontsize=8)
+
+    ax = axes[0, 1]
+    ax.plot(t, df["uav_z_m"], label="UAV height (truth)")
+    ax.plot(t, df["deck_z_m"], label="deck height")
+    ax.plot(t, df["odom_z_m"], ls=":", label="UAV height (odometry)")
+    ax.set_title("altitude")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("z (m)")
+    ax.legend(fontsize=8)
+
+    # Actual velocity in the heading frame (the frame commands are given in).
+    yaw = df["uav_yaw_rad"].to_numpy()
+    c, s = np.cos(yaw), np.sin(yaw)
+    vx_h = c * df["uav_vx_mps"] + s * df["uav_vy_mps"]
+    vy_h = -s * df["uav_vx_mps"] + c * df["uav_vy_mps"]
+    ax = axes[1, 0]
+    for name, cmd, act, col in (
+        ("vx", df["cmd_vx_mps"], vx_h, "tab:blue"),
+        ("vy", df["cmd_vy_mps"], vy_h, "tab:green"),
+        ("vz", df["cmd_vz_mps"], df["uav_vz_mps"], "tab:red"),
+    ):
+        ax.plot(t, cmd, color=col, ls="--", lw=1, label=f"{name} commanded")
+        ax.plot(t, act, color=col, lw=1.5, label=f"{name} actual")
+    ax.plot(t, df["truck_speed_mps"], color="tab:orange", lw=1, label="vehicle speed")
+    ax.set_title("velocity in the heading frame")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("m/s")
+    ax.legend(fontsize=7, ncol=2)
+
+    ax = axes[1, 1]
+    if "mission_feature_error_norm" in df:
+        ax.plot(t, df["mission_feature_error_norm"], color="tab:purple")
+    ax.set_title("IBVS feature error ||s - s*|| (normalized)")
+    ax.set_xlabel("t (s)")
+
+    ax = axes[2, 0]
+    if "mission_state" in df:
+        codes = df["mission_state"].map({s: i for i, s in enumerate(_STATE_ORDER)})
+        ax.step(t, codes, where="post", color="k")
+        ax.set_yticks(range(len(_STATE_ORDER)), _STATE_ORDER)
+    ax.set_title("mission state")
+    ax.set_xlabel("t (s)")
+
+    ax = axes[2, 1]
+    for name in ("down", "left", "right"):
+        ax.plot(t, df[f"laser_{name}_m"], lw=1, label=f"laser {name}")
+    ax.set_title("lidar ranges")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("m")
+    ax.legend(fontsize=8)
+
+    r = run.result
+    fig.suptitle(
+        f"deckland fly: {r.outcome.value}, time to land {_fmt(r.time_to_land_s)} s, "
+        f"offset {_fmt(r.touchdown_offset_m)} m, seed {r.seed}, "
+        f"vehicle {r.truck_speed_mps * 3.6:.1f} km/h"
+    )
+    fig.tight_layout()
+    p = Path(path)
+    fig.savefig(p, dpi=90)
+    plt.close(fig)
+    return p
+
+
+def _fmt(x: float | None) -> str:
+    return "n/a" if x is None or not math.isfinite(x) else f"{x:.2f}"
+
+
+def _draw_detection(img: np.ndarray, det: DeckDetection) -> None:
+    centre = (float(det.center_px[0]) - 0.5, float(det.center_px[1]) - 0.5)
+    axes = (float(det.axes_px[0]), float(det.axes_px[1]))
+    cv2.ellipse(img, (centre, axes, float(det.angle_deg)), (0, 255, 0), 2)
+    for x, y in det.features_px[1:]:
+        cv2.circle(img, (round(x - 0.5), round(y - 0.5)), 3, (0, 200, 255), -1)
+    cv2.circle(img, (round(centre[0]), round(centre[1])), 3, (0, 0, 255), -1)
+
+
+def write_video(run: TrialRun, path: str | Path, fps: float | None = None) -> Path | None:
+    """The camera view with the detection and the mission state overlaid, as MP4.
+
+    Returns:
+        The path, or None if the run recorded no frames or OpenCV cannot encode MP4 here.
+    """
+    if not run.sim.video:
+        return None
+    p = Path(path)
+    h, w = run.sim.video[0][1].shape[:2]
+    rate = fps if fps is not None else run.setup.sim.camera.rate_hz
+    writer = cv2.VideoWriter(str(p), cv2.VideoWriter.fourcc(*"mp4v"), rate, (w, h))
+    if not writer.isOpened():
+        log.warning("OpenCV cannot write MP4 here; no camera video")
+        return None
+    dets = {round(d.t_s * 1e6): d for d in run.detections}
+    log_df = pd.DataFrame(run.mission_log)
+    tick_t = log_df["mission_t_s"].to_numpy() if len(log_df) else np.zeros(0)
+    latency = run.setup.sim.camera.latency_s
+    try:
+        for t_s, gray in run.sim.video:
+            img = cv2.cvtColor(gray, cv2.COLOR_GRAY2BGR)
+            det = dets.get(round(t_s * 1e6))
+            if det is not None:
+                _draw_detection(img, det)
+            state = ""
+            if len(tick_t):
+                i = int(np.searchsorted(tick_t, t_s + latency, side="right")) - 1
+                state = str(log_df["mission_state"].iloc[max(i, 0)])
+            label = f"t={t_s:5.2f}s  {state}"
+            cv2.putText(img, label, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 3)
+            cv2.putText(img, label, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 1)
+            writer.write(img)
+    finally:
+        writer.release()
+    return p

@@ -1,0 +1,315 @@
+"""One trial: a scenario wired to the simulator and a landing method (the composition root).
+
+This is where the simulator's static knowledge (camera calibration, mount, track map, deck size,
+vehicle limits) becomes the mission's configuration, and where the truth recorded by the
+simulator becomes the trial's metrics. The mission itself never sees the simulator.
+
+Set-up of every trial (MBZIRC 2017 Challenge 1 as flown by Keipour et al.): the hover point is
+on the track map ``hover_after_straight_start_m`` into the long straight of the figure 8, the UAV
+starts ``start_offset_m`` from it at the hover height, and the truck starts far enough up the
+road to reach the hover point ``lead_time_s`` after take-off.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from deckland.messages import Command, DeckDetection, Observation
+from deckland.mission.config import MissionConfig
+from deckland.mission.controller import MissionController, MissionState
+from deckland.sim.config import SimConfig, load_sim_config
+from deckland.sim.contact import ContactOutcome
+from deckland.sim.knowledge import static_knowledge
+from deckland.sim.runner import SimResult, run_simulation
+from deckland.sim.world import SegmentKind, Track
+from deckland.vision import DeckTracker
+
+
+class Method(Enum):
+    """Landing method flown in a trial."""
+
+    IBVS = "ibvs"  # the paper's image-based visual servoing
+
+
+class Outcome(Enum):
+    """How a trial ended (the ``outcome`` column and ``--json`` key)."""
+
+    LANDED = "landed"
+    ABORTED = "aborted"
+    CRASHED = "crashed"
+    TIMEOUT = "timeout"
+
+
+@dataclass(frozen=True)
+class TrialSetup:
+    """A scenario ready to fly: the simulator's config and the mission's.
+
+    Attributes:
+        sim: Simulator configuration (truth side).
+        mission: Mission configuration (what the UAV knows before take-off).
+        hover_s_m: Arc length of the hover point on the track, metres.
+    """
+
+    sim: SimConfig
+    mission: MissionConfig
+    hover_s_m: float
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    """The metrics of one trial (truth-based: computed here, never by the mission).
+
+    Attributes:
+        outcome: How the trial ended.
+        time_to_land_s: From the mission's first deck detection to touchdown, seconds.
+        touchdown_offset_m: Horizontal distance UAV centre to deck centre at touchdown, metres.
+        touchdown_rel_speed_mps: UAV speed relative to the deck at touchdown, m/s.
+        first_detection_t_s: Time of the first deck detection, seconds.
+        trigger_t_s: Time the vehicle-passing trigger fired, seconds.
+        tries: Landing attempts started.
+        sim_time_s: Simulated time, seconds.
+        wall_time_s: Wall-clock time of the run, seconds.
+        seed: Trial seed.
+        truck_speed_mps: Nominal vehicle speed, m/s.
+        crash_cause: Simulator's crash cause (``none`` unless crashed).
+        mission_state: Mission state at the end.
+    """
+
+    outcome: Outcome
+    time_to_land_s: float | None
+    touchdown_offset_m: float | None
+    touchdown_rel_speed_mps: float | None
+    first_detection_t_s: float | None
+    trigger_t_s: float | None
+    tries: int
+    sim_time_s: float
+    wall_time_s: float
+    seed: int
+    truck_speed_mps: float
+    crash_cause: str
+    mission_state: str
+
+    def summary(self) -> dict[str, Any]:
+        """The ``deckland fly --json`` object (keys fixed by issue 5)."""
+        return {
+            "outcome": self.outcome.value,
+            "time_to_land_s": self.time_to_land_s,
+            "touchdown_offset_m": self.touchdown_offset_m,
+            "touchdown_rel_speed_mps": self.touchdown_rel_speed_mps,
+            "first_detection_t_s": self.first_detection_t_s,
+            "tries": self.tries,
+            "sim_time_s": self.sim_time_s,
+            "wall_time_s": self.wall_time_s,
+            "seed": self.seed,
+            "truck_speed_mps": self.truck_speed_mps,
+        }
+
+    def as_row(self) -> dict[str, Any]:
+        """One flat row for a campaign's results table (None becomes NaN)."""
+        row = self.summary()
+        row["trigger_t_s"] = self.trigger_t_s
+        row["crash_cause"] = self.crash_cause
+        row["mission_state"] = self.mission_state
+        return {k: (math.nan if v is None else v) for k, v in row.items()}
+
+
+def long_straight_start_s(track: Track) -> float:
+    """Arc length where the longest straight of the track begins, metres."""
+    best = max(
+        (seg for seg in track.segments if seg.kind is SegmentKind.STRAIGHT),
+        key=lambda seg: seg.length_m,
+    )
+    return float(best.s0_m)
+
+
+def build_setup(
+    sim: SimConfig | None = None,
+    mission: MissionConfig | None = None,
+    *,
+    hover_after_straight_start_m: float = 2.0,
+    start_offset_m: tuple[float, float] = (-3.0, 2.0),
+    lead_time_s: float = 9.0,
+) -> TrialSetup:
+    """Compose a trial from a simulator config and base mission parameters.
+
+    Args:
+        sim: Simulator configuration; default :func:`load_sim_config` defaults.
+        mission: Base mission parameters; map, deck, camera-dependent and vehicle fields are
+            overwritten from the simulator's *static knowledge* (map and calibration).
+        hover_after_straight_start_m: Hover point distance into the long straight, metres.
+        start_offset_m: UAV start relative to the hover point (along, left of the road), metres.
+        lead_time_s: Time from take-off until the truck reaches the hover point, seconds.
+
+    Returns:
+        The set-up, with the truck's start and the UAV's initial pose written into ``sim``.
+    """
+    sim = sim if sim is not None else load_sim_config()
+    base = mission if mission is not None else MissionConfig()
+    know = static_knowledge(sim)
+    track = know.track
+    hover_s = (long_straight_start_s(track) + hover_after_straight_start_m) % track.length_m
+    hover_xy, heading = track.point_at(hover_s)
+    d = np.array([math.cos(heading), math.sin(heading)])
+    n = np.array([-d[1], d[0]])
+    start_xy = hover_xy + start_offset_m[0] * d + start_offset_m[1] * n
+    truck_start = (hover_s - sim.truck.speed_mps * lead_time_s) % track.length_m
+    sim = dataclasses.replace(
+        sim,
+        truck=dataclasses.replace(sim.truck, start_s_m=float(truck_start)),
+        multirotor=dataclasses.replace(
+            sim.multirotor,
+            initial_position_w_m=(float(start_xy[0]), float(start_xy[1]), base.hover_height_m),
+            initial_yaw_rad=float(heading),
+        ),
+    )
+    ground_z = 0.0
+    mission_cfg = dataclasses.replace(
+        base,
+        hover_point_w_m=(float(hover_xy[0]), float(hover_xy[1])),
+        road_direction_rad=float(heading),
+        ground_height_w_m=ground_z,
+        deck_height_m=know.deck.height_m,
+        deck_circle_diameter_m=know.deck.circle_outer_diameter_m,
+        laser_tilt_rad=know.laser_tilt_rad,
+        truck_speed_prior_mps=sim.truck.speed_mps,
+        max_horizontal_speed_mps=know.max_horizontal_speed_mps,
+        max_vertical_speed_mps=know.max_vertical_speed_mps,
+        max_yaw_rate_radps=know.max_yaw_rate_radps,
+    )
+    return TrialSetup(sim=sim, mission=mission_cfg, hover_s_m=float(hover_s))
+
+
+class RecordingTracker:
+    """Wraps a deck tracker and keeps every detection it returns (for overlays and logs)."""
+
+    def __init__(self, inner: DeckTracker) -> None:
+        self.inner = inner
+        self.detections: list[DeckDetection] = []
+
+    def update(self, image: np.ndarray, t_s: float) -> DeckDetection | None:
+        """Run the wrapped tracker and record its answer."""
+        det = self.inner.update(image, t_s)
+        if det is not None:
+            self.detections.append(det)
+        return det
+
+    def reset(self) -> None:
+        """Reset the wrapped tracker (recorded detections are kept)."""
+        self.inner.reset()
+
+
+@dataclass
+class RecordingPilot:
+    """The mission behind the simulator's ``Controller`` protocol, logging its telemetry."""
+
+    mission: MissionController
+    records: list[dict[str, Any]] = field(default_factory=list)
+
+    def update(self, observation: Observation) -> Command:
+        """One control tick; the mission's telemetry is appended to :attr:`records`."""
+        cmd = self.mission.step(observation)
+        tel = self.mission.telemetry
+        if tel is not None:
+            self.records.append(tel.as_record())
+        return cmd
+
+
+@dataclass
+class TrialRun:
+    """Everything one trial produced: metrics, the simulator's records, the mission's log."""
+
+    result: TrialResult
+    sim: SimResult
+    mission_log: list[dict[str, Any]]
+    detections: list[DeckDetection]
+    setup: TrialSetup
+
+    def to_dataframe(self) -> pd.DataFrame:
+        """Per control tick: truth, observations and commands beside the mission's telemetry."""
+        df = self.sim.to_dataframe()
+        if self.mission_log and len(self.mission_log) == len(df):
+            df = pd.concat([df, pd.DataFrame(self.mission_log)], axis=1)
+        return df
+
+
+def make_mission(setup: TrialSetup, method: Method) -> tuple[MissionController, RecordingTracker]:
+    """The landing controller for ``method`` with a recording deck tracker."""
+    know = static_knowledge(setup.sim)
+    tracker = RecordingTracker(DeckTracker())
+    if method is Method.IBVS:
+        return MissionController(setup.mission, know.camera, know.b_t_c_m, tracker), tracker
+    raise ValueError(f"method: unknown landing method {method!r}")
+
+
+def _outcome(sim: SimResult, state: MissionState) -> Outcome:
+    if sim.outcome is ContactOutcome.LANDED:
+        return Outcome.LANDED
+    if sim.outcome in (ContactOutcome.CRASHED, ContactOutcome.LANDED_OFF_DECK):
+        return Outcome.CRASHED
+    if state is MissionState.FAILED:
+        return Outcome.ABORTED
+    return Outcome.TIMEOUT
+
+
+def _finite_or_none(x: float | None) -> float | None:
+    return None if x is None or not math.isfinite(x) else float(x)
+
+
+def run_trial(
+    setup: TrialSetup,
+    seed: int,
+    method: Method = Method.IBVS,
+    *,
+    duration_s: float = 45.0,
+    record_video: bool = False,
+    progress: Callable[[float], None] | None = None,
+) -> TrialRun:
+    """Fly one trial and compute its metrics from the simulator's truth.
+
+    Args:
+        setup: The composed scenario.
+        seed: Trial seed (>= 0); same seed, same result.
+        method: Landing method.
+        duration_s: Simulated time limit, seconds.
+        record_video: Keep every camera frame (for ``camera.mp4``).
+        progress: Called with the completed fraction.
+    """
+    wall0 = time.perf_counter()
+    mission, tracker = make_mission(setup, method)
+    pilot = RecordingPilot(mission)
+    sim = run_simulation(
+        setup.sim, pilot, seed, duration_s, record_video=record_video, progress=progress
+    )
+    outcome = _outcome(sim, mission.state)
+    first = _finite_or_none(mission.first_detection_t_s)
+    det_times = [d.t_s for d in tracker.detections]
+    first_deck = _finite_or_none(det_times[0]) if det_times else None
+    landed = outcome is Outcome.LANDED
+    touchdown = sim.touchdown_t_s if landed else math.nan
+    time_to_land = touchdown - first_deck if landed and first_deck is not None else None
+    trigger = mission.last_trigger.t_s if mission.last_trigger is not None else None
+    result = TrialResult(
+        outcome=outcome,
+        time_to_land_s=_finite_or_none(time_to_land),
+        touchdown_offset_m=_finite_or_none(sim.touchdown_offset_m) if landed else None,
+        touchdown_rel_speed_mps=_finite_or_none(sim.touchdown_rel_speed_mps) if landed else None,
+        first_detection_t_s=first_deck if first_deck is not None else first,
+        trigger_t_s=_finite_or_none(trigger),
+        tries=int(mission.tries),
+        sim_time_s=float(sim.sim_time_s),
+        wall_time_s=time.perf_counter() - wall0,
+        seed=int(seed),
+        truck_speed_mps=float(setup.sim.truck.speed_mps),
+        crash_cause=sim.cause.value,
+        mission_state=mission.state.value,
+    )
+    return TrialRun(result, sim, pilot.records, tracker.detections, setup)
