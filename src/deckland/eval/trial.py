@@ -82,6 +82,8 @@ class TrialResult:
         truck_speed_mps: Nominal vehicle speed, m/s.
         crash_cause: Simulator's crash cause (``none`` unless crashed).
         mission_state: Mission state at the end.
+        touchdown_dx_m: Touchdown point along the deck's forward axis from its centre, metres.
+        touchdown_dy_m: Touchdown point along the deck's left axis from its centre, metres.
     """
 
     outcome: Outcome
@@ -97,6 +99,8 @@ class TrialResult:
     truck_speed_mps: float
     crash_cause: str
     mission_state: str
+    touchdown_dx_m: float | None = None
+    touchdown_dy_m: float | None = None
 
     def summary(self) -> dict[str, Any]:
         """The ``deckland fly --json`` object (keys fixed by issue 5)."""
@@ -119,6 +123,8 @@ class TrialResult:
         row["trigger_t_s"] = self.trigger_t_s
         row["crash_cause"] = self.crash_cause
         row["mission_state"] = self.mission_state
+        row["touchdown_dx_m"] = self.touchdown_dx_m
+        row["touchdown_dy_m"] = self.touchdown_dy_m
         return {k: (math.nan if v is None else v) for k, v in row.items()}
 
 
@@ -264,6 +270,16 @@ def _finite_or_none(x: float | None) -> float | None:
     return None if x is None or not math.isfinite(x) else float(x)
 
 
+def _touchdown_in_deck_axes(sim: SimResult) -> tuple[float | None, float | None]:
+    """The UAV's position relative to the deck centre at the last tick, in deck axes."""
+    if not sim.ticks:
+        return None, None
+    last = sim.ticks[-1]
+    dx, dy = last.uav_x_m - last.deck_x_m, last.uav_y_m - last.deck_y_m
+    c, s = math.cos(last.truck_heading_rad), math.sin(last.truck_heading_rad)
+    return c * dx + s * dy, -s * dx + c * dy
+
+
 def run_trial(
     setup: TrialSetup,
     seed: int,
@@ -297,6 +313,7 @@ def run_trial(
     touchdown = sim.touchdown_t_s if landed else math.nan
     time_to_land = touchdown - first_deck if landed and first_deck is not None else None
     trigger = mission.last_trigger.t_s if mission.last_trigger is not None else None
+    dx, dy = _touchdown_in_deck_axes(sim) if landed else (None, None)
     result = TrialResult(
         outcome=outcome,
         time_to_land_s=_finite_or_none(time_to_land),
@@ -311,5 +328,29 @@ def run_trial(
         truck_speed_mps=float(setup.sim.truck.speed_mps),
         crash_cause=sim.cause.value,
         mission_state=mission.state.value,
+        touchdown_dx_m=dx,
+        touchdown_dy_m=dy,
     )
     return TrialRun(result, sim, pilot.records, tracker.detections, setup)
+
+
+@dataclass(frozen=True)
+class ScenarioTrial:
+    """A campaign's picklable trial function: ``(trial, seed) -> row`` for one family/method.
+
+    The scenario is sampled from ``(family, seed)``, composed with :func:`build_setup` and flown
+    with ``seed``; the row holds the scenario's parameters (``scn_*``) and the trial's metrics.
+    """
+
+    family: str
+    method: str = Method.IBVS.value
+    duration_s: float = 45.0
+
+    def __call__(self, trial: int, seed: int) -> dict[str, Any]:
+        """Run one trial of the campaign."""
+        from deckland.eval.scenarios import sample_scenario
+
+        scenario = sample_scenario(self.family, seed)
+        setup = build_setup(load_sim_config(**scenario.sim_overrides()))
+        run = run_trial(setup, seed, Method(self.method), duration_s=self.duration_s)
+        return {"method": self.method, **scenario.as_row(), **run.result.as_row()}

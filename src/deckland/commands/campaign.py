@@ -1,0 +1,86 @@
+"""``deckland campaign``: hundreds of seeded trials of a scenario family, with statistics."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+
+from deckland.commands._progress import ProgressBar
+from deckland.eval.campaign import DaskExecutor, Executor, LocalExecutor, run_campaign
+from deckland.eval.report import campaign_summary, write_campaign_report
+from deckland.eval.scenarios import FAMILIES, family_names
+from deckland.eval.trial import Method, ScenarioTrial
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``campaign`` subcommand."""
+    p = sub.add_parser(
+        "campaign",
+        help="Monte Carlo campaign of a scenario family (resumable; local or Dask)",
+        description=(
+            "Run N seeded trials of a scenario family; results stream to OUT/parts and "
+            "OUT/results.parquet, with OUT/report.md and plots. Re-running the same command "
+            "resumes without redoing finished trials. Families: "
+            + "; ".join(f"{k}: {v.description}" for k, v in sorted(FAMILIES.items()))
+        ),
+    )
+    p.add_argument("--family", required=True, help=f"one of {', '.join(family_names())}")
+    p.add_argument("--trials", type=int, required=True, help="number of trials (>= 1)")
+    p.add_argument("--seed", type=int, default=0, help="campaign seed (default 0)")
+    p.add_argument("--method", choices=[m.value for m in Method], default="ibvs")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, help="local worker processes (default: all cores)")
+    where.add_argument("--scheduler", help="Dask scheduler address, e.g. tcp://127.0.0.1:8786")
+    p.add_argument("--duration-s", type=float, default=45.0, help="simulated time limit, s")
+    p.add_argument("--out", type=Path, help="output folder (default runs/campaign-FAMILY-METHOD)")
+    p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run or resume the campaign and write its report."""
+    if args.family not in FAMILIES:
+        raise ValueError(
+            f"--family: unknown family {args.family!r} (known: {', '.join(family_names())})"
+        )
+    if args.trials < 1:
+        raise ValueError(f"--trials: must be >= 1, got {args.trials}")
+    if args.seed < 0:
+        raise ValueError(f"--seed: must be >= 0, got {args.seed}")
+    if not args.duration_s > 0:
+        raise ValueError(f"--duration-s: must be > 0, got {args.duration_s}")
+    executor: Executor
+    if args.scheduler:
+        executor = DaskExecutor(args.scheduler)
+    else:
+        workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
+        if workers < 1:
+            raise ValueError(f"--workers: must be >= 1, got {workers}")
+        executor = LocalExecutor(workers)
+    out: Path = args.out or Path("runs") / f"campaign-{args.family}-{args.method}"
+    fn = ScenarioTrial(args.family, args.method, args.duration_s)
+    manifest = {"family": args.family, "method": args.method, "duration_s": args.duration_s}
+    bar = ProgressBar(f"campaign {args.family}/{args.method}", enabled=not args.json)
+    df = run_campaign(fn, args.trials, args.seed, out, manifest, executor, bar.count)
+    title = (
+        f"deckland campaign: {args.family}, {args.method}, {args.trials} trials, seed {args.seed}"
+    )
+    report = write_campaign_report(df, out, title)
+    s = campaign_summary(df)
+    t = s["time_to_land_s"]
+
+    def f(x: float | None) -> str:
+        return "n/a" if x is None else f"{x:.2f}"
+
+    print(
+        f"{s['landed']}/{s['trials']} landed ({100 * s['success_rate']:.1f}%), "
+        f"time to land median {f(t['median'])} s (p10 {f(t['p10'])}, p90 {f(t['p90'])})"
+    )
+    print("outcomes: " + ", ".join(f"{k} {v}" for k, v in s["by_outcome"].items()))
+    print(f"results: {out / 'results.parquet'}\nreport:  {report}")
+    if args.json:
+        keys = ("trials", "landed", "success_rate", "time_to_land_s", "by_outcome", "by_speed_kmh")
+        print(json.dumps({k: s[k] for k in keys}))
+    return 0
