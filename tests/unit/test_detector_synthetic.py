@@ -104,10 +104,15 @@ def render(
     H = deck_homography(distance_m, tilt_deg, yaw_deg, centre_px, geometry, px_per_m)
     img = np.full((HEIGHT, WIDTH), background, np.float32)
     img += cv2.GaussianBlur(rng.normal(0.0, 25.0, img.shape).astype(np.float32), (0, 0), 3.0)
-    warped = cv2.warpPerspective(tex.astype(np.float32), H, (WIDTH, HEIGHT), flags=cv2.INTER_AREA)
-    mask = cv2.warpPerspective(
-        np.ones(tex.shape, np.float32), H, (WIDTH, HEIGHT), flags=cv2.INTER_LINEAR
-    )
+    # Warp onto a 4x finer canvas, then average 4x4 blocks: a camera integrates over each
+    # pixel, where plain warping of a far deck would alias its thin ring away.
+    ss = 4
+    S = np.array([[ss, 0.0, 0.5 * (ss - 1)], [0.0, ss, 0.5 * (ss - 1)], [0.0, 0.0, 1.0]])
+    big = (WIDTH * ss, HEIGHT * ss)
+    warped = cv2.warpPerspective(tex.astype(np.float32), S @ H, big, flags=cv2.INTER_LINEAR)
+    mask = cv2.warpPerspective(np.ones(tex.shape, np.float32), S @ H, big, flags=cv2.INTER_LINEAR)
+    warped = cv2.resize(warped, (WIDTH, HEIGHT), interpolation=cv2.INTER_AREA)
+    mask = cv2.resize(mask, (WIDTH, HEIGHT), interpolation=cv2.INTER_AREA)
     img = img * (1.0 - mask) + warped * mask
     if blur_px > 0:
         img = cv2.GaussianBlur(img, (0, 0), blur_px)

@@ -81,12 +81,14 @@ class DetectorParams:
         accept_confidence: A candidate scoring this much ends the search (candidates are
             checked largest first).
         max_candidates: At most this many fitted candidates (largest first) are checked.
-        full_resolution_fallback: When the shrunk image gives no deck, search once more at
-            full resolution for small decks (a steep view's minor axis below ~20 px, where the
-            shrunk image merges the ring with the square's dark edge).
-        full_resolution_max_axis_px: Largest minor axis (pixels) accepted in that last pass.
-        full_resolution_offset: Threshold offset of that pass (higher: full-resolution texture
-            gives many more blobs).
+        full_resolution_fallback: When the shrunk image gives no deck, search again at full
+            resolution in windows around its small closed dark blobs, for small decks (a
+            steep view's minor axis below ~20 px, where the shrunk image merges the ring with
+            the square's dark edge).
+        full_resolution_max_axis_px: Largest minor axis (pixels) accepted in that search.
+        max_seeds: At most this many windows are searched.
+        small_block_px: Threshold window there (small, so that the dark surroundings of a small
+            deck do not pull the local mean below its ring), full-resolution pixels.
     """
 
     downscale: int = 2
@@ -111,7 +113,8 @@ class DetectorParams:
     max_candidates: int = 12
     full_resolution_fallback: bool = True
     full_resolution_max_axis_px: float = 40.0
-    full_resolution_offset: float = 30.0
+    max_seeds: int = 6
+    small_block_px: int = 11
 
     def __post_init__(self) -> None:
         positive_int(self.downscale, "downscale")
@@ -142,7 +145,8 @@ class DetectorParams:
         float_in_range(self.accept_confidence, "accept_confidence", 0.0, 1.0)
         positive_int(self.max_candidates, "max_candidates")
         positive_float(self.full_resolution_max_axis_px, "full_resolution_max_axis_px")
-        positive_float(self.full_resolution_offset, "full_resolution_offset")
+        positive_int(self.max_seeds, "max_seeds")
+        positive_int(self.small_block_px, "small_block_px")
 
 
 # --------------------------------------------------------------------------------------------
@@ -386,6 +390,8 @@ class ContourCandidates:
         scale: Shrink factor of ``small`` relative to full resolution.
         max_minor_px: If given, only candidates with a smaller minor axis (full-resolution
             pixels) are kept.
+        block_px: Threshold window side at this scale (default: ``threshold_block_px`` at the
+            search scale, i.e. the same full-resolution area).
     """
 
     def __init__(
@@ -395,13 +401,17 @@ class ContourCandidates:
         offset: float,
         scale: int,
         max_minor_px: float | None = None,
+        block_px: int | None = None,
     ) -> None:
         self.params = params
         self.scale = scale
         self.max_minor_px = max_minor_px
         self.height, self.width = small.shape
         # The window covers the same full-resolution area at every scale.
-        block = max(3, (params.threshold_block_px * params.downscale) // scale) | 1
+        if block_px is None:
+            block = max(3, (params.threshold_block_px * params.downscale) // scale) | 1
+        else:
+            block = max(3, block_px) | 1
         dark = cv2.adaptiveThreshold(
             small, 255, cv2.ADAPTIVE_THRESH_MEAN_C, cv2.THRESH_BINARY_INV, block, offset
         )
@@ -413,6 +423,7 @@ class ContourCandidates:
         self._solid: list[NDArray[np.int32]] = []
         self._broken: list[NDArray[np.int32]] = []
         self._border: list[NDArray[np.int32]] = []
+        self._small: list[tuple[bool, int, tuple[int, int, int, int]]] = []
         if len(contours) == 0:
             return
         hier = np.asarray(hierarchy).reshape(-1, 4)
@@ -423,6 +434,7 @@ class ContourCandidates:
             if max(bw, bh) < self.min_axis or min(bw, bh) > max_bbox:
                 continue
             if bx > 0 and by > 0 and bx + bw < self.width and by + bh < self.height:
+                self._small.append((hier[i][2] != -1, bw * bh, (bx, by, bw, bh)))
                 area = cv2.contourArea(cnt)
                 solidity = area / max(1.0, cv2.contourArea(cv2.convexHull(cnt)))
                 if solidity >= params.min_solidity:
@@ -434,6 +446,35 @@ class ContourCandidates:
                     self._broken.append(cnt)
             else:
                 self._border.append(cnt)
+
+    def small_blob_windows(
+        self, max_minor_px: float, max_windows: int
+    ) -> list[tuple[int, int, int, int]]:
+        """Full-resolution windows ``(x0, y0, x1, y1)`` around small closed blobs.
+
+        The windows (in the coordinates of this image's crop) surround blobs that could hold a
+        deck with minor axis below ``max_minor_px``: blobs with holes (the square's dark edge
+        around the ring) first, then by size.
+        """
+        s = self.scale
+        min_side = self.params.min_axis_px / s
+        max_short = 1.8 * max_minor_px / s
+        max_long = 5.0 * max_minor_px / s
+        picks = sorted(
+            (b for b in self._small if min(b[2][2:]) >= min_side
+             and min(b[2][2:]) <= max_short and max(b[2][2:]) <= max_long),
+            key=lambda b: (not b[0], -b[1]),
+        )[:max_windows]
+        out = []
+        for _, _, (bx, by, bw, bh) in picks:
+            m = 0.25 * max(bw, bh) + 2
+            out.append((
+                max(0, int(s * (bx - m))),
+                max(0, int(s * (by - m))),
+                min(s * self.width, math.ceil(s * (bx + bw + m))),
+                min(s * self.height, math.ceil(s * (by + bh + m))),
+            ))
+        return out
 
     def closed(self) -> list[RotatedRect]:
         """Stage 1: candidates from convex blobs inside the image, largest first."""
@@ -809,38 +850,28 @@ class DeckDetector:
             return None
         f = p.downscale if downscale is None else downscale
         crop = gray[y0:y1, x0:x1]
-        passes = [(f, off) for off in p.threshold_offsets]
-        if f > 1 and p.full_resolution_fallback:
-            passes.append((1, p.full_resolution_offset))
-        shrunk: dict[int, GrayImage] = {}
+        small = shrink_dark_preserving(crop, f)
         best: tuple[float, RotatedRect] | None = None
-        for k, (scale, offset) in enumerate(passes):
-            if scale not in shrunk:
-                shrunk[scale] = shrink_dark_preserving(crop, scale)
-            max_axis = p.full_resolution_max_axis_px if scale < f else None
-            cc = ContourCandidates(shrunk[scale], p, offset, scale, max_axis)
-            first_pass = k == 0
-            for stage in (1, 2):
-                if stage == 1:
-                    cands = cc.closed()
-                elif scale == f:
-                    # Broken rings only in the low-offset pass; no stage 2 at full resolution.
-                    cands = cc.open(border=True, broken_rings=not first_pass)
-                else:
-                    continue
-                for rect in cands[: p.max_candidates]:
-                    full = scale_rect(rect, float(scale)) if scale > 1 else rect
-                    full = ((full[0][0] + x0, full[0][1] + y0), full[1], full[2])
-                    refined = refine_outer_edge(gray, full)
-                    if refined is None:
-                        continue
-                    score = pattern_score(gray, refined, p)
-                    if score.confidence < p.min_confidence:
-                        continue
-                    if best is None or score.confidence > best[0]:
-                        best = (score.confidence, refined)
-                    if score.confidence >= p.accept_confidence:
-                        break  # there is one deck: stop at an unambiguous one
+        seeds: list[tuple[int, int, int, int]] = []
+        for k, offset in enumerate(p.threshold_offsets):
+            cc = ContourCandidates(small, p, offset, f)
+            if k == 0 and f > 1 and p.full_resolution_fallback:
+                seeds = cc.small_blob_windows(p.full_resolution_max_axis_px, p.max_seeds)
+            best = self._best(gray, cc.closed(), f, x0, y0)
+            if best is None:
+                # Broken rings only in the low-offset passes.
+                best = self._best(gray, cc.open(border=True, broken_rings=k > 0), f, x0, y0)
+            if best is not None:
+                break
+        # Small decks (minor axis below ~20 px): the shrunk image merges their ring with the
+        # square's dark edge, so look again at full resolution around the small dark blobs.
+        for sx0, sy0, sx1, sy1 in seeds if best is None else []:
+            sub = crop[sy0:sy1, sx0:sx1]
+            for offset in p.threshold_offsets:
+                cc = ContourCandidates(
+                    sub, p, offset, 1, p.full_resolution_max_axis_px, p.small_block_px
+                )
+                best = self._best(gray, cc.closed(), 1, x0 + sx0, y0 + sy0)
                 if best is not None:
                     break
             if best is not None:
@@ -857,3 +888,24 @@ class DeckDetector:
             confidence=float(np.clip(conf, 0.0, 1.0)),
             features_px=ellipse_features_px(ell),
         )
+
+    def _best(
+        self, gray: GrayImage, cands: list[RotatedRect], scale: int, ox: int, oy: int
+    ) -> tuple[float, RotatedRect] | None:
+        """Refine and check candidates (search-scale, offset by ``(ox, oy)``); the best one."""
+        p = self.params
+        best: tuple[float, RotatedRect] | None = None
+        for rect in cands[: p.max_candidates]:
+            full = scale_rect(rect, float(scale)) if scale > 1 else rect
+            full = ((full[0][0] + ox, full[0][1] + oy), full[1], full[2])
+            refined = refine_outer_edge(gray, full)
+            if refined is None:
+                continue
+            score = pattern_score(gray, refined, p)
+            if score.confidence < p.min_confidence:
+                continue
+            if best is None or score.confidence > best[0]:
+                best = (score.confidence, refined)
+            if score.confidence >= p.accept_confidence:
+                break  # there is one deck: stop at an unambiguous one
+        return best
