@@ -261,3 +261,34 @@ def test_deterministic() -> None:
     assert a is not None and b is not None
     assert a.center_px.tolist() == b.center_px.tolist()
     assert a.confidence == b.confidence
+
+
+@pytest.mark.parametrize(
+    "geometry",
+    [DeckGeometry(), DeckGeometry(ring_width_m=0.05, cross_arm_width_m=0.05)],
+    ids=["standard", "thin"],
+)
+def test_pose_grid_detection_rate(geometry: DeckGeometry) -> None:
+    """A grid of distances and tilts, random yaw, position, contrast and blur: every deck with
+    a minor axis of at least 19 px is found and matches the dataset rule."""
+    rng = np.random.default_rng(11)
+    det = DeckDetector()
+    checked = 0
+    for dist in (3.0, 5.0, 8.0, 11.0, 14.0):
+        for tilt in (0.0, 30.0, 50.0, 65.0, 72.0):
+            yaw = rng.uniform(0.0, 90.0)
+            centre = (rng.uniform(200.0, 440.0), rng.uniform(120.0, 240.0))
+            frame = render(
+                dist, tilt, yaw, centre, geometry=geometry, rng=rng,
+                white=int(rng.uniform(170, 250)), black=int(rng.uniform(20, 90)),
+                blur_px=rng.uniform(0.0, 1.2),
+            )
+            if min(frame.outer[1]) < 19.0:
+                continue
+            checked += 1
+            d = det.detect(frame.image)
+            assert d is not None, (dist, tilt, frame.outer)
+            label = EllipseLabel("f", LabelKind.ELLIPSE, *frame.outer)
+            guess = EllipseGuess(tuple(d.center_px), tuple(d.axes_px), d.angle_deg)
+            assert matches(label, guess), (dist, tilt, frame.outer, d.center_px, d.axes_px)
+    assert checked >= 15

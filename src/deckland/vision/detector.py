@@ -872,6 +872,9 @@ class DeckDetector:
                     sub, p, offset, 1, p.full_resolution_max_axis_px, p.small_block_px
                 )
                 best = self._best(gray, cc.closed(), 1, x0 + sx0, y0 + sy0)
+                if best is None:
+                    cands = cc.open(border=False, broken_rings=True)
+                    best = self._best(gray, cands, 1, x0 + sx0, y0 + sy0)
                 if best is not None:
                     break
             if best is not None:
