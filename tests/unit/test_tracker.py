@@ -121,3 +121,20 @@ def test_bad_constructor_arguments() -> None:
         DeckTracker(lost_timeout_s=-1.0)
     with pytest.raises(ValueError, match="roi_margin"):
         DeckTracker(roi_margin=0.0)
+
+
+def test_tracks_a_small_thin_deck() -> None:
+    from deckland.sim.deck import DeckGeometry
+
+    thin = DeckGeometry(ring_width_m=0.05, cross_arm_width_m=0.05)
+    rng = np.random.default_rng(9)
+    tracker = DeckTracker()
+    for i in range(5):
+        frame = render(11.0, 45.0, 20.0, (250.0 + 8.0 * i, 200.0), geometry=thin, rng=rng)
+        assert min(frame.outer[1]) < 25.0
+        det = tracker.update(frame.image, 0.05 * i)
+        assert det is not None, i
+        (cx, cy), _, _ = frame.outer
+        assert math.hypot(det.center_px[0] - cx, det.center_px[1] - cy) < 1.0
+        if i > 0:
+            assert tracker.last_mode is SearchMode.ROI

@@ -831,6 +831,7 @@ class DeckDetector:
         roi: tuple[int, int, int, int] | None,
         t_s: float = 0.0,
         downscale: int | None = None,
+        block_px: int | None = None,
     ) -> DeckDetection | None:
         """Detect with the candidate search limited to ``roi``.
 
@@ -840,6 +841,8 @@ class DeckDetector:
                 Refinement and the pattern check still see the full frame.
             t_s: Time stamp, seconds.
             downscale: Search-scale factor overriding ``params.downscale``.
+            block_px: Threshold window at the search scale overriding the default (the tracker
+                sizes it from the predicted deck).
         """
         p = self.params
         hgt, wid = gray.shape
@@ -854,7 +857,7 @@ class DeckDetector:
         best: tuple[float, RotatedRect] | None = None
         seeds: list[tuple[int, int, int, int]] = []
         for k, offset in enumerate(p.threshold_offsets):
-            cc = ContourCandidates(small, p, offset, f)
+            cc = ContourCandidates(small, p, offset, f, block_px=block_px)
             if k == 0 and f > 1 and p.full_resolution_fallback:
                 seeds = cc.small_blob_windows(p.full_resolution_max_axis_px, p.max_seeds)
             best = self._best(gray, cc.closed(), f, x0, y0)

@@ -152,7 +152,9 @@ class DeckTracker:
             self.last_roi = window
             # Small decks are searched at full resolution inside the window.
             scale = self.detector.params.downscale if minor >= 60.0 else 1
-            det = self.detector.detect_in_roi(gray, window, t, downscale=scale)
+            # Threshold window about half the deck's minor axis (at the search scale).
+            block = int(np.clip(0.5 * minor / scale, 11, 31))
+            det = self.detector.detect_in_roi(gray, window, t, downscale=scale, block_px=block)
             self.last_mode = SearchMode.ROI
         if det is None:
             det = self.detector.detect_in_roi(gray, None, t)
