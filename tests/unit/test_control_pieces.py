@@ -309,7 +309,11 @@ def test_seed_then_detections_refine() -> None:
     est = DeckVelocityEstimator(EstimatorConfig(prior_speed_mps=4.0))
     assert est.seed([1.0, 0.0], 0.0, 1.5)
     np.testing.assert_allclose(est.position_w_m(1.0), [5.0, 0.0])
-    assert est.update([5.5, 0.2], 1.0)  # within the gate of the seed
+    assert est.n_updates == 0
+    assert est.update([12.0, 0.2], 1.0)  # far from the seed: the detection wins
+    np.testing.assert_allclose(est.position_w_m(1.0), [12.0, 0.2])
+    assert est.update([12.13, 0.2], 1.0 + 1 / 30)
+    assert not est.update([30.0, 0.2], 1.0 + 2 / 30)  # now gated
 
 
 def test_feed_forward_in_heading_frame() -> None:

@@ -211,6 +211,20 @@ def test_vision_switch_and_its_timeout() -> None:
     assert rig2.state is MissionState.GOTO_HOVER and rig2.mc.aborts == 1
 
 
+def test_vision_switch_waits_until_the_deck_is_close() -> None:
+    rig = Rig(switch_mode=SwitchMode.VISION, vision_switch_slope=1.0)
+    rig.to_catch_up()
+    deck_x = rig.p[0] + 8.0  # seen far ahead, driving at the prior speed
+    gaps = []
+    while rig.state is MissionState.CATCH_UP and len(gaps) < 120:
+        deck_x += TRUCK_MPS * DT
+        rig.p = rig.p + np.array([TRUCK_MPS + 3.0, 0.0, 0.0]) * DT  # closing at 3 m/s
+        gaps.append(deck_x - rig.p[0])
+        rig.tick(deck_rel=np.array([deck_x - rig.p[0], 0.0, -3.5]))
+    assert rig.state is MissionState.SERVO
+    assert 3.0 < gaps[-1] <= 0.3 + 1.0 * 3.5 + 0.2  # switched once within the cone
+
+
 def test_servo_command_moves_toward_the_deck_with_feed_forward() -> None:
     rig = Rig()
     rig.to_servo()
@@ -224,8 +238,10 @@ def test_servo_command_moves_toward_the_deck_with_feed_forward() -> None:
 
 
 def test_servo_holds_height_when_the_deck_is_far_to_the_side() -> None:
-    rig = Rig()
-    rig.to_servo(deck_rel=(6.0, 0.0, -3.5))
+    rig = Rig(switch_mode=SwitchMode.TIME, catch_up_time_s=0.1)
+    rig.to_catch_up()
+    rig.tick(n=4)
+    assert rig.state is MissionState.SERVO
     _, v, _ = rig.tick(deck_rel=np.array([6.0, 0.0, -3.5]), n=10)
     assert v.vz_mps == pytest.approx(0.0)  # outside the descent cone
 

@@ -133,7 +133,8 @@ class DeckVelocityEstimator:
     def seed(self, deck_position_w_m: object, t_s: float, sigma_m: float) -> bool:
         """Set a rough deck position (e.g. from the laser trigger) before any detection.
 
-        The velocity keeps its prior; the next detections refine both through the filter.
+        The velocity keeps its prior; the first detection then replaces the seeded position
+        (it is not gated against it) and later ones refine both through the filter.
 
         Args:
             deck_position_w_m: (2,) or (3,) deck centre in ENU, metres (x, y used).
@@ -173,7 +174,7 @@ class DeckVelocityEstimator:
         z = np.asarray(deck_position_w_m, dtype=np.float64).reshape(-1)[:2]
         if z.shape != (2,) or not np.all(np.isfinite(z)) or not math.isfinite(t_s):
             return False
-        if self._t_s is None:
+        if self._t_s is None or self.n_updates == 0:  # nothing yet, or only a rough seed
             self._restart_position(z, t_s)
             self.n_updates += 1
             return True

@@ -75,6 +75,8 @@ class MissionConfig:
         trigger_position_sigma_m: Uncertainty of that trigger-based deck position, metres.
         catch_up_timeout_s: Vision switch: abort if the deck is not seen within this, s.
         vision_switch_detections: Consecutive detections for the vision switch.
+        vision_switch_slope: The vision switch also needs the deck estimated within
+            ``0.3 m + slope * height above the deck`` horizontally (else catch-up goes on).
         wait_gimbal_pitch_rad: Gimbal pitch while going to the hover point and waiting.
         catch_up_gimbal_pitch_rad: Gimbal pitch during catch-up while the deck is not seen.
         truck_speed_prior_mps: Known vehicle speed (paper's assumption), m/s.
@@ -157,6 +159,7 @@ class MissionConfig:
     trigger_position_sigma_m: float = 1.5
     catch_up_timeout_s: float = 6.0
     vision_switch_detections: int = 2
+    vision_switch_slope: float = 1.0
     wait_gimbal_pitch_rad: float = math.pi / 2.0
     catch_up_gimbal_pitch_rad: float = math.radians(60.0)
     # [estimator]
@@ -245,6 +248,7 @@ class MissionConfig:
             "hover_speed_tolerance_mps", "trigger_drop_m", "trigger_max_gap_s",
             "catch_up_time_s", "catch_up_timeout_s", "prior_sigma_mps", "catch_up_gain_per_s",
             "laser_tilt_rad", "trigger_position_sigma_m", "descent_cone_slope",
+            "vision_switch_slope",
             "estimator_accel_sigma_mps2", "estimator_position_sigma_m", "ibvs_gain",
             "landing_height_m", "feature_hold_s", "loss_timeout_s", "low_loss_timeout_s",
             "safe_height_m", "servo_timeout_s", "turn_abort_rad", "blind_final_duration_s",

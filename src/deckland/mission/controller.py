@@ -9,8 +9,9 @@ States (:class:`MissionState`) and transitions:
   This instant is :attr:`MissionController.first_detection_t_s` (of the first attempt).
 * ``CATCH_UP`` (fly along the road at the vehicle's speed + margin, at hover height) -> ``SERVO``
   after ``catch_up_time_s`` (``switch_mode = time``) or when the deck is detected in
-  ``vision_switch_detections`` consecutive frames (``vision``); ``vision`` aborts after
-  ``catch_up_timeout_s`` without the deck.
+  ``vision_switch_detections`` consecutive frames and estimated within
+  ``0.3 m + vision_switch_slope * height above the deck`` horizontally (``vision``);
+  ``vision`` aborts after ``catch_up_timeout_s`` without the switch.
 * ``SERVO`` (IBVS with constant ``L(s*, Z*)`` + the estimated vehicle velocity as feed-forward;
   the gimbal keeps the deck centre at ``s*``'s row): -> ``TOUCHDOWN`` when the down lidar reads
   at most ``lidar_landing_height_m`` over the deck in ``lidar_confirm_readings`` consecutive
@@ -587,7 +588,11 @@ class MissionController:
             if cfg.switch_mode is SwitchMode.TIME:
                 if in_state_s >= cfg.catch_up_time_s:
                     self._enter(MissionState.SERVO, clock)
-            elif self._det_streak >= cfg.vision_switch_detections and detection is not None:
+            elif (
+                self._det_streak >= cfg.vision_switch_detections
+                and detection is not None
+                and self._deck_within(odom, h_deck, cfg.vision_switch_slope)
+            ):
                 self._enter(MissionState.SERVO, clock)
             elif in_state_s >= cfg.catch_up_timeout_s:
                 self._enter(MissionState.ABORT, clock)
@@ -803,18 +808,23 @@ class MissionController:
         out[2] = self.gains.vertical_gain_per_s * (cfg.hover_height_m - float(p[2]))
         return out
 
-    def _descent_guard(self, v: FloatArray, odom: Odometry | None, h_deck: float) -> FloatArray:
-        """No descent in SERVO while the deck is estimated far to the side (outside the cone)."""
-        if v[2] >= 0.0:
-            return v
+    def _deck_within(self, odom: Odometry | None, h_deck: float, slope: float) -> bool:
+        """Whether the deck is estimated within ``0.3 m + slope * h_deck`` horizontally.
+
+        True when the distance or the height is unknown (the check only ever delays).
+        """
         rel = self._deck_relative_w(odom)
         if rel is None or not math.isfinite(h_deck):
+            return True
+        return float(np.hypot(*rel)) <= 0.3 + slope * max(h_deck, 0.0)
+
+    def _descent_guard(self, v: FloatArray, odom: Odometry | None, h_deck: float) -> FloatArray:
+        """No descent in SERVO while the deck is estimated far to the side (outside the cone)."""
+        if v[2] >= 0.0 or self._deck_within(odom, h_deck, self.config.descent_cone_slope):
             return v
-        if float(np.hypot(*rel)) > 0.3 + self.config.descent_cone_slope * max(h_deck, 0.0):
-            out = v.copy()
-            out[2] = 0.0
-            return out
-        return v
+        out = v.copy()
+        out[2] = 0.0
+        return out
 
     def _candidates(self, odom: Odometry | None, h_deck: float, clock: float) -> CommandCandidates:
         cfg = self.config
