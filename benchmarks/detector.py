@@ -3,8 +3,8 @@
 All dev frames of ``../shared/data/mbzirc_deck`` (640x360) are loaded into memory first (as
 grayscale), then timed with ``cv2.setNumThreads(1)``: ``DeckDetector.detect`` on every frame,
 and ``DeckTracker.update`` over each sequence in order (30 Hz time stamps). Each mode runs
-``--repeats`` times and the best run is reported (the machine is shared; the median is printed
-too).
+``--repeats`` times; the best and median wall-clock rates are printed, and the rate in process
+CPU time (what one core delivers when the shared machine preempts this process).
 
     .venv/bin/python benchmarks/detector.py [--repeats 3] [--dataset PATH]
 """
@@ -39,29 +39,29 @@ def load(dataset: Path) -> list[list[np.ndarray]]:
     return seqs
 
 
-def time_detect(seqs: list[list[np.ndarray]]) -> tuple[float, int]:
+def time_detect(seqs: list[list[np.ndarray]]) -> tuple[float, float, int]:
     det = DeckDetector()
     n = 0
     found = 0
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for frames in seqs:
         for img in frames:
             found += det.detect(img) is not None
             n += 1
-    return n / (time.perf_counter() - t0), found
+    return n / (time.perf_counter() - t0), n / (time.process_time() - c0), found
 
 
-def time_track(seqs: list[list[np.ndarray]]) -> tuple[float, int]:
+def time_track(seqs: list[list[np.ndarray]]) -> tuple[float, float, int]:
     det = DeckDetector()
     n = 0
     found = 0
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for frames in seqs:
         tracker = DeckTracker(det)
         for i, img in enumerate(frames):
             found += tracker.update(img, i / 30.0) is not None
             n += 1
-    return n / (time.perf_counter() - t0), found
+    return n / (time.perf_counter() - t0), n / (time.process_time() - c0), found
 
 
 def main() -> int:
@@ -81,9 +81,11 @@ def main() -> int:
     for name, fn in (("full-frame detect", time_detect), ("tracking (ROI)", time_track)):
         runs = [fn(seqs) for _ in range(max(1, args.repeats))]
         fps = [r[0] for r in runs]
+        cpu = [r[1] for r in runs]
         print(
-            f"{name:18s}: best {max(fps):7.1f} frames/s, median {statistics.median(fps):7.1f} "
-            f"frames/s ({1e3 / max(fps):.2f} ms/frame), detections {runs[0][1]}/{n}"
+            f"{name:18s}: wall best {max(fps):6.1f} / median {statistics.median(fps):6.1f} "
+            f"frames/s ({1e3 / max(fps):.2f} ms/frame); CPU-time best {max(cpu):6.1f} frames/s; "
+            f"detections {runs[0][2]}/{n}"
         )
     return 0
 

@@ -27,8 +27,10 @@ def _dataset(root: Path) -> dict[str, tuple]:
     for seq, items in frames.items():
         d = root / seq
         d.mkdir(parents=True)
-        rows = ["Filename\tHasTarget\tTargetCenterX\tTargetCenterY\tTargetWidth\tTargetHeight\t"
-                "TargetAngle"]
+        rows = [
+            "Filename\tHasTarget\tTargetCenterX\tTargetCenterY\tTargetWidth\tTargetHeight\t"
+            "TargetAngle"
+        ]
         for name, fr in items:
             if fr is None:
                 cv2.imwrite(str(d / name), np.full((360, 640), 90, np.uint8))
@@ -45,8 +47,19 @@ def _dataset(root: Path) -> dict[str, tuple]:
 def test_detect_folder_writes_jsonl_and_overlays(tmp_path: Path) -> None:
     truth = _dataset(tmp_path / "data")
     out = tmp_path / "det.jsonl"
-    assert main(["detect", str(tmp_path / "data"), "--jsonl", str(out),
-                 "--overlay", str(tmp_path / "ov")]) == 0
+    assert (
+        main(
+            [
+                "detect",
+                str(tmp_path / "data"),
+                "--jsonl",
+                str(out),
+                "--overlay",
+                str(tmp_path / "ov"),
+            ]
+        )
+        == 0
+    )
     recs = [json.loads(line) for line in out.read_text().splitlines()]
     assert len(recs) == 3
     for r in recs:

@@ -80,8 +80,11 @@ def test_read_ground_truth_and_evaluate(tmp_path: Path) -> None:
     assert rows[2].axes_px == (40.0, 80.0)
     res = evaluate(
         {"s": rows},
-        {("s", "a.jpg"): None, ("s", "b.jpg"): EllipseGuess((5.0, 5.0), (9.0, 9.0)),
-         ("s", "c.jpg"): EllipseGuess((100.5, 50.0), (41.0, 79.0))},
+        {
+            ("s", "a.jpg"): None,
+            ("s", "b.jpg"): EllipseGuess((5.0, 5.0), (9.0, 9.0)),
+            ("s", "c.jpg"): EllipseGuess((100.5, 50.0), (41.0, 79.0)),
+        },
     )
     assert res.total == Counts(tp=1, tn=1, ignored=1)
     assert res.total.f1 == 1.0

@@ -184,9 +184,7 @@ def test_detects_projected_deck_with_exact_ellipse(distance, tilt, yaw, centre) 
     assert_close(frame.outer, det.center_px, det.axes_px, max(1.0, 0.05 * minor), 0.02)
     assert det.t_s == 1.5
     assert 0.0 <= det.confidence <= 1.0
-    expected = ellipse_features_px(
-        Ellipse(tuple(det.center_px), tuple(det.axes_px), det.angle_deg)
-    )
+    expected = ellipse_features_px(Ellipse(tuple(det.center_px), tuple(det.axes_px), det.angle_deg))
     np.testing.assert_allclose(det.features_px, expected)
 
 
@@ -279,8 +277,14 @@ def test_pose_grid_detection_rate(geometry: DeckGeometry) -> None:
             yaw = rng.uniform(0.0, 90.0)
             centre = (rng.uniform(200.0, 440.0), rng.uniform(120.0, 240.0))
             frame = render(
-                dist, tilt, yaw, centre, geometry=geometry, rng=rng,
-                white=int(rng.uniform(170, 250)), black=int(rng.uniform(20, 90)),
+                dist,
+                tilt,
+                yaw,
+                centre,
+                geometry=geometry,
+                rng=rng,
+                white=int(rng.uniform(170, 250)),
+                black=int(rng.uniform(20, 90)),
                 blur_px=rng.uniform(0.0, 1.2),
             )
             if min(frame.outer[1]) < 19.0:
@@ -292,3 +296,19 @@ def test_pose_grid_detection_rate(geometry: DeckGeometry) -> None:
             guess = EllipseGuess(tuple(d.center_px), tuple(d.axes_px), d.angle_deg)
             assert matches(label, guess), (dist, tilt, frame.outer, d.center_px, d.axes_px)
     assert checked >= 15
+
+
+@pytest.mark.parametrize("width_px", [14, 24, 34])
+def test_leg_across_the_ring(width_px: int) -> None:
+    """A dark bar (a leg) from outside the deck over the ring into the disk: it joins the ring
+    to the square's dark edge, so the ring's outer contour is lost; the disk's white holes
+    still give the inner edge and the outer edge is found from there."""
+    frame = render(3.0, 20.0, 10.0, (320.0, 180.0), rng=np.random.default_rng(3))
+    img = frame.image.copy()
+    (cx, cy), (a, b), _ = frame.outer
+    p0 = (int(cx + 0.55 * a), int(cy - 0.6 * b))
+    p1 = (int(cx + 0.2 * a), int(cy - 0.25 * b))
+    cv2.line(img, p0, p1, 40, width_px)
+    det = DeckDetector().detect(img)
+    assert det is not None
+    assert_close(frame.outer, det.center_px, det.axes_px, 1.0, 0.02)

@@ -141,11 +141,7 @@ def matches(label: EllipseLabel, guess: EllipseGuess) -> bool:
     gw, gh = sorted(guess.axes_px)
     dx = guess.center_px[0] - label.center_px[0]
     dy = guess.center_px[1] - label.center_px[1]
-    return (
-        math.hypot(dx, dy) <= 0.1 * lw
-        and abs(gw - lw) <= 0.1 * lw
-        and abs(gh - lh) <= 0.1 * lh
-    )
+    return math.hypot(dx, dy) <= 0.1 * lw and abs(gw - lw) <= 0.1 * lw and abs(gh - lh) <= 0.1 * lh
 
 
 def score_frame(label: EllipseLabel, guess: EllipseGuess | None) -> Outcome:
@@ -209,7 +205,11 @@ class Counts:
         for o in outcomes:
             n[o] += 1
         return cls(
-            n[Outcome.TP], n[Outcome.FP], n[Outcome.WRONG], n[Outcome.FN], n[Outcome.TN],
+            n[Outcome.TP],
+            n[Outcome.FP],
+            n[Outcome.WRONG],
+            n[Outcome.FN],
+            n[Outcome.TN],
             n[Outcome.IGNORED],
         )
 

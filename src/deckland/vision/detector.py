@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import cv2
@@ -74,6 +75,9 @@ class DetectorParams:
         min_visible_fraction: Share of the ellipse's rays that must fall inside the image.
         min_ring_rays: Share of visible rays on which the ring must be darker than the square
             outside by half the contrast (tolerates a foot or a glare spot on the ring).
+        occluded_min_ring_rays: The same share when the cross is clearly seen (four-fold
+            harmonic >= ``occluded_min_cross`` and a dark centre): a leg across the ring.
+        occluded_min_cross: See ``occluded_min_ring_rays``.
         max_white_mismatch: Largest |disk white - square white| as a fraction of the contrast.
         min_disk_fraction: Smallest white share of the disk inside the ring (the rest is the
             cross; a thinner cross only raises it).
@@ -106,6 +110,8 @@ class DetectorParams:
     min_contrast: float = 25.0
     min_visible_fraction: float = 0.25
     min_ring_rays: float = 0.9
+    occluded_min_ring_rays: float = 0.7
+    occluded_min_cross: float = 0.15
     max_white_mismatch: float = 0.3
     min_disk_fraction: float = 0.45
     min_confidence: float = 0.2
@@ -139,6 +145,8 @@ class DetectorParams:
         positive_float(self.min_contrast, "min_contrast")
         float_in_range(self.min_visible_fraction, "min_visible_fraction", 0.0, 1.0)
         float_in_range(self.min_ring_rays, "min_ring_rays", 0.0, 1.0)
+        float_in_range(self.occluded_min_ring_rays, "occluded_min_ring_rays", 0.0, 1.0)
+        positive_float(self.occluded_min_cross, "occluded_min_cross")
         positive_float(self.max_white_mismatch, "max_white_mismatch")
         float_in_range(self.min_disk_fraction, "min_disk_fraction", 0.0, 1.0)
         float_in_range(self.min_confidence, "min_confidence", 0.0, 1.0)
@@ -344,6 +352,21 @@ def _contour_point_sets(
     return out
 
 
+def _near_hull(pts: NDArray[np.float64], tol_px: float) -> NDArray[np.float64]:
+    """The points (N, 2) within ``tol_px`` of the boundary of their convex hull."""
+    hull = cv2.convexHull(pts.astype(np.float32)).reshape(-1, 2).astype(np.float64)
+    a = hull
+    b = np.roll(hull, -1, axis=0)
+    ab = b - a  # (M, 2) hull edges
+    len2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12)
+    ap = pts[:, None, :] - a[None, :, :]  # (N, M, 2)
+    t = np.clip(np.einsum("nmj,mj->nm", ap, ab) / len2, 0.0, 1.0)
+    closest = a[None, :, :] + t[:, :, None] * ab[None, :, :]
+    dist = np.sqrt(((pts[:, None, :] - closest) ** 2).sum(axis=2)).min(axis=1)
+    out: NDArray[np.float64] = pts[dist <= tol_px]
+    return out
+
+
 def hull_arc_points(contour: NDArray[np.int32], tol_px: float) -> NDArray[np.float64] | None:
     """Points (N, 2) of a contour lying within ``tol_px`` of its convex hull.
 
@@ -424,10 +447,16 @@ class ContourCandidates:
         self._broken: list[NDArray[np.int32]] = []
         self._border: list[NDArray[np.int32]] = []
         self._small: list[tuple[bool, int, tuple[int, int, int, int]]] = []
+        self._contours: Sequence[np.ndarray] = ()
+        self._holes = np.zeros(0, dtype=np.int64)
+        self._parents = np.zeros(0, dtype=np.int64)
         if len(contours) == 0:
             return
         hier = np.asarray(hierarchy).reshape(-1, 4)
         n_pts = np.fromiter((c.shape[0] for c in contours), dtype=np.int64, count=len(contours))
+        self._contours = contours
+        self._parents = np.asarray(hier[:, 3], dtype=np.int64)
+        self._holes = np.flatnonzero((hier[:, 3] != -1) & (n_pts >= 8))
         for i in np.flatnonzero((hier[:, 3] == -1) & (n_pts >= params.min_contour_points)):
             cnt = np.asarray(contours[int(i)], dtype=np.int32)
             bx, by, bw, bh = cv2.boundingRect(cnt)
@@ -461,19 +490,26 @@ class ContourCandidates:
         max_short = 1.8 * max_minor_px / s
         max_long = 5.0 * max_minor_px / s
         picks = sorted(
-            (b for b in self._small if min(b[2][2:]) >= min_side
-             and min(b[2][2:]) <= max_short and max(b[2][2:]) <= max_long),
+            (
+                b
+                for b in self._small
+                if min(b[2][2:]) >= min_side
+                and min(b[2][2:]) <= max_short
+                and max(b[2][2:]) <= max_long
+            ),
             key=lambda b: (not b[0], -b[1]),
         )[:max_windows]
         out = []
         for _, _, (bx, by, bw, bh) in picks:
             m = 0.25 * max(bw, bh) + 2
-            out.append((
-                max(0, int(s * (bx - m))),
-                max(0, int(s * (by - m))),
-                min(s * self.width, math.ceil(s * (bx + bw + m))),
-                min(s * self.height, math.ceil(s * (by + bh + m))),
-            ))
+            out.append(
+                (
+                    max(0, int(s * (bx - m))),
+                    max(0, int(s * (by - m))),
+                    min(s * self.width, math.ceil(s * (bx + bw + m))),
+                    min(s * self.height, math.ceil(s * (by + bh + m))),
+                )
+            )
         return out
 
     def closed(self) -> list[RotatedRect]:
@@ -518,9 +554,43 @@ class ContourCandidates:
                 out.append(cand)
         return _largest_first(out)
 
-    def _fit_candidate(
-        self, pts: NDArray[np.float64], first: RotatedRect
-    ) -> RotatedRect | None:
+    def inner_edges(self) -> list[RotatedRect]:
+        """Ellipses through the white holes of each dark blob, largest first.
+
+        The holes of one blob (the white disk inside the ring, or its four sectors when the
+        cross touches the ring) are bounded by the ring's *inner* edge; their points on the
+        convex hull of all of them are fitted. This finds rings whose outer contour is lost
+        (an occluder bridging the ring and its surroundings).
+        """
+        p = self.params
+        groups: dict[int, list[NDArray[np.int32]]] = {}
+        for i in self._holes:
+            cnt = np.asarray(self._contours[int(i)], dtype=np.int32)
+            # Disk sectors are convex; the white square around a ring merged with its dark
+            # surroundings is not.
+            if cv2.contourArea(cnt) < p.min_solidity * cv2.contourArea(cv2.convexHull(cnt)):
+                continue
+            groups.setdefault(int(self._parents[int(i)]), []).append(cnt)
+        out = []
+        for holes in groups.values():
+            pts_i = np.concatenate([h.reshape(-1, 2) for h in holes])
+            bx, by, bw, bh = cv2.boundingRect(pts_i)
+            if max(bw, bh) < self.min_axis or bx <= 0 or by <= 0:
+                continue
+            if bx + bw >= self.width or by + bh >= self.height:
+                continue
+            pts = _near_hull(pts_i.astype(np.float64), 1.5)
+            if pts.shape[0] < p.min_contour_points:
+                continue
+            first = _fit(pts)
+            if first is None:
+                continue
+            cand = self._fit_candidate(pts, first)
+            if cand is not None:
+                out.append(cand)
+        return _largest_first(out)
+
+    def _fit_candidate(self, pts: NDArray[np.float64], first: RotatedRect) -> RotatedRect | None:
         p = self.params
         f_min, f_max = sorted(first[1])
         if (
@@ -574,7 +644,11 @@ def find_candidates(
 
 
 def refine_outer_edge(
-    gray: GrayImage, rect: RotatedRect, n_rays: int = 96, iterations: int = 2
+    gray: GrayImage,
+    rect: RotatedRect,
+    n_rays: int = 96,
+    iterations: int = 2,
+    window: float = 0.12,
 ) -> RotatedRect | None:
     """Sub-pixel re-fit of the ring's outer (dark inside, bright outside) edge.
 
@@ -587,6 +661,8 @@ def refine_outer_edge(
         gray: (H, W) uint8 full-resolution image.
         rect: Current estimate (full-resolution RotatedRect).
         n_rays: Number of rays.
+        window: Half-width of the first pass's search window as a fraction of the ray's
+            radius (later passes use 0.12).
         iterations: Refinement passes.
 
     Returns:
@@ -603,11 +679,12 @@ def refine_outer_edge(
         dx = a * ct * c - b * st * s
         dy = a * ct * s + b * st * c
         length = np.hypot(dx, dy)
-        half_win_px = np.maximum(3.0, 0.12 * length)
+        half_win_px = np.maximum(3.0, window * length)
         r = 1.0 + steps[None, :] * (half_win_px / length)[:, None]
         mx = (cx + r * dx[:, None]).astype(np.float32)
         my = (cy + r * dy[:, None]).astype(np.float32)
         inside = (mx >= 0) & (mx <= wid - 1) & (my >= 0) & (my <= hgt - 1)
+        window = 0.12
         prof = cv2.remap(gray, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         prof = prof.astype(np.float32)
         deriv = prof[:, 2:] - prof[:, :-2]
@@ -763,8 +840,14 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
         ang = prof[:, _B_CROSS].mean(axis=1)
         ang = np.where(cross_vis, ang, float(np.mean(ang[cross_vis])))
         cross = float(2.0 * np.abs(np.mean(ang * _HARMONIC4)) / contrast)
+    # An occluder (a foot, a leg) hides part of the ring: accept fewer ring rays when the
+    # cross and its dark centre are plainly there.
+    crossed = cross >= params.occluded_min_cross and centre_dark >= 0.5
     hard_ok = (
-        ring_rays >= params.min_ring_rays
+        (
+            ring_rays >= params.min_ring_rays
+            or (crossed and ring_rays >= params.occluded_min_ring_rays)
+        )
         and abs(disk_white - 1.0) <= params.max_white_mismatch
         and disk_fraction >= params.min_disk_fraction
     )
@@ -864,6 +947,8 @@ class DeckDetector:
             if best is None:
                 # Broken rings only in the low-offset passes.
                 best = self._best(gray, cc.open(border=True, broken_rings=k > 0), f, x0, y0)
+            if best is None:
+                best = self._best(gray, cc.inner_edges(), f, x0, y0, inner=True)
             if best is not None:
                 break
         # Small decks (minor axis below ~20 px): the shrunk image merges their ring with the
@@ -896,15 +981,30 @@ class DeckDetector:
         )
 
     def _best(
-        self, gray: GrayImage, cands: list[RotatedRect], scale: int, ox: int, oy: int
+        self,
+        gray: GrayImage,
+        cands: list[RotatedRect],
+        scale: int,
+        ox: int,
+        oy: int,
+        inner: bool = False,
     ) -> tuple[float, RotatedRect] | None:
-        """Refine and check candidates (search-scale, offset by ``(ox, oy)``); the best one."""
+        """Refine and check candidates (search-scale, offset by ``(ox, oy)``); the best one.
+
+        With ``inner`` the candidates are the ring's inner edge: the outer edge is searched
+        between 1.0 and ~1.33 times their size (rings of 10 % to 20 % of the radius).
+        """
         p = self.params
         best: tuple[float, RotatedRect] | None = None
+        grow, window = (1.16, 0.15) if inner else (1.0, 0.12)
         for rect in cands[: p.max_candidates]:
             full = scale_rect(rect, float(scale)) if scale > 1 else rect
-            full = ((full[0][0] + ox, full[0][1] + oy), full[1], full[2])
-            refined = refine_outer_edge(gray, full)
+            full = (
+                (full[0][0] + ox, full[0][1] + oy),
+                (full[1][0] * grow, full[1][1] * grow),
+                full[2],
+            )
+            refined = refine_outer_edge(gray, full, window=window)
             if refined is None:
                 continue
             score = pattern_score(gray, refined, p)
