@@ -3,12 +3,20 @@
 Method (after Keipour et al., "Real-Time Ellipse Detection for Robotics Applications", RA-L
 2021: contour-based ellipse fitting with fit-quality rejection, then a pattern check):
 
-1. **Candidates** on an image shrunk by :attr:`DetectorParams.downscale`: a local-mean
-   threshold marks dark pixels; the outer boundaries of dark blobs (``cv2.findContours``,
-   ``RETR_CCOMP``) are split where they run along the image border (an ellipse cut by the border
-   is fitted on its visible arc only) and fitted with ``cv2.fitEllipse``, re-fitted on the inliers
-   of a residual test (occlusion by a foot or a shadow edge), and kept when the fit is tight and
-   the inlier arc spans enough of the ellipse.
+1. **Candidates** on an image shrunk by :attr:`DetectorParams.downscale` (taking the minimum of
+   each block, so that a ring 1-2 px wide survives): a local-mean threshold marks dark pixels
+   and ``cv2.findContours`` (``RETR_CCOMP``) gives the dark blobs. Stage 1 fits the convex blobs
+   inside the image (a fully visible ring, with or without the cross attached) with
+   ``cv2.fitEllipse``, checks the blob area against the ellipse's, re-fits on the inliers of a
+   residual test and keeps tight fits. Stage 2, only if stage 1 found no deck: blobs cut by the
+   image border are split at the border and each visible arc fitted (an ellipse cut by the
+   border is fitted on its visible arc only; the inliers must span :attr:`~DetectorParams.
+   min_arc_deg`, which rejects short arcs fitting huge ellipses); C-shaped blobs (a ring broken
+   by glare) are fitted on their points near the convex hull; and the white holes of each blob
+   (the disk inside the ring, or its sectors) give the ring's inner edge when an occluder has
+   joined the ring to its surroundings. Threshold offsets are tried from high (little texture)
+   to low (grey rings in glare). Decks too small for the shrunk image (minor axis below ~20 px)
+   are searched at full resolution in windows around small closed blobs.
 2. **Edge refinement** at full resolution: along rays of the candidate's normalised frame the
    dark-to-bright outer edge of the ring is located with sub-pixel precision (maximum of the
    outward intensity derivative) and the ellipse re-fitted robustly on those edge points.
