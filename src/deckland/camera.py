@@ -17,6 +17,11 @@ import numpy as np
 
 from deckland._validate import FloatArray, as_float_array, float_in_range, positive_float
 
+#: Add to OpenCV pixel coordinates (pixel centres at integers: ``cv2.fitEllipse``,
+#: ``cv2.ellipse``, the dataset labels, :class:`deckland.messages.DeckDetection`) to get this
+#: module's pixel coordinates (pixel (0, 0) covers [0, 1) x [0, 1), its centre is at 0.5).
+OPENCV_TO_CAMERA_PX = 0.5
+
 #: Diagonal field of view of the DJI Zenmuse X3 the paper flew (94 deg, 20 mm equivalent).
 ZENMUSE_X3_DIAGONAL_FOV_DEG = 94.0
 

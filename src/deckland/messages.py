@@ -8,12 +8,14 @@ appears in these types.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from deckland._validate import FloatArray, as_float_array, finite_float
+from deckland.camera import OPENCV_TO_CAMERA_PX
 
 #: Order of the three point lasers in :attr:`Observation.laser_ranges_m`.
 LASER_NAMES: tuple[str, str, str] = ("down", "left", "right")
@@ -149,6 +151,10 @@ class Command:
 class DeckDetection:
     """The deck's outer circle found in one image.
 
+    Pixel coordinates follow OpenCV (pixel centres at integer coordinates, as ``cv2.fitEllipse``
+    and the dataset labels); add :data:`deckland.camera.OPENCV_TO_CAMERA_PX` before using
+    :class:`deckland.camera.PinholeCamera` (see :meth:`in_camera_pixels`).
+
     Attributes:
         t_s: Exposure time of the image, seconds.
         center_px: (2,) ellipse centre, pixels.
@@ -174,3 +180,11 @@ class DeckDetection:
         as_float_array(self.features_px, "features_px", (5, 2))
         finite_float(self.angle_deg, "angle_deg")
         finite_float(self.confidence, "confidence")
+
+    def in_camera_pixels(self) -> DeckDetection:
+        """This detection in :mod:`deckland.camera`'s pixel convention (shifted by +0.5 px)."""
+        return dataclasses.replace(
+            self,
+            center_px=np.asarray(self.center_px, dtype=np.float64) + OPENCV_TO_CAMERA_PX,
+            features_px=np.asarray(self.features_px, dtype=np.float64) + OPENCV_TO_CAMERA_PX,
+        )

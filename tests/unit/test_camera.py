@@ -56,3 +56,23 @@ def test_bad_points() -> None:
         PinholeCamera().project(np.zeros((3, 2)))
     with pytest.raises(ValueError, match="fov"):
         PinholeCamera.from_diagonal_fov(diagonal_fov_deg=0.0)
+
+
+def test_opencv_pixel_convention_offset() -> None:
+    import cv2
+
+    from deckland.camera import OPENCV_TO_CAMERA_PX
+    from deckland.messages import DeckDetection
+
+    # A disk drawn by OpenCV around the image centre pixel (319, 179) has its centre there in
+    # OpenCV's convention; in the camera model's convention that is (319.5, 179.5).
+    img = np.zeros((360, 640), np.uint8)
+    cv2.circle(img, (319, 179), 40, 255, -1)
+    ys, xs = np.nonzero(img)
+    assert (xs.mean(), ys.mean()) == pytest.approx((319.0, 179.0), abs=1e-9)
+    det = DeckDetection(0.0, np.array([319.0, 179.0]), np.array([80.0, 80.0]), 0.0, 1.0,
+                        np.tile([319.0, 179.0], (5, 1)))
+    shifted = det.in_camera_pixels()
+    np.testing.assert_allclose(shifted.center_px, [319.0 + OPENCV_TO_CAMERA_PX, 179.5])
+    np.testing.assert_allclose(shifted.features_px[3], [319.5, 179.5])
+    assert shifted.angle_deg == det.angle_deg and shifted.axes_px is det.axes_px

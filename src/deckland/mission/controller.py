@@ -484,6 +484,7 @@ class MissionController:
         if det is None or gimbal is None:
             self._det_streak = 0
             return None, True
+        det = det.in_camera_pixels()  # OpenCV pixel centres -> the camera model's convention
         s = self.camera.pixel_to_normalized(det.features_px)
         if not np.all(np.isfinite(s)):
             self._det_streak = 0
