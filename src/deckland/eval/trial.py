@@ -38,6 +38,7 @@ class Method(Enum):
     """Landing method flown in a trial."""
 
     IBVS = "ibvs"  # the paper's image-based visual servoing
+    PBVS = "pbvs"  # position-based follow-then-descend baseline (deckland.baselines.pbvs)
 
 
 class Outcome(Enum):
@@ -253,6 +254,10 @@ def make_mission(setup: TrialSetup, method: Method) -> tuple[MissionController, 
     tracker = RecordingTracker(DeckTracker())
     if method is Method.IBVS:
         return MissionController(setup.mission, know.camera, know.b_t_c_m, tracker), tracker
+    if method is Method.PBVS:
+        from deckland.baselines.pbvs import PbvsMissionController
+
+        return PbvsMissionController(setup.mission, know.camera, know.b_t_c_m, tracker), tracker
     raise ValueError(f"method: unknown landing method {method!r}")
 
 
