@@ -113,7 +113,7 @@ class DetectorParams:
     fit_tolerance: float = 0.06
     min_inlier_fraction: float = 0.6
     min_solidity: float = 0.7
-    min_broken_solidity: float = 0.4
+    min_broken_solidity: float = 0.25
     min_arc_deg: float = 140.0
     min_contrast: float = 25.0
     min_visible_fraction: float = 0.25
@@ -392,7 +392,9 @@ def hull_arc_points(contour: NDArray[np.int32], tol_px: float) -> NDArray[np.flo
     if defects is not None:
         dd = np.asarray(defects).reshape(-1, 4)
         fp = pts.astype(np.float64)
-        for s_i, e_i, _, _ in dd[dd[:, 3] >= tol_px * 256.0]:
+        deep = dd[dd[:, 3] >= tol_px * 256.0]
+        deep = deep[np.argsort(-deep[:, 3])[:8]]  # the deepest concavities (the ring's gaps)
+        for s_i, e_i, _, _ in deep:
             idx = np.arange(s_i, e_i if e_i >= s_i else e_i + n) % n
             a, b = fp[s_i], fp[e_i]
             ab = b - a
@@ -478,7 +480,7 @@ class ContourCandidates:
                     self._closed.append((cnt, area))
                 elif (
                     solidity >= params.min_broken_solidity
-                    and cnt.shape[0] >= 2 * params.min_contour_points
+                    and cnt.shape[0] >= 3 * params.min_contour_points
                 ):
                     self._broken.append(cnt)
             else:
