@@ -127,7 +127,7 @@ class DetectorParams:
     max_candidates: int = 12
     full_resolution_fallback: bool = True
     full_resolution_max_axis_px: float = 40.0
-    max_seeds: int = 6
+    max_seeds: int = 4
     small_block_px: int = 11
 
     def __post_init__(self) -> None:
@@ -491,9 +491,9 @@ class ContourCandidates:
     ) -> list[tuple[int, int, int, int]]:
         """Full-resolution windows ``(x0, y0, x1, y1)`` around small closed blobs.
 
-        The windows (in the coordinates of this image's crop) surround blobs that could hold a
-        deck with minor axis below ``max_minor_px``: blobs with holes (the square's dark edge
-        around the ring) first, then by size.
+        The windows (in the coordinates of this image's crop) surround blobs with holes (the
+        square's dark edge around the ring, or the ring around its white sectors) that could
+        hold a deck with minor axis below ``max_minor_px``, largest first.
         """
         s = self.scale
         min_side = self.params.min_axis_px / s
@@ -503,7 +503,8 @@ class ContourCandidates:
             (
                 b
                 for b in self._small
-                if min(b[2][2:]) >= min_side
+                if b[0]
+                and min(b[2][2:]) >= min_side
                 and min(b[2][2:]) <= max_short
                 and max(b[2][2:]) <= max_long
             ),
