@@ -1,6 +1,6 @@
 """Deck detector on the real MBZIRC frames of ../shared (dev split, 952 frames, 10 sequences).
 
-Floors are set below the measured figures (F1 0.992 detect, 0.992 track at the time of writing)
+Floors are set below the measured figures (F1 0.994 detect and track at the time of writing)
 so that a regression fails, not a fluctuation; they are the issue's target (F1 >= 0.98).
 """
 
@@ -42,7 +42,7 @@ def test_f1_on_the_dev_frames(track: bool) -> None:
 def test_f1_under_lower_contrast_blur_and_noise() -> None:
     """Changing light and motion blur: every second dev frame with its contrast reduced to 60 %,
     a 1 px Gaussian blur and sensor noise (sigma 2 grey levels) still scores F1 >= 0.96
-    (0.982 measured; halving the contrast with sigma-4 noise gives 0.948, mostly small
+    (measured 0.98; halving the contrast with sigma-4 noise gives 0.97, misses mostly small
     grey-ringed decks of 2017-02-22)."""
     import cv2
     import numpy as np

@@ -114,7 +114,7 @@ class DetectorParams:
     min_inlier_fraction: float = 0.6
     min_solidity: float = 0.7
     min_broken_solidity: float = 0.25
-    min_arc_deg: float = 140.0
+    min_arc_deg: float = 120.0
     min_contrast: float = 25.0
     min_visible_fraction: float = 0.25
     min_ring_rays: float = 0.9
@@ -874,6 +874,7 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
             * (0.5 + 0.5 * t_white)
             * (0.6 + 0.4 * t_contrast)
             * (0.55 + 0.25 * t_cross + 0.2 * t_centre)
+            * (0.7 + 0.3 * visible)  # a deck cut by the border is fitted on an arc only
         )
     return PatternScore(
         visible,
