@@ -89,6 +89,14 @@ class DetectorParams:
         max_white_mismatch: Largest |disk white - square white| as a fraction of the contrast.
         min_disk_fraction: Smallest white share of the disk inside the ring (the rest is the
             cross; a thinner cross only raises it).
+        shadow_level: A shadow on the pattern multiplies its reflectance: the black ring and
+            cross stay near black while the white becomes grey. Samples brighter than the
+            black level by this share of the contrast count as (possibly shadowed) white, and
+            a ring ray counts as seen under a shadow when its ring is within this share of the
+            black level and the outside is brighter than the ring by as much.
+        shadow_min_white_fraction: With the cross plainly seen, the disk may be mostly under
+            a shadow: at least this share of it must still be fully white, and
+            ``min_disk_fraction`` of it white or shadowed white (the rest is the cross).
         min_confidence: Detections scoring below this are dropped.
         accept_confidence: A candidate scoring this much ends the search (candidates are
             checked largest first).
@@ -122,6 +130,8 @@ class DetectorParams:
     occluded_min_cross: float = 0.15
     max_white_mismatch: float = 0.3
     min_disk_fraction: float = 0.45
+    shadow_level: float = 0.25
+    shadow_min_white_fraction: float = 0.15
     min_confidence: float = 0.2
     accept_confidence: float = 0.9
     max_candidates: int = 12
@@ -157,6 +167,8 @@ class DetectorParams:
         positive_float(self.occluded_min_cross, "occluded_min_cross")
         positive_float(self.max_white_mismatch, "max_white_mismatch")
         float_in_range(self.min_disk_fraction, "min_disk_fraction", 0.0, 1.0)
+        float_in_range(self.shadow_level, "shadow_level", 0.0, 0.5)
+        float_in_range(self.shadow_min_white_fraction, "shadow_min_white_fraction", 0.0, 1.0)
         float_in_range(self.min_confidence, "min_confidence", 0.0, 1.0)
         float_in_range(self.accept_confidence, "accept_confidence", 0.0, 1.0)
         positive_int(self.max_candidates, "max_candidates")
@@ -837,9 +849,13 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
     ray_contrast = np.maximum(ray_white - ray_black, 0.25 * contrast)
     disk = np.where(disk_in, prof[:, _B_DISK], -1.0)[disk_rays]
     disk_white = float(np.median((disk.max(axis=1) - ray_black) / ray_contrast))
+    n_disk = np.count_nonzero(disk_in[disk_rays])
     disk_fraction = float(
-        np.count_nonzero(disk > (ray_black + 0.5 * ray_contrast)[:, None])
-        / np.count_nonzero(disk_in[disk_rays])
+        np.count_nonzero(disk > (ray_black + 0.5 * ray_contrast)[:, None]) / n_disk
+    )
+    # Shadowed white: grey, clearly above the black of the ring and cross.
+    lit_fraction = float(
+        np.count_nonzero(disk > (ray_black + params.shadow_level * ray_contrast)[:, None]) / n_disk
     )
     cen_in = inside[:, _B_CENTRE]
     centre_dark = (
@@ -854,17 +870,38 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
     # An occluder (a foot, a leg) hides part of the ring: accept fewer ring rays when the
     # cross and its dark centre are plainly there.
     crossed = cross >= params.occluded_min_cross and centre_dark >= 0.5
+    white_ok = abs(disk_white - 1.0) <= params.max_white_mismatch
     hard_ok = (
         (
             ring_rays >= params.min_ring_rays
             or (crossed and ring_rays >= params.occluded_min_ring_rays)
         )
-        and abs(disk_white - 1.0) <= params.max_white_mismatch
+        and white_ok
         and disk_fraction >= params.min_disk_fraction
     )
+    ring_score = ring_rays
+    shadowed = False
+    if (
+        crossed
+        and white_ok
+        and (ring_rays < params.min_ring_rays or disk_fraction < params.min_disk_fraction)
+    ):
+        # A shadow across the deck (the UAV's own, a person's): the ring stays black where
+        # the square outside turns grey, and the disk turns grey but not black.
+        lvl = params.shadow_level * contrast
+        shadow_ring_rays = float(
+            np.mean(((out_ray - ring_ray) > lvl)[vis] & (ring_ray[vis] < black_ring + lvl))
+        )
+        shadowed = (
+            shadow_ring_rays >= params.min_ring_rays
+            and lit_fraction >= params.min_disk_fraction
+            and disk_fraction >= params.shadow_min_white_fraction
+        )
+        if shadowed:
+            ring_score = max(ring_rays, shadow_ring_rays)
     conf = 0.0
-    if hard_ok:
-        t_ring = (ring_rays - params.min_ring_rays) / max(1e-6, 1.0 - params.min_ring_rays)
+    if hard_ok or shadowed:
+        t_ring = (ring_score - params.min_ring_rays) / max(1e-6, 1.0 - params.min_ring_rays)
         t_white = 1.0 - abs(disk_white - 1.0) / params.max_white_mismatch
         t_centre = float(np.clip(centre_dark, 0.0, 1.0))
         t_cross = float(np.clip(cross / 0.3, 0.0, 1.0))
@@ -875,6 +912,7 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
             * (0.6 + 0.4 * t_contrast)
             * (0.55 + 0.25 * t_cross + 0.2 * t_centre)
             * (0.7 + 0.3 * visible)  # a deck cut by the border is fitted on an arc only
+            * (0.8 if shadowed else 1.0)  # the shadow path's checks are looser
         )
     return PatternScore(
         visible,
