@@ -312,3 +312,47 @@ def test_leg_across_the_ring(width_px: int) -> None:
     det = DeckDetector().detect(img)
     assert det is not None
     assert_close(frame.outer, det.center_px, det.axes_px, 1.0, 0.02)
+
+
+def quadcopter_shadow(
+    shape: tuple[int, int], centre_px: tuple[float, float], size_px: float, yaw_rad: float
+) -> np.ndarray:
+    """(H, W) float mask in [0, 1] of a soft quadcopter-shaped shadow: four rotor discs and a
+    body, ``size_px`` across."""
+    m = np.zeros(shape, np.uint8)
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    for dx, dy in ((1, 1), (1, -1), (-1, 1), (-1, -1)):
+        x = centre_px[0] + 0.3 * size_px * (c * dx - s * dy)
+        y = centre_px[1] + 0.3 * size_px * (s * dx + c * dy)
+        cv2.circle(m, (round(16 * x), round(16 * y)), round(4 * size_px), 255, -1, cv2.LINE_AA, 4)
+    body = ((centre_px[0], centre_px[1]), (0.35 * size_px, 0.5 * size_px), math.degrees(yaw_rad))
+    cv2.ellipse(m, body, 255, -1, cv2.LINE_AA)
+    return np.asarray(cv2.GaussianBlur(m.astype(np.float32) / 255.0, (0, 0), 1.2))
+
+
+@pytest.mark.parametrize(
+    ("pose", "offset", "size", "light"),
+    [
+        ((3.0, 10.0, 0.0), (0.5, 0.0), 0.7, 0.45),  # on the ring, bulging outside it
+        ((3.0, 10.0, 0.0), (0.2, 0.1), 1.0, 0.45),  # ring, cross and disk merged
+        ((3.5, 25.0, 30.0), (-0.3, 0.4), 1.0, 0.6),
+        ((4.0, 0.0, 60.0), (0.0, -0.55), 0.7, 0.45),
+        ((2.6, 30.0, 100.0), (0.45, 0.45), 1.0, 0.6),
+        ((2.6, 30.0, 100.0), (0.2, 0.1), 0.7, 0.45),
+    ],
+)
+def test_uav_shadow_over_ring_and_disk(
+    pose: tuple[float, float, float], offset: tuple[float, float], size: float, light: float
+) -> None:
+    """The UAV's own shadow (light = ambient share in the shadow) over the ring, the disk and
+    the square: the ring stays near black, the white turns grey; the exact ellipse is found."""
+    frame = render(*pose, rng=np.random.default_rng(5))
+    (cx, cy), (a, b), _ = frame.outer
+    mask = quadcopter_shadow(
+        frame.image.shape, (cx + offset[0] * a, cy + offset[1] * b), size * a, 0.4
+    )
+    shade = 1.0 - (1.0 - light) * mask
+    img = np.clip(frame.image.astype(np.float32) * shade, 0, 255).astype(np.uint8)
+    det = DeckDetector().detect(img)
+    assert det is not None
+    assert_close(frame.outer, det.center_px, det.axes_px)
