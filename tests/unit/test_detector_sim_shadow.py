@@ -32,8 +32,14 @@ def shadow_frame(
     height_above_deck_m: float,
     shadow_offset_m: float,
     shadow_bearing_rad: float,
+    aim_offset_m: float = 0.0,
+    aim_bearing_rad: float = 0.0,
 ) -> tuple[np.ndarray, tuple[tuple[float, float], tuple[float, float], float]]:
-    """A rendered frame and the exact outer ellipse (OpenCV convention: centres at ``i``)."""
+    """A rendered frame and the exact outer ellipse (OpenCV convention: centres at ``i``).
+
+    The camera looks at the point ``aim_offset_m`` from the deck centre (bearing
+    ``aim_bearing_rad``): close to the deck, an offset aim cuts the deck by the image border.
+    """
     cfg = load_sim_config(
         imaging__sun_elevation_deg=sun_elevation_deg,
         imaging__sun_azimuth_deg=sun_azimuth_deg,
@@ -47,7 +53,10 @@ def shadow_frame(
         [math.cos(shadow_bearing_rad), math.sin(shadow_bearing_rad), 0.0]
     )
     uav_w = shadow_w + (height_above_deck_m / sun_w[2]) * sun_w  # shadow lands on shadow_w
-    d = deck_w - uav_w
+    aim_w = deck_w + aim_offset_m * np.array(
+        [math.cos(aim_bearing_rad), math.sin(aim_bearing_rad), 0.0]
+    )
+    d = aim_w - uav_w
     yaw = math.atan2(d[1], d[0])
     gimbal = GimbalAngles(0.0, math.atan2(-d[2], math.hypot(d[0], d[1])), 0.0)
     w_R_b = rotation_from_rpy(0.0, 0.0, yaw)
@@ -80,3 +89,26 @@ def test_detects_deck_under_the_uav_shadow(case: tuple[float, ...]) -> None:
     # Tighter than the dataset rule: the ring's outer edge, not a shadow bulge.
     assert math.hypot(det.center_px[0] - centre[0], det.center_px[1] - centre[1]) <= 1.0
     np.testing.assert_allclose(sorted(det.axes_px), sorted(axes), rtol=0.02)
+
+
+# Close to the deck (1.1-1.5 m above it), the deck cut by the image border and the shadow on
+# the ring: the cross is not measurable, the shadowed ring and disk still are. These failed
+# while the shadow-tolerant check required the cross.
+CUT_CASES = [
+    (1, 78.36, 40.92, 0.46, 1.41, 0.38, 2.71, 0.59, 4.64),
+    (6, 81.24, 141.81, 0.49, 1.12, 0.29, 4.39, 0.38, 5.47),
+    (27, 82.35, 144.41, 0.41, 1.31, 0.25, 4.14, 0.5, 3.06),
+]
+
+
+@pytest.mark.parametrize("case", CUT_CASES)
+def test_detects_border_cut_deck_under_the_uav_shadow(case: tuple[float, ...]) -> None:
+    seed, elev, az, amb, hgt, off, bearing, aim, aim_bearing = case
+    img, (centre, axes, angle) = shadow_frame(
+        int(seed), elev, az, amb, hgt, off, bearing, aim, aim_bearing
+    )
+    det = DeckDetector().detect(img)
+    assert det is not None
+    label = EllipseLabel("f", LabelKind.ELLIPSE, centre, axes, angle)
+    guess = EllipseGuess(tuple(det.center_px), tuple(det.axes_px), det.angle_deg)
+    assert matches(label, guess), (centre, axes, det.center_px, det.axes_px)

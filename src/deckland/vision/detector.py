@@ -26,7 +26,11 @@ Method (after Keipour et al., "Real-Time Ellipse Detection for Robotics Applicat
    ring just inside, bright disk inside the ring, dark centre (the cross's crossing) and a
    four-fold angular pattern (the cross arms). Thresholds are ratios of the local white/black
    contrast, chosen wide so that thinner rings and arms (another version of the pattern) and
-   glare pass; no threshold depends on a particular sequence.
+   glare pass; no threshold depends on a particular sequence. A shadow on the deck (the
+   UAV's own when the sun is high behind it) multiplies the pattern's reflectance: the black
+   ring and cross stay near black while the white turns grey, so when the plain checks fail
+   the ring is also accepted where it is near black with a grey or white outside, and the disk
+   where it is grey or white (:attr:`DetectorParams.shadow_level`).
 
 The ellipse returned is the ring's *outer* edge in OpenCV RotatedRect convention
 (``cv2.fitEllipse`` / ``cv2.ellipse``: pixel centres at integer coordinates, full axis lengths,
@@ -94,9 +98,10 @@ class DetectorParams:
             black level by this share of the contrast count as (possibly shadowed) white, and
             a ring ray counts as seen under a shadow when its ring is within this share of the
             black level and the outside is brighter than the ring by as much.
-        shadow_min_white_fraction: With the cross plainly seen, the disk may be mostly under
-            a shadow: at least this share of it must still be fully white, and
-            ``min_disk_fraction`` of it white or shadowed white (the rest is the cross).
+        shadow_min_white_fraction: With the cross plainly seen (or not measurable because
+            the deck is cut by the image border), the disk may be mostly under a shadow: at
+            least this share of it must still be fully white, and ``min_disk_fraction`` of it
+            white or shadowed white (the rest is the cross).
         min_confidence: Detections scoring below this are dropped.
         accept_confidence: A candidate scoring this much ends the search (candidates are
             checked largest first).
@@ -882,12 +887,14 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
     ring_score = ring_rays
     shadowed = False
     if (
-        crossed
+        (crossed or visible < 0.95)
         and white_ok
         and (ring_rays < params.min_ring_rays or disk_fraction < params.min_disk_fraction)
     ):
-        # A shadow across the deck (the UAV's own, a person's): the ring stays black where
-        # the square outside turns grey, and the disk turns grey but not black.
+        # A shadow across the deck (the UAV's own, a person's, a leg's): the ring stays
+        # black where the square outside turns grey, and the disk turns grey but not black.
+        # Required: the cross plainly seen, unless the deck is cut by the image border (the
+        # cross's harmonic is then not measurable, the ring and disk checks still hold).
         lvl = params.shadow_level * contrast
         shadow_ring_rays = float(
             np.mean(((out_ray - ring_ray) > lvl)[vis] & (ring_ray[vis] < black_ring + lvl))
