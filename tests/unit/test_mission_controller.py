@@ -270,7 +270,13 @@ def test_loss_low_goes_blind_then_lidar_touchdown_then_landed() -> None:
     _, v, _ = rig.tick(n=2)
     assert rig.state is MissionState.BLIND_FINAL
     assert v.vz_mps == pytest.approx(-1.0)
-    assert v.vx_mps == pytest.approx(rig.mc.estimator.velocity_w_mps[0])  # keeps the deck's
+    # Keeps the deck's velocity, plus a correction toward the predicted deck centre.
+    predicted = rig.mc.estimator.position_w_m(rig.t - DT)
+    assert predicted is not None
+    rel = predicted - rig.p[:2]
+    gain = rig.mc.config.blind_position_gain_per_s
+    assert v.vx_mps == pytest.approx(rig.mc.estimator.velocity_w_mps[0] + gain * rel[0], abs=0.05)
+    assert v.vy_mps == pytest.approx(rig.mc.estimator.velocity_w_mps[1] + gain * rel[1], abs=0.05)
     assert v.vx_mps > 2.0
     rig.ranges = np.array([0.55, 0.6, 0.6])  # lidar landing height over the deck
     rig.p[2] = 1.5 + 0.65
@@ -317,8 +323,26 @@ def test_ground_below_is_not_landing_height() -> None:
     assert rig.state is not MissionState.TOUCHDOWN
 
 
+def test_blind_final_aborts_when_the_predicted_deck_runs_away() -> None:
+    # The UAV stays put (the rig does not move it) while the deck keeps its velocity: the
+    # predicted offset grows past blind_final_max_offset_m and the blind final climbs away.
+    rig = Rig(blind_final_duration_s=5.0, blind_final_max_offset_m=0.6)
+    rig.to_servo()
+    rig.p[2] = 1.5 + 1.0
+    rig.tracker.next = None
+    rig.tick(n=5)
+    assert rig.state is MissionState.BLIND_FINAL
+    for _ in range(60):
+        rig.tick()
+        if rig.state is not MissionState.BLIND_FINAL:
+            break
+    assert rig.state is MissionState.ABORT
+    predicted = rig.mc.estimator.position_w_m(rig.t - DT)
+    assert predicted is not None and np.hypot(*(predicted - rig.p[:2])) > 0.6
+
+
 def test_blind_final_timeout_aborts() -> None:
-    rig = Rig(blind_final_duration_s=0.5)
+    rig = Rig(blind_final_duration_s=0.5, blind_final_max_offset_m=100.0)
     rig.to_servo()
     rig.p[2] = 1.5 + 1.0
     rig.tracker.next = None
@@ -412,3 +436,20 @@ def test_telemetry_record_is_flat_and_numeric() -> None:
     assert rec["mission_height_above_deck_m"] == pytest.approx(3.5)
     assert all(k.startswith("mission_") for k in rec)
     assert math.isfinite(float(rec["mission_feature_error_norm"]))
+
+
+def test_height_bias_of_odometry_is_removed_with_the_lidar_over_the_road() -> None:
+    # Odometry says 5.0 m; the down lidar (0.10 m below the body) reads 4.1 m to the road, so
+    # the body is really 4.2 m up: the 0.8 m bias is learnt while waiting and removed after.
+    rig = Rig()
+    rig.ranges = np.array([4.1, 4.1 / math.cos(math.radians(30)), 4.1 / math.cos(math.radians(30))])
+    rig.to_wait()
+    rig.tick(n=40)
+    tel = rig.mc.telemetry
+    assert tel is not None
+    # Not over the deck: the height above the deck plane comes from the corrected odometry.
+    assert tel.height_above_deck_m == pytest.approx(4.2 - 1.5, abs=1e-6)
+    assert rig.mc._alt_bias_m == pytest.approx(0.8, abs=1e-6)
+    # A passing vehicle (a sudden 2.6 m shorter range) does not move the estimate.
+    rig.tick(ranges=np.array([1.5, 6.0, 6.0]), n=2)
+    assert rig.mc._alt_bias_m == pytest.approx(0.8, abs=1e-6)

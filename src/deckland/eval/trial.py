@@ -187,6 +187,7 @@ def build_setup(
         deck_height_m=know.deck.height_m,
         deck_circle_diameter_m=know.deck.circle_outer_diameter_m,
         laser_tilt_rad=know.laser_tilt_rad,
+        laser_mount_z_m=float(know.b_t_l_m[2]),
         truck_speed_prior_mps=sim.truck.speed_mps,
         max_horizontal_speed_mps=know.max_horizontal_speed_mps,
         max_vertical_speed_mps=know.max_vertical_speed_mps,

@@ -70,6 +70,8 @@ class MissionConfig:
         catch_up_gain_per_s: Catch-up position gain toward the aim point behind the deck, 1/s.
         catch_up_standoff_m: The catch-up aims this far behind the predicted deck centre, m.
         laser_tilt_rad: Tilt of the side lasers from the down laser, about the body x axis.
+        laser_mount_z_m: Height of the lasers' origin in the body frame (FLU z, negative
+            below the body origin), metres.
         front_to_deck_m: Along-road distance from the vehicle's front (what the lasers see
             first) back to the deck centre, metres; places the deck at the laser trigger.
         trigger_position_sigma_m: Uncertainty of that trigger-based deck position, metres.
@@ -102,6 +104,10 @@ class MissionConfig:
         descent_cone_slope: SERVO descends only while the estimated horizontal distance to the
             deck is below ``0.3 m + slope * height above the deck`` (else it holds height).
         blind_final_duration_s: Longest blind final before the lidar must see landing height, s.
+        blind_final_max_offset_m: The blind final aborts (climbs) when the predicted horizontal
+            distance to the deck centre exceeds this: landing blind off the deck is a crash.
+        blind_position_gain_per_s: Gain steering the blind final toward the predicted deck
+            centre (added to the vehicle's velocity), 1/s.
         blind_descent_mps: Descent speed during the blind final, m/s.
         lidar_landing_height_m: Down-lidar range (over the deck) that starts TOUCHDOWN, metres.
         lidar_confirm_readings: Consecutive new down-lidar readings needed for the landing
@@ -155,6 +161,7 @@ class MissionConfig:
     catch_up_gain_per_s: float = 1.0
     catch_up_standoff_m: float = 1.0
     laser_tilt_rad: float = math.radians(30.0)
+    laser_mount_z_m: float = -0.10
     front_to_deck_m: float = 2.2
     trigger_position_sigma_m: float = 1.5
     catch_up_timeout_s: float = 6.0
@@ -183,7 +190,9 @@ class MissionConfig:
     turn_abort_rad: float = math.radians(45.0)
     descent_cone_slope: float = 1.2
     # [blind_final]
-    blind_final_duration_s: float = 0.6
+    blind_final_duration_s: float = 1.5
+    blind_final_max_offset_m: float = 0.6
+    blind_position_gain_per_s: float = 1.0
     blind_descent_mps: float = 1.0
     # [touchdown]
     lidar_landing_height_m: float = 0.6
@@ -241,7 +250,10 @@ class MissionConfig:
             self.max_retries < 0
         ):
             raise ValueError(f"max_retries: must be an integer >= 0, got {self.max_retries!r}")
-        for name in ("road_direction_rad", "ground_height_w_m", "gimbal_mount_pitch_offset_rad"):
+        for name in (
+            "road_direction_rad", "ground_height_w_m", "gimbal_mount_pitch_offset_rad",
+            "laser_mount_z_m",
+        ):
             finite_float(getattr(self, name), name)
         for name in (
             "hover_height_m", "deck_height_m", "deck_circle_diameter_m", "hover_tolerance_m",
@@ -252,6 +264,7 @@ class MissionConfig:
             "estimator_accel_sigma_mps2", "estimator_position_sigma_m", "ibvs_gain",
             "landing_height_m", "feature_hold_s", "loss_timeout_s", "low_loss_timeout_s",
             "safe_height_m", "servo_timeout_s", "turn_abort_rad", "blind_final_duration_s",
+            "blind_final_max_offset_m", "blind_position_gain_per_s",
             "blind_descent_mps", "lidar_landing_height_m", "touchdown_descent_mps",
             "contact_range_m", "contact_vz_mps", "touchdown_timeout_s",
             "touchdown_abort_range_m", "abort_climb_mps", "max_horizontal_speed_mps",

@@ -207,6 +207,15 @@ class MissionTelemetry:
         }
 
 
+#: Height-bias filter of :meth:`MissionController._correct_altitude`: innovation gate (m),
+#: smallest gain, and readings needed before the correction is applied.
+_ALT_BIAS_GATE_M = 1.0
+_ALT_BIAS_ALPHA = 0.02
+_ALT_BIAS_MIN_READINGS = 10
+
+#: Time the blind final's correction gets before a predicted off-deck offset aborts it, s.
+_BLIND_OFFSET_GRACE_S = 0.4
+
 #: Odometry beyond these magnitudes is treated as corrupted (missing).
 _MAX_POSITION_M = 1e6
 _MAX_SPEED_MPS = 1e3
@@ -324,6 +333,8 @@ class MissionController:
         except Exception:  # a faulty tracker must not stop the mission
             _LOG.exception("tracker.reset() failed")
         self._clock_s = 0.0
+        self._alt_bias_m = 0.0
+        self._alt_bias_n = 0
         self._last_t_s: float | None = None
         self._state_entry_s = 0.0
         self._last_det_clock_s = -math.inf
@@ -385,6 +396,7 @@ class MissionController:
         clock = self._clock_s
         odom = _valid_odometry(obs.odometry, t_s, self.config.odometry_timeout_s)
         if odom is not None:
+            odom = self._correct_altitude(odom, self._ranges(obs))
             if self.config.estimate_heading_bias:
                 self.heading_bias.update(
                     self._last_cmd_h[:2], odom.velocity_w_mps, float(odom.yaw_rad), dt_s
@@ -617,6 +629,11 @@ class MissionController:
                 self._enter(MissionState.SERVO, clock)
             elif in_state_s > cfg.blind_final_duration_s:
                 self._enter(MissionState.ABORT, clock)
+            elif (
+                in_state_s > _BLIND_OFFSET_GRACE_S
+                and self._predicted_offset_m(odom) > cfg.blind_final_max_offset_m
+            ):
+                self._enter(MissionState.ABORT, clock)  # still off the deck: do not land blind
         elif st is MissionState.TOUCHDOWN:
             if self._contact(odom, ranges, in_state_s):
                 self._enter(MissionState.LANDED, clock)
@@ -756,6 +773,61 @@ class MissionController:
             return None
         return np.asarray(deck - np.asarray(odom.position_w_m, dtype=np.float64)[:2])
 
+    def _correct_altitude(self, odom: Odometry, ranges: FloatArray) -> Odometry:
+        """Odometry with its height corrected by the down lidar's view of the road.
+
+        GPS/barometric height drifts by a metre or more; the back-projection of the deck and
+        the height above it scale with that error. While the UAV flies over the road
+        (GOTO_HOVER, WAIT_FOR_VEHICLE) the down lidar measures the height above the road, so
+        the height bias is tracked there (a low-pass filter, returns more than
+        ``_ALT_BIAS_GATE_M`` from the current estimate, e.g. the vehicle passing, are ignored)
+        and removed from every odometry message.
+        """
+        if self.state in (MissionState.GOTO_HOVER, MissionState.WAIT_FOR_VEHICLE):
+            r = float(ranges[0])
+            if math.isfinite(r):
+                down = r * math.cos(float(odom.roll_rad)) * math.cos(float(odom.pitch_rad))
+                lidar_z = self.config.ground_height_w_m + down - self.config.laser_mount_z_m
+                bias = float(odom.position_w_m[2]) - lidar_z
+                if self._alt_bias_n == 0:
+                    self._alt_bias_m, self._alt_bias_n = bias, 1
+                elif abs(bias - self._alt_bias_m) < _ALT_BIAS_GATE_M:
+                    self._alt_bias_n += 1
+                    k = max(1.0 / self._alt_bias_n, _ALT_BIAS_ALPHA)
+                    self._alt_bias_m += k * (bias - self._alt_bias_m)
+        if self._alt_bias_n < _ALT_BIAS_MIN_READINGS:
+            return odom
+        p = np.asarray(odom.position_w_m, dtype=np.float64).copy()
+        p[2] -= self._alt_bias_m
+        return dataclasses.replace(odom, position_w_m=p)
+
+    def _blind_correction(self, odom: Odometry | None) -> FloatArray:
+        """Horizontal correction toward the predicted deck centre in the blind final (H frame).
+
+        The deck-velocity estimator keeps predicting the deck's position from its last
+        detections (constant velocity); steering toward that prediction keeps the blind final
+        over the deck instead of only matching the vehicle's velocity.
+        """
+        out = np.zeros(4)
+        rel = self._deck_relative_w(odom)
+        if odom is None or rel is None:
+            return out
+        corr_w = self.config.blind_position_gain_per_s * rel
+        yaw = self._yaw(odom)
+        c, s = math.cos(yaw), math.sin(yaw)
+        out[0] = c * corr_w[0] + s * corr_w[1]
+        out[1] = -s * corr_w[0] + c * corr_w[1]
+        return out
+
+    def _predicted_offset_m(self, odom: Odometry | None) -> float:
+        """Predicted horizontal distance from the UAV to the deck centre, metres (0 if unknown).
+
+        Unknown counts as 0 so that missing estimates never block the blind final by
+        themselves; the blind final's own timeout still bounds it.
+        """
+        rel = self._deck_relative_w(odom)
+        return 0.0 if rel is None else float(np.hypot(*rel))
+
     def _gimbal_pitch(self, odom: Odometry | None, clock: float) -> float:
         """Gimbal pitch set-point for the current state."""
         cfg = self.config
@@ -834,7 +906,9 @@ class MissionController:
         if st is MissionState.SERVO:
             return CommandCandidates(ibvs=self._descent_guard(self._ibvs(clock), odom, h_deck))
         if st is MissionState.BLIND_FINAL:
-            return CommandCandidates(blind=ff + np.array([0.0, 0.0, -cfg.blind_descent_mps, 0.0]))
+            blind = ff + self._blind_correction(odom)
+            blind[2] -= cfg.blind_descent_mps
+            return CommandCandidates(blind=blind)
         if st is MissionState.TOUCHDOWN:
             return CommandCandidates(
                 touchdown=ff + np.array([0.0, 0.0, -cfg.touchdown_descent_mps, 0.0])
