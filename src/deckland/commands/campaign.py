@@ -33,7 +33,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     where = p.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, help="local worker processes (default: all cores)")
     where.add_argument("--scheduler", help="Dask scheduler address, e.g. tcp://127.0.0.1:8786")
-    p.add_argument("--duration-s", type=float, default=45.0, help="simulated time limit, s")
+    p.add_argument(
+        "--duration-s", type=float, help="simulated time limit, s (default: room for one retry)"
+    )
     p.add_argument("--out", type=Path, help="output folder (default runs/campaign-FAMILY-METHOD)")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     p.set_defaults(func=run)
@@ -49,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--trials: must be >= 1, got {args.trials}")
     if args.seed < 0:
         raise ValueError(f"--seed: must be >= 0, got {args.seed}")
-    if not args.duration_s > 0:
+    if args.duration_s is not None and not args.duration_s > 0:
         raise ValueError(f"--duration-s: must be > 0, got {args.duration_s}")
     executor: Executor
     if args.scheduler:

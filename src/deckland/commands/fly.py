@@ -8,6 +8,7 @@ from pathlib import Path
 
 from deckland.commands._progress import ProgressBar
 from deckland.eval.flight_report import write_log, write_report_png, write_video
+from deckland.eval.scenarios import sample_scenario
 from deckland.eval.trial import Method, build_setup, run_trial
 from deckland.mission.config import MissionConfig, load_mission_config
 from deckland.sim.config import load_sim_config
@@ -27,9 +28,15 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--config", type=Path, help="simulator scenario TOML (configs/mbzirc2017.toml)")
     p.add_argument("--mission", type=Path, help="mission parameters TOML (configs/mission.toml)")
     p.add_argument("--speed-kmh", type=float, help="vehicle speed, km/h (default 15)")
+    p.add_argument(
+        "--family",
+        help="fly the scenario a campaign of this family samples for --seed (replays its trial)",
+    )
     p.add_argument("--seed", type=int, default=0, help="trial seed (default 0)")
     p.add_argument("--method", choices=[m.value for m in Method], default="ibvs")
-    p.add_argument("--duration-s", type=float, default=45.0, help="simulated time limit, s")
+    p.add_argument(
+        "--duration-s", type=float, help="simulated time limit, s (default: room for one retry)"
+    )
     p.add_argument("--out", type=Path, default=Path("runs/fly"), help="output folder")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     p.add_argument("--no-video", action="store_true", help="do not record camera.mp4")
@@ -40,7 +47,9 @@ def run(args: argparse.Namespace) -> int:
     """Fly, write the artifacts, print the summary."""
     if args.seed < 0:
         raise ValueError(f"--seed: must be >= 0, got {args.seed}")
-    overrides = {}
+    overrides: dict[str, object] = {}
+    if args.family is not None:
+        overrides.update(sample_scenario(args.family, args.seed).sim_overrides())
     if args.speed_kmh is not None:
         if not 0.0 <= args.speed_kmh <= 50.0:
             raise ValueError(f"--speed-kmh: must be in [0, 50], got {args.speed_kmh}")

@@ -85,6 +85,8 @@ class TrialResult:
         mission_state: Mission state at the end.
         touchdown_dx_m: Touchdown point along the deck's forward axis from its centre, metres.
         touchdown_dy_m: Touchdown point along the deck's left axis from its centre, metres.
+        attempt_time_to_land_s: From the start (trigger) of the attempt that landed to
+            touchdown, seconds; equals about ``time_to_land_s`` when the first attempt lands.
     """
 
     outcome: Outcome
@@ -102,6 +104,7 @@ class TrialResult:
     mission_state: str
     touchdown_dx_m: float | None = None
     touchdown_dy_m: float | None = None
+    attempt_time_to_land_s: float | None = None
 
     def summary(self) -> dict[str, Any]:
         """The ``deckland fly --json`` object (keys fixed by issue 5)."""
@@ -126,6 +129,7 @@ class TrialResult:
         row["mission_state"] = self.mission_state
         row["touchdown_dx_m"] = self.touchdown_dx_m
         row["touchdown_dy_m"] = self.touchdown_dy_m
+        row["attempt_time_to_land_s"] = self.attempt_time_to_land_s
         return {k: (math.nan if v is None else v) for k, v in row.items()}
 
 
@@ -249,6 +253,21 @@ class TrialRun:
         return df
 
 
+#: Simulated time added after the truck's second pass of the hover point, seconds.
+RETRY_MARGIN_S = 20.0
+
+
+def default_duration_s(setup: TrialSetup, lead_time_s: float = 9.0) -> float:
+    """A time limit that leaves room for one retry: the truck's next lap plus a margin.
+
+    An abort sends the UAV back to the hover point, where it waits for the vehicle's next pass;
+    a shorter limit would call every first-attempt abort a timeout.
+    """
+    track = static_knowledge(setup.sim).track
+    speed = max(setup.sim.truck.speed_mps, 0.5)
+    return lead_time_s + track.length_m / speed + RETRY_MARGIN_S
+
+
 def make_mission(setup: TrialSetup, method: Method) -> tuple[MissionController, RecordingTracker]:
     """The landing controller for ``method`` with a recording deck tracker."""
     know = static_knowledge(setup.sim)
@@ -291,7 +310,7 @@ def run_trial(
     seed: int,
     method: Method = Method.IBVS,
     *,
-    duration_s: float = 45.0,
+    duration_s: float | None = None,
     record_video: bool = False,
     progress: Callable[[float], None] | None = None,
 ) -> TrialRun:
@@ -301,15 +320,17 @@ def run_trial(
         setup: The composed scenario.
         seed: Trial seed (>= 0); same seed, same result.
         method: Landing method.
-        duration_s: Simulated time limit, seconds.
+        duration_s: Simulated time limit, seconds; default :func:`default_duration_s` (room
+            for one retry on the vehicle's next lap).
         record_video: Keep every camera frame (for ``camera.mp4``).
         progress: Called with the completed fraction.
     """
     wall0 = time.perf_counter()
     mission, tracker = make_mission(setup, method)
     pilot = RecordingPilot(mission)
+    limit_s = default_duration_s(setup) if duration_s is None else duration_s
     sim = run_simulation(
-        setup.sim, pilot, seed, duration_s, record_video=record_video, progress=progress
+        setup.sim, pilot, seed, limit_s, record_video=record_video, progress=progress
     )
     outcome = _outcome(sim, mission.state)
     first = _finite_or_none(mission.first_detection_t_s)
@@ -320,6 +341,16 @@ def run_trial(
     time_to_land = touchdown - first_deck if landed and first_deck is not None else None
     trigger = mission.last_trigger.t_s if mission.last_trigger is not None else None
     dx, dy = _touchdown_in_deck_axes(sim) if landed else (None, None)
+    attempt_time = None
+    if landed and pilot.records:
+        # The landing attempt began when the mission last entered CATCH_UP (the trigger).
+        starts = [
+            r["mission_t_s"]
+            for prev, r in zip(pilot.records, pilot.records[1:], strict=False)
+            if r["mission_state"] == "catch_up" and prev["mission_state"] != "catch_up"
+        ]
+        if starts:
+            attempt_time = touchdown - float(starts[-1])
     result = TrialResult(
         outcome=outcome,
         time_to_land_s=_finite_or_none(time_to_land),
@@ -336,6 +367,7 @@ def run_trial(
         mission_state=mission.state.value,
         touchdown_dx_m=dx,
         touchdown_dy_m=dy,
+        attempt_time_to_land_s=_finite_or_none(attempt_time),
     )
     return TrialRun(result, sim, pilot.records, tracker.detections, setup)
 
@@ -350,7 +382,7 @@ class ScenarioTrial:
 
     family: str
     method: str = Method.IBVS.value
-    duration_s: float = 45.0
+    duration_s: float | None = None
 
     def __call__(self, trial: int, seed: int) -> dict[str, Any]:
         """Run one trial of the campaign."""
