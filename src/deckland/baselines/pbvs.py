@@ -21,11 +21,11 @@ import numpy as np
 from deckland._validate import FloatArray, non_negative_float, positive_float
 from deckland.baselines.circle_pose import circle_center_from_ellipse
 from deckland.camera import PinholeCamera
-from deckland.control.deck_geometry import camera_pose_world
+from deckland.control.deck_geometry import CameraPose
 from deckland.control.mux import CommandCandidates
 from deckland.control.tracker import heading_from_world
 from deckland.frames import wrap_angle
-from deckland.messages import DeckDetection, GimbalAngles, Odometry
+from deckland.messages import DeckDetection, Odometry
 from deckland.mission.config import MissionConfig
 from deckland.mission.controller import DeckTrackerLike, MissionController, MissionState
 
@@ -81,29 +81,17 @@ class PbvsMissionController(MissionController):
         super().reset()
         self._deck_height_est_m = math.nan
 
-    def _update_estimator(self, det: DeckDetection, gimbal: GimbalAngles, odom: Odometry) -> None:
-        """Deck position from the circle's size and the attitude (no altitude needed)."""
-        dt = min(max(float(det.t_s) - float(odom.t_s), -0.5), 0.5)
-        if not math.isfinite(dt):
-            return
-        p = np.asarray(odom.position_w_m, dtype=np.float64)
-        p_exp = p + np.asarray(odom.velocity_w_mps, dtype=np.float64) * dt
-        try:
-            pose = camera_pose_world(
-                p_exp, odom.roll_rad, odom.pitch_rad, self._yaw(odom),
-                self._camera_gimbal(gimbal), self.b_t_c_m,
-            )
-            rel = circle_center_from_ellipse(
-                self.camera, pose.w_R_c, det.center_px, det.axes_px, det.angle_deg,
-                self.config.deck_circle_diameter_m / 2.0,
-            )
-        except ValueError:
-            return
+    def _deck_position_w(self, det: DeckDetection, pose: CameraPose) -> FloatArray | None:
+        """Deck centre from the circle's size and the attitude (no altitude needed)."""
+        rel = circle_center_from_ellipse(
+            self.camera, pose.w_R_c, det.center_px, det.axes_px, det.angle_deg,
+            self.config.deck_circle_diameter_m / 2.0,
+        )
         if rel is None or not np.all(np.isfinite(rel)):
-            return
-        deck_w = pose.w_t_c_m + rel
-        self._deck_height_est_m = float(p_exp[2] - deck_w[2])
-        self.estimator.update(deck_w[:2], float(det.t_s))
+            return None
+        deck_w: FloatArray = pose.w_t_c_m + rel
+        self._deck_height_est_m = float(pose.w_t_c_m[2] - deck_w[2])
+        return deck_w
 
     def _pbvs_command(self, odom: Odometry | None, h_deck: float) -> FloatArray:
         """``[vx, vy, vz, yaw_rate]`` in the heading frame: follow, descend when aligned."""

@@ -57,6 +57,7 @@ import numpy as np
 from deckland._validate import FloatArray, as_float_array
 from deckland.camera import PinholeCamera
 from deckland.control.deck_geometry import (
+    CameraPose,
     back_project_to_plane,
     camera_pose_world,
     rotate_ellipse,
@@ -525,6 +526,7 @@ class MissionController:
         )
 
     def _update_estimator(self, det: DeckDetection, gimbal: GimbalAngles, odom: Odometry) -> None:
+        """Feed the deck's position measured in this detection to the velocity estimator."""
         dt = min(max(float(det.t_s) - float(odom.t_s), -0.5), 0.5)
         if not math.isfinite(dt):
             return
@@ -535,13 +537,21 @@ class MissionController:
                 p_exp, odom.roll_rad, odom.pitch_rad, self._yaw(odom),
                 self._camera_gimbal(gimbal), self.b_t_c_m,
             )
+            deck_w = self._deck_position_w(det, pose)
         except ValueError:
             return
-        deck_w = back_project_to_plane(
+        if deck_w is not None and np.all(np.isfinite(deck_w)):
+            self.estimator.update(deck_w[:2], float(det.t_s))
+
+    def _deck_position_w(self, det: DeckDetection, pose: CameraPose) -> FloatArray | None:
+        """The deck centre in ENU from one detection (None if not measurable).
+
+        The ray through the ellipse centre meets the deck plane, at the known deck height, seen
+        from the (lidar-corrected) odometry height. Subclasses measure it differently.
+        """
+        return back_project_to_plane(
             self.camera, det.center_px, pose, self.config.deck_plane_z_w_m
         )
-        if deck_w is not None:
-            self.estimator.update(deck_w, float(det.t_s))
 
     # --- the state machine ------------------------------------------------------------------
 
