@@ -167,12 +167,29 @@ def test_single_spike_does_not_trigger() -> None:
 
 
 def test_camera_trigger() -> None:
-    rig = Rig()
+    rig = Rig(idle_detection_stride=1)
     rig.to_wait()
     rig.tick(deck_rel=np.array([0.0, 0.0, -3.5]))
     assert rig.state is MissionState.WAIT_FOR_VEHICLE
     rig.tick(deck_rel=np.array([0.1, 0.0, -3.5]))
     assert rig.state is MissionState.CATCH_UP
+
+
+def test_waiting_runs_the_detector_on_every_third_frame_then_every_frame() -> None:
+    rig = Rig(idle_detection_stride=3)
+    rig.to_wait()
+    calls0 = rig.tracker.calls
+    rig.tick(n=9)
+    assert rig.tracker.calls - calls0 == 3
+    # Two consecutive *processed* detections fire the camera trigger (0.2 s at 10 Hz).
+    for _ in range(6):
+        rig.tick(deck_rel=np.array([0.0, 0.0, -3.5]))
+        if rig.state is MissionState.CATCH_UP:
+            break
+    assert rig.state is MissionState.CATCH_UP
+    calls1 = rig.tracker.calls
+    rig.tick(n=4)
+    assert rig.tracker.calls - calls1 == 4  # every frame once the landing has begun
 
 
 def test_camera_trigger_can_be_disabled() -> None:

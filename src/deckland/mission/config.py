@@ -63,6 +63,9 @@ class MissionConfig:
         trigger_max_gap_s: Dropout gap that resets a laser's low streak, s.
         camera_trigger: Whether a deck detection while waiting also triggers.
         camera_trigger_detections: Consecutive detections that fire the camera trigger.
+        idle_detection_stride: While going to the hover point and waiting, the detector runs on
+            every n-th camera frame only (3: 10 Hz from a 30 Hz camera; the paper's detector
+            needed > 10 Hz); 1 runs it on every frame.
         min_detection_confidence: Detections below this confidence are ignored.
         switch_mode: CATCH_UP -> SERVO by time (``t_a``) or by vision.
         catch_up_time_s: ``t_a`` of the time switch, s.
@@ -153,6 +156,7 @@ class MissionConfig:
     trigger_max_gap_s: float = 0.5
     camera_trigger: bool = True
     camera_trigger_detections: int = 2
+    idle_detection_stride: int = 3
     min_detection_confidence: float = 0.5
     # [catch_up]
     switch_mode: SwitchMode = SwitchMode.VISION
@@ -242,6 +246,7 @@ class MissionConfig:
             "trigger_confirm_readings",
             "trigger_baseline_readings",
             "camera_trigger_detections",
+            "idle_detection_stride",
             "vision_switch_detections",
             "lidar_confirm_readings",
         ):

@@ -114,6 +114,9 @@ class MissionState(Enum):
         return self in (MissionState.LANDED, MissionState.FAILED)
 
 
+#: States in which the camera is only watched for the vehicle (reduced detection rate).
+_IDLE_STATES = frozenset({MissionState.GOTO_HOVER, MissionState.WAIT_FOR_VEHICLE})
+
 #: States in which detections feed the deck-velocity estimator.
 _ESTIMATING_STATES = frozenset(
     {
@@ -336,6 +339,7 @@ class MissionController:
         self._clock_s = 0.0
         self._alt_bias_m = 0.0
         self._alt_bias_n = 0
+        self._idle_frames = 0
         self._last_t_s: float | None = None
         self._state_entry_s = 0.0
         self._last_det_clock_s = -math.inf
@@ -481,6 +485,14 @@ class MissionController:
         frame = obs.frame
         if frame is None:
             return None, False
+        if self.state in _IDLE_STATES:
+            # Waiting for the vehicle, the deck is searched at a lower rate (a full-frame search
+            # of an empty view is the costliest case of the detector).
+            self._idle_frames += 1
+            if (self._idle_frames - 1) % self.config.idle_detection_stride:
+                return None, False
+        else:
+            self._idle_frames = 0
         try:
             det = self.tracker.update(frame.image, float(frame.t_s))
         except Exception:  # a detector fault is a missed frame, never a crash in flight
