@@ -80,8 +80,24 @@ def test_fly_cli_writes_report_log_and_json(
         (["fly", "--speed-kmh", "-3"], "--speed-kmh"),
         (["fly", "--seed", "-1"], "--seed"),
         (["fly", "--config", "/nonexistent/x.toml"], "x.toml"),
+        (["fly", "--family", "moon"], "unknown family 'moon'"),
+        (["fly", "--duration-s", "0"], "duration_s"),
     ],
 )
 def test_fly_bad_arguments(argv: list[str], match: str, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(argv) == 2
     assert match in capsys.readouterr().err
+
+
+def test_fly_family_replays_the_campaign_scenario(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from deckland.eval.scenarios import sample_scenario
+
+    argv = ["fly", "--family", "stress", "--seed", "5", "--out", str(tmp_path), "--no-video",
+            "--json", "--duration-s", "4"]
+    assert main(argv) == 0
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert summary["truck_speed_mps"] == pytest.approx(sample_scenario("stress", 5).truck_speed_mps)
+    assert summary["sim_time_s"] == pytest.approx(4.0)
+    assert not (tmp_path / "camera.mp4").exists()
