@@ -1,4 +1,7 @@
-"""Run every benchmark script in this folder (``make bench``); each prints its own figures."""
+"""Run every benchmark script in this folder (``make bench``); each prints its own figures.
+
+``compare_methods.py`` is left out: it tabulates finished campaigns rather than measuring.
+"""
 
 from __future__ import annotations
 
@@ -9,7 +12,8 @@ from pathlib import Path
 
 def main() -> int:
     here = Path(__file__).resolve().parent
-    scripts = sorted(p for p in here.glob("*.py") if p.name != Path(__file__).name)
+    skip = {Path(__file__).name, "compare_methods.py"}
+    scripts = sorted(p for p in here.glob("*.py") if p.name not in skip)
     failed = []
     for script in scripts:
         print(f"== {script.name}", flush=True)

@@ -18,6 +18,8 @@ import pandas as pd
 #: Published times from first detection to touchdown, seconds.
 PAPER_TIME_BAND_S = (5.8, 6.5)
 PEER_TIMES_S = {"Tzoumanikas et al. 2018": 7.65, "Beul et al. 2017": 7.8}
+#: Right end of the time-to-land histogram, s (landings after a retry take a lap longer).
+HISTOGRAM_MAX_S = 12.0
 #: Speed bin width for the success-against-speed table, km/h.
 SPEED_BIN_KMH = 5.0
 
@@ -137,8 +139,19 @@ def write_campaign_report(df: pd.DataFrame, out_dir: str | Path, title: str) -> 
     plt.close(fig)
 
     fig, ax = plt.subplots(figsize=(6, 4))
-    if len(landed):
-        ax.hist(landed["time_to_land_s"].dropna(), bins=30, color="tab:blue", alpha=0.8)
+    times = landed["time_to_land_s"].dropna().to_numpy(dtype=float)
+    x_max = HISTOGRAM_MAX_S
+    shown = times[times <= x_max]
+    if shown.size:
+        bins = [0.25 * k for k in range(int(x_max / 0.25) + 1)]
+        ax.hist(shown, bins=bins, color="tab:blue", alpha=0.8)
+    if times.size > shown.size:
+        hidden = times.size - shown.size
+        ax.text(
+            0.02, 0.95, f"{hidden} landings after a retry (> {x_max:g} s) not shown",
+            transform=ax.transAxes, fontsize=8, va="top",
+        )
+    ax.set_xlim(0.0, x_max)
     ax.axvspan(*PAPER_TIME_BAND_S, color="tab:green", alpha=0.2, label="paper 5.8-6.5 s")
     for (name, t), c in zip(PEER_TIMES_S.items(), ("tab:red", "tab:orange"), strict=True):
         ax.axvline(t, color=c, ls="--", label=f"{name} {t} s")
