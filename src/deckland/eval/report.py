@@ -128,7 +128,9 @@ def write_campaign_report(df: pd.DataFrame, out_dir: str | Path, title: str) -> 
         xs = [float(k) for k in s["by_speed_kmh"]]
         ys = [v["success_rate"] for v in s["by_speed_kmh"].values()]
         cis = [v["ci95"] for v in s["by_speed_kmh"].values()]
-        err = np.array([[y - c[0], c[1] - y] for y, c in zip(ys, cis, strict=True)]).T
+        err = np.clip(
+            np.array([[y - c[0], c[1] - y] for y, c in zip(ys, cis, strict=True)]).T, 0.0, None
+        )  # rounding can put a bound a hair on the wrong side of the rate
         ax.errorbar(xs, ys, yerr=err, fmt="o-", capsize=4)
     ax.set_xlabel("truck speed (km/h)")
     ax.set_ylabel("landed fraction (95% Wilson CI)")
