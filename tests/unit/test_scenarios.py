@@ -73,16 +73,19 @@ def test_wilson_interval_known_values() -> None:
 def test_report_with_zero_and_full_success_bins(tmp_path) -> None:  # type: ignore[no-untyped-def]
     from deckland.eval.report import write_campaign_report
 
+    # 0 of 7 is a case where the Wilson lower bound rounds to 5.6e-17, above the 0 % rate.
+    assert wilson_interval(0, 7)[0] > 0.0
+    n_fail = 7
     df = pd.DataFrame(
         {
-            "outcome": ["landed", "landed", "timeout", "timeout", "aborted"],
-            "time_to_land_s": [4.0, 62.0, np.nan, np.nan, np.nan],
-            "touchdown_offset_m": [0.1, 0.2, np.nan, np.nan, np.nan],
-            "touchdown_rel_speed_mps": [1.4, 1.3, np.nan, np.nan, np.nan],
-            "truck_speed_mps": [15 / 3.6, 15 / 3.6, 45 / 3.6, 45 / 3.6, 50 / 3.6],
+            "outcome": ["landed", "landed"] + ["timeout"] * n_fail,
+            "time_to_land_s": [4.0, 62.0] + [np.nan] * n_fail,
+            "touchdown_offset_m": [0.1, 0.2] + [np.nan] * n_fail,
+            "touchdown_rel_speed_mps": [1.4, 1.3] + [np.nan] * n_fail,
+            "truck_speed_mps": [15 / 3.6, 15 / 3.6] + [45 / 3.6] * n_fail,
         }
     )
     path = write_campaign_report(df, tmp_path, "zero and full bins")
     text = path.read_text()
-    assert "| 15 | 2 | 2 | 100.0% |" in text and "| 45 | 2 | 0 | 0.0% |" in text
+    assert "| 15 | 2 | 2 | 100.0% |" in text and "| 45 | 7 | 0 | 0.0% |" in text
     assert (tmp_path / "success_vs_speed.png").stat().st_size > 1000
