@@ -68,7 +68,12 @@ from deckland.control.heading import HeadingBiasConfig, HeadingBiasEstimator
 from deckland.control.ibvs import IbvsController
 from deckland.control.limits import CommandLimiter
 from deckland.control.mux import CommandCandidates, CommandMux, CommandSource
-from deckland.control.tracker import goto_velocity_w, line_velocity_w, track_command
+from deckland.control.tracker import (
+    goto_velocity_w,
+    heading_from_world,
+    line_velocity_w,
+    track_command,
+)
 from deckland.frames import body_R_camera, camera_from_body, wrap_angle
 from deckland.messages import (
     Command,
@@ -834,11 +839,8 @@ class MissionController:
         rel = self._deck_relative_w(odom)
         if odom is None or rel is None:
             return out
-        corr_w = self.config.blind_position_gain_per_s * rel
-        yaw = self._yaw(odom)
-        c, s = math.cos(yaw), math.sin(yaw)
-        out[0] = c * corr_w[0] + s * corr_w[1]
-        out[1] = -s * corr_w[0] + c * corr_w[1]
+        corr_w = np.array([*(self.config.blind_position_gain_per_s * rel), 0.0])
+        out[:3] = heading_from_world(corr_w, self._yaw(odom))
         return out
 
     def _predicted_offset_m(self, odom: Odometry | None) -> float:
