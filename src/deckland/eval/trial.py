@@ -16,7 +16,7 @@ import dataclasses
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from enum import Enum
 from typing import Any
 
@@ -25,7 +25,7 @@ import pandas as pd
 
 from deckland.messages import Command, DeckDetection, Observation
 from deckland.mission.config import MissionConfig
-from deckland.mission.controller import MissionController, MissionState
+from deckland.mission.controller import MissionController, MissionPilot, MissionState
 from deckland.sim.config import SimConfig, load_sim_config
 from deckland.sim.contact import ContactOutcome
 from deckland.sim.knowledge import static_knowledge
@@ -219,16 +219,16 @@ class RecordingTracker:
         self.inner.reset()
 
 
-@dataclass
-class RecordingPilot:
-    """The mission behind the simulator's ``Controller`` protocol, logging its telemetry."""
+class RecordingPilot(MissionPilot):
+    """:class:`MissionPilot` that also logs the mission's telemetry every tick."""
 
-    mission: MissionController
-    records: list[dict[str, Any]] = field(default_factory=list)
+    def __init__(self, mission: MissionController) -> None:
+        super().__init__(mission)
+        self.records: list[dict[str, Any]] = []
 
     def update(self, observation: Observation) -> Command:
         """One control tick; the mission's telemetry is appended to :attr:`records`."""
-        cmd = self.mission.step(observation)
+        cmd = super().update(observation)
         tel = self.mission.telemetry
         if tel is not None:
             self.records.append(tel.as_record())

@@ -405,14 +405,14 @@ class MissionController:
             self._last_t_s = t_s
         clock = self._clock_s
         odom = _valid_odometry(obs.odometry, t_s, self.config.odometry_timeout_s)
+        ranges = self._ranges(obs)
         if odom is not None:
-            odom = self._correct_altitude(odom, self._ranges(obs))
+            odom = self._correct_altitude(odom, ranges)
             if self.config.estimate_heading_bias:
                 self.heading_bias.update(
                     self._last_cmd_h[:2], odom.velocity_w_mps, float(odom.yaw_rad), dt_s
                 )
             self._last_yaw_rad = self._yaw(odom)
-        ranges = self._ranges(obs)
         down_m = self._down_height_m(ranges, odom)
         detection, frame_arrived = self._detect(obs, odom, clock)
         h_deck = self._height_above_deck_m(odom, down_m)
@@ -811,9 +811,8 @@ class MissionController:
         and removed from every odometry message.
         """
         if self.state in (MissionState.GOTO_HOVER, MissionState.WAIT_FOR_VEHICLE):
-            r = float(ranges[0])
-            if math.isfinite(r):
-                down = r * math.cos(float(odom.roll_rad)) * math.cos(float(odom.pitch_rad))
+            down = self._down_height_m(ranges, odom)
+            if math.isfinite(down):
                 lidar_z = self.config.ground_height_w_m + down - self.config.laser_mount_z_m
                 bias = float(odom.position_w_m[2]) - lidar_z
                 if self._alt_bias_n == 0:
