@@ -30,6 +30,7 @@ from deckland.sim.config import SimConfig, load_sim_config
 from deckland.sim.contact import ContactOutcome
 from deckland.sim.knowledge import static_knowledge
 from deckland.sim.runner import SimResult, run_simulation
+from deckland.sim.stages import Stage, StageTimer
 from deckland.sim.world import SegmentKind, Track
 from deckland.vision import DeckTracker
 
@@ -201,15 +202,26 @@ def build_setup(
 
 
 class RecordingTracker:
-    """Wraps a deck tracker and keeps every detection it returns (for overlays and logs)."""
+    """Wraps a deck tracker and keeps every detection it returns (for overlays and logs).
+
+    Attributes:
+        timer: If set, the tracker's time is charged to ``Stage.DETECT`` and the mission's time
+            before it to ``Stage.MISSION`` (see :mod:`deckland.sim.stages`).
+    """
 
     def __init__(self, inner: DeckTracker) -> None:
         self.inner = inner
         self.detections: list[DeckDetection] = []
+        self.timer: StageTimer | None = None
 
     def update(self, image: np.ndarray, t_s: float) -> DeckDetection | None:
         """Run the wrapped tracker and record its answer."""
+        tm = self.timer
+        if tm is not None:
+            tm.lap(Stage.MISSION)
         det = self.inner.update(image, t_s)
+        if tm is not None:
+            tm.lap(Stage.DETECT)
         if det is not None:
             self.detections.append(det)
         return det
@@ -225,13 +237,19 @@ class RecordingPilot(MissionPilot):
     def __init__(self, mission: MissionController) -> None:
         super().__init__(mission)
         self.records: list[dict[str, Any]] = []
+        self.timer: StageTimer | None = None
 
     def update(self, observation: Observation) -> Command:
         """One control tick; the mission's telemetry is appended to :attr:`records`."""
         cmd = super().update(observation)
+        tm = self.timer
+        if tm is not None:
+            tm.lap(Stage.MISSION)
         tel = self.mission.telemetry
         if tel is not None:
             self.records.append(tel.as_record())
+        if tm is not None:
+            tm.lap(Stage.LOGGING)
         return cmd
 
 
@@ -313,6 +331,7 @@ def run_trial(
     duration_s: float | None = None,
     record_video: bool = False,
     progress: Callable[[float], None] | None = None,
+    stage_timer: StageTimer | None = None,
 ) -> TrialRun:
     """Fly one trial and compute its metrics from the simulator's truth.
 
@@ -324,13 +343,17 @@ def run_trial(
             for one retry on the vehicle's next lap).
         record_video: Keep every camera frame (for ``camera.mp4``).
         progress: Called with the completed fraction.
+        stage_timer: If given, charged per tick with each stage's CPU time (render, sensors,
+            the deck tracker, the rest of the mission, physics, logging).
     """
     wall0 = time.perf_counter()
     mission, tracker = make_mission(setup, method)
     pilot = RecordingPilot(mission)
+    tracker.timer = pilot.timer = stage_timer
     limit_s = default_duration_s(setup) if duration_s is None else duration_s
     sim = run_simulation(
-        setup.sim, pilot, seed, limit_s, record_video=record_video, progress=progress
+        setup.sim, pilot, seed, limit_s, record_video=record_video, progress=progress,
+        stage_timer=stage_timer,
     )
     outcome = _outcome(sim, mission.state)
     first = _finite_or_none(mission.first_detection_t_s)

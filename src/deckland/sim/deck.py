@@ -27,6 +27,7 @@ import cv2
 import numpy as np
 
 from deckland._validate import FloatArray, finite_float, non_negative_float, positive_float
+from deckland.sim.cache import cached_image
 
 
 @dataclass(frozen=True)
@@ -135,6 +136,14 @@ def pattern_reflectance(geometry: DeckGeometry, x_d_m: FloatArray, y_d_m: FloatA
 def _deck_texture_cached(
     geometry: DeckGeometry, px_per_m: float, white: int, black: int, supersample: int
 ) -> np.ndarray:
+    return cached_image(
+        "deck", (geometry, px_per_m, white, black, supersample), (__file__,),
+        lambda: _deck_texture_image(geometry, px_per_m, white, black, supersample))
+
+
+def _deck_texture_image(
+    geometry: DeckGeometry, px_per_m: float, white: int, black: int, supersample: int
+) -> np.ndarray:
     n = texture_size_px(geometry, px_per_m)
     m = n * supersample
     s = geometry.side_m / m
@@ -144,8 +153,7 @@ def _deck_texture_cached(
     refl = pattern_reflectance(geometry, np.broadcast_to(x, (m, m)), np.broadcast_to(y, (m, m)))
     hi = (black + (white - black) * refl).astype(np.float32)
     lo = cv2.resize(hi, (n, n), interpolation=cv2.INTER_AREA) if supersample > 1 else hi
-    out = np.clip(np.rint(lo), 0, 255).astype(np.uint8)
-    out.setflags(write=False)
+    out: np.ndarray = np.clip(np.rint(lo), 0, 255).astype(np.uint8)
     return out
 
 

@@ -160,6 +160,55 @@ def _fixed(polys: list[FloatArray]) -> list[np.ndarray]:
     return fixed
 
 
+def _fixed_quads(quads: FloatArray) -> list[np.ndarray | None]:
+    """:func:`_fixed` of many quadrilaterals (K, 4, 2) at once, with the same arithmetic.
+
+    Every operation is the elementwise IEEE one :func:`_shrink_convex` does in Python floats (in
+    the same order; edge lengths by ``math.hypot`` as there), so the fixed-point vertices are
+    identical; quads that need its special cases (repeated vertices, degenerate area or
+    corners) go through :func:`_shrink_convex` itself.
+
+    Returns:
+        Per quad the (4, 1, 2) int32 fixed-point polygon, or None where it vanishes.
+    """
+    k = quads.shape[0]
+    x, y = quads[:, :, 0], quads[:, :, 1]
+    x1, y1 = np.roll(x, -1, axis=1), np.roll(y, -1, axis=1)
+    ex, ey = x1 - x, y1 - y
+    odd = (np.abs(ex) + np.abs(ey) <= 1e-6).any(axis=1)
+    t = x * y1 - x1 * y
+    area2 = t[:, 0] + t[:, 1] + t[:, 2] + t[:, 3]
+    odd |= np.abs(area2) < 1e-9
+    sgn = np.where(area2 > 0, 1.0, -1.0)[:, None]
+    ln = np.array([math.hypot(a, b) for a, b in zip(ex.ravel().tolist(), ey.ravel().tolist(),
+                                                     strict=True)]).reshape(k, 4)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dx, dy = ex / ln, ey / ln
+        ox = x + _AA_BLOAT_PX * (-sgn * dy)
+        oy = y + _AA_BLOAT_PX * (sgn * dx)
+        # corner i joins offset edge i-1 (o*, u*) and offset edge i (p*, v*)
+        pox, poy = np.roll(ox, 1, axis=1), np.roll(oy, 1, axis=1)
+        ux, uy = np.roll(dx, 1, axis=1), np.roll(dy, 1, axis=1)
+        cross = ux * dy - uy * dx
+        odd |= (np.abs(cross) < 1e-9).any(axis=1)
+        tt = ((ox - pox) * dy - (oy - poy) * dx) / cross
+        cx, cy = pox + tt * ux, poy + tt * uy
+        c1x, c1y = np.roll(cx, -1, axis=1), np.roll(cy, -1, axis=1)
+        a = cx * c1y - c1x * cy
+        a2 = a[:, 0] + a[:, 1] + a[:, 2] + a[:, 3]
+        gone = a2 * sgn[:, 0] <= 0
+        xy = np.stack([np.where(odd[:, None], 0.0, cx), np.where(odd[:, None], 0.0, cy)], axis=2)
+    fixed = np.round(xy * _SCALE).astype(np.int32).reshape(k, 4, 1, 2)
+    out: list[np.ndarray | None] = []
+    for i in range(k):
+        if odd[i]:
+            f = _fixed([quads[i]])
+            out.append(f[0] if f else None)
+        else:
+            out.append(None if gone[i] else fixed[i])
+    return out
+
+
 def _fill(img: np.ndarray, polys: list[FloatArray], value: int) -> None:
     """Anti-aliased fill of convex polygons given in dst-index coordinates (float)."""
     fixed = _fixed(polys)
@@ -217,6 +266,10 @@ class Renderer:
         self._bounds = sorted({(k, v) for b in self.boxes for k in range(3)
                                for v in (b.lo_t_m[k], b.hi_t_m[k])})
         self._order_cache: dict[tuple[bool, ...], list[int]] = {}
+        self._faces = _box_faces(self.boxes)
+        hs = 0.5 * config.truck.deck.side_m
+        self._deck_square_f32 = np.array([[hs, hs], [-hs, hs], [-hs, -hs], [hs, -hs]],
+                                         np.float32)
         im = config.imaging
         self.sun_w = sun_direction_w(im.sun_elevation_rad, im.sun_azimuth_rad)
         self._ambient = im.ambient_fraction
@@ -536,24 +589,33 @@ class Renderer:
                              shade, cv2.LINE_AA, _SHIFT)
                 return
         polys = []
+        if truck is not None:  # on the deck: every part at once, then clipped to the square
+            allp = _UAV_SHADOW_ALL
+            xy = np.column_stack([cy * allp[:, 0] - sy * allp[:, 1],
+                                  sy * allp[:, 0] + cy * allp[:, 1]])
+            pts = np.column_stack([xy + uav_p[:2], np.full(len(xy), uav_p[2])])
+            pts = pts - ((pts[:, 2:3] - plane_z) / s[2]) * s[np.newaxis, :]
+            pt = truck.to_truck(pts)
+            pt[:, 0] -= self.config.truck.deck_center_x_m
+            pt32 = pt[:, :2].astype(np.float32)
+            for a, b in _UAV_SHADOW_SPANS:
+                area, inter = cv2.intersectConvexConvex(cv2.convexHull(pt32[a:b]),
+                                                        self._deck_square_f32)
+                if area <= 0 or inter is None:
+                    continue
+                ipts: FloatArray = inter.reshape(-1, 2).astype(np.float64)
+                ipts[:, 0] += self.config.truck.deck_center_x_m
+                p = self._poly_px(truck.to_world(
+                    np.column_stack([ipts, np.full(len(ipts), plane_z)])), c_R_w, w_t_c)
+                if p is not None:
+                    polys.append(p)
+            _fill(self._light, polys, shade)
+            return
         for shape in _UAV_SHADOW_BODY:
             xy = np.column_stack([cy * shape[:, 0] - sy * shape[:, 1],
                                   sy * shape[:, 0] + cy * shape[:, 1]])
             pts = np.column_stack([xy + uav_p[:2], np.full(len(xy), uav_p[2])])
             pts = pts - ((pts[:, 2:3] - plane_z) / s[2]) * s[np.newaxis, :]
-            if truck is not None:  # clip to the deck square (deck frame)
-                geo = self.config.truck.deck
-                pt = truck.to_truck(pts)
-                pt[:, 0] -= self.config.truck.deck_center_x_m
-                hs = 0.5 * geo.side_m
-                sq = np.array([[hs, hs], [-hs, hs], [-hs, -hs], [hs, -hs]], np.float32)
-                area, inter = cv2.intersectConvexConvex(
-                    cv2.convexHull(pt[:, :2].astype(np.float32)), sq)
-                if area <= 0 or inter is None:
-                    continue
-                ipts: FloatArray = inter.reshape(-1, 2).astype(np.float64)
-                ipts[:, 0] += self.config.truck.deck_center_x_m
-                pts = truck.to_world(np.column_stack([ipts, np.full(len(ipts), plane_z)]))
             p = self._poly_px(pts, c_R_w, w_t_c)
             if p is not None:
                 polys.append(p)
@@ -596,38 +658,51 @@ class Renderer:
             out_view = [bool(x) for x in ((hi[:, 0] < -1) | (lo[:, 0] > w + 1)
                                           | (hi[:, 1] < -1) | (lo[:, 1] > h + 1))]
         deck_poly: FloatArray | None = None
+        # visible faces in painter's order: (polygon, albedo, light, is the deck top)
+        faces: list[tuple[FloatArray, int, int, bool]] = []
         for i in order:
             box = self.boxes[i]
-            sl = slice(8 * i, 8 * i + 8)
             all_front = all_fr[i]
             if all_front:
                 if out_view[i]:
                     continue  # outside the view
             elif not any_fr[i]:
                 continue
-            for axis in range(3):
-                for side in (0, 1):
-                    bound = box.hi_t_m[axis] if side else box.lo_t_m[axis]
-                    if (cam_t[axis] > bound) != bool(side):
-                        continue  # back face
-                    idx = list(_FACE_IDX[axis][side])
-                    if all_front:
-                        poly: FloatArray | None = uv[sl][idx]
-                    else:
-                        poly = self._poly_px(truck.to_world(self._corners_t[sl][idx]), c_R_w,
-                                             w_t_c)
-                    if poly is None:
-                        continue
-                    lit = lits[axis][side]
-                    if box.name == "deck" and axis == 2 and side == 1:
-                        if self._draw_deck_top(truck, c_R_w, w_t_c, poly):
-                            _fill(self._light, [poly], lit)
-                            deck_poly = poly
-                        continue
-                    fx = _fixed([poly])
-                    if fx:
-                        cv2.fillPoly(self._albedo, fx, box.albedo, cv2.LINE_AA, _SHIFT)
-                        cv2.fillPoly(self._light, fx, lit, cv2.LINE_AA, _SHIFT)
+            for axis, side, bound, rows, deck_top in self._faces[i]:
+                if (cam_t[axis] > bound) != side:
+                    continue  # back face
+                if all_front:
+                    poly: FloatArray | None = uv[rows]
+                else:
+                    poly = self._poly_px(truck.to_world(self._corners_t[rows]), c_R_w, w_t_c)
+                if poly is None:
+                    continue
+                faces.append((poly, box.albedo, lits[axis][side], deck_top))
+        # faces that fall wholly outside the image draw nothing (an anti-aliased fill reaches
+        # about one pixel beyond its polygon): skip them before any work
+        m = _OFFSCREEN_MARGIN_PX
+        faces = [f for f in faces
+                 if not (f[0][:, 0].max() < -m or f[0][:, 0].min() > w + m
+                         or f[0][:, 1].max() < -m or f[0][:, 1].min() > h + m)]
+        quads = [j for j, f in enumerate(faces) if not f[3] and f[0].shape[0] == 4]
+        fixed: dict[int, np.ndarray | None] = {}
+        if quads:
+            fixed = dict(zip(quads, _fixed_quads(np.stack([faces[j][0] for j in quads])),
+                             strict=True))
+        for j, (poly, albedo, lit, deck_top) in enumerate(faces):
+            if deck_top:
+                if self._draw_deck_top(truck, c_R_w, w_t_c, poly):
+                    _fill(self._light, [poly], lit)
+                    deck_poly = poly
+                continue
+            if j in fixed:
+                fq = fixed[j]
+                fx = [fq] if fq is not None else []
+            else:
+                fx = _fixed([poly])
+            if fx:
+                cv2.fillPoly(self._albedo, fx, albedo, cv2.LINE_AA, _SHIFT)
+                cv2.fillPoly(self._light, fx, lit, cv2.LINE_AA, _SHIFT)
         return deck_poly
 
     def _draw_deck_top(self, truck: TruckState, c_R_w: FloatArray, w_t_c: FloatArray,
@@ -728,6 +803,30 @@ _FACE_IDX: tuple[tuple[tuple[int, int, int, int], tuple[int, int, int, int]], ..
     ((0, 1, 5, 4), (2, 3, 7, 6)),  # y = lo, y = hi
     ((0, 1, 3, 2), (4, 5, 7, 6)),  # z = lo, z = hi
 )
+
+
+#: A face whose polygon lies this far outside the image on one side draws nothing, pixels.
+_OFFSCREEN_MARGIN_PX = 3.0
+
+_Face = tuple[int, bool, float, "np.ndarray", bool]
+
+
+def _box_faces(boxes: tuple[Box, ...]) -> tuple[tuple[_Face, ...], ...]:
+    """Per box its six faces: ``(axis, side, plane coordinate, corner rows, is the deck top)``.
+
+    ``corner rows`` index the stacked corners of all boxes (8 per box), in face-loop order.
+    """
+    out = []
+    for i, box in enumerate(boxes):
+        faces = []
+        for axis in range(3):
+            for side in (0, 1):
+                bound = box.hi_t_m[axis] if side else box.lo_t_m[axis]
+                rows = 8 * i + np.array(_FACE_IDX[axis][side])
+                faces.append((axis, bool(side), float(bound), rows,
+                              box.name == "deck" and axis == 2 and side == 1))
+        out.append(tuple(faces))
+    return tuple(out)
 
 
 def _paint_order(boxes: tuple[Box, ...], cam_t: FloatArray) -> list[int]:

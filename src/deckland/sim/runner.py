@@ -43,6 +43,7 @@ from deckland.sim.contact import ContactChecker, ContactEvent, ContactOutcome, C
 from deckland.sim.dynamics import Gimbal, Multirotor, Wind
 from deckland.sim.render import Renderer, camera_pose_w
 from deckland.sim.sensors import Lasers, OdometrySensor
+from deckland.sim.stages import Stage, StageTimer
 from deckland.sim.truck import Truck, deck_center_w, truck_boxes
 from deckland.sim.world import Track
 
@@ -177,6 +178,7 @@ def run_simulation(
     record_video: bool = False,
     stop_on_contact: bool = True,
     progress: Callable[[float], None] | None = None,
+    stage_timer: StageTimer | None = None,
 ) -> SimResult:
     """Fly ``controller`` in the simulated scenario for ``duration_s`` seconds.
 
@@ -189,6 +191,8 @@ def run_simulation(
         stop_on_contact: End at the first contact event; otherwise a landed UAV rides on the
             deck (magnets hold) and a crashed/off-deck UAV stays where it stopped.
         progress: Called with the completed fraction (0..1) about once per simulated second.
+        stage_timer: If given, charged with each stage's CPU time and closed at every control
+            tick (see :mod:`deckland.sim.stages`); None (default) times nothing.
 
     Returns:
         The trial's :class:`SimResult`.
@@ -245,6 +249,9 @@ def run_simulation(
     attached: tuple[np.ndarray, float] | None = None  # (position in truck frame, yaw offset)
     frozen = False
     next_progress = config.physics_hz
+    tm = stage_timer
+    if tm is not None:
+        tm.restart()
 
     for k in range(n_steps + 1):
         t = k * dt
@@ -261,6 +268,8 @@ def run_simulation(
             pend.odometry.append((k + lat_odo, odo.measure(t, pos, np.array(uav.v), w_R_b)))
         if k % k_las == 0:
             pend.lasers.append((k + lat_las, t, lasers.measure(pos, w_R_b, truck.state)))
+        if tm is not None:
+            tm.lap(Stage.SENSORS)
         if k % k_cam == 0:
             w_R_c, w_t_c = camera_pose_w(pos, w_R_b, uav.yaw, g_true, b_t_c)
             blur = (0.0, 0.0)
@@ -275,6 +284,8 @@ def run_simulation(
                 result.video.append((t, img))
             pend.frames.append((k + lat_cam, CameraFrame(img, t, gimbal.measured(g_true), seq)))
             seq += 1
+            if tm is not None:
+                tm.lap(Stage.RENDER)
         # 2. control tick
         if k % k_ctrl == 0:
             while pend.odometry and pend.odometry[0][0] <= k:
@@ -286,12 +297,19 @@ def run_simulation(
                 frame = pend.frames.popleft()[1]
             obs = Observation(t, last_odom, last_laser.copy(), last_laser_t, frame,
                               gimbal.measured(g_true))
+            if tm is not None:
+                tm.lap(Stage.SENSORS)
             cmd = controller.update(obs)
+            if tm is not None:
+                tm.lap(Stage.MISSION)
             if not isinstance(cmd, Command):
                 raise TypeError(f"controller.update: must return a Command, got {cmd!r}")
             pend.commands.append((k + lat_cmd, cmd))
             result.ticks.append(_record(t, uav, w_R_b, truck, config, wind_now, gimbal,
                                         last_odom, last_laser, last_laser_t, frame, cmd))
+            if tm is not None:
+                tm.lap(Stage.LOGGING)
+                tm.end_tick()
         if event is not None and stop_on_contact:
             break
         if k == n_steps:
@@ -340,6 +358,8 @@ def run_simulation(
         if progress is not None and k >= next_progress:
             progress(min(1.0, k / n_steps))
             next_progress += config.physics_hz
+        if tm is not None:
+            tm.lap(Stage.PHYSICS)
     result.sim_time_s = result.ticks[-1].t_s if result.ticks else 0.0
     result.wall_time_s = time.perf_counter() - wall0
     if progress is not None:

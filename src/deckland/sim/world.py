@@ -25,6 +25,7 @@ import numpy as np
 
 from deckland._validate import FloatArray, as_float_array, finite_float
 from deckland.frames import wrap_angle
+from deckland.sim.cache import cached_image
 from deckland.sim.config import WorldConfig
 
 
@@ -257,6 +258,15 @@ def build_ground(world: WorldConfig) -> GroundMap:
 
 @lru_cache(maxsize=2)
 def _base_ground_cached(world: WorldConfig) -> GroundMap:
+    ppm = world.ground_px_per_m
+    w_m = world.arena_x_m + 2.0 * world.ground_margin_m
+    h_m = world.arena_y_m + 2.0 * world.ground_margin_m
+    img = cached_image("ground", world, (__file__,), lambda: _base_ground_image(world))
+    return GroundMap(img, ppm, -0.5 * w_m, 0.5 * h_m, int(np.mean(img[::16, ::16])))
+
+
+def _base_ground_image(world: WorldConfig) -> np.ndarray:
+    """The ground without distractors (noise, road, lane lines), uint8."""
     track = Track.from_config(world)
     rng = np.random.default_rng(np.random.SeedSequence([world.texture_seed, 2017]))
     ppm = world.ground_px_per_m
@@ -296,8 +306,8 @@ def _base_ground_cached(world: WorldConfig) -> GroundMap:
         for st in starts:
             seg = line[st:st + 16, :2]
             _draw_polyline(img, gm.world_to_px(seg), 200, 0.10 * ppm)
-    img.setflags(write=False)
-    return GroundMap(img, ppm, gm.x_min_m, gm.y_max_m, int(np.mean(img[::16, ::16])))
+    out: np.ndarray = img
+    return out
 
 
 @lru_cache(maxsize=8)
