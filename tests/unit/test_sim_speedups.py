@@ -214,3 +214,19 @@ def test_stage_table_percentiles_and_shares() -> None:
 def test_world_config_repr_is_a_stable_cache_key() -> None:
     w = WorldConfig(distractor_count=0)
     assert repr(w) == repr(dataclasses.replace(w))
+
+
+def test_report_decimation_keeps_state_changes_and_ends() -> None:
+    from deckland.eval.flight_report import _decimate
+
+    n = 10_000
+    states = np.array(["a"] * 3001 + ["b"] * 7 + ["c"] * (n - 3008))
+    df = pd.DataFrame({"t_s": np.arange(n) / 30.0, "mission_state": states})
+    out = _decimate(df, 500)
+    assert len(out) <= 520
+    assert out["t_s"].iloc[0] == 0.0 and out["t_s"].iloc[-1] == df["t_s"].iloc[-1]
+    # the state timeline (first tick of each state) is unchanged
+    first = out.groupby("mission_state", sort=False)["t_s"].min()
+    assert first.to_dict() == df.groupby("mission_state", sort=False)["t_s"].min().to_dict()
+    short = df.iloc[:100]
+    assert _decimate(short, 500) is short

@@ -9,9 +9,16 @@ from pathlib import Path
 from deckland.commands._progress import ProgressBar
 from deckland.eval.flight_report import write_log, write_report_png, write_video
 from deckland.eval.scenarios import sample_scenario
+from deckland.eval.stage_profile import (
+    dominant_stage,
+    format_stage_table,
+    stage_table,
+    trial_stage_frame,
+)
 from deckland.eval.trial import Method, build_setup, run_trial
 from deckland.mission.config import MissionConfig, load_mission_config
 from deckland.sim.config import load_sim_config
+from deckland.sim.stages import StageTimer
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -40,6 +47,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--out", type=Path, default=Path("runs/fly"), help="output folder")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     p.add_argument("--no-video", action="store_true", help="do not record camera.mp4")
+    p.add_argument(
+        "--profile",
+        action="store_true",
+        help="time each stage per control tick (render, sensors, detect, mission, physics, "
+        "logging; CPU time) and print p50/p99 by mission state",
+    )
     p.set_defaults(func=run)
 
 
@@ -58,6 +71,7 @@ def run(args: argparse.Namespace) -> int:
     mission = load_mission_config(args.mission) if args.mission else MissionConfig()
     setup = build_setup(sim, mission)
     bar = ProgressBar("flying", enabled=not args.json)
+    timer = StageTimer() if args.profile else None
     run_ = run_trial(
         setup,
         args.seed,
@@ -65,6 +79,7 @@ def run(args: argparse.Namespace) -> int:
         duration_s=args.duration_s,
         record_video=not args.no_video,
         progress=bar.fraction,
+        stage_timer=timer,
     )
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
@@ -87,6 +102,11 @@ def run(args: argparse.Namespace) -> int:
     print(f"report: {report}")
     print(f"video:  {video if video is not None else '(none)'}")
     print(f"log:    {log_path}")
+    if timer is not None:
+        table = stage_table(trial_stage_frame(run_, timer))
+        print("stage timings (CPU time per control tick, this machine):")
+        print(format_stage_table(table))
+        print(f"dominant stage: {dominant_stage(table)}")
     if args.json:
         print(json.dumps(r.summary()))
     return 0

@@ -37,17 +37,23 @@ def write_log(run: TrialRun, path: str | Path) -> Path:
 
 
 def write_report_png(run: TrialRun, path: str | Path) -> Path:
-    """Top view, altitude, commanded vs actual velocity, feature error and state timeline."""
-    import matplotlib
+    """Top view, altitude, commanded vs actual velocity, feature error and state timeline.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    Drawn on a bare Agg :class:`~matplotlib.figure.Figure` (no pyplot state, no backend
+    switch) with fixed margins instead of ``tight_layout`` (whose text-extent passes cost as
+    much as the drawing), series longer than :data:`MAX_PLOT_POINTS` decimated.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
     from deckland.sim.world import Track
 
-    df = run.to_dataframe()
+    df = _decimate(run.to_dataframe(), MAX_PLOT_POINTS)
     t = df["t_s"].to_numpy()
-    fig, axes = plt.subplots(3, 2, figsize=(13, 11))
+    fig = Figure(figsize=(13, 11))
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(3, 2)
+    fig.subplots_adjust(left=0.115, right=0.98, bottom=0.05, top=0.93, wspace=0.22, hspace=0.32)
     ax = axes[0, 0]
     track = Track.from_config(run.setup.sim.world)
     pts = track.sample(0.5)
@@ -123,11 +129,30 @@ def write_report_png(run: TrialRun, path: str | Path) -> Path:
         f"offset {_fmt(r.touchdown_offset_m)} m, seed {r.seed}, "
         f"vehicle {r.truck_speed_mps * 3.6:.1f} km/h"
     )
-    fig.tight_layout()
     p = Path(path)
-    fig.savefig(p, dpi=90)
-    plt.close(fig)
+    fig.savefig(p, dpi=90, pil_kwargs={"compress_level": 1})
     return p
+
+
+#: Longest series ``report.png`` plots; longer logs keep every k-th row (and state changes).
+MAX_PLOT_POINTS = 2000
+
+
+def _decimate(df: pd.DataFrame, max_points: int) -> pd.DataFrame:
+    """Every k-th row so that at most about ``max_points`` remain, keeping the last row and the
+    rows where the mission state changes (so the timeline stays exact)."""
+    n = len(df)
+    if n <= max_points:
+        return df
+    keep = np.zeros(n, dtype=bool)
+    keep[:: math.ceil(n / max_points)] = True
+    keep[-1] = True
+    if "mission_state" in df:
+        st = df["mission_state"].to_numpy()
+        change = np.flatnonzero(st[1:] != st[:-1]) + 1
+        keep[change] = True
+        keep[np.maximum(change - 1, 0)] = True
+    return df.loc[keep].reset_index(drop=True)
 
 
 def _fmt(x: float | None) -> str:
