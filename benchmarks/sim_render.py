@@ -1,5 +1,9 @@
 """Renderer throughput: 640x360 frames per second on one core, for typical mission views.
 
+CPU time (``time.thread_time``), with the reference-core figure beside it
+(``rate_reference = rate_here * canny_ms_here``, see ``benchmarks/_refcore.py``); the target
+is >= 1500 frames/s on the reference core at the close servo view.
+
 Run: .venv/bin/python benchmarks/sim_render.py [--frames N]
 """
 
@@ -12,6 +16,7 @@ import time
 import cv2
 import numpy as np
 
+from _refcore import canny_ms
 from deckland.messages import GimbalAngles
 from deckland.sim.config import load_sim_config
 from deckland.sim.render import Renderer, camera_pose_w
@@ -25,9 +30,10 @@ def main() -> None:
     args = ap.parse_args()
     cv2.setNumThreads(1)
     cfg = load_sim_config(imaging__glare_probability=1.0)
-    t0 = time.perf_counter()
+    t0 = time.thread_time()
     build_ground(cfg.world)
-    print(f"ground texture build (once per world, cached): {time.perf_counter() - t0:.2f} s")
+    print(f"ground texture (built once per world, then read from the disk cache): "
+          f"{time.thread_time() - t0:.2f} s")
     r = Renderer(cfg, np.random.default_rng(0))
     track = Track.from_config(cfg.world)
     truck = Truck(cfg.truck, track, np.random.default_rng(1))
@@ -41,6 +47,7 @@ def main() -> None:
         "fixed 45 deg, low, oblique": ((-10.0, -3.0, 3.0), 0.3, 20.0),
     }
     total_n, total_t = 0, 0.0
+    rates = {}
     for name, (off, dyaw, pitch) in views.items():
         n = args.frames
         dt_acc = 0.0
@@ -53,15 +60,21 @@ def main() -> None:
             yaw = st.heading_rad + dyaw
             w_R_c, w_t_c = camera_pose_w(p, np.eye(3), yaw,
                                          GimbalAngles(0.0, math.radians(pitch), 0.0), b_t_c)
-            t1 = time.perf_counter()
+            t1 = time.thread_time()
             r.render(w_R_c, w_t_c, st, uav_position_w_m=p, uav_yaw_rad=yaw,
                      blur_px=(2.0, 0.5) if i % 4 == 0 else (0.0, 0.0))
-            dt_acc += time.perf_counter() - t1
+            dt_acc += time.thread_time() - t1
+        rates[name] = n / dt_acc
         print(f"{name:32s} {n / dt_acc:7.1f} frames/s  ({1000 * dt_acc / n:.2f} ms/frame)")
         total_n += n
         total_t += dt_acc
     print(f"{'all views':32s} {total_n / total_t:7.1f} frames/s "
           "(1 core, cv2.setNumThreads(1), 640x360, all effects on, blur every 4th frame)")
+    canny = canny_ms()
+    close = rates["servoing close, 80 deg"]
+    print(f"cv2.Canny reference frame here: {canny:.2f} ms -> reference core: close servo view "
+          f"{close * canny:.0f} frames/s (target >= 1500), all views "
+          f"{total_n / total_t * canny:.0f} frames/s")
 
 
 if __name__ == "__main__":

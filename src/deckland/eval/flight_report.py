@@ -139,8 +139,11 @@ MAX_PLOT_POINTS = 2000
 
 
 def _decimate(df: pd.DataFrame, max_points: int) -> pd.DataFrame:
-    """Every k-th row so that at most about ``max_points`` remain, keeping the last row and the
-    rows where the mission state changes (so the timeline stays exact)."""
+    """Every k-th row, so that about ``max_points`` remain.
+
+    The last row and the rows on both sides of every mission-state change are kept, so the
+    state timeline stays exact.
+    """
     n = len(df)
     if n <= max_points:
         return df

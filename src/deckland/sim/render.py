@@ -680,10 +680,16 @@ class Renderer:
                 faces.append((poly, box.albedo, lits[axis][side], deck_top))
         # faces that fall wholly outside the image draw nothing (an anti-aliased fill reaches
         # about one pixel beyond its polygon): skip them before any work
-        m = _OFFSCREEN_MARGIN_PX
-        faces = [f for f in faces
-                 if not (f[0][:, 0].max() < -m or f[0][:, 0].min() > w + m
-                         or f[0][:, 1].max() < -m or f[0][:, 1].min() > h + m)]
+        if faces:
+            m = _OFFSCREEN_MARGIN_PX
+            counts = [f[0].shape[0] for f in faces]
+            pts = np.vstack([f[0] for f in faces])
+            starts = np.cumsum([0, *counts[:-1]])
+            lo = np.minimum.reduceat(pts, starts, axis=0)
+            hi = np.maximum.reduceat(pts, starts, axis=0)
+            off = ((hi[:, 0] < -m) | (lo[:, 0] > w + m) | (hi[:, 1] < -m)
+                   | (lo[:, 1] > h + m)).tolist()
+            faces = [f for f, o in zip(faces, off, strict=True) if not o]
         quads = [j for j, f in enumerate(faces) if not f[3] and f[0].shape[0] == 4]
         fixed: dict[int, np.ndarray | None] = {}
         if quads:
