@@ -13,10 +13,17 @@ import pytest
 
 import deckland.sim.render as render_mod
 from deckland.eval.stage_profile import TOTAL, stage_frame, stage_table
-from deckland.messages import Command, GimbalAngles, GimbalCommand, Observation, VelocityCommand
+from deckland.messages import (
+    CameraFrame,
+    Command,
+    GimbalAngles,
+    GimbalCommand,
+    Observation,
+    VelocityCommand,
+)
 from deckland.sim import cache
 from deckland.sim.config import WorldConfig, load_sim_config
-from deckland.sim.render import Renderer, camera_pose_w
+from deckland.sim.render import DeferredFrame, Renderer, camera_pose_w
 from deckland.sim.runner import run_simulation
 from deckland.sim.stages import STAGES, Stage, StageTimer
 from deckland.sim.truck import Truck
@@ -230,3 +237,51 @@ def test_report_decimation_keeps_state_changes_and_ends() -> None:
     assert first.to_dict() == df.groupby("mission_state", sort=False)["t_s"].min().to_dict()
     short = df.iloc[:100]
     assert _decimate(short, 500) is short
+
+
+class _KeepFrames:
+    """Descend slowly over the road and keep every frame (reading none of them)."""
+
+    def __init__(self) -> None:
+        self.frames: list[CameraFrame] = []
+
+    def update(self, observation: Observation) -> Command:
+        if observation.frame is not None:
+            self.frames.append(observation.frame)
+        return Command(VelocityCommand(0.5, 0.0, -0.2), GimbalCommand(math.pi / 2))
+
+
+def test_deferred_frames_draw_the_eager_pixels_in_any_order() -> None:
+    cfg = load_sim_config(imaging__glare_probability=1.0)
+    eager, lazy = _KeepFrames(), _KeepFrames()
+    a = run_simulation(cfg, eager, 11, 1.0, record_video=True)
+    b = run_simulation(cfg, lazy, 11, 1.0)
+    pd.testing.assert_frame_equal(a.to_dataframe(), b.to_dataframe())
+    assert a.frames_rendered == b.frames_rendered == len(a.video)
+    assert all(isinstance(f, DeferredFrame) and not f.drawn for f in lazy.frames)
+    assert len(lazy.frames) == len(eager.frames) > 10
+    # read the lazy frames backwards and skip every other one: each equals its eager twin
+    for i in range(len(lazy.frames) - 1, -1, -2):
+        np.testing.assert_array_equal(lazy.frames[i].image, eager.frames[i].image)
+        assert lazy.frames[i].t_s == eager.frames[i].t_s
+        assert lazy.frames[i].seq == eager.frames[i].seq
+    assert lazy.frames[-1].drawn and not lazy.frames[-2].drawn
+    assert lazy.frames[-1].image is lazy.frames[-1].image  # drawn once
+
+
+def test_prepare_then_draw_equals_render() -> None:
+    cfg = load_sim_config()
+    r1, r2 = Renderer(cfg, np.random.default_rng(4)), Renderer(cfg, np.random.default_rng(4))
+    truck = Truck(cfg.truck, Track.from_config(cfg.world), np.random.default_rng(1))
+    st = truck.state
+    b_t_c = np.array(cfg.camera.b_t_c_m)
+    poses = [camera_pose_w(st.position_w_m + np.array([-1.0 * i, 0.0, 3.0]), np.eye(3),
+                           st.heading_rad, GimbalAngles(0.0, math.radians(70.0), 0.0), b_t_c)
+             for i in range(4)]
+    want = [r1.render(R, t, st) for R, t in poses]
+    jobs = [r2.prepare(R, t, st) for R, t in poses]
+    got = [r2.draw(j) for j in reversed(jobs)][::-1]
+    for x, y in zip(want, got, strict=True):
+        np.testing.assert_array_equal(x, y)
+    with pytest.raises(ValueError, match="w_R_c"):
+        r2.prepare(np.full((3, 3), np.nan), np.zeros(3), st)

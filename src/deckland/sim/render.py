@@ -26,13 +26,15 @@ Usage (controller-independent, e.g. in tests)::
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
 from deckland._validate import FloatArray, as_float_array
 from deckland.frames import body_R_camera, rot_z
-from deckland.messages import GimbalAngles
+from deckland.messages import CameraFrame, GimbalAngles
 from deckland.sim.config import SimConfig
 from deckland.sim.deck import deck_texture, texture_px_to_deck_m
 from deckland.sim.truck import Box, TruckState, truck_boxes
@@ -229,6 +231,76 @@ def _clip_near(points_c: FloatArray, near: float = _NEAR_M) -> FloatArray:
             t = (near - a[2]) / (b[2] - a[2])
             out.append(a + t * (b - a))
     return np.array(out) if out else np.zeros((0, 3))
+
+
+@dataclass(frozen=True)
+class FrameJob:
+    """One frame to draw: its camera pose and scene, with its random draws already made.
+
+    Made by :meth:`Renderer.prepare`, drawn by :meth:`Renderer.draw`.
+
+    Attributes:
+        w_R_c: (3, 3) optical-frame orientation in ENU.
+        w_t_c_m: (3,) optical centre in ENU, metres.
+        truck: Truck truth state (None: no truck).
+        uav_position_w_m: (3,) UAV body position for its shadow, or None.
+        uav_yaw_rad: UAV yaw for the shadow.
+        blur_px: Image motion during the exposure, pixels.
+        effects: False for the clean image.
+        gain: Exposure gain of this frame (with its random variation).
+        noise_offset_px: ``(row, col)`` offset into the noise pattern, or None (no noise).
+        paint_order: Far-to-near order of the truck's boxes (None: the truck is not in view).
+    """
+
+    w_R_c: FloatArray
+    w_t_c_m: FloatArray
+    truck: TruckState | None
+    uav_position_w_m: FloatArray | None
+    uav_yaw_rad: float
+    blur_px: tuple[float, float]
+    effects: bool
+    gain: float
+    noise_offset_px: tuple[int, int] | None
+    paint_order: list[int] | None = None
+
+
+class DeferredFrame(CameraFrame):
+    """A :class:`~deckland.messages.CameraFrame` whose pixels are drawn when first read.
+
+    The simulator hands these to controllers: a frame the mission skips (the detector runs on
+    every third frame while waiting for the vehicle) is never drawn, and one that is read gets
+    exactly the pixels an eager render would have given (its random draws were made in
+    :meth:`Renderer.prepare`, in order).
+
+    Args:
+        draw: Makes the image, e.g. ``functools.partial(renderer.draw, job)``; called once.
+        t_s: Exposure time stamp, seconds.
+        gimbal: Gimbal angles at the exposure.
+        seq: Frame counter.
+    """
+
+    def __init__(self, draw: Callable[[], np.ndarray], t_s: float, gimbal: GimbalAngles,
+                 seq: int = 0) -> None:
+        object.__setattr__(self, "_draw", draw)
+        object.__setattr__(self, "_pixels", None)
+        object.__setattr__(self, "t_s", t_s)
+        object.__setattr__(self, "gimbal", gimbal)
+        object.__setattr__(self, "seq", seq)
+
+    @property
+    def image(self) -> np.ndarray:
+        """(H, W) uint8 image, drawn on first access."""
+        img: np.ndarray | None = self.__dict__["_pixels"]
+        if img is None:
+            img = self.__dict__["_draw"]()
+            object.__setattr__(self, "_pixels", img)
+            object.__setattr__(self, "_draw", None)
+        return img
+
+    @property
+    def drawn(self) -> bool:
+        """Whether the pixels have been drawn."""
+        return self.__dict__["_pixels"] is not None
 
 
 class Renderer:
@@ -452,12 +524,58 @@ class Renderer:
         Returns:
             (height, width) uint8 image (a new array).
         """
-        R = np.asarray(w_R_c, dtype=np.float64)
-        t = np.asarray(w_t_c_m, dtype=np.float64)
+        return self.draw(self.prepare(w_R_c, w_t_c_m, truck, uav_position_w_m=uav_position_w_m,
+                                      uav_yaw_rad=uav_yaw_rad, blur_px=blur_px,
+                                      effects=effects))
+
+    def prepare(
+        self,
+        w_R_c: FloatArray,
+        w_t_c_m: FloatArray,
+        truck: TruckState | None,
+        *,
+        uav_position_w_m: FloatArray | None = None,
+        uav_yaw_rad: float = 0.0,
+        blur_px: tuple[float, float] = (0.0, 0.0),
+        effects: bool = True,
+    ) -> FrameJob:
+        """The first half of :meth:`render`: check the pose and make the frame's random draws.
+
+        Everything random about a frame (exposure variation, the noise pattern's offset) is
+        drawn here, in the order :meth:`render` draws it, so that :meth:`draw` can make the
+        pixels later, or never, without changing any other frame (see :class:`DeferredFrame`).
+        Arguments as :meth:`render`; the arrays are copied.
+        """
+        R = np.array(w_R_c, dtype=np.float64)
+        t = np.array(w_t_c_m, dtype=np.float64)
         if R.shape != (3, 3) or t.shape != (3,) or not (np.isfinite(R).all()
                                                        and np.isfinite(t).all()):
             as_float_array(R, "w_R_c", (3, 3))  # raises with the precise message
             as_float_array(t, "w_t_c_m", (3,))
+        im = self.config.imaging
+        gain = IMAGE_GAIN * im.exposure
+        if effects and im.exposure_variation_frac > 0:
+            self._exposure_x = 0.97 * self._exposure_x + math.sqrt(1 - 0.97**2) * float(
+                self._rng.standard_normal())
+            gain *= 1.0 + im.exposure_variation_frac * self._exposure_x
+        noise: tuple[int, int] | None = None
+        if effects and im.noise_sigma > 0:
+            oy, ox = self._rng.integers(0, self._noise_pad, size=2)
+            noise = (int(oy), int(ox))
+        uav_p = None if uav_position_w_m is None else np.array(uav_position_w_m, np.float64)
+        order = None
+        if truck is not None and self._sphere_visible(
+                self._truck_sphere_centre(truck), self._truck_radius, R.T, t):
+            order = self._paint_order_for(truck, t)
+        return FrameJob(R, t, truck, uav_p, float(uav_yaw_rad),
+                        (float(blur_px[0]), float(blur_px[1])), bool(effects), gain, noise,
+                        order)
+
+    def draw(self, job: FrameJob) -> np.ndarray:
+        """The second half of :meth:`render`: the pixels of a prepared frame (a new array)."""
+        R, t, truck = job.w_R_c, job.w_t_c_m, job.truck
+        uav_position_w_m, uav_yaw_rad = job.uav_position_w_m, job.uav_yaw_rad
+        blur_px, effects = job.blur_px, job.effects
         c_R_w = R.T
         w, h = self.width_px, self.height_px
         im = self.config.imaging
@@ -471,8 +589,8 @@ class Renderer:
         # sky: pixels whose ray does not descend
         self._fill_sky(R, t)
         # shadows on the ground (skip what cannot be in view)
-        if truck is not None and not self._sphere_visible(
-                self._truck_sphere_centre(truck), self._truck_radius, c_R_w, t):
+        order = job.paint_order
+        if order is None:  # not in view (decided in prepare)
             truck = None
         if truck is not None:
             self._truck_shadows(truck, c_R_w, t)
@@ -484,17 +602,12 @@ class Renderer:
                 self._uav_shadow(uav_position_w_m, uav_yaw_rad, 0.0, c_R_w, t, None)
         deck_quad: np.ndarray | None = None
         if truck is not None:
-            deck_quad = self._draw_truck(truck, c_R_w, t)
+            deck_quad = self._draw_truck(truck, c_R_w, t, order or [])
             if uav_position_w_m is not None and deck_plane and deck_quad is not None:
                 self._uav_shadow(uav_position_w_m, uav_yaw_rad, self.config.truck.deck.height_m,
                                  c_R_w, t, truck)
-        gain = IMAGE_GAIN * im.exposure
-        if effects and im.exposure_variation_frac > 0:
-            self._exposure_x = 0.97 * self._exposure_x + math.sqrt(1 - 0.97**2) * float(
-                self._rng.standard_normal())
-            gain *= 1.0 + im.exposure_variation_frac * self._exposure_x
         out = self._out
-        cv2.multiply(alb, light, dst=out, scale=gain / 255.0)
+        cv2.multiply(alb, light, dst=out, scale=job.gain / 255.0)
         if not effects:
             return out.copy()
         if self.glare_active and truck is not None and deck_quad is not None:
@@ -505,8 +618,8 @@ class Renderer:
             bl = math.hypot(blur_px[0], blur_px[1])
             if bl >= 1.5:
                 out = self._blur(out, blur_px)
-        if im.noise_sigma > 0:
-            oy, ox = self._rng.integers(0, self._noise_pad, size=2)
+        if job.noise_offset_px is not None:
+            oy, ox = job.noise_offset_px
             cv2.add(out, self._noise_pos[oy:oy + h, ox:ox + w], dst=out)
             cv2.subtract(out, self._noise_neg[oy:oy + h, ox:ox + w], dst=out)
         return out.copy()
@@ -621,9 +734,14 @@ class Renderer:
                 polys.append(p)
         _fill(self._light, polys, shade)
 
-    def _draw_truck(self, truck: TruckState, c_R_w: FloatArray, w_t_c: FloatArray
-                    ) -> FloatArray | None:
-        """Draw the truck boxes far to near; returns the deck top's pixel polygon if drawn."""
+    def _paint_order_for(self, truck: TruckState, w_t_c: FloatArray) -> list[int]:
+        """Far-to-near box order for a camera at ``w_t_c``, memoised per side of every face.
+
+        The memo keeps the order of the first camera position seen on each side of every box
+        face (where boxes form a painter's cycle, the order depends on the distances at that
+        position), so it is filled in frame order by :meth:`prepare` for every frame, drawn or
+        not, as rendering every frame would fill it.
+        """
         cam_t = truck.to_truck(w_t_c)
         key = tuple(bool(cam_t[k] > v) for k, v in self._bounds)
         order = self._order_cache.get(key)
@@ -631,6 +749,12 @@ class Renderer:
             order = _paint_order(self.boxes, cam_t)
             if len(self._order_cache) < 4096:
                 self._order_cache[key] = order
+        return order
+
+    def _draw_truck(self, truck: TruckState, c_R_w: FloatArray, w_t_c: FloatArray,
+                    order: list[int]) -> FloatArray | None:
+        """Draw the truck boxes in ``order``; returns the deck top's pixel polygon if drawn."""
+        cam_t = truck.to_truck(w_t_c)
         ch, sh = math.cos(truck.heading_rad), math.sin(truck.heading_rad)
         ax = (ch, sh, 0.0), (-sh, ch, 0.0), (0.0, 0.0, 1.0)
         sw = self.sun_w

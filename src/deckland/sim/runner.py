@@ -41,7 +41,7 @@ from deckland.messages import (
 from deckland.sim.config import SimConfig
 from deckland.sim.contact import ContactChecker, ContactEvent, ContactOutcome, CrashCause
 from deckland.sim.dynamics import Gimbal, Multirotor, Wind
-from deckland.sim.render import Renderer, camera_pose_w
+from deckland.sim.render import DeferredFrame, FrameJob, Renderer, camera_pose_w
 from deckland.sim.sensors import Lasers, OdometrySensor
 from deckland.sim.stages import Stage, StageTimer
 from deckland.sim.truck import Truck, deck_center_w, truck_boxes
@@ -135,7 +135,8 @@ class SimResult:
         sim_time_s: Simulated time at the end, seconds.
         ticks: One record per control tick.
         video: ``(t_s, image)`` of every rendered frame when ``record_video`` was set.
-        frames_rendered: Number of camera frames rendered.
+        frames_rendered: Number of camera frames exposed (without ``record_video`` each is
+            drawn only when the controller reads its image; see :class:`DeferredFrame`).
         wall_time_s: Wall-clock duration of the run, seconds.
     """
 
@@ -277,12 +278,18 @@ def run_simulation(
                 p0, R0, y0, g0 = exposure_start
                 w_R_c0, w_t_c0 = camera_pose_w(p0, R0, y0, g0, b_t_c)
                 blur = renderer.motion_blur_px(w_R_c0, w_t_c0, w_R_c, w_t_c)
-            img = renderer.render(w_R_c, w_t_c, truck.state, uav_position_w_m=pos,
-                                  uav_yaw_rad=uav.yaw, blur_px=blur)
+            job = renderer.prepare(w_R_c, w_t_c, truck.state, uav_position_w_m=pos,
+                                   uav_yaw_rad=uav.yaw, blur_px=blur)
             result.frames_rendered += 1
+            cam_frame: CameraFrame
             if record_video:
+                img = renderer.draw(job)
                 result.video.append((t, img))
-            pend.frames.append((k + lat_cam, CameraFrame(img, t, gimbal.measured(g_true), seq)))
+                cam_frame = CameraFrame(img, t, gimbal.measured(g_true), seq)
+            else:  # drawn only if the controller reads it (same pixels, same random draws)
+                cam_frame = DeferredFrame(_drawer(renderer, job, tm), t, gimbal.measured(g_true),
+                                          seq)
+            pend.frames.append((k + lat_cam, cam_frame))
             seq += 1
             if tm is not None:
                 tm.lap(Stage.RENDER)
@@ -365,6 +372,21 @@ def run_simulation(
     if progress is not None:
         progress(1.0)
     return result
+
+
+def _drawer(renderer: Renderer, job: FrameJob, timer: StageTimer | None
+            ) -> Callable[[], np.ndarray]:
+    """The deferred draw of one frame; with a timer, its time is charged to ``RENDER``."""
+    if timer is None:
+        return lambda: renderer.draw(job)
+
+    def draw() -> np.ndarray:
+        timer.lap(Stage.MISSION)  # the controller's time until it read the frame
+        img = renderer.draw(job)
+        timer.lap(Stage.RENDER)
+        return img
+
+    return draw
 
 
 def _record(t: float, uav: Multirotor, w_R_b: np.ndarray, truck: Truck, config: SimConfig,
