@@ -339,6 +339,9 @@ class Renderer:
                                for v in (b.lo_t_m[k], b.hi_t_m[k])})
         self._order_cache: dict[tuple[bool, ...], list[int]] = {}
         self._faces = _box_faces(self.boxes)
+        self._shadow_corners_t = np.vstack([b.corners() for b in self.boxes
+                                            if b.name in ("chassis", "cab", "deck")])
+        self._glare_spots: dict[int, np.ndarray] = {}
         hs = 0.5 * config.truck.deck.side_m
         self._deck_square_f32 = np.array([[hs, hs], [-hs, hs], [-hs, -hs], [hs, -hs]],
                                          np.float32)
@@ -657,12 +660,12 @@ class Renderer:
         s = self.sun_w
         shade = round(255.0 * self._ambient)
         polys = []
-        for box in self.boxes:
-            if box.name not in ("chassis", "cab", "deck"):
-                continue  # wheels and posts: inside the chassis shadow or too thin to matter
-            cw = truck.to_world(box.corners())
-            ground = cw[:, :2] - (cw[:, 2:3] / s[2]) * s[np.newaxis, :2]
-            hull = cv2.convexHull(ground.astype(np.float32)).reshape(-1, 2).astype(np.float64)
+        # wheels and posts are inside the chassis shadow or too thin to matter: the chassis,
+        # cab and deck corners, all at once (elementwise, as per box)
+        cw = truck.to_world(self._shadow_corners_t)
+        ground = (cw[:, :2] - (cw[:, 2:3] / s[2]) * s[np.newaxis, :2]).astype(np.float32)
+        for i in range(0, ground.shape[0], 8):
+            hull = cv2.convexHull(ground[i:i + 8]).reshape(-1, 2).astype(np.float64)
             p = self._poly_px(np.column_stack([hull, np.zeros(hull.shape[0])]), c_R_w, w_t_c)
             if p is not None:
                 polys.append(p)
@@ -895,7 +898,12 @@ class Renderer:
             return
         # Gaussian spot: the precomputed template (3 sigma wide) resized and placed
         size = 2 * r + 1
-        spot = cv2.resize(self._glare_template, (size, size), interpolation=cv2.INTER_LINEAR)
+        spot = self._glare_spots.get(size)
+        if spot is None:  # the resized template, memoised per size (a pure function of it)
+            spot = cv2.resize(self._glare_template, (size, size), interpolation=cv2.INTER_LINEAR)
+            if len(self._glare_spots) >= 8:
+                self._glare_spots.pop(next(iter(self._glare_spots)))
+            self._glare_spots[size] = spot
         sx0, sy0 = x0 - (int(u) - r), y0 - (int(v) - r)
         blob = spot[sy0:sy0 + (y1 - y0), sx0:sx0 + (x1 - x0)]
         # only on the deck: its polygon as a mask
