@@ -21,9 +21,15 @@ from deckland.sim.world import Track, build_ground
 
 
 class Hover:
-    """Trivial controller: hold position, camera straight down."""
+    """Trivial controller: hold position, camera straight down, read every frame.
+
+    The simulator draws a frame's pixels only when its image is read (``DeferredFrame``), so
+    the image is read here to time the rendering.
+    """
 
     def update(self, observation: Observation) -> Command:
+        if observation.frame is not None:
+            _ = observation.frame.image
         return Command()
 
 
