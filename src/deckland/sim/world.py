@@ -23,6 +23,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
+import deckland.frames as frames_module
 from deckland._validate import FloatArray, as_float_array, finite_float
 from deckland.frames import wrap_angle
 from deckland.sim.cache import cached_image
@@ -261,7 +262,8 @@ def _base_ground_cached(world: WorldConfig) -> GroundMap:
     ppm = world.ground_px_per_m
     w_m = world.arena_x_m + 2.0 * world.ground_margin_m
     h_m = world.arena_y_m + 2.0 * world.ground_margin_m
-    img = cached_image("ground", world, (__file__,), lambda: _base_ground_image(world))
+    sources = (__file__, frames_module.__file__)  # the drawing code and the track's angles
+    img = cached_image("ground", world, sources, lambda: _base_ground_image(world))
     return GroundMap(img, ppm, -0.5 * w_m, 0.5 * h_m, int(np.mean(img[::16, ::16])))
 
 
