@@ -34,17 +34,13 @@ import pandas as pd
 from deckland.messages import (
     CameraFrame,
     Command,
-    GimbalAngles,
     Observation,
     Odometry,
 )
 from deckland.sim.config import SimConfig
-from deckland.sim.contact import ContactChecker, ContactEvent, ContactOutcome, CrashCause
-from deckland.sim.dynamics import Gimbal, Multirotor, Wind
-from deckland.sim.render import Renderer, camera_pose_w
-from deckland.sim.sensors import Lasers, OdometrySensor
-from deckland.sim.truck import Truck, deck_center_w, truck_boxes
-from deckland.sim.world import Track
+from deckland.sim.contact import ContactOutcome, CrashCause
+from deckland.sim.plant import SimWorld, TruthSample
+from deckland.sim.truck import deck_center_w
 
 log = logging.getLogger(__name__)
 
@@ -202,9 +198,7 @@ def run_simulation(
             and duration_s > 0):
         raise ValueError(f"duration_s: must be a positive number, got {duration_s!r}")
     wall0 = time.perf_counter()
-    ss = np.random.SeedSequence(int(seed))
-    (g_truck, g_wind, g_gimbal, g_lasers, g_odom, g_render) = (
-        np.random.default_rng(s) for s in ss.spawn(6))
+    world = SimWorld(config, int(seed))
     dt = config.physics_dt_s
     n_steps = round(duration_s * config.physics_hz)
     k_ctrl = config.steps_per(config.control_hz)
@@ -216,34 +210,17 @@ def run_simulation(
     lat_odo = round(config.odometry.latency_s * config.physics_hz)
     lat_cmd = round(config.multirotor.command_latency_s * config.physics_hz)
     k_blur = max(1, round(config.imaging.exposure_time_s * config.physics_hz))
-
-    track = Track.from_config(config.world)
-    truck = Truck(config.truck, track, g_truck)
-    boxes = truck_boxes(config.truck)
-    uav = Multirotor(config.multirotor)
-    gimbal = Gimbal(config.gimbal, g_gimbal)
-    wind = Wind(config.wind, g_wind)
-    lasers = Lasers(config.lasers, boxes, g_lasers)
-    odo = OdometrySensor(config.odometry, g_odom)
-    renderer = Renderer(config, g_render)
-    contact = ContactChecker(config.contact, config.multirotor, config.truck, boxes)
-    b_t_c = np.array(config.camera.b_t_c_m)
+    gimbal = world.gimbal
 
     pend = _Pending()
-    exposure_start: tuple[np.ndarray, np.ndarray, float, GimbalAngles] | None = None
-    low_z = (config.truck.deck.height_m + 0.05 + config.multirotor.leg_depth_m
-             + config.multirotor.leg_half_span_m)
+    exposure_start: TruthSample | None = None
     result = SimResult(ContactOutcome.NONE, CrashCause.NONE, math.nan, math.nan, math.nan,
                        math.nan, math.nan, int(seed), 0.0)
     last_odom: Odometry | None = None
     last_laser = np.full(3, np.nan)
     last_laser_t = math.nan
     active_cmd = Command()
-    wind_now = wind.current()
     seq = 0
-    event: ContactEvent | None = None
-    attached: tuple[np.ndarray, float] | None = None  # (position in truck frame, yaw offset)
-    frozen = False
     next_progress = config.physics_hz
 
     for k in range(n_steps + 1):
@@ -251,29 +228,21 @@ def run_simulation(
         need = (k % k_odo == 0 or k % k_las == 0 or k % k_cam == 0 or k % k_ctrl == 0
                 or (k + k_blur) % k_cam == 0)
         if need:
-            w_R_b = uav.w_R_b()
-            pos = np.array(uav.p)
-            g_true = gimbal.angles(w_R_b, uav.yaw)
+            truth = world.truth()
             if (k + k_blur) % k_cam == 0:
-                exposure_start = (pos, w_R_b, uav.yaw, g_true)
+                exposure_start = truth
         # 1. sensors sample the truth now
         if k % k_odo == 0:
-            pend.odometry.append((k + lat_odo, odo.measure(t, pos, np.array(uav.v), w_R_b)))
+            pend.odometry.append((k + lat_odo, world.measure_odometry(t, truth)))
         if k % k_las == 0:
-            pend.lasers.append((k + lat_las, t, lasers.measure(pos, w_R_b, truck.state)))
+            pend.lasers.append((k + lat_las, t, world.measure_lasers(truth)))
         if k % k_cam == 0:
-            w_R_c, w_t_c = camera_pose_w(pos, w_R_b, uav.yaw, g_true, b_t_c)
-            blur = (0.0, 0.0)
-            if exposure_start is not None and config.imaging.motion_blur:
-                p0, R0, y0, g0 = exposure_start
-                w_R_c0, w_t_c0 = camera_pose_w(p0, R0, y0, g0, b_t_c)
-                blur = renderer.motion_blur_px(w_R_c0, w_t_c0, w_R_c, w_t_c)
-            img = renderer.render(w_R_c, w_t_c, truck.state, uav_position_w_m=pos,
-                                  uav_yaw_rad=uav.yaw, blur_px=blur)
+            img = world.render(truth, exposure_start)
             result.frames_rendered += 1
             if record_video:
                 result.video.append((t, img))
-            pend.frames.append((k + lat_cam, CameraFrame(img, t, gimbal.measured(g_true), seq)))
+            pend.frames.append((k + lat_cam,
+                                CameraFrame(img, t, gimbal.measured(truth.gimbal), seq)))
             seq += 1
         # 2. control tick
         if k % k_ctrl == 0:
@@ -285,58 +254,30 @@ def run_simulation(
             while pend.frames and pend.frames[0][0] <= k:
                 frame = pend.frames.popleft()[1]
             obs = Observation(t, last_odom, last_laser.copy(), last_laser_t, frame,
-                              gimbal.measured(g_true))
+                              gimbal.measured(truth.gimbal))
             cmd = controller.update(obs)
             if not isinstance(cmd, Command):
                 raise TypeError(f"controller.update: must return a Command, got {cmd!r}")
             pend.commands.append((k + lat_cmd, cmd))
-            result.ticks.append(_record(t, uav, w_R_b, truck, config, wind_now, gimbal,
-                                        last_odom, last_laser, last_laser_t, frame, cmd))
-        if event is not None and stop_on_contact:
+            result.ticks.append(_record(t, world, truth.w_R_b, last_odom, last_laser,
+                                        last_laser_t, frame, cmd))
+        if world.event is not None and stop_on_contact:
             break
         if k == n_steps:
             break
-        # 3. advance the world
+        # 3. advance the world, 4. contact
         while pend.commands and pend.commands[0][0] <= k:
             active_cmd = pend.commands.popleft()[1]
-        truck.step(dt)
-        v = active_cmd.velocity
-        if attached is not None:
-            st = truck.state
-            p_att = st.to_world(attached[0])
-            uav.p = [float(x) for x in p_att]
-            vw = st.point_velocity_w(p_att)
-            uav.v = [float(x) for x in vw]
-            uav.yaw = math.remainder(st.heading_rad + attached[1], 2 * math.pi)
-        elif not frozen:
-            airspeed = math.hypot(uav.v[0] - wind_now[0], uav.v[1] - wind_now[1])
-            wind_now = wind.step(dt, airspeed)
-            uav.step(dt, (v.vx_mps, v.vy_mps, v.vz_mps, v.yaw_rate_radps), v.motors_off,
-                     wind_now)
-        gimbal.step(dt, active_cmd.gimbal.pitch_rad)
-        # 4. contact
-        if event is None and uav.p[2] < low_z:
-            ev = contact.check(np.array(uav.p), np.array(uav.v), uav.w_R_b(),
-                               truck.state)
-            if ev is not None:
-                event = ev
-                result.outcome, result.cause = ev.outcome, ev.cause
-                result.touchdown_t_s = (k + 1) * dt
-                result.touchdown_offset_m = ev.offset_m
-                result.touchdown_rel_speed_mps = ev.rel_speed_mps
-                result.touchdown_rel_vertical_mps = ev.rel_vertical_speed_mps
-                result.touchdown_rel_horizontal_mps = ev.rel_horizontal_speed_mps
-                log.debug("contact at t=%.3f s: %s (%s)", result.touchdown_t_s,
-                          ev.outcome.value, ev.cause.value)
-                if ev.outcome is ContactOutcome.LANDED:
-                    st = truck.state
-                    p_t = st.to_truck(np.array(uav.p))
-                    p_t[2] = config.truck.deck.height_m + config.multirotor.leg_depth_m
-                    attached = (p_t, uav.yaw - st.heading_rad)
-                else:
-                    frozen = True
-                    uav.v = [0.0, 0.0, 0.0]
-                    uav.p[2] = max(uav.p[2], config.multirotor.leg_depth_m)
+        ev = world.advance(dt, active_cmd, (k + 1) * dt)
+        if ev is not None:
+            result.outcome, result.cause = ev.outcome, ev.cause
+            result.touchdown_t_s = world.event_t_s
+            result.touchdown_offset_m = ev.offset_m
+            result.touchdown_rel_speed_mps = ev.rel_speed_mps
+            result.touchdown_rel_vertical_mps = ev.rel_vertical_speed_mps
+            result.touchdown_rel_horizontal_mps = ev.rel_horizontal_speed_mps
+            log.debug("contact at t=%.3f s: %s (%s)", result.touchdown_t_s,
+                      ev.outcome.value, ev.cause.value)
         if progress is not None and k >= next_progress:
             progress(min(1.0, k / n_steps))
             next_progress += config.physics_hz
@@ -347,10 +288,11 @@ def run_simulation(
     return result
 
 
-def _record(t: float, uav: Multirotor, w_R_b: np.ndarray, truck: Truck, config: SimConfig,
-            wind_now: tuple[float, float, float], gimbal: Gimbal, odom: Odometry | None,
+def _record(t: float, world: SimWorld, w_R_b: np.ndarray, odom: Odometry | None,
             laser: np.ndarray, laser_t: float, frame: CameraFrame | None, cmd: Command
             ) -> TickRecord:
+    uav, truck, config, gimbal = world.uav, world.truck, world.config, world.gimbal
+    wind_now = world.wind_now
     st = truck.state
     dc = deck_center_w(st, config.truck)
     dv = st.point_velocity_w(dc)
