@@ -108,7 +108,8 @@ class SimWorld:
                                     uav_yaw_rad=truth.yaw_rad, blur_px=blur)
 
     def advance(self, dt_s: float, command: Command, t_end_s: float, *,
-                truck_moving: bool = True, check_contact: bool = True) -> ContactEvent | None:
+                truck_moving: bool = True, check_contact: bool = True, step_uav: bool = True
+                ) -> ContactEvent | None:
         """Advance truck, wind, multirotor and gimbal by one physics step, then check contact.
 
         Args:
@@ -117,6 +118,8 @@ class SimWorld:
             t_end_s: Simulated time at the end of the step (stamped on a contact event), s.
             truck_moving: Step the truck (False keeps it parked at its start).
             check_contact: Evaluate the contact rules (False while resting before take-off).
+            step_uav: Step the multirotor and the wind (False: an external autopilot's
+                physics moves the UAV and its pose is written into :attr:`uav`).
 
         Returns:
             The contact event if the first one happened in this step, else None.
@@ -132,7 +135,7 @@ class SimWorld:
             vw = st.point_velocity_w(p_att)
             uav.v = [float(x) for x in vw]
             uav.yaw = math.remainder(st.heading_rad + self.attached[1], 2 * math.pi)
-        elif not self.frozen:
+        elif not self.frozen and step_uav:
             airspeed = math.hypot(uav.v[0] - self.wind_now[0], uav.v[1] - self.wind_now[1])
             self.wind_now = self.wind.step(dt_s, airspeed)
             uav.step(dt_s, (v.vx_mps, v.vy_mps, v.vz_mps, v.yaw_rate_radps), v.motors_off,

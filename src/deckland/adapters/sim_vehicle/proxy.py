@@ -1,0 +1,216 @@
+"""``--external-autopilot``: the world around a SITL autopilot's vehicle, as a MAVLink proxy.
+
+A PX4 or ArduPilot software-in-the-loop autopilot flies its own physics; this proxy sits between
+it and the companion. It
+
+* locks onto the autopilot's first HEARTBEAT (system, component, PX4 or ArduPilot), asks it for
+  LOCAL_POSITION_NED and ATTITUDE at 50 Hz and writes that pose into the world (truck, deck,
+  camera, lasers, gimbal; no UAV physics of its own);
+* forwards every message both ways unchanged, except what the world itself provides: gimbal
+  commands (DO_GIMBAL_MANAGER_PITCHYAW, DO_MOUNT_CONTROL, ...) and SET_MESSAGE_INTERVAL /
+  REQUEST_MESSAGE for DISTANCE_SENSOR, GIMBAL_DEVICE_ATTITUDE_STATUS and MOUNT_STATUS are
+  consumed and acknowledged here, under the autopilot's ids;
+* injects the world's DISTANCE_SENSOR and gimbal status under the autopilot's (system,
+  component) ids, as an autopilot does with its own rangefinders and mount;
+* starts the truck when the autopilot first reports OFFBOARD (PX4) / GUIDED (ArduPilot), armed
+  and airborne.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections import Counter
+from collections.abc import Callable
+from typing import Any
+
+from deckland.adapters.sim_vehicle import dialect as d
+from deckland.adapters.sim_vehicle.autopilot import CommandResult
+from deckland.adapters.sim_vehicle.handler import (
+    CMD_REQUEST_MESSAGE,
+    CMD_SET_MESSAGE_INTERVAL,
+    GIMBAL_COMMANDS,
+    gimbal_command,
+)
+from deckland.adapters.sim_vehicle.link import MavlinkLink, StreamScheduler
+from deckland.adapters.sim_vehicle.server import LINGER_S, ClockOptions, vehicle_view
+from deckland.adapters.sim_vehicle.telemetry import build_messages
+from deckland.adapters.sim_vehicle.world import EndReason, VehicleWorld
+
+log = logging.getLogger(__name__)
+
+#: Our own ids toward the external autopilot (a second onboard computer).
+PROXY_COMPONENT_ID = 192
+#: Pose streams requested from the external autopilot, Hz.
+POSE_RATE_HZ = 50.0
+#: Messages the world provides (consumed, never forwarded to the autopilot).
+WORLD_STREAMS = frozenset({d.MSG_DISTANCE_SENSOR, d.MSG_GIMBAL_DEVICE_ATTITUDE_STATUS,
+                           d.MSG_MOUNT_STATUS})
+_MAV_TYPE_GCS = 6
+_MAV_TYPE_ONBOARD = 18
+_MAV_AUTOPILOT_INVALID = 8
+
+
+class ExternalAutopilotProxy:
+    """Proxy between the companion link and an external autopilot, providing the world.
+
+    Args:
+        world: A world without an autopilot core (``VehicleWorld(..., None)``).
+        companion: Link to the companion (``--mavlink``).
+        autopilot_url: pymavlink connection string of the external autopilot.
+        clock: Wall-clock mapping and duration.
+    """
+
+    def __init__(self, world: VehicleWorld, companion: MavlinkLink, autopilot_url: str,
+                 clock: ClockOptions) -> None:
+        self.world = world
+        self.companion = companion
+        try:
+            self.autopilot = MavlinkLink(autopilot_url, source_system=1,
+                                         source_component=PROXY_COMPONENT_ID)
+        except ValueError as exc:
+            raise ValueError(str(exc).replace("--mavlink", "--external-autopilot")) from None
+        self.clock = clock
+        self.ap_ids: tuple[int, int] | None = None
+        self.spec: d.DialectSpec | None = None
+        self.streams = StreamScheduler({}, set(WORLD_STREAMS))
+        self.counters: Counter[str] = Counter()
+        self._pos: Any = None
+        self._att: Any = None
+        self._requested_t = -math.inf
+        self.wall_time_s = 0.0
+
+    # ------------------------------------------------------------------ autopilot side
+    def _lock(self, msg: Any) -> None:
+        if (msg.get_type() != "HEARTBEAT" or msg.type in (_MAV_TYPE_GCS, _MAV_TYPE_ONBOARD)
+                or msg.autopilot == _MAV_AUTOPILOT_INVALID):
+            return
+        self.ap_ids = (msg.get_srcSystem(), msg.get_srcComponent())
+        self.spec = d.PX4 if msg.autopilot == d.MAV_AUTOPILOT_PX4 else d.ARDUPILOT
+        self.streams = StreamScheduler(
+            {k: v for k, v in self.spec.default_streams_hz.items() if k in WORLD_STREAMS},
+            set(WORLD_STREAMS) - ({d.MSG_MOUNT_STATUS} if self.spec is d.PX4 else set()))
+        self.companion.mav.srcSystem, self.companion.mav.srcComponent = self.ap_ids
+        log.info("external autopilot: system %d component %d (%s)", *self.ap_ids,
+                 self.spec.dialect.value)
+
+    def _request_pose(self, t_wall: float) -> None:
+        if self.ap_ids is None or t_wall - self._requested_t < 2.0 or (
+                self._pos is not None and self._att is not None):
+            return
+        self._requested_t = t_wall
+        for msg_id in (d.MSG_LOCAL_POSITION_NED, d.MSG_ATTITUDE):
+            self.autopilot.send(self.autopilot.mav.command_long_encode(
+                self.ap_ids[0], self.ap_ids[1], CMD_SET_MESSAGE_INTERVAL, 0, msg_id,
+                1e6 / POSE_RATE_HZ, 0, 0, 0, 0, 0))
+
+    def _from_autopilot(self, msg: Any) -> None:
+        if self.ap_ids is None:
+            self._lock(msg)
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        if src != self.ap_ids:
+            self.companion.forward_raw(msg)
+            return
+        kind = msg.get_type()
+        if kind == "LOCAL_POSITION_NED":
+            self._pos = msg
+        elif kind == "ATTITUDE":
+            self._att = msg
+            if self._pos is not None:
+                p, a = self._pos, self._att
+                self.world.set_external_pose((p.x, p.y, p.z), (p.vx, p.vy, p.vz), a.roll,
+                                             a.pitch, a.yaw)
+        elif kind == "HEARTBEAT":
+            self._maybe_start_truck(msg)
+        elif kind == "COMMAND_ACK" and (
+                getattr(msg, "target_component", 0) == PROXY_COMPONENT_ID):
+            return  # the answer to our own stream request
+        self.companion.forward_raw(msg)
+
+    def _maybe_start_truck(self, hb: Any) -> None:
+        if self.spec is None or self._pos is None:
+            return
+        armed = bool(hb.base_mode & 128)
+        main, _ = self.spec.split_custom_mode(int(hb.custom_mode))
+        flown = main == (6 if self.spec is d.PX4 else 4)
+        airborne = -float(self._pos.z) > self.world.rest_z_m + 0.5
+        if armed and flown and airborne:
+            self.world.start_truck()
+
+    # ------------------------------------------------------------------ companion side
+    def _from_companion(self, msg: Any, t_s: float) -> None:
+        kind = msg.get_type()
+        if kind == "COMMAND_LONG" and self.ap_ids is not None:
+            cmd = int(msg.command)
+            consumed, result = self._world_command(cmd, msg, t_s)
+            if consumed:
+                self.companion.send(self.companion.mav.command_ack_encode(
+                    cmd, result.value, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()))
+                return
+        self.autopilot.forward_raw(msg)
+
+    def _world_command(self, cmd: int, msg: Any, t_s: float) -> tuple[bool, CommandResult]:
+        p = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6,
+             msg.param7)
+        if cmd in GIMBAL_COMMANDS:
+            return True, gimbal_command(self.world.mount, cmd, tuple(float(x) for x in p))
+        if cmd == CMD_SET_MESSAGE_INTERVAL and math.isfinite(p[0]) and int(p[0]) in (
+                WORLD_STREAMS):
+            ok = self.streams.set_interval(int(p[0]), float(p[1]), t_s)
+            return True, CommandResult.ACCEPTED if ok else CommandResult.DENIED
+        if cmd == CMD_REQUEST_MESSAGE and math.isfinite(p[0]) and int(p[0]) in WORLD_STREAMS:
+            for m in build_messages(self.companion.mav, int(p[0]),
+                                    vehicle_view(self.world, None)):
+                self.companion.send(m)
+            return True, CommandResult.ACCEPTED
+        return False, CommandResult.ACCEPTED
+
+    # ------------------------------------------------------------------ loop
+    def run(self, should_stop: Callable[[], bool] | None = None) -> None:
+        """Proxy until the flight ends (touchdown or crash), the duration, or stop."""
+        wall0 = time.monotonic()
+        k = self.clock.speedup
+        end_wall: float | None = None
+        world = self.world
+        while should_stop is None or not should_stop():
+            now = time.monotonic()
+            now_w = (now - wall0) * k
+            target = now_w if self.clock.duration_s is None else min(now_w,
+                                                                     self.clock.duration_s)
+            for m in self.autopilot.receive():
+                self._from_autopilot(m)
+            self._request_pose(now)
+            for m in self.companion.receive():
+                self._from_companion(m, world.t_s)
+            if world.end is None:
+                world.advance_to(target)
+                if self.clock.duration_s is not None and world.t_s >= self.clock.duration_s:
+                    world.stop(EndReason.DURATION)
+            if self.ap_ids is not None:
+                due = self.streams.due(now_w)
+                if due:
+                    view = vehicle_view(world, None)
+                    for msg_id in due:
+                        for m in build_messages(self.companion.mav, msg_id, view):
+                            self.companion.send(m)
+            if world.end is not None:
+                end_wall = now if end_wall is None else end_wall
+                if now - end_wall >= LINGER_S:
+                    break
+            time.sleep(0.004)
+        if world.end is None:
+            world.stop(EndReason.DURATION)
+        self.wall_time_s = time.monotonic() - wall0
+
+    def close(self) -> None:
+        """Close the link to the external autopilot."""
+        self.autopilot.close()
+
+    def extra_report(self) -> dict[str, Any]:
+        """Counters for the log."""
+        c: Counter[str] = Counter(self.companion.counters)
+        c.update({f"autopilot_{k}": v for k, v in self.autopilot.counters.items()})
+        c.update(self.counters)
+        return {"counters": dict(c), "events": [],
+                "autopilot_ids": list(self.ap_ids) if self.ap_ids else None}
