@@ -103,6 +103,8 @@ YAW_GAIN_PER_S = 2.0
 BRAKE_DONE_MPS = 0.3
 #: Take-off is done within this distance of the target altitude, metres.
 TAKEOFF_TOLERANCE_M = 0.15
+#: Deceleration planned when arriving at the take-off altitude, m/s^2.
+TAKEOFF_DECEL_MPS2 = 0.5
 
 
 class Mount:
@@ -159,7 +161,7 @@ class Autopilot:
         self._ground_since: float | None = None
         self._landed_t: float | None = None
         self._armed_t = -math.inf
-        self._airborne = not (mode is FlightMode.MANUAL and not armed)
+        self._airborne = armed  # armed at start = hovering
         self._land_done = False
         self.offboard_entries = 0
         self.setpoints_accepted = 0
@@ -451,7 +453,7 @@ class Autopilot:
         assert self._takeoff_alt_m is not None
         target_down = -self._takeoff_alt_m
         err = target_down - state.position_ned_m[2]
-        if abs(err) < TAKEOFF_TOLERANCE_M:
+        if abs(err) < TAKEOFF_TOLERANCE_M and abs(state.velocity_ned_mps[2]) < 0.3:
             self._event(t_s, "take-off done")
             self._takeoff_alt_m = None
             hold = (self._hold[0], self._hold[1], target_down) if self._hold else (
@@ -461,8 +463,10 @@ class Autopilot:
             self._hold = hold
             self._braking = False
             return self._hold_demand(state)
-        vz = max(-self.spec.takeoff_speed_mps, min(self.spec.takeoff_speed_mps,
-                                                   HOLD_VERTICAL_GAIN_PER_S * err))
+        # climb at the take-off speed, slowing down to arrive without overshoot
+        v_max = min(self.spec.takeoff_speed_mps,
+                    math.sqrt(2.0 * TAKEOFF_DECEL_MPS2 * abs(err)))
+        vz = math.copysign(min(v_max, HOLD_VERTICAL_GAIN_PER_S * abs(err) + 0.05), err)
         d = self._hold_demand(state)
         v = d.velocity_ned_mps
         return VelocityDemand((v[0], v[1], vz), d.yaw_rate_ned_radps, False)
