@@ -84,7 +84,11 @@ class MavlinkLink:
         self.counters: Counter[str] = Counter()
         self.require_signing = require_signing
         if signing_key is not None:
-            allow = None if require_signing else (lambda _mav, _msg_id: True)
+            accept_unsigned = not require_signing
+
+            def allow(_mav: Any, _msg_id: int) -> bool:
+                return accept_unsigned
+
             self.conn.setup_signing(signing_key, sign_outgoing=True,
                                     allow_unsigned_callback=allow, link_id=link_id)
 
