@@ -25,7 +25,7 @@ def free_port(kind: int = socket.SOCK_STREAM) -> int:
 @contextlib.contextmanager
 def sim_vehicle(*args: str, log_path: Path | None = None) -> Iterator[subprocess.Popen[str]]:
     """Run ``deckland sim-vehicle ARGS`` and always kill it afterwards."""
-    err = open(log_path, "w") if log_path is not None else subprocess.DEVNULL  # noqa: SIM115
+    err = open(log_path, "w") if log_path is not None else subprocess.DEVNULL
     proc = subprocess.Popen([*DECKLAND, "-v", "sim-vehicle", *args], stdout=subprocess.PIPE,
                             stderr=err, text=True)
     try:

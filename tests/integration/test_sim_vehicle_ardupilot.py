@@ -19,7 +19,7 @@ import pytest
 
 pytest.importorskip("pymavlink", reason="needs the mavlink extra (pip install deckland[mavlink])")
 
-from _sim_vehicle_procs import Client, connect, free_port, sim_vehicle  # noqa: E402
+from _sim_vehicle_procs import Client, connect, free_port, sim_vehicle
 
 GUIDED, LAND = 4, 9
 

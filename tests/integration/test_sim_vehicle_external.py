@@ -21,7 +21,7 @@ import pytest
 
 pytest.importorskip("pymavlink", reason="needs the mavlink extra (pip install deckland[mavlink])")
 
-from _sim_vehicle_procs import Client, connect, free_port, sim_vehicle  # noqa: E402
+from _sim_vehicle_procs import Client, connect, free_port, sim_vehicle
 
 
 def _read_frame(url: str, out: list[np.ndarray]) -> None:

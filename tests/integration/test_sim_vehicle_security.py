@@ -14,7 +14,7 @@ import pytest
 
 pytest.importorskip("pymavlink", reason="needs the mavlink extra (pip install deckland[mavlink])")
 
-from _sim_vehicle_procs import Client, connect, free_port, sim_vehicle  # noqa: E402
+from _sim_vehicle_procs import Client, connect, free_port, sim_vehicle
 
 PX4_LOITER = (4 << 16) | (3 << 24)
 PX4_LAND = (4 << 16) | (6 << 24)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -73,6 +74,7 @@ def run_session(setup: TrialSetup, seed: int, opts: SessionOptions,
         ValueError: If a server cannot be opened (naming the option).
     """
     start = StartMode(opts.start)
+    cpu0 = time.process_time()
     camera = MjpegServer(opts.camera_url) if opts.camera_url is not None else None
     link: MavlinkLink | None = None
     try:
@@ -113,6 +115,8 @@ def run_session(setup: TrialSetup, seed: int, opts: SessionOptions,
             camera.close()
     summary = world.summary(wall)
     report["frames_rendered"] = world.frames_rendered
+    report["cpu_s"] = time.process_time() - cpu0  # all threads (loop, camera server)
+    report["cpu_fraction_of_core"] = report["cpu_s"] / wall if wall > 0 else math.nan
     report["end"] = world.end.value if world.end is not None else None
     if opts.out is not None:
         opts.out.mkdir(parents=True, exist_ok=True)
