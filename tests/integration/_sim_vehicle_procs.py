@@ -42,6 +42,23 @@ def sim_vehicle(*args: str, log_path: Path | None = None) -> Iterator[subprocess
             err.close()  # type: ignore[union-attr]
 
 
+def wait_http(port: int, timeout_s: float = 30.0) -> None:
+    """Wait until the vehicle's camera server answers (it starts after the MAVLink server)."""
+    import urllib.error
+    import urllib.request
+
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        try:
+            urllib.request.urlopen(f"http://127.0.0.1:{port}/probe", timeout=1.0)
+            return
+        except urllib.error.HTTPError:
+            return  # 404: serving
+        except OSError:
+            time.sleep(0.2)
+    raise TimeoutError(f"no camera server on port {port} after {timeout_s} s")
+
+
 def mavutil() -> Any:
     """pymavlink's mavutil with MAVLink 2."""
     os.environ["MAVLINK20"] = "1"

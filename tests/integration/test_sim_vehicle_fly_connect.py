@@ -1,0 +1,46 @@
+"""The whole path in two processes: `deckland fly --connect` lands on `deckland sim-vehicle`.
+
+Runs once the companion adapter (`deckland.adapters.fly_connect`, branch `companion`) is in the
+tree; skipped before. Over loopback MAVLink (TCP) and the MJPEG camera, on the default 15 km/h
+scenario, for each dialect: the vehicle's truth says landed on the deck (offset < 0.5 m,
+relative speed within the contact limits), and the companion reports landed too.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import subprocess
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("pymavlink", reason="needs the mavlink extra (pip install deckland[mavlink])")
+if importlib.util.find_spec("deckland.adapters.fly_connect") is None:
+    pytest.skip("deckland fly --connect (branch companion) is not in this tree yet",
+                allow_module_level=True)
+
+from _sim_vehicle_procs import DECKLAND, free_port, sim_vehicle, wait_http  # noqa: E402
+
+
+@pytest.mark.parametrize("dialect", ["px4", "ardupilot"])
+def test_fly_connect_lands_on_sim_vehicle(dialect: str, tmp_path: Path) -> None:
+    port, cam = free_port(), free_port()
+    cam_url = f"http://127.0.0.1:{cam}/camera.mjpg"
+    with sim_vehicle("--dialect", dialect, "--mavlink", f"tcpin:127.0.0.1:{port}",
+                     "--camera-url", cam_url, "--json", "--duration-s", "100", "--out",
+                     str(tmp_path / "vehicle"), log_path=tmp_path / "vehicle.log") as vehicle:
+        wait_http(cam)
+        companion = subprocess.run(
+            [*DECKLAND, "fly", "--connect", f"tcp:127.0.0.1:{port}", "--camera", cam_url,
+             "--arm-and-takeoff", "--json", "--no-video", "--out", str(tmp_path / "companion"),
+             "--heartbeat-timeout-s", "30"],
+            capture_output=True, text=True, timeout=110)
+        assert companion.returncode == 0, companion.stderr[-2000:]
+        out, _ = vehicle.communicate(timeout=30)
+    truth = json.loads(out.strip().splitlines()[-1])
+    flown = json.loads(companion.stdout.strip().splitlines()[-1])
+    assert truth["outcome"] == "landed", truth
+    assert truth["touchdown_offset_m"] < 0.5
+    assert truth["touchdown_rel_speed_mps"] < 2.5
+    assert flown["outcome"] == "landed"
