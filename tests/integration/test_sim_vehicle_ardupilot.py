@@ -117,3 +117,16 @@ def test_unsupported_setpoint_masks_are_ignored(tmp_path: Path) -> None:
         proc.wait(timeout=15)
     report = json.loads((tmp_path / "summary.json").read_text())["report"]
     assert report["counters"]["setpoints_ignored"] >= 20
+
+
+def test_companion_can_reconnect_after_hanging_up(tmp_path: Path) -> None:
+    port = free_port()
+    with sim_vehicle("--dialect", "ardupilot", "--mavlink", f"tcpin:127.0.0.1:{port}",
+                     "--camera-url", "none", "--duration-s", "30"):
+        first = Client(connect(port))
+        assert first.wait_for("HEARTBEAT", lambda m: True, 20.0) is not None
+        first.conn.close()
+        time.sleep(0.5)
+        second = Client(connect(port))
+        assert second.wait_for("HEARTBEAT", lambda m: True, 5.0) is not None
+        assert second.command(511, 30, 100000) == 0

@@ -20,7 +20,7 @@ if importlib.util.find_spec("deckland.adapters.fly_connect") is None:
     pytest.skip("deckland fly --connect (branch companion) is not in this tree yet",
                 allow_module_level=True)
 
-from _sim_vehicle_procs import DECKLAND, free_port, sim_vehicle, wait_http  # noqa: E402
+from _sim_vehicle_procs import DECKLAND, free_port, sim_vehicle, wait_http
 
 
 @pytest.mark.parametrize("dialect", ["px4", "ardupilot"])

@@ -48,7 +48,7 @@ def _world(spec: DialectSpec, start: StartMode = StartMode.GROUND, seed: int = 0
     ap = make_autopilot(spec, start)
     w = VehicleWorld(setup, seed, ap, start=start)
     if start is StartMode.HOVERING:
-        ap._hold = w.estimated_state().position_ned_m
+        ap.hold_here(w.estimated_state())
     return w, ap
 
 

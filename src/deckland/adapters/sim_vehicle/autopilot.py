@@ -207,6 +207,12 @@ class Autopilot:
         self.events.append((t_s, text))
         log.info("t=%.2f s: %s", t_s, text)
 
+    def hold_here(self, state: EstimatedState) -> None:
+        """Hold the current position and heading (e.g. when starting airborne)."""
+        self._hold = state.position_ned_m
+        self._hold_yaw = state.yaw_ned_rad
+        self._braking = False
+
     # ------------------------------------------------------------------ commands
     def arm(self, t_s: float, arm: bool, state: EstimatedState, force: bool = False
             ) -> CommandResult:
@@ -261,9 +267,6 @@ class Autopilot:
         if mode is FlightMode.OFFBOARD and self.spec.offboard_min_stream_s > 0.0 and (
                 not self._streaming(t_s)):
             return CommandResult.DENIED
-        if mode is FlightMode.LAND and not self._airborne:
-            # on the ground LAND is accepted and does nothing (ArduPilot); PX4 likewise
-            pass
         self._enter(t_s, mode, state, self.spec.encode_request(int(main_mode), int(sub_mode)))
         return CommandResult.ACCEPTED
 
@@ -273,8 +276,11 @@ class Autopilot:
             self._event(t_s, f"mode {self.mode.value} -> {mode.value}")
         if mode is FlightMode.OFFBOARD and self.mode is not FlightMode.OFFBOARD:
             self.offboard_entries += 1
-        if mode is not FlightMode.OFFBOARD or self.spec.dialect is Dialect.PX4:
-            self._takeoff_alt_m = None if mode is not FlightMode.TAKEOFF else self._takeoff_alt_m
+        # a mode change ends a take-off climb (ArduPilot climbs inside GUIDED, PX4 in TAKEOFF)
+        climbing_mode = (FlightMode.TAKEOFF if self.spec.dialect is Dialect.PX4
+                         else FlightMode.OFFBOARD)
+        if mode is not climbing_mode:
+            self._takeoff_alt_m = None
         self.mode = mode
         self.requested_custom_mode = custom
         if mode in (FlightMode.HOLD, FlightMode.LAND, FlightMode.OFFBOARD):

@@ -12,6 +12,7 @@ from __future__ import annotations
 import logging
 import math
 import os
+import socket
 from collections import Counter
 from pathlib import Path
 from typing import Any
@@ -92,8 +93,28 @@ class MavlinkLink:
             self.conn.setup_signing(signing_key, sign_outgoing=True,
                                     allow_unsigned_callback=allow, link_id=link_id)
 
+    def _reap_closed_tcp_client(self) -> None:
+        """``tcpin``: when the client hung up, listen again (pymavlink keeps the dead socket)."""
+        port = getattr(self.conn, "port", None)
+        listen = getattr(self.conn, "listen", None)
+        if port is None or listen is None:
+            return
+        try:
+            peek = port.recv(1, socket.MSG_PEEK | socket.MSG_DONTWAIT)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:
+            peek = b""
+        if peek == b"":
+            port.close()
+            self.conn.port = None
+            self.conn.fd = listen.fileno()
+            self.counters["tcp_client_disconnects"] += 1
+            log.info("MAVLink TCP client disconnected; listening again")
+
     def receive(self, max_messages: int = 500) -> list[Any]:
         """All messages waiting (non-blocking); BAD_DATA and rejected ones are counted only."""
+        self._reap_closed_tcp_client()
         out: list[Any] = []
         for _ in range(max_messages):
             try:

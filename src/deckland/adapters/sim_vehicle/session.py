@@ -57,8 +57,7 @@ class SessionOptions:
     out: Path | None
 
 
-def make_autopilot(spec: DialectSpec, world_start: StartMode, world: VehicleWorld | None = None
-                   ) -> Autopilot:
+def make_autopilot(spec: DialectSpec, world_start: StartMode) -> Autopilot:
     """The autopilot core for a start mode (hovering: armed, in position hold)."""
     if world_start is StartMode.HOVERING:
         return Autopilot(spec, armed=True, mode=FlightMode.HOLD)
@@ -101,7 +100,7 @@ def run_session(setup: TrialSetup, seed: int, opts: SessionOptions,
             world = VehicleWorld(setup, seed, ap, start=start, frame_sink=sink,
                                  frame_wanted=wanted)
             if start is StartMode.HOVERING:
-                ap._hold = world.estimated_state().position_ned_m
+                ap.hold_here(world.estimated_state())
             if camera is not None:
                 camera.start()
             server = SimVehicleServer(world, ap, link,
