@@ -130,3 +130,19 @@ def test_companion_can_reconnect_after_hanging_up(tmp_path: Path) -> None:
         second = Client(connect(port))
         assert second.wait_for("HEARTBEAT", lambda m: True, 5.0) is not None
         assert second.command(511, 30, 100000) == 0
+
+
+def test_speedup_runs_the_world_faster_than_the_wall_clock(tmp_path: Path) -> None:
+    port = free_port()
+    with sim_vehicle("--dialect", "ardupilot", "--mavlink", f"tcpin:127.0.0.1:{port}",
+                     "--camera-url", "none", "--speedup", "3", "--duration-s", "60"):
+        c = Client(connect(port))
+        assert c.wait_for("HEARTBEAT", lambda m: True, 20.0) is not None
+        assert c.command(511, 2, 200000) == 0  # SYSTEM_TIME at 5 Hz (world time)
+        first = c.wait_for("SYSTEM_TIME", lambda m: True, 3.0)
+        t0 = time.monotonic()
+        c.pump(3.0)
+        last = c.latest["SYSTEM_TIME"]
+        wall = time.monotonic() - t0
+        world = (last.time_boot_ms - first.time_boot_ms) / 1000.0
+        assert world / wall == pytest.approx(3.0, rel=0.12)
