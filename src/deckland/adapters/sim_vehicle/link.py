@@ -84,6 +84,7 @@ class MavlinkLink:
         self.mav = self.conn.mav
         self.counters: Counter[str] = Counter()
         self.require_signing = require_signing
+        self.signing = signing_key is not None
         if signing_key is not None:
             accept_unsigned = not require_signing
 

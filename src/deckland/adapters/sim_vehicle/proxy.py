@@ -12,6 +12,8 @@ it and the companion. It
   consumed and acknowledged here, under the autopilot's ids;
 * injects the world's DISTANCE_SENSOR and gimbal status under the autopilot's (system,
   component) ids, as an autopilot does with its own rangefinders and mount;
+* with ``--signing-key``, signs the companion link: the autopilot's messages are re-packed
+  (same ids) and signed, the companion's are forwarded to the autopilot as they came;
 * starts the truck when the autopilot first reports OFFBOARD (PX4) / GUIDED (ArduPilot), armed
   and airborne.
 """
@@ -126,7 +128,10 @@ class ExternalAutopilotProxy:
         elif kind == "COMMAND_ACK" and (
                 getattr(msg, "target_component", 0) == PROXY_COMPONENT_ID):
             return  # the answer to our own stream request
-        self.companion.forward_raw(msg)
+        if self.companion.signing:
+            self.companion.send(msg)  # re-packed under the autopilot's ids, signed by us
+        else:
+            self.companion.forward_raw(msg)
 
     def _maybe_start_truck(self, hb: Any) -> None:
         if self.spec is None or self._pos is None:
