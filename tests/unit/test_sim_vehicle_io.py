@@ -224,3 +224,19 @@ def test_bad_cli_values_name_the_option(args: list[str], option: str,
                                         capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["sim-vehicle", *args]) == 2
     assert option in capsys.readouterr().err
+
+
+def test_vehicle_setup_is_the_fly_family_scenario() -> None:
+    import dataclasses
+
+    from deckland.commands.sim_vehicle import vehicle_setup
+    from deckland.eval.scenarios import sample_scenario
+    from deckland.eval.trial import build_setup
+    from deckland.sim.config import load_sim_config
+
+    got = vehicle_setup("outdoor", 7, None, None, "ardupilot")
+    want = build_setup(load_sim_config(**sample_scenario("outdoor", 7).sim_overrides()))
+    assert got.mission == want.mission and got.hover_s_m == want.hover_s_m
+    assert dataclasses.replace(got.sim, multirotor=dataclasses.replace(
+        got.sim.multirotor, velocity_response=want.sim.multirotor.velocity_response)) == want.sim
+    assert got.sim.multirotor.velocity_response.value == "ardupilot"

@@ -12,7 +12,7 @@ from pathlib import Path
 from types import FrameType
 
 from deckland.eval.scenarios import family_names, sample_scenario
-from deckland.eval.trial import build_setup
+from deckland.eval.trial import TrialSetup, build_setup
 from deckland.sim.config import load_sim_config
 
 DEFAULT_MAVLINK = "tcpin:127.0.0.1:5760"
@@ -75,6 +75,27 @@ def _check(args: argparse.Namespace) -> None:
         raise ValueError(f"--mavlink: not a pymavlink connection string: {args.mavlink!r}")
 
 
+def vehicle_setup(family: str | None, seed: int, speed_kmh: float | None,
+                  config: Path | None, velocity_response: str | None) -> TrialSetup:
+    """The scenario exactly as ``deckland fly [--family F] --seed N [--speed-kmh V]`` builds it.
+
+    Args:
+        family: Scenario family (None: the default scenario).
+        seed: Trial seed.
+        speed_kmh: Vehicle speed override, km/h.
+        config: Simulator TOML.
+        velocity_response: The dialect's ``multirotor.velocity_response`` preset (None: keep).
+    """
+    overrides: dict[str, object] = {}
+    if family is not None:
+        overrides.update(sample_scenario(family, seed).sim_overrides())
+    if speed_kmh is not None:
+        overrides["truck__speed_mps"] = speed_kmh / 3.6
+    if velocity_response is not None:
+        overrides["multirotor__velocity_response"] = velocity_response
+    return build_setup(load_sim_config(config, **overrides))
+
+
 def run(args: argparse.Namespace) -> int:
     """Serve the vehicle until the flight ends; print the truth summary."""
     from deckland.adapters.sim_vehicle.dialect import dialect_spec
@@ -83,14 +104,8 @@ def run(args: argparse.Namespace) -> int:
 
     _check(args)
     spec = dialect_spec(args.dialect)
-    overrides: dict[str, object] = {}
-    if args.family is not None:
-        overrides.update(sample_scenario(args.family, args.seed).sim_overrides())
-    if args.speed_kmh is not None:
-        overrides["truck__speed_mps"] = args.speed_kmh / 3.6
-    if args.external_autopilot is None:
-        overrides["multirotor__velocity_response"] = spec.velocity_response
-    setup = build_setup(load_sim_config(args.config, **overrides))
+    response = spec.velocity_response if args.external_autopilot is None else None
+    setup = vehicle_setup(args.family, args.seed, args.speed_kmh, args.config, response)
     key = read_signing_key(args.signing_key) if args.signing_key is not None else None
     camera = None if str(args.camera_url).lower() == "none" else str(args.camera_url)
     opts = SessionOptions(
