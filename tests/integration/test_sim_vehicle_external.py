@@ -39,7 +39,7 @@ def test_external_autopilot_proxy(tmp_path: Path) -> None:
     ap_port, port, cam_port = free_port(), free_port(), free_port()
     cam_url = f"http://127.0.0.1:{cam_port}/cam.mjpg"
     with sim_vehicle("--dialect", "ardupilot", "--mavlink", f"tcpin:127.0.0.1:{ap_port}",
-                     "--camera-url", "none", "--duration-s", "80",
+                     "--camera-url", "none", "--no-truck", "--duration-s", "80",
                      log_path=tmp_path / "autopilot.log"), \
          sim_vehicle("--external-autopilot", f"tcp:127.0.0.1:{ap_port}", "--mavlink",
                      f"tcpin:127.0.0.1:{port}", "--camera-url", cam_url, "--duration-s", "80",

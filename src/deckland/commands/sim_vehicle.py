@@ -51,6 +51,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--require-signing", action="store_true",
                    help="drop unsigned messages (needs --signing-key)")
     p.add_argument("--duration-s", type=float, help="end the flight after this world time, s")
+    p.add_argument("--no-truck", action="store_true",
+                   help="a world without the truck (e.g. standing in for an external autopilot)")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     p.add_argument("--out", type=Path, help="folder for the truth log (log.parquet)")
     p.set_defaults(func=run)
@@ -112,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
         spec=spec, mavlink_url=args.mavlink, camera_url=camera,
         external_autopilot_url=args.external_autopilot, start=args.start,
         speedup=float(args.speedup), duration_s=args.duration_s, signing_key=key,
-        require_signing=bool(args.require_signing), out=args.out,
+        require_signing=bool(args.require_signing), out=args.out, truck=not args.no_truck,
     )
 
     stop_requests: list[int] = []

@@ -21,7 +21,7 @@ from deckland.sim.contact import ContactChecker, ContactEvent, ContactOutcome
 from deckland.sim.dynamics import Gimbal, Multirotor, Wind
 from deckland.sim.render import Renderer, camera_pose_w
 from deckland.sim.sensors import Lasers, OdometrySensor
-from deckland.sim.truck import Truck, truck_boxes
+from deckland.sim.truck import Truck, TruckState, truck_boxes
 from deckland.sim.world import Track
 
 
@@ -48,9 +48,11 @@ class SimWorld:
     Args:
         config: Scenario.
         seed: Trial seed (>= 0); the six component generators are spawned from it.
+        truck_present: False: the truck still drives but nothing sees or touches it (an empty
+            world, e.g. for a stand-in autopilot).
     """
 
-    def __init__(self, config: SimConfig, seed: int) -> None:
+    def __init__(self, config: SimConfig, seed: int, *, truck_present: bool = True) -> None:
         self.config = config
         ss = np.random.SeedSequence(int(seed))
         (g_truck, g_wind, g_gimbal, g_lasers, g_odom, g_render) = (
@@ -67,6 +69,7 @@ class SimWorld:
         self.contact = ContactChecker(config.contact, config.multirotor, config.truck,
                                       self.boxes)
         self.b_t_c_m = np.array(config.camera.b_t_c_m)
+        self.truck_present = truck_present
         self.wind_now = self.wind.current()
         #: First contact event (None while flying freely).
         self.event: ContactEvent | None = None
@@ -78,6 +81,10 @@ class SimWorld:
         self.frozen = False
         self.low_z_m = (config.truck.deck.height_m + 0.05 + config.multirotor.leg_depth_m
                         + config.multirotor.leg_half_span_m)
+
+    def truck_state(self) -> TruckState | None:
+        """The truck's truth state, or None when the truck is not part of the world."""
+        return self.truck.state if self.truck_present else None
 
     def truth(self) -> TruthSample:
         """The UAV's pose and the true gimbal angles now."""
@@ -91,7 +98,7 @@ class SimWorld:
 
     def measure_lasers(self, truth: TruthSample) -> FloatArray:
         """One noisy laser reading (3,), metres (NaN: no return)."""
-        return self.lasers.measure(truth.position_w_m, truth.w_R_b, self.truck.state)
+        return self.lasers.measure(truth.position_w_m, truth.w_R_b, self.truck_state())
 
     def render(self, truth: TruthSample, exposure_start: TruthSample | None) -> np.ndarray:
         """The camera image exposed now (motion blur from ``exposure_start`` when enabled)."""
@@ -103,7 +110,7 @@ class SimWorld:
             w_R_c0, w_t_c0 = camera_pose_w(s.position_w_m, s.w_R_b, s.yaw_rad, s.gimbal,
                                            self.b_t_c_m)
             blur = self.renderer.motion_blur_px(w_R_c0, w_t_c0, w_R_c, w_t_c)
-        return self.renderer.render(w_R_c, w_t_c, self.truck.state,
+        return self.renderer.render(w_R_c, w_t_c, self.truck_state(),
                                     uav_position_w_m=truth.position_w_m,
                                     uav_yaw_rad=truth.yaw_rad, blur_px=blur)
 
@@ -143,7 +150,8 @@ class SimWorld:
         self.gimbal.step(dt_s, command.gimbal.pitch_rad)
         if not check_contact or self.event is not None or uav.p[2] >= self.low_z_m:
             return None
-        ev = self.contact.check(np.array(uav.p), np.array(uav.v), uav.w_R_b(), self.truck.state)
+        ev = self.contact.check(np.array(uav.p), np.array(uav.v), uav.w_R_b(),
+                                self.truck_state())
         if ev is None:
             return None
         self.event = ev

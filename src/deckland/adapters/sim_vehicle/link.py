@@ -164,7 +164,7 @@ class MavlinkLink:
         """Close the connection."""
         try:
             self.conn.close()
-        except OSError:  # pragma: no cover
+        except (OSError, AttributeError):  # pymavlink's tcp client after its peer went away
             pass
 
 

@@ -6,20 +6,23 @@ it and the companion. It
 * locks onto the autopilot's first HEARTBEAT (system, component, PX4 or ArduPilot), asks it for
   LOCAL_POSITION_NED and ATTITUDE at 50 Hz and writes that pose into the world (truck, deck,
   camera, lasers, gimbal; no UAV physics of its own);
-* forwards every message both ways unchanged, except what the world itself provides: gimbal
+* forwards every message both ways, except what the world itself provides: gimbal
   commands (DO_GIMBAL_MANAGER_PITCHYAW, DO_MOUNT_CONTROL, ...) and SET_MESSAGE_INTERVAL /
   REQUEST_MESSAGE for DISTANCE_SENSOR, GIMBAL_DEVICE_ATTITUDE_STATUS and MOUNT_STATUS are
   consumed and acknowledged here, under the autopilot's ids;
 * injects the world's DISTANCE_SENSOR and gimbal status under the autopilot's (system,
-  component) ids, as an autopilot does with its own rangefinders and mount;
-* with ``--signing-key``, signs the companion link: the autopilot's messages are re-packed
-  (same ids) and signed, the companion's are forwarded to the autopilot as they came;
+  component) ids and on its boot clock, as an autopilot does with its own rangefinders and
+  mount;
+* re-packs the autopilot's own messages (same ids and fields) so that they and the injected
+  ones form one sequence-number stream, signed when ``--signing-key`` is given; the
+  companion's messages reach the autopilot as they came;
 * starts the truck when the autopilot first reports OFFBOARD (PX4) / GUIDED (ArduPilot), armed
-  and airborne.
+  and airborne, not climbing (the take-off's climb does not count).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import time
@@ -37,7 +40,7 @@ from deckland.adapters.sim_vehicle.handler import (
 )
 from deckland.adapters.sim_vehicle.link import MavlinkLink, StreamScheduler
 from deckland.adapters.sim_vehicle.server import LINGER_S, ClockOptions, vehicle_view
-from deckland.adapters.sim_vehicle.telemetry import build_messages
+from deckland.adapters.sim_vehicle.telemetry import VehicleView, build_messages
 from deckland.adapters.sim_vehicle.world import EndReason, VehicleWorld
 
 log = logging.getLogger(__name__)
@@ -81,7 +84,17 @@ class ExternalAutopilotProxy:
         self._pos: Any = None
         self._att: Any = None
         self._requested_t = -math.inf
+        self._ap_boot: tuple[float, float] | None = None  # (boot s, wall s) last seen
         self.wall_time_s = 0.0
+
+    def _view(self) -> VehicleView:
+        """The world's sensors, stamped with the autopilot's boot clock (as its own are)."""
+        view = vehicle_view(self.world, None)
+        if self._ap_boot is None:
+            return view
+        boot_s, wall_s = self._ap_boot
+        now_boot = boot_s + (time.monotonic() - wall_s) * self.clock.speedup
+        return dataclasses.replace(view, t_boot_s=max(0.0, now_boot))
 
     # ------------------------------------------------------------------ autopilot side
     def _lock(self, msg: Any) -> None:
@@ -115,6 +128,8 @@ class ExternalAutopilotProxy:
             self.companion.forward_raw(msg)
             return
         kind = msg.get_type()
+        if hasattr(msg, "time_boot_ms"):
+            self._ap_boot = (float(msg.time_boot_ms) / 1000.0, time.monotonic())
         if kind == "LOCAL_POSITION_NED":
             self._pos = msg
         elif kind == "ATTITUDE":
@@ -128,10 +143,9 @@ class ExternalAutopilotProxy:
         elif kind == "COMMAND_ACK" and (
                 getattr(msg, "target_component", 0) == PROXY_COMPONENT_ID):
             return  # the answer to our own stream request
-        if self.companion.signing:
-            self.companion.send(msg)  # re-packed under the autopilot's ids, signed by us
-        else:
-            self.companion.forward_raw(msg)
+        # re-packed under the autopilot's ids: one sequence-number stream (and signature) with
+        # the injected sensor messages, as if the autopilot had sent them all
+        self.companion.send(msg)
 
     def _maybe_start_truck(self, hb: Any) -> None:
         if self.spec is None or self._pos is None:
@@ -140,7 +154,8 @@ class ExternalAutopilotProxy:
         main, _ = self.spec.split_custom_mode(int(hb.custom_mode))
         flown = main == (6 if self.spec is d.PX4 else 4)
         airborne = -float(self._pos.z) > self.world.rest_z_m + 0.5
-        if armed and flown and airborne:
+        climbing = abs(float(self._pos.vz)) > 0.3  # ArduPilot takes off inside GUIDED
+        if armed and flown and airborne and not climbing:
             self.world.start_truck()
 
     # ------------------------------------------------------------------ companion side
@@ -166,7 +181,7 @@ class ExternalAutopilotProxy:
             return True, CommandResult.ACCEPTED if ok else CommandResult.DENIED
         if cmd == CMD_REQUEST_MESSAGE and math.isfinite(p[0]) and int(p[0]) in WORLD_STREAMS:
             for m in build_messages(self.companion.mav, int(p[0]),
-                                    vehicle_view(self.world, None)):
+                                    self._view()):
                 self.companion.send(m)
             return True, CommandResult.ACCEPTED
         return False, CommandResult.ACCEPTED
@@ -195,7 +210,7 @@ class ExternalAutopilotProxy:
             if self.ap_ids is not None:
                 due = self.streams.due(now_w)
                 if due:
-                    view = vehicle_view(world, None)
+                    view = self._view()
                     for msg_id in due:
                         for m in build_messages(self.companion.mav, msg_id, view):
                             self.companion.send(m)

@@ -43,6 +43,7 @@ class SessionOptions:
         signing_key: MAVLink 2 signing key (None: no signing).
         require_signing: Drop unsigned messages.
         out: Folder for the truth log (None: not written).
+        truck: False: a world without the truck (a stand-in autopilot in tests).
     """
 
     spec: DialectSpec
@@ -55,6 +56,7 @@ class SessionOptions:
     signing_key: bytes | None
     require_signing: bool
     out: Path | None
+    truck: bool = True
 
 
 def make_autopilot(spec: DialectSpec, world_start: StartMode) -> Autopilot:
@@ -98,7 +100,7 @@ def run_session(setup: TrialSetup, seed: int, opts: SessionOptions,
         else:
             ap = make_autopilot(opts.spec, start)
             world = VehicleWorld(setup, seed, ap, start=start, frame_sink=sink,
-                                 frame_wanted=wanted)
+                                 frame_wanted=wanted, truck_present=opts.truck)
             if start is StartMode.HOVERING:
                 ap.hold_here(world.estimated_state())
             if camera is not None:

@@ -121,16 +121,18 @@ class VehicleWorld:
         start: Where the vehicle starts.
         frame_sink: Receives every rendered frame ``(image, t_s)``; None: no rendering.
         frame_wanted: Asked before each frame; False skips rendering it (nobody watches).
+        truck_present: False: a world without the truck (a stand-in autopilot's).
     """
 
     def __init__(self, setup: TrialSetup, seed: int, autopilot: Autopilot | None, *,
                  start: StartMode = StartMode.GROUND, frame_sink: FrameSink | None = None,
-                 frame_wanted: Callable[[], bool] | None = None) -> None:
+                 frame_wanted: Callable[[], bool] | None = None,
+                 truck_present: bool = True) -> None:
         cfg = setup.sim
         self.setup = setup
         self.config = cfg
         self.seed = int(seed)
-        self.sim = SimWorld(cfg, int(seed))
+        self.sim = SimWorld(cfg, int(seed), truck_present=truck_present)
         self.autopilot = autopilot
         self.frame_sink = frame_sink
         self.frame_wanted = frame_wanted
