@@ -3,11 +3,14 @@
 Runs once the companion adapter (`deckland.adapters.fly_connect`, branch `companion`) is in the
 tree; skipped before. Over loopback MAVLink (TCP) and the MJPEG camera, on the default 15 km/h
 scenario, for each dialect: the vehicle's truth says landed on the deck (offset < 0.5 m,
-relative speed within the contact limits), and the companion reports landed too.
+relative speed within the contact limits), and the companion reports landed too. Then the same
+through `--external-autopilot`, with a truck-less `sim-vehicle --dialect ardupilot` standing in
+for ArduPilot's SITL (its physics flies the UAV; the proxy's world has the truck and the deck).
 """
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
 import json
 import subprocess
@@ -23,13 +26,22 @@ if importlib.util.find_spec("deckland.adapters.fly_connect") is None:
 from _sim_vehicle_procs import DECKLAND, free_port, sim_vehicle, wait_http
 
 
-@pytest.mark.parametrize("dialect", ["px4", "ardupilot"])
+@pytest.mark.parametrize("dialect", ["px4", "ardupilot", "external-ardupilot"])
 def test_fly_connect_lands_on_sim_vehicle(dialect: str, tmp_path: Path) -> None:
-    port, cam = free_port(), free_port()
+    port, cam, ap_port = free_port(), free_port(), free_port()
     cam_url = f"http://127.0.0.1:{cam}/camera.mjpg"
-    with sim_vehicle("--dialect", dialect, "--mavlink", f"tcpin:127.0.0.1:{port}",
-                     "--camera-url", cam_url, "--json", "--duration-s", "100", "--out",
-                     str(tmp_path / "vehicle"), log_path=tmp_path / "vehicle.log") as vehicle:
+    if dialect.startswith("external-"):
+        standin = sim_vehicle("--dialect", dialect.removeprefix("external-"), "--no-truck",
+                              "--mavlink", f"tcpin:127.0.0.1:{ap_port}", "--camera-url", "none",
+                              "--duration-s", "100", log_path=tmp_path / "standin.log")
+        args = ["--external-autopilot", f"tcp:127.0.0.1:{ap_port}"]
+    else:
+        standin = contextlib.nullcontext()
+        args = ["--dialect", dialect]
+    with standin, sim_vehicle(*args, "--mavlink", f"tcpin:127.0.0.1:{port}",
+                              "--camera-url", cam_url, "--json", "--duration-s", "100", "--out",
+                              str(tmp_path / "vehicle"),
+                              log_path=tmp_path / "vehicle.log") as vehicle:
         wait_http(cam)
         companion = subprocess.run(
             [*DECKLAND, "fly", "--connect", f"tcp:127.0.0.1:{port}", "--camera", cam_url,

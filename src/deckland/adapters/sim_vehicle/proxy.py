@@ -65,17 +65,14 @@ class ExternalAutopilotProxy:
         companion: Link to the companion (``--mavlink``).
         autopilot_url: pymavlink connection string of the external autopilot.
         clock: Wall-clock mapping and duration.
+        connect_timeout_s: Keep trying to reach the autopilot this long (it may start later), s.
     """
 
     def __init__(self, world: VehicleWorld, companion: MavlinkLink, autopilot_url: str,
-                 clock: ClockOptions) -> None:
+                 clock: ClockOptions, connect_timeout_s: float = 30.0) -> None:
         self.world = world
         self.companion = companion
-        try:
-            self.autopilot = MavlinkLink(autopilot_url, source_system=1,
-                                         source_component=PROXY_COMPONENT_ID)
-        except ValueError as exc:
-            raise ValueError(str(exc).replace("--mavlink", "--external-autopilot")) from None
+        self.autopilot = self._open(autopilot_url, connect_timeout_s)
         self.clock = clock
         self.ap_ids: tuple[int, int] | None = None
         self.spec: d.DialectSpec | None = None
@@ -95,6 +92,18 @@ class ExternalAutopilotProxy:
         boot_s, wall_s = self._ap_boot
         now_boot = boot_s + (time.monotonic() - wall_s) * self.clock.speedup
         return dataclasses.replace(view, t_boot_s=max(0.0, now_boot))
+
+    @staticmethod
+    def _open(url: str, timeout_s: float) -> MavlinkLink:
+        t_end = time.monotonic() + timeout_s
+        while True:
+            try:
+                return MavlinkLink(url, source_system=1, source_component=PROXY_COMPONENT_ID)
+            except ValueError as exc:
+                if time.monotonic() >= t_end:
+                    raise ValueError(
+                        str(exc).replace("--mavlink", "--external-autopilot")) from None
+                time.sleep(0.5)
 
     # ------------------------------------------------------------------ autopilot side
     def _lock(self, msg: Any) -> None:
