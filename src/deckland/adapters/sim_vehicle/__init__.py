@@ -6,5 +6,6 @@ Modules, one job each: :mod:`.dialect` (what differs between PX4 and ArduPilot),
 :mod:`.link` (pymavlink I/O, signing, counters, message intervals), :mod:`.telemetry`
 (MAVLink messages from the vehicle's state), :mod:`.handler` (incoming messages to the
 autopilot), :mod:`.mjpeg` (the camera stream over HTTP), :mod:`.proxy` (the world around an
-external SITL autopilot) and :mod:`.server` (the loop that ties them together).
+external SITL autopilot), :mod:`.server` (the loop that ties them together) and
+:mod:`.session` (the composition root of one run).
 """
