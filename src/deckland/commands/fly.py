@@ -1,4 +1,8 @@
-"""``deckland fly``: one landing mission on the embedded simulator, with its report and video."""
+"""``deckland fly``: one landing mission on the embedded simulator, with its report and video.
+
+With ``--connect URL`` the same mission flies a MAVLink vehicle instead (PX4, ArduPilot or
+``deckland sim-vehicle``) through :mod:`deckland.adapters`; the real-time loop lives there.
+"""
 
 from __future__ import annotations
 
@@ -40,11 +44,40 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--out", type=Path, default=Path("runs/fly"), help="output folder")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     p.add_argument("--no-video", action="store_true", help="do not record camera.mp4")
+    g = p.add_argument_group(
+        "companion flight (MAVLink)",
+        "fly a PX4 / ArduPilot vehicle or deckland sim-vehicle instead of the embedded simulator",
+    )
+    g.add_argument("--connect", metavar="URL",
+                   help="pymavlink connection string of the autopilot (udpin:, udpout:, tcp:, "
+                        "serial device), e.g. tcp:127.0.0.1:5760 or udpin:127.0.0.1:14540")
+    g.add_argument("--camera", metavar="SOURCE",
+                   help="OpenCV video source: device index, file, RTSP/HTTP URL or GStreamer "
+                        "pipeline (e.g. http://127.0.0.1:8554/camera.mjpg)")
+    g.add_argument("--calibration", type=Path, metavar="FILE",
+                   help="camera calibration (ROS camera_info YAML or OpenCV FileStorage)")
+    g.add_argument("--arm-and-takeoff", action="store_true",
+                   help="let deckland arm, take off and switch to OFFBOARD/GUIDED itself "
+                        "(otherwise the pilot must)")
+    g.add_argument("--signing-key", type=Path, metavar="FILE",
+                   help="MAVLink 2 signing key (32 raw bytes or 64 hex characters)")
+    g.add_argument("--source-system", type=int, default=1,
+                   help="our MAVLink system id (default 1)")
+    g.add_argument("--heartbeat-timeout-s", type=float, default=10.0,
+                   help="how long to wait for the autopilot's HEARTBEAT, s (default 10)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Fly, write the artifacts, print the summary."""
+    if args.connect is not None:
+        return run_connected(args)
+    companion_only = ("camera", "calibration", "signing_key")
+    given = [f"--{n.replace('_', '-')}" for n in companion_only if getattr(args, n) is not None]
+    if args.arm_and_takeoff:
+        given.append("--arm-and-takeoff")
+    if given:
+        raise ValueError(f"{', '.join(given)}: only with --connect URL")
     if args.seed < 0:
         raise ValueError(f"--seed: must be >= 0, got {args.seed}")
     overrides: dict[str, object] = {}
@@ -89,4 +122,57 @@ def run(args: argparse.Namespace) -> int:
     print(f"log:    {log_path}")
     if args.json:
         print(json.dumps(r.summary()))
+    return 0
+
+
+def run_connected(args: argparse.Namespace) -> int:
+    """``deckland fly --connect``: the mission over MAVLink; writes the log and the report."""
+    from deckland.adapters.fly_connect import ConnectOptions, fly_connected
+    from deckland.eval.flight_report import write_telemetry_report_png
+
+    if args.duration_s is not None and not args.duration_s > 0:
+        raise ValueError(f"--duration-s: must be > 0, got {args.duration_s}")
+    if not 1 <= args.source_system <= 255:
+        raise ValueError(f"--source-system: must be in [1, 255], got {args.source_system}")
+    if not args.heartbeat_timeout_s > 0:
+        raise ValueError(f"--heartbeat-timeout-s: must be > 0, got {args.heartbeat_timeout_s}")
+    if args.config is not None or args.family is not None or args.speed_kmh is not None:
+        raise ValueError("--config, --family, --speed-kmh: simulator options, not with --connect")
+    flight = fly_connected(
+        ConnectOptions(
+            url=args.connect, camera=args.camera, calibration=args.calibration,
+            mission=args.mission, arm_and_takeoff=args.arm_and_takeoff,
+            signing_key=args.signing_key, source_system=args.source_system,
+            duration_s=args.duration_s, heartbeat_timeout_s=args.heartbeat_timeout_s,
+        )
+    )
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    df = flight.to_dataframe()
+    log_path = out / "log.parquet"
+    df.to_parquet(log_path, index=False)
+    summary = flight.summary()
+    ttl = summary["time_to_land_s"]
+    title = (
+        f"deckland fly --connect {args.connect}: {summary['outcome']}"
+        f" ({summary['release_reason']}), time to land "
+        f"{'n/a' if ttl is None else f'{ttl:.2f}'} s"
+    )
+    report = write_telemetry_report_png(
+        df, out / "report.png", title=title,
+        hover_point_w_m=flight.mission_config.hover_point_w_m,
+    )
+    r = flight.result
+    detail = f": {r.detail}" if r.detail else ""
+    print(f"outcome:                  {summary['outcome']} (mission state "
+          f"{summary['mission_state']}, supervisor {r.reason.value}{detail})")
+    print(f"time from first detection to touchdown: {'n/a' if ttl is None else f'{ttl:.2f} s'}")
+    print(f"tries:                    {summary['tries']}")
+    print(f"link:                     {r.link_counters}")
+    if r.rejected_commands:
+        print(f"commands not accepted:    {r.rejected_commands}")
+    print(f"report: {report}")
+    print(f"log:    {log_path}")
+    if args.json:
+        print(json.dumps(summary))
     return 0

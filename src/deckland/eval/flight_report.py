@@ -179,3 +179,89 @@ def write_video(run: TrialRun, path: str | Path, fps: float | None = None) -> Pa
     finally:
         writer.release()
     return p
+
+
+def write_telemetry_report_png(
+    df: pd.DataFrame,
+    path: str | Path,
+    *,
+    title: str,
+    hover_point_w_m: tuple[float, float] | None = None,
+) -> Path:
+    """``report.png`` from a per-tick telemetry log alone (no simulator truth).
+
+    For flights outside the simulator (``deckland fly --connect``): the same panels as
+    :func:`write_report_png` drawn from the observation (``odom_*``, ``laser_*``), command
+    (``cmd_*``) and ``mission_*`` columns; truth columns are drawn only where present.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    def col(name: str) -> np.ndarray:
+        return df[name].to_numpy(dtype=float) if name in df else np.full(len(df), np.nan)
+
+    t = col("t_s")
+    fig, axes = plt.subplots(3, 2, figsize=(13, 11))
+    ax = axes[0, 0]
+    ax.plot(col("odom_x_m"), col("odom_y_m"), color="tab:blue", label="UAV (odometry)")
+    if hover_point_w_m is not None:
+        ax.plot(*hover_point_w_m, "k+", ms=12, label="hover point")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_title("top view (ENU, the autopilot's local origin)")
+    ax.set_xlabel("x east (m)")
+    ax.set_ylabel("y north (m)")
+    ax.legend(fontsize=8)
+
+    ax = axes[0, 1]
+    ax.plot(t, col("odom_z_m"), label="UAV height (odometry)")
+    ax.plot(t, col("mission_height_above_deck_m"), ls=":", label="height above deck (mission)")
+    ax.set_title("altitude")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("m")
+    ax.legend(fontsize=8)
+
+    yaw = col("odom_yaw_rad")
+    c, s = np.cos(yaw), np.sin(yaw)
+    vx, vy = col("odom_vx_mps"), col("odom_vy_mps")
+    ax = axes[1, 0]
+    for name, cmd, act, colour in (
+        ("vx", col("cmd_vx_mps"), c * vx + s * vy, "tab:blue"),
+        ("vy", col("cmd_vy_mps"), -s * vx + c * vy, "tab:green"),
+        ("vz", col("cmd_vz_mps"), col("odom_vz_mps"), "tab:red"),
+    ):
+        ax.plot(t, cmd, color=colour, ls="--", lw=1, label=f"{name} commanded")
+        ax.plot(t, act, color=colour, lw=1.5, label=f"{name} odometry")
+    ax.set_title("velocity in the heading frame")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("m/s")
+    ax.legend(fontsize=7, ncol=2)
+
+    ax = axes[1, 1]
+    ax.plot(t, col("mission_feature_error_norm"), color="tab:purple")
+    ax.set_title("IBVS feature error ||s - s*|| (normalized)")
+    ax.set_xlabel("t (s)")
+
+    ax = axes[2, 0]
+    if "mission_state" in df:
+        codes = df["mission_state"].map({st: i for i, st in enumerate(_STATE_ORDER)})
+        ax.step(t, codes, where="post", color="k")
+        ax.set_yticks(range(len(_STATE_ORDER)), _STATE_ORDER)
+    ax.set_title("mission state")
+    ax.set_xlabel("t (s)")
+
+    ax = axes[2, 1]
+    for name in ("down", "left", "right"):
+        ax.plot(t, col(f"laser_{name}_m"), lw=1, label=f"laser {name}")
+    ax.set_title("lidar ranges")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("m")
+    ax.legend(fontsize=8)
+
+    fig.suptitle(title)
+    fig.tight_layout()
+    p = Path(path)
+    fig.savefig(p, dpi=90)
+    plt.close(fig)
+    return p
