@@ -85,7 +85,7 @@ class ScriptedAutopilot:
     state: PeerState = field(default_factory=PeerState)
     setpoints: list[ReceivedSetpoint] = field(default_factory=list)
     commands: list[tuple[float, int, tuple[float, ...]]] = field(default_factory=list)
-    sent_positions: list[tuple[float, float, float]] = field(default_factory=list)
+    sent_positions: list[tuple[float, float, float, float]] = field(default_factory=list)
     raw_sent: list[tuple[str, bytes]] = field(default_factory=list)
     record_raw: bool = False
     param_value: float = 3.0
@@ -156,7 +156,7 @@ class ScriptedAutopilot:
         tb = self._boot_ms()
         self._send("LOCAL_POSITION_NED",
                    mav.local_position_ned_encode(tb, st.n, st.e, st.d, st.vn, st.ve, st.vd))
-        self.sent_positions.append((st.n, st.e, st.d))
+        self.sent_positions.append((time.monotonic(), st.n, st.e, st.d))
         self._send("ATTITUDE", mav.attitude_encode(tb, 0.0, 0.0, st.yaw, 0.0, 0.0, st.yaw_rate))
 
     def _sensors(self) -> None:
