@@ -18,10 +18,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")
-from pymavlink import mavutil  # noqa: E402
+from pymavlink import mavutil
 
-from deckland.adapters.mavlink import ids  # noqa: E402
-from deckland.adapters.mavlink.dialect import px4_custom_mode  # noqa: E402
+from deckland.adapters.mavlink import ids
+from deckland.adapters.mavlink.dialect import px4_custom_mode
 
 PX4_OFFBOARD = px4_custom_mode(6)
 PX4_POSCTL = px4_custom_mode(3)

@@ -17,20 +17,21 @@ import pytest
 
 pytest.importorskip("pymavlink")
 
-from mavlink_peer import PX4_LOITER, PX4_POSCTL, PeerState, ScriptedAutopilot  # noqa: E402
+import itertools
 
-from deckland.adapters.fly_connect import build_mission  # noqa: E402
-from deckland.adapters.mavlink import ids  # noqa: E402
-from deckland.adapters.mavlink.dialect import Autopilot  # noqa: E402
-from deckland.adapters.mavlink.link import MavlinkConnectionError, MavlinkLink  # noqa: E402
-from deckland.adapters.mavlink.safety import ReleaseReason, SupervisorState  # noqa: E402
-from deckland.adapters.mavlink.session import (  # noqa: E402
+from deckland.adapters.fly_connect import build_mission
+from deckland.adapters.mavlink import ids
+from deckland.adapters.mavlink.dialect import Autopilot
+from deckland.adapters.mavlink.link import MavlinkConnectionError, MavlinkLink
+from deckland.adapters.mavlink.safety import ReleaseReason, SupervisorState
+from deckland.adapters.mavlink.session import (
     FlightSession,
     SessionConfig,
     SessionOutcome,
     SessionResult,
 )
-from deckland.adapters.site import SiteConfig  # noqa: E402
+from deckland.adapters.site import SiteConfig
+from mavlink_peer import PX4_LOITER, PX4_POSCTL, PeerState, ScriptedAutopilot
 
 
 def free_udp_port() -> int:
@@ -147,7 +148,7 @@ def test_px4_streams_setpoints_then_engages_in_offboard(flights: list[Flight]) -
     assert len(sps) > 40
     assert {s.type_mask for s in sps} == {ids.TYPE_MASK_VELOCITY_YAW_RATE}
     assert {s.frame for s in sps} == {ids.MAV_FRAME_LOCAL_NED}
-    gaps = [b.t_s - a.t_s for a, b in zip(sps, sps[1:], strict=False)]
+    gaps = [b.t_s - a.t_s for a, b in itertools.pairwise(sps)]
     assert max(gaps) < 0.1  # never below 10 Hz
     rate = (len(sps) - 1) / (sps[-1].t_s - sps[0].t_s)
     assert 25.0 < rate < 35.0  # the control rate

@@ -21,10 +21,10 @@ import pytest
 
 pytest.importorskip("pymavlink")
 
-from test_fly_connect_link import Flight, flights, start_flight  # noqa: E402, F401
+from test_fly_connect_link import Flight, flights, start_flight  # noqa: F401
 
-from deckland.adapters.mavlink.safety import ReleaseReason  # noqa: E402
-from deckland.adapters.mavlink.session import SessionResult  # noqa: E402
+from deckland.adapters.mavlink.safety import ReleaseReason
+from deckland.adapters.mavlink.session import SessionResult
 
 KEY = bytes(range(32))
 WRONG_KEY = bytes(range(1, 33))

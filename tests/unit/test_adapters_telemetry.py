@@ -12,21 +12,21 @@ import pytest
 pytest.importorskip("pymavlink")
 os.environ.setdefault("MAVLINK20", "1")
 
-from deckland.adapters.mavlink.dialect import Dialect, FlightMode, px4_custom_mode  # noqa: E402
-from deckland.adapters.mavlink.link import Received, require_mavutil  # noqa: E402
-from deckland.adapters.mavlink.safety import (  # noqa: E402
+from deckland.adapters.mavlink.dialect import Dialect, FlightMode, px4_custom_mode
+from deckland.adapters.mavlink.link import Received, require_mavutil
+from deckland.adapters.mavlink.safety import (
     Output,
     ReleaseReason,
     SafetySupervisor,
     SupervisorState,
     VehicleStatus,
 )
-from deckland.adapters.mavlink.telemetry import (  # noqa: E402
+from deckland.adapters.mavlink.telemetry import (
     LaserMapping,
     TelemetryConfig,
     TelemetryState,
 )
-from deckland.adapters.site import SiteConfig, load_fly_config  # noqa: E402
+from deckland.adapters.site import SiteConfig, load_fly_config
 
 
 def _mav():  # type: ignore[no-untyped-def]
@@ -131,7 +131,7 @@ def test_site_toml(tmp_path: Path) -> None:
     p = tmp_path / "m.toml"
     p.write_text("[site]\nhover_north_m = 3.0\nhover_east_m = 4.0\nroad_course_deg = 90.0\n"
                  "[servo]\nibvs_gain = 2.0\n")
-    mission, site = load_fly_config(p)
+    mission, _site = load_fly_config(p)
     assert mission.hover_point_w_m == (4.0, 3.0)
     assert mission.road_direction_rad == pytest.approx(0.0, abs=1e-12)  # east
     assert mission.ibvs_gain == 2.0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from pathlib import Path
@@ -89,7 +90,7 @@ def test_file_source_newest_frame_then_camera_stops(tmp_path: Path) -> None:
                 break
             time.sleep(0.03)  # a slow consumer: it gets the newest, skipping the others
         assert seen and seen[-1].seq == 12
-        assert all(b.seq > a.seq and b.t_s >= a.t_s for a, b in zip(seen, seen[1:], strict=False))
+        assert all(b.seq > a.seq and b.t_s >= a.t_s for a, b in itertools.pairwise(seen))
         assert len(seen) < 12  # some frames were skipped, never queued
         assert seen[0].image.shape == (48, 64) and seen[0].image.dtype == np.uint8
         # the stream ended: no frame reaches the mission any more
