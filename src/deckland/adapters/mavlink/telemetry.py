@@ -199,7 +199,7 @@ class TelemetryState:
             return True
         key = (mtype, int(getattr(msg, "id", 0)) if mtype == "DISTANCE_SENSOR" else 0)
         last = self._boot.get(key)
-        if last is not None and boot_s <= last:
+        if last is not None and boot_s < last:
             if last - boot_s > self.config.reboot_jump_s:
                 self.counters.reboots += 1
                 _LOG.warning(
