@@ -168,3 +168,27 @@ def test_supervisor_rules() -> None:
     assert ap.step(_status(0.2, FlightMode.MANUAL)).output is Output.NOTHING
     assert ap.reason is ReleaseReason.PILOT_MODE_CHANGE
     assert ap.step(_status(0.3)).output is Output.NOTHING  # never re-engages
+
+
+def test_signing_key_file(tmp_path: Path) -> None:
+    from deckland.adapters.mavlink.link import load_signing_key
+
+    raw = tmp_path / "raw.key"
+    raw.write_bytes(bytes(range(32)))
+    assert load_signing_key(raw) == bytes(range(32))
+    hexed = tmp_path / "hex.key"
+    hexed.write_text(bytes(range(32)).hex() + "\n")
+    assert load_signing_key(hexed) == bytes(range(32))
+    bad = tmp_path / "bad.key"
+    bad.write_text("too short")
+    with pytest.raises(ValueError, match="32 raw bytes or 64 hex"):
+        load_signing_key(bad)
+
+
+def test_companion_options_need_connect(capsys: pytest.CaptureFixture[str]) -> None:
+    from deckland.cli import main
+
+    assert main(["fly", "--camera", "0", "--no-video"]) == 2
+    assert "--camera: only with --connect URL" in capsys.readouterr().err
+    assert main(["fly", "--connect", "udpin:127.0.0.1:9", "--family", "x"]) == 2
+    assert "not with --connect" in capsys.readouterr().err

@@ -45,7 +45,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="velocity-set-point response of the simulated autopilot (default m100)",
     )
     p.add_argument(
-        "--duration-s", type=float, help="simulated time limit, s (default: room for one retry)"
+        "--duration-s", type=float,
+        help="time limit, s: simulated (default: room for one retry); with --connect the wall "
+             "clock (default: until landed or released)",
     )
     p.add_argument("--out", type=Path, default=Path("runs/fly"), help="output folder")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
