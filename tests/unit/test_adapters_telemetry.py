@@ -192,3 +192,17 @@ def test_companion_options_need_connect(capsys: pytest.CaptureFixture[str]) -> N
     assert "--camera: only with --connect URL" in capsys.readouterr().err
     assert main(["fly", "--connect", "udpin:127.0.0.1:9", "--family", "x"]) == 2
     assert "not with --connect" in capsys.readouterr().err
+
+
+def test_non_finite_telemetry_is_dropped_and_counted() -> None:
+    mav = _mav()
+    tel = TelemetryState(Dialect.from_heartbeat(12))
+    tel.ingest(Received(1.0, _decoded(mav, mav.local_position_ned_encode(10, 1, 2, -3, 0, 0, 0))))
+    tel.ingest(Received(1.0, _decoded(mav, mav.attitude_encode(10, 0, 0, 0, 0, 0, 0))))
+    tel.ingest(Received(1.01, _decoded(mav, mav.local_position_ned_encode(
+        20, math.nan, 2, -3, 0, 0, 0))))
+    tel.ingest(Received(1.01, _decoded(mav, mav.attitude_encode(20, math.inf, 0, 0, 0, 0, 0))))
+    assert tel.counters.bad_values == 2
+    od = tel.odometry(1.02)
+    assert od is not None and np.all(np.isfinite(od.position_w_m))
+    np.testing.assert_allclose(od.position_w_m, [2.0, 1.0, 3.0])
