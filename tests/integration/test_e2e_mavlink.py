@@ -87,9 +87,10 @@ def test_sim_vehicle_and_companion_land(dialect: str, tmp_path: Path) -> None:
     ttl = [r["companion"]["time_to_land_s"] for r in runs
            if r["vehicle"]["outcome"] == "landed" and r["companion"]["time_to_land_s"] is not None]
     table = [(r["seed"], r["vehicle"]["outcome"], r["companion"]["outcome"],
+              r["companion"]["release_reason"], r["companion"]["mission_state"],
               r["companion"]["time_to_land_s"], r["vehicle"]["time_to_land_s"]) for r in runs]
-    print(f"{dialect}: (seed, vehicle outcome, companion outcome, companion ttl, truth ttl)",
-          table)
+    print(f"{dialect}: (seed, vehicle outcome, companion outcome, release reason, mission "
+          "state, companion ttl, truth ttl)", table)
     assert "crashed" not in outcomes, table
     assert outcomes.count("landed") >= 4, table
     # the companion agrees with the vehicle's truth about every landing it reports
