@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -56,8 +57,7 @@ class SessionOptions:
     out: Path | None
 
 
-def make_autopilot(spec: DialectSpec, world_start: StartMode, world: VehicleWorld | None = None
-                   ) -> Autopilot:
+def make_autopilot(spec: DialectSpec, world_start: StartMode) -> Autopilot:
     """The autopilot core for a start mode (hovering: armed, in position hold)."""
     if world_start is StartMode.HOVERING:
         return Autopilot(spec, armed=True, mode=FlightMode.HOLD)
@@ -73,6 +73,7 @@ def run_session(setup: TrialSetup, seed: int, opts: SessionOptions,
         ValueError: If a server cannot be opened (naming the option).
     """
     start = StartMode(opts.start)
+    cpu0 = time.process_time()
     camera = MjpegServer(opts.camera_url) if opts.camera_url is not None else None
     link: MavlinkLink | None = None
     try:
@@ -99,7 +100,7 @@ def run_session(setup: TrialSetup, seed: int, opts: SessionOptions,
             world = VehicleWorld(setup, seed, ap, start=start, frame_sink=sink,
                                  frame_wanted=wanted)
             if start is StartMode.HOVERING:
-                ap._hold = world.estimated_state().position_ned_m
+                ap.hold_here(world.estimated_state())
             if camera is not None:
                 camera.start()
             server = SimVehicleServer(world, ap, link,
@@ -113,6 +114,8 @@ def run_session(setup: TrialSetup, seed: int, opts: SessionOptions,
             camera.close()
     summary = world.summary(wall)
     report["frames_rendered"] = world.frames_rendered
+    report["cpu_s"] = time.process_time() - cpu0  # all threads (loop, camera server)
+    report["cpu_fraction_of_core"] = report["cpu_s"] / wall if wall > 0 else math.nan
     report["end"] = world.end.value if world.end is not None else None
     if opts.out is not None:
         opts.out.mkdir(parents=True, exist_ok=True)
