@@ -251,3 +251,50 @@ def test_arm_rejected_with_arm_and_takeoff_aborts(flights: list[Flight]) -> None
     assert res.reason is ReleaseReason.COMMAND_REJECTED and "ARM" in res.detail
     assert not peer.state.armed
     assert ids.MAV_CMD_NAV_TAKEOFF not in {c for _, c, _ in peer.commands}
+
+
+class _TouchdownPilot:
+    """Flies forward for a few ticks, then reports touchdown (the mission's motors_off)."""
+
+    def __init__(self, ticks: int = 15) -> None:
+        self.n = 0
+        self.ticks = ticks
+
+    def update(self, observation: Any) -> Any:
+        from deckland.messages import Command, VelocityCommand
+
+        self.n += 1
+        return Command(VelocityCommand(1.0, 0.0, 0.0, 0.0, motors_off=self.n > self.ticks))
+
+
+@pytest.mark.parametrize(("px4", "refuse_disarm"), [(True, False), (False, False), (True, True),
+                                                   (False, True)])
+def test_touchdown_stops_the_motors(px4: bool, refuse_disarm: bool) -> None:
+    port = free_udp_port()
+    link = MavlinkLink(f"udpin:127.0.0.1:{port}")
+    acks = {ids.MAV_CMD_COMPONENT_ARM_DISARM: ids.MAV_RESULT_DENIED} if refuse_disarm else {}
+    peer = ScriptedAutopilot(f"udpout:127.0.0.1:{port}", px4=px4, ack_results=acks).start()
+    try:
+        lock, initial = link.wait_for_autopilot(3.0)
+        session = FlightSession(link, lock, _TouchdownPilot(), initial=initial,
+                                config=SessionConfig(duration_s=6.0))
+        res = session.run()
+        time.sleep(0.1)
+    finally:
+        peer.stop()
+        link.close()
+    arm = [p for _, c, p in peer.commands if c == ids.MAV_CMD_COMPONENT_ARM_DISARM]
+    assert arm and arm[0][:2] == (0.0, 21196.0)  # forced disarm at touchdown
+    t_td = min(t for t, c, _ in peer.commands if c == ids.MAV_CMD_COMPONENT_ARM_DISARM)
+    assert not peer.setpoints_after(t_td + 0.05)  # no set-point after touchdown
+    if not refuse_disarm:
+        assert res.outcome is SessionOutcome.LANDED and res.disarm_observed
+    else:
+        # the fallback: PX4 NAV_LAND (the peer disarms on it), ArduPilot LAND mode
+        cmds = [(c, p) for _, c, p in peer.commands]
+        if px4:
+            assert any(c == ids.MAV_CMD_NAV_LAND for c, _ in cmds)
+            assert res.outcome is SessionOutcome.LANDED
+        else:
+            assert (ids.MAV_CMD_DO_SET_MODE, (1.0, 9.0, 0.0, 0.0, 0.0, 0.0, 0.0)) in [
+                (c, tuple(p)) for c, p in cmds]

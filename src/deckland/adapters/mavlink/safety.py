@@ -17,8 +17,8 @@ to; the pilot's mode change always wins"):
   GUID_TIMEOUT). Telemetry back within that time resumes the mission.
 * Disarming while engaged releases; a rejected command releases (the session then requests
   position hold).
-* ``LANDING`` after the mission's touchdown: no set-points, the dialect's land-and-disarm runs;
-  ``DONE`` once disarmed.
+* ``LANDING`` after the mission's touchdown: no set-points, the motors are stopped (forced
+  disarm; the dialect's LAND if that is refused); ``DONE`` once disarmed.
 """
 
 from __future__ import annotations
@@ -162,11 +162,11 @@ class SafetySupervisor:
         _LOG.warning("deckland stops commanding: %s (%s)", reason.value, detail)
 
     def start_landing(self, t_s: float) -> None:
-        """The mission commanded touchdown: set-points stop, land-and-disarm follows."""
+        """The mission commanded touchdown: set-points stop, the motors are stopped."""
         if self.state in (SupervisorState.ENGAGED, SupervisorState.HOLDING):
             self.state = SupervisorState.LANDING
             self._landing_since_s = t_s
-            _LOG.info("touchdown: land-and-disarm")
+            _LOG.info("touchdown: stopping the motors")
 
     def takeoff_done(self) -> None:
         """The take-off sequence put the vehicle in the companion mode, hovering."""

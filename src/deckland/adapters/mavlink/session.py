@@ -10,7 +10,7 @@ comes; set-points therefore never fall below ``1 / (period + grace)``, 17 Hz at 
 3. if the mission flies: build the :class:`~deckland.messages.Observation` (newest camera frame
    paired with the gimbal angles at its capture time), run the mission, convert its heading-
    frame command to a LOCAL_NED set-point with the current yaw, send it and the gimbal pitch;
-   the mission's ``motors_off`` starts the dialect's land-and-disarm;
+   the mission's ``motors_off`` forces the disarm (the dialect's LAND as the fallback);
 4. record one log row.
 """
 
@@ -240,11 +240,12 @@ class FlightSession:
 
     def _on_command_failure(self, pc: PendingCommand) -> None:
         self.rejected.append(f"{pc.label}: {pc.status.value} (MAV_RESULT {pc.result})")
-        if pc.label in ("NAV_LAND", "force disarm") and not self._land_fallback_used:
+        if pc.label == "force disarm" and not self._land_fallback_used:
             self._land_fallback_used = True
             if self.dialect.is_px4:
-                self.commander.command(ids.MAV_CMD_COMPONENT_ARM_DISARM,
-                                       (0.0, ids.FORCE_DISARM_MAGIC), label="force disarm")
+                self.commander.command(ids.MAV_CMD_NAV_LAND, (0.0, 0.0, 0.0, math.nan, math.nan,
+                                                              math.nan, math.nan),
+                                       label="NAV_LAND")
             else:
                 self.commander.command(ids.MAV_CMD_DO_SET_MODE, self.dialect.land_mode_params(),
                                        label="DO_SET_MODE LAND")
@@ -348,12 +349,15 @@ class FlightSession:
         return not self.supervisor.state.terminal
 
     def _land(self) -> None:
-        if self.dialect.is_px4:
-            self.commander.command(ids.MAV_CMD_NAV_LAND, (0.0, 0.0, 0.0, math.nan, math.nan,
-                                                          math.nan, math.nan), label="NAV_LAND")
-        else:
-            self.commander.command(ids.MAV_CMD_COMPONENT_ARM_DISARM,
-                                   (0.0, ids.FORCE_DISARM_MAGIC), label="force disarm")
+        """Motors off on the deck: a forced disarm (the mission's ``motors_off``).
+
+        Both dialects: the autopilot's own LAND (PX4 AUTO.LAND, ArduPilot LAND) holds the
+        vehicle over the *ground* while it descends, so on a moving deck it drags the vehicle off
+        (measured: a crash in 1 of 5 PX4 flights on sim-vehicle with NAV_LAND). LAND is the
+        fallback when the disarm is refused.
+        """
+        self.commander.command(ids.MAV_CMD_COMPONENT_ARM_DISARM, (0.0, ids.FORCE_DISARM_MAGIC),
+                               label="force disarm")
 
     def _record(self, row: dict[str, Any], obs: Observation, cmd: Command | None, sp: Any,
                 latency_ms: float) -> None:
