@@ -12,6 +12,7 @@ from deckland.eval.campaign import DaskExecutor, Executor, LocalExecutor, run_ca
 from deckland.eval.report import campaign_summary, write_campaign_report
 from deckland.eval.scenarios import FAMILIES, family_names
 from deckland.eval.trial import Method, ScenarioTrial
+from deckland.sim.velocity_response import VelocityResponse, parse_velocity_response
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -30,6 +31,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--trials", type=int, required=True, help="number of trials (>= 1)")
     p.add_argument("--seed", type=int, default=0, help="campaign seed (default 0)")
     p.add_argument("--method", choices=[m.value for m in Method], default="ibvs")
+    p.add_argument(
+        "--autopilot-response",
+        metavar="{m100,px4,ardupilot}",
+        default="m100",
+        help="velocity-set-point response of the simulated autopilot (default m100)",
+    )
     where = p.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, help="local worker processes (default: all cores)")
     where.add_argument("--scheduler", help="Dask scheduler address, e.g. tcp://127.0.0.1:8786")
@@ -51,6 +58,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--trials: must be >= 1, got {args.trials}")
     if args.seed < 0:
         raise ValueError(f"--seed: must be >= 0, got {args.seed}")
+    parse_velocity_response(args.autopilot_response, "--autopilot-response")
     if args.duration_s is not None and not args.duration_s > 0:
         raise ValueError(f"--duration-s: must be > 0, got {args.duration_s}")
     executor: Executor
@@ -62,8 +70,13 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(f"--workers: must be >= 1, got {workers}")
         executor = LocalExecutor(workers)
     out: Path = args.out or Path("runs") / f"campaign-{args.family}-{args.method}"
-    fn = ScenarioTrial(args.family, args.method, args.duration_s)
-    manifest = {"family": args.family, "method": args.method, "duration_s": args.duration_s}
+    response = parse_velocity_response(args.autopilot_response, "--autopilot-response")
+    fn = ScenarioTrial(args.family, args.method, args.duration_s, response.value)
+    manifest: dict[str, object] = {
+        "family": args.family, "method": args.method, "duration_s": args.duration_s
+    }
+    if response is not VelocityResponse.M100:  # (older campaign folders stay resumable)
+        manifest["velocity_response"] = response.value
     bar = ProgressBar(f"campaign {args.family}/{args.method}", enabled=not args.json)
     df = run_campaign(fn, args.trials, args.seed, out, manifest, executor, bar.count)
     title = (

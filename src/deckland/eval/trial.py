@@ -383,12 +383,16 @@ class ScenarioTrial:
     family: str
     method: str = Method.IBVS.value
     duration_s: float | None = None
+    velocity_response: str = "m100"
 
     def __call__(self, trial: int, seed: int) -> dict[str, Any]:
         """Run one trial of the campaign."""
         from deckland.eval.scenarios import sample_scenario
 
         scenario = sample_scenario(self.family, seed)
-        setup = build_setup(load_sim_config(**scenario.sim_overrides()))
+        overrides = scenario.sim_overrides()
+        if self.velocity_response != "m100":
+            overrides["multirotor__velocity_response"] = self.velocity_response
+        setup = build_setup(load_sim_config(**overrides))
         run = run_trial(setup, seed, Method(self.method), duration_s=self.duration_s)
         return {"method": self.method, **scenario.as_row(), **run.result.as_row()}

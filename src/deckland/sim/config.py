@@ -23,6 +23,7 @@ from typing import Any
 from deckland._validate import finite_float, non_negative_float, positive_float
 from deckland.camera import PinholeCamera
 from deckland.sim.deck import DeckGeometry
+from deckland.sim.velocity_response import VelocityResponse, parse_velocity_response
 
 
 def _pos(obj: Any, name: str) -> None:
@@ -146,7 +147,11 @@ class GimbalMode(Enum):
 
 @dataclass(frozen=True)
 class MultirotorConfig:
-    """DJI Matrice 100 class vehicle flown in SDK velocity mode (paper Table 1)."""
+    """DJI Matrice 100 class vehicle flown in SDK velocity mode (paper Table 1).
+
+    ``velocity_response`` selects how the velocity set-point is shaped before the loop:
+    ``m100`` (default, none), ``px4`` or ``ardupilot`` (see :mod:`deckland.sim.velocity_response`).
+    """
 
     SECTION: typing.ClassVar[str] = "multirotor"
     mass_kg: float = 2.4
@@ -168,8 +173,11 @@ class MultirotorConfig:
     leg_half_span_m: float = 0.22
     leg_depth_m: float = 0.25
     body_radius_m: float = 0.5
+    velocity_response: VelocityResponse = VelocityResponse.M100
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "velocity_response", parse_velocity_response(
+            self.velocity_response, "multirotor.velocity_response"))
         for n in ("mass_kg", "max_horizontal_speed_mps", "max_vertical_speed_mps",
                   "max_yaw_rate_radps", "max_vertical_accel_mps2", "max_jerk_mps3",
                   "velocity_gain_per_s", "attitude_tau_s", "yaw_tau_s", "leg_half_span_m",

@@ -4,7 +4,8 @@ Multirotor (DJI Matrice 100 class, paper Table 1) as its flight controller flies
 velocity mode:
 
 1. the set-point ``(vx, vy, vz, yaw_rate)`` in the heading frame ``H`` is clamped to the speed
-   limits and rotated to ENU with the current yaw;
+   limits and rotated to ENU with the current yaw, then shaped as the configured autopilot
+   does (``velocity_response``: PX4 or ArduPilot presets; none for the M100 default);
 2. a P velocity loop plus a disturbance observer (the flight controller's integral action)
    gives the desired acceleration, clamped to the tilt limit horizontally
    (``(g + a_z) tan(max_tilt)``) and ``max_vertical_accel_mps2`` vertically, then shaped by a jerk
@@ -28,6 +29,7 @@ from deckland._validate import FloatArray
 from deckland.frames import rot_y, rot_z, rpy_from_rotation
 from deckland.messages import GimbalAngles
 from deckland.sim.config import GimbalConfig, GimbalMode, MultirotorConfig, WindConfig
+from deckland.sim.velocity_response import make_shaper
 
 GRAVITY_MPS2 = 9.80665
 
@@ -92,6 +94,7 @@ class Multirotor:
         self.yaw_rate = 0.0
         self.motors_off = False
         self._tan_tilt = math.tan(cfg.max_tilt_rad)
+        self._shaper = make_shaper(cfg.velocity_response)
 
     def state(self) -> MultirotorState:
         """Current truth state."""
@@ -127,6 +130,8 @@ class Multirotor:
         wz = max(-c.max_yaw_rate_radps, min(c.max_yaw_rate_radps, wz))
         cy, sy = math.cos(self.yaw), math.sin(self.yaw)
         sp = (cy * vx - sy * vy, sy * vx + cy * vy, vz)
+        if self._shaper is not None:  # autopilot preset (px4, ardupilot): shaped set-point
+            sp = self._shaper.shape(sp, dt_s, c.velocity_gain_per_s)
         # 2. P velocity loop plus a disturbance observer (drag, wind: the flight controller's
         #    integral action without transient wind-up), accel and jerk limits
         a_h_lim = g * self._tan_tilt
