@@ -7,12 +7,13 @@ import json
 import os
 from pathlib import Path
 
+from deckland.commands._onboard import add_onboard_arguments, onboard_options
 from deckland.commands._progress import ProgressBar
 from deckland.eval.campaign import DaskExecutor, Executor, LocalExecutor, run_campaign
 from deckland.eval.report import campaign_summary, write_campaign_report
 from deckland.eval.scenarios import FAMILIES, family_names
 from deckland.eval.trial import Method, ScenarioTrial
-from deckland.sim.velocity_response import VelocityResponse, parse_velocity_response
+from deckland.sim.velocity_response import VelocityResponse
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -31,12 +32,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--trials", type=int, required=True, help="number of trials (>= 1)")
     p.add_argument("--seed", type=int, default=0, help="campaign seed (default 0)")
     p.add_argument("--method", choices=[m.value for m in Method], default="ibvs")
-    p.add_argument(
-        "--autopilot-response",
-        metavar="{m100,px4,ardupilot}",
-        default="m100",
-        help="velocity-set-point response of the simulated autopilot (default m100)",
-    )
+    add_onboard_arguments(p)
     where = p.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, help="local worker processes (default: all cores)")
     where.add_argument("--scheduler", help="Dask scheduler address, e.g. tcp://127.0.0.1:8786")
@@ -58,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--trials: must be >= 1, got {args.trials}")
     if args.seed < 0:
         raise ValueError(f"--seed: must be >= 0, got {args.seed}")
-    parse_velocity_response(args.autopilot_response, "--autopilot-response")
+    onboard = onboard_options(args)
     if args.duration_s is not None and not args.duration_s > 0:
         raise ValueError(f"--duration-s: must be > 0, got {args.duration_s}")
     executor: Executor
@@ -70,13 +66,22 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(f"--workers: must be >= 1, got {workers}")
         executor = LocalExecutor(workers)
     out: Path = args.out or Path("runs") / f"campaign-{args.family}-{args.method}"
-    response = parse_velocity_response(args.autopilot_response, "--autopilot-response")
-    fn = ScenarioTrial(args.family, args.method, args.duration_s, response.value)
+    fn = ScenarioTrial(
+        args.family, args.method, args.duration_s, onboard.velocity_response.value,
+        onboard.compute_latency_s, onboard.compute_slowdown, onboard.compensate_latency,
+    )
     manifest: dict[str, object] = {
         "family": args.family, "method": args.method, "duration_s": args.duration_s
     }
-    if response is not VelocityResponse.M100:  # (older campaign folders stay resumable)
-        manifest["velocity_response"] = response.value
+    # only non-default options enter the manifest (older campaign folders stay resumable)
+    if onboard.velocity_response is not VelocityResponse.M100:
+        manifest["velocity_response"] = onboard.velocity_response.value
+    if onboard.compute_latency_s > 0.0:
+        manifest["compute_latency_s"] = onboard.compute_latency_s
+    if onboard.compute_slowdown is not None:
+        manifest["compute_slowdown"] = onboard.compute_slowdown
+    if not onboard.compensate_latency:
+        manifest["compensate_latency"] = False
     bar = ProgressBar(f"campaign {args.family}/{args.method}", enabled=not args.json)
     df = run_campaign(fn, args.trials, args.seed, out, manifest, executor, bar.count)
     title = (

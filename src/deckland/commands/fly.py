@@ -6,13 +6,14 @@ import argparse
 import json
 from pathlib import Path
 
+from deckland.commands._onboard import add_onboard_arguments, onboard_options
 from deckland.commands._progress import ProgressBar
 from deckland.eval.flight_report import write_log, write_report_png, write_video
 from deckland.eval.scenarios import sample_scenario
-from deckland.eval.trial import Method, build_setup, run_trial
+from deckland.eval.trial import Method, build_setup, run_trial, with_onboard_options
 from deckland.mission.config import MissionConfig, load_mission_config
 from deckland.sim.config import load_sim_config
-from deckland.sim.velocity_response import parse_velocity_response
+from deckland.sim.velocity_response import VelocityResponse
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -35,11 +36,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     p.add_argument("--seed", type=int, default=0, help="trial seed (default 0)")
     p.add_argument("--method", choices=[m.value for m in Method], default="ibvs")
-    p.add_argument(
-        "--autopilot-response",
-        metavar="{m100,px4,ardupilot}",
-        help="velocity-set-point response of the simulated autopilot (default m100)",
-    )
+    add_onboard_arguments(p)
     p.add_argument(
         "--duration-s", type=float, help="simulated time limit, s (default: room for one retry)"
     )
@@ -60,12 +57,15 @@ def run(args: argparse.Namespace) -> int:
         if not 0.0 <= args.speed_kmh <= 50.0:
             raise ValueError(f"--speed-kmh: must be in [0, 50], got {args.speed_kmh}")
         overrides["truck__speed_mps"] = args.speed_kmh / 3.6
-    if args.autopilot_response is not None:
-        overrides["multirotor__velocity_response"] = parse_velocity_response(
-            args.autopilot_response, "--autopilot-response")
+    onboard = onboard_options(args)
+    if onboard.velocity_response is not VelocityResponse.M100:
+        overrides["multirotor__velocity_response"] = onboard.velocity_response
     sim = load_sim_config(args.config, **overrides)
     mission = load_mission_config(args.mission) if args.mission else MissionConfig()
-    setup = build_setup(sim, mission)
+    setup = with_onboard_options(
+        build_setup(sim, mission),
+        onboard.compute_latency_s, onboard.compute_slowdown, onboard.compensate_latency,
+    )
     bar = ProgressBar("flying", enabled=not args.json)
     run_ = run_trial(
         setup,

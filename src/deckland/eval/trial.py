@@ -16,7 +16,7 @@ import dataclasses
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from enum import Enum
 from typing import Any
 
@@ -25,7 +25,13 @@ import pandas as pd
 
 from deckland.messages import Command, DeckDetection, Observation
 from deckland.mission.config import MissionConfig
-from deckland.mission.controller import MissionController, MissionPilot, MissionState
+from deckland.mission.controller import (
+    DeckTrackerLike,
+    MissionController,
+    MissionPilot,
+    MissionState,
+)
+from deckland.mission.onboard import ComputeLatencyTracker, ComputeModel
 from deckland.sim.config import SimConfig, load_sim_config
 from deckland.sim.contact import ContactOutcome
 from deckland.sim.knowledge import static_knowledge
@@ -58,11 +64,13 @@ class TrialSetup:
         sim: Simulator configuration (truth side).
         mission: Mission configuration (what the UAV knows before take-off).
         hover_s_m: Arc length of the hover point on the track, metres.
+        compute: Onboard compute-time model of the detector (none by default).
     """
 
     sim: SimConfig
     mission: MissionConfig
     hover_s_m: float
+    compute: ComputeModel = field(default_factory=ComputeModel)
 
 
 @dataclass(frozen=True)
@@ -196,14 +204,35 @@ def build_setup(
         max_horizontal_speed_mps=know.max_horizontal_speed_mps,
         max_vertical_speed_mps=know.max_vertical_speed_mps,
         max_yaw_rate_radps=know.max_yaw_rate_radps,
+        velocity_response_tau_s=know.velocity_response_tau_s,
+        velocity_response_gain=know.velocity_response_gain,
     )
     return TrialSetup(sim=sim, mission=mission_cfg, hover_s_m=float(hover_s))
+
+
+def with_onboard_options(
+    setup: TrialSetup,
+    compute_latency_s: float = 0.0,
+    compute_slowdown: float | None = None,
+    compensate_latency: bool = True,
+) -> TrialSetup:
+    """``setup`` with an onboard compute-time model and the latency compensation switched.
+
+    Raises:
+        ValueError: On a negative latency, a slowdown below 1, or both given (the message
+            names the option).
+    """
+    compute = ComputeModel(compute_latency_s, compute_slowdown)
+    if compute == setup.compute and compensate_latency == setup.mission.compensate_latency:
+        return setup
+    mission = dataclasses.replace(setup.mission, compensate_latency=compensate_latency)
+    return dataclasses.replace(setup, mission=mission, compute=compute)
 
 
 class RecordingTracker:
     """Wraps a deck tracker and keeps every detection it returns (for overlays and logs)."""
 
-    def __init__(self, inner: DeckTracker) -> None:
+    def __init__(self, inner: DeckTrackerLike) -> None:
         self.inner = inner
         self.detections: list[DeckDetection] = []
 
@@ -213,6 +242,11 @@ class RecordingTracker:
         if det is not None:
             self.detections.append(det)
         return det
+
+    @property
+    def pending(self) -> bool:
+        """Whether the wrapped tracker's last None meant "no result yet" (a busy detector)."""
+        return bool(getattr(self.inner, "pending", False))
 
     def reset(self) -> None:
         """Reset the wrapped tracker (recorded detections are kept)."""
@@ -271,7 +305,10 @@ def default_duration_s(setup: TrialSetup, lead_time_s: float = 9.0) -> float:
 def make_mission(setup: TrialSetup, method: Method) -> tuple[MissionController, RecordingTracker]:
     """The landing controller for ``method`` with a recording deck tracker."""
     know = static_knowledge(setup.sim)
-    tracker = RecordingTracker(DeckTracker())
+    inner: DeckTrackerLike = DeckTracker()
+    if setup.compute.active:
+        inner = ComputeLatencyTracker(inner, setup.compute)
+    tracker = RecordingTracker(inner)
     if method is Method.IBVS:
         return MissionController(setup.mission, know.camera, know.b_t_c_m, tracker), tracker
     if method is Method.PBVS:
@@ -384,6 +421,9 @@ class ScenarioTrial:
     method: str = Method.IBVS.value
     duration_s: float | None = None
     velocity_response: str = "m100"
+    compute_latency_s: float = 0.0
+    compute_slowdown: float | None = None
+    compensate_latency: bool = True
 
     def __call__(self, trial: int, seed: int) -> dict[str, Any]:
         """Run one trial of the campaign."""
@@ -393,6 +433,9 @@ class ScenarioTrial:
         overrides = scenario.sim_overrides()
         if self.velocity_response != "m100":
             overrides["multirotor__velocity_response"] = self.velocity_response
-        setup = build_setup(load_sim_config(**overrides))
+        setup = with_onboard_options(
+            build_setup(load_sim_config(**overrides)),
+            self.compute_latency_s, self.compute_slowdown, self.compensate_latency,
+        )
         run = run_trial(setup, seed, Method(self.method), duration_s=self.duration_s)
         return {"method": self.method, **scenario.as_row(), **run.result.as_row()}

@@ -28,6 +28,7 @@ from deckland._validate import (
 from deckland.control.estimator import EstimatorConfig
 from deckland.control.gimbal import GimbalPitchController
 from deckland.control.limits import VehicleLimits
+from deckland.control.response import VelocityResponseModel
 from deckland.control.tracker import TrackerGains
 from deckland.mission.trigger import LaserTriggerConfig
 
@@ -124,7 +125,18 @@ class MissionConfig:
         max_retries: Aborts allowed before FAILED (attempts = max_retries + 1).
         abort_climb_mps: Climb speed in ABORT, m/s.
         estimate_heading_bias: Estimate the compass bias from GPS course vs command in flight.
-        velocity_response_tau_s: Time constant of the flight controller's velocity response, s.
+        velocity_response_tau_s: Time constant of the flight controller's velocity response, s:
+            the 63 % rise time of a 2 m/s step from hover (DJI M100 class 0.49; issue 9's
+            SITLs: PX4 0.95, ArduPilot 0.86).
+        velocity_response_gain: Steady-state velocity per unit set-point of that response (PX4:
+            about 0.94), in (0.5, 1.5].
+        guidance_response_tau_s: Velocity response time constant the guidance gains were tuned
+            for, s; with ``precompensate_response`` every horizontal command is shaped so that
+            the vehicle responds with it (:mod:`deckland.control.response`).
+        precompensate_response: Pre-compensate the commands for the vehicle's response.
+        compensate_latency: Propagate each detection from its frame's exposure time to the
+            command's time with the deck's estimated motion and the UAV's odometry (IBVS
+            features and the deck-position measurement; :mod:`deckland.mission.compensation`).
         max_horizontal_speed_mps: Vehicle limit on the horizontal command norm, m/s.
         max_vertical_speed_mps: Vehicle limit on |vz|, m/s.
         max_yaw_rate_radps: Vehicle limit on |yaw rate|, rad/s.
@@ -212,7 +224,12 @@ class MissionConfig:
     abort_climb_mps: float = 2.0
     # [heading]
     estimate_heading_bias: bool = True
-    velocity_response_tau_s: float = 0.4
+    # [response]
+    velocity_response_tau_s: float = 0.49
+    velocity_response_gain: float = 1.0
+    guidance_response_tau_s: float = 0.49
+    precompensate_response: bool = True
+    compensate_latency: bool = True
     # [limits]
     max_horizontal_speed_mps: float = 17.0
     max_vertical_speed_mps: float = 4.0
@@ -238,7 +255,8 @@ class MissionConfig:
         if not isinstance(self.switch_mode, SwitchMode):
             raise TypeError(f"switch_mode: expected SwitchMode, got {self.switch_mode!r}")
         for name in (
-            "camera_trigger", "use_speed_prior", "servo_virtual_camera", "estimate_heading_bias"
+            "camera_trigger", "use_speed_prior", "servo_virtual_camera", "estimate_heading_bias",
+            "precompensate_response", "compensate_latency",
         ):
             if not isinstance(getattr(self, name), bool):
                 raise TypeError(f"{name}: expected a bool, got {getattr(self, name)!r}")
@@ -276,6 +294,7 @@ class MissionConfig:
             "max_vertical_speed_mps", "max_yaw_rate_radps", "odometry_timeout_s", "max_dt_s",
             "cruise_speed_mps", "position_gain_per_s", "cross_track_gain_per_s",
             "vertical_gain_per_s", "yaw_gain_per_s", "velocity_response_tau_s",
+            "guidance_response_tau_s",
         ):
             positive_float(getattr(self, name), name)
         for name in (
@@ -314,6 +333,7 @@ class MissionConfig:
         self.laser_trigger_config()
         self.estimator_config()
         self.tracker_gains()
+        self.response_model()
 
     # --- views on the sub-configs of the control pieces -------------------------------------
 
@@ -361,6 +381,14 @@ class MissionConfig:
             prior_direction_rad=self.road_direction_rad,
             prior_sigma_mps=self.prior_sigma_mps,
         )
+
+    def response_model(self) -> VelocityResponseModel:
+        """The vehicle's horizontal velocity response (first-order model)."""
+        try:
+            return VelocityResponseModel(self.velocity_response_tau_s, self.velocity_response_gain)
+        except ValueError as exc:  # name the mission field
+            raise ValueError(str(exc).replace("tau_s:", "velocity_response_tau_s:").replace(
+                "steady_gain:", "velocity_response_gain:")) from None
 
     def tracker_gains(self) -> TrackerGains:
         """Path tracker gains."""

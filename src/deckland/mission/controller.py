@@ -68,6 +68,7 @@ from deckland.control.heading import HeadingBiasConfig, HeadingBiasEstimator
 from deckland.control.ibvs import IbvsController
 from deckland.control.limits import CommandLimiter
 from deckland.control.mux import CommandCandidates, CommandMux, CommandSource
+from deckland.control.response import precompensate_velocity, predict_relative_position
 from deckland.control.tracker import (
     goto_velocity_w,
     heading_from_world,
@@ -84,6 +85,7 @@ from deckland.messages import (
     Odometry,
     VelocityCommand,
 )
+from deckland.mission.compensation import LatencyCompensator
 from deckland.mission.config import MissionConfig, SwitchMode
 from deckland.mission.landing_pose import LandingPose, features_from_ellipse, landing_pose
 from deckland.mission.trigger import CameraTrigger, LaserDropTrigger, LaserTriggerEvent
@@ -225,6 +227,9 @@ _ALT_BIAS_MIN_READINGS = 10
 #: Time the blind final's correction gets before a predicted off-deck offset aborts it, s.
 _BLIND_OFFSET_GRACE_S = 0.4
 
+#: A detector result older than this no longer vouches for the deck being in view, s.
+_MAX_RESULT_WAIT_S = 0.5
+
 #: Odometry beyond these magnitudes is treated as corrupted (missing).
 _MAX_POSITION_M = 1e6
 _MAX_SPEED_MPS = 1e3
@@ -249,6 +254,14 @@ def _valid_odometry(odom: Odometry | None, t_s: float, timeout_s: float) -> Odom
     if not math.isfinite(ot) or (math.isfinite(t_s) and t_s - ot > timeout_s):
         return None
     return odom
+
+
+def _finite_t(t: object) -> float:
+    """A time stamp as a float (NaN if it is not a number)."""
+    try:
+        return float(t)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return math.nan
 
 
 def _valid_gimbal(g: GimbalAngles | None) -> GimbalAngles | None:
@@ -294,6 +307,7 @@ class MissionController:
         self.config = config
         self.camera = camera
         self.b_t_c_m: FloatArray = as_float_array(b_t_c_m, "b_t_c_m", (3,))
+        self.latency = LatencyCompensator(self.b_t_c_m)
         self.tracker = tracker
         self.landing: LandingPose = landing_pose(
             camera,
@@ -312,6 +326,7 @@ class MissionController:
         desired_y = float(np.clip(self.landing.s_star[0, 1], -half_h, half_h))
         self.gimbal_controller: GimbalPitchController = config.gimbal_controller(desired_y)
         self.limits = config.vehicle_limits()
+        self.response_model = config.response_model()
         self.gains = config.tracker_gains()
         self.mux: CommandMux[MissionState] = CommandMux(STATE_SOURCES)
         self.laser_trigger = LaserDropTrigger(config.laser_trigger_config())
@@ -348,6 +363,8 @@ class MissionController:
         self._last_t_s: float | None = None
         self._state_entry_s = 0.0
         self._last_det_clock_s = -math.inf
+        self._result_clock_s = -math.inf
+        self._result_detected = False
         self._last_features: FloatArray | None = None
         self._last_detection: DeckDetection | None = None
         self._servo: tuple[FloatArray, FloatArray] | None = None
@@ -359,6 +376,7 @@ class MissionController:
         self._lidar_t_s: float | None = None
         self._last_cmd_h: FloatArray = np.zeros(4)
         self.heading_bias.reset()
+        self.latency.reset()
         self._landing_streak = 0
         self._far_streak = 0
         self._telemetry: MissionTelemetry | None = None
@@ -413,6 +431,11 @@ class MissionController:
                     self._last_cmd_h[:2], odom.velocity_w_mps, float(odom.yaw_rad), dt_s
                 )
             self._last_yaw_rad = self._yaw(odom)
+            self.latency.record_odometry(
+                float(odom.t_s), odom.position_w_m, odom.velocity_w_mps, self._last_yaw_rad
+            )
+        if obs.frame is not None:
+            self.latency.record_frame(_finite_t(obs.frame.t_s), _valid_gimbal(obs.frame.gimbal))
         down_m = self._down_height_m(ranges, odom)
         detection, frame_arrived = self._detect(obs, odom, clock)
         h_deck = self._height_above_deck_m(odom, down_m)
@@ -423,6 +446,8 @@ class MissionController:
         candidates = self._candidates(odom, h_deck, clock)
         source, raw = self.mux.select(self.state, candidates)
         motors_off = source is CommandSource.MOTORS_OFF
+        if self.config.precompensate_response and odom is not None and not motors_off:
+            raw = self._precompensate(raw, odom)
         velocity = self.limiter.velocity(raw, clock, motors_off=motors_off)
         self._last_cmd_h = velocity.as_array()
         gimbal = self.limiter.gimbal(self._gimbal_setpoint_rad)
@@ -503,11 +528,17 @@ class MissionController:
         except Exception:  # a detector fault is a missed frame, never a crash in flight
             _LOG.exception("deck tracker failed on frame %s", getattr(frame, "seq", "?"))
             det = None
+        if det is None and getattr(self.tracker, "pending", False):
+            return None, False  # a busy onboard detector: no result yet, not a miss
+        self._result_clock_s = clock
+        self._result_detected = False
         if det is not None and not (det.confidence >= self.config.min_detection_confidence):
             det = None
         gimbal = None
         if det is not None:
-            gimbal = _valid_gimbal(det.gimbal) or _valid_gimbal(frame.gimbal)
+            # the angles of the detection's own frame (it may be older than this one)
+            gimbal = _valid_gimbal(det.gimbal) or self.latency.gimbal_at(_finite_t(det.t_s))
+            gimbal = gimbal or _valid_gimbal(frame.gimbal)
             gimbal = gimbal or _valid_gimbal(obs.gimbal)
             if gimbal is None:
                 det = None
@@ -520,6 +551,7 @@ class MissionController:
             self._det_streak = 0
             return None, True
         self._det_streak += 1
+        self._result_detected = True
         self._last_features = s
         self._last_detection = det
         self._last_det_gimbal = gimbal
@@ -549,9 +581,13 @@ class MissionController:
             return
         p = np.asarray(odom.position_w_m, dtype=np.float64)
         p_exp = p + np.asarray(odom.velocity_w_mps, dtype=np.float64) * dt
+        yaw = self._yaw(odom)
+        then = self.latency.pose_at(float(det.t_s)) if self.config.compensate_latency else None
+        if then is not None:  # the UAV's own pose when the frame was exposed
+            p_exp, yaw = then
         try:
             pose = camera_pose_world(
-                p_exp, odom.roll_rad, odom.pitch_rad, self._yaw(odom),
+                p_exp, odom.roll_rad, odom.pitch_rad, yaw,
                 self._camera_gimbal(gimbal), self.b_t_c_m,
             )
             deck_w = self._deck_position_w(det, pose)
@@ -637,7 +673,7 @@ class MissionController:
             elif in_state_s >= cfg.catch_up_timeout_s:
                 self._enter(MissionState.ABORT, clock)
         elif st is MissionState.SERVO:
-            lost_s = clock - self._last_det_clock_s
+            lost_s = self._lost_s(clock)
             low = math.isfinite(h_deck) and h_deck < cfg.safe_height_m
             if landing_height:
                 self._enter(MissionState.TOUCHDOWN, clock)
@@ -676,6 +712,17 @@ class MissionController:
                     self._enter(MissionState.FAILED, clock)
                 else:
                     self._enter(MissionState.GOTO_HOVER, clock)
+
+    def _lost_s(self, clock: float) -> float:
+        """How long the deck has been lost, s: 0 while the newest detector result found it.
+
+        A busy onboard detector (:mod:`deckland.mission.onboard`) delivers results at its own
+        rate; the time between two results that both found the deck is not a loss, unless no
+        result came for longer than ``_MAX_RESULT_WAIT_S``.
+        """
+        if self._result_detected and clock - self._result_clock_s <= _MAX_RESULT_WAIT_S:
+            return 0.0
+        return clock - self._last_det_clock_s
 
     def _update_lidar_streaks(self, obs: Observation, odom: Odometry | None, down_m: float) -> None:
         """Count consecutive *new* down-lidar readings at landing height / beyond abort range.
@@ -776,8 +823,12 @@ class MissionController:
                 pass
         return s, h_R_c
 
-    def _ibvs(self, clock: float) -> FloatArray:
-        """IBVS + feed-forward on fresh features; the vehicle's velocity at constant height else."""
+    def _ibvs(self, clock: float, h_deck: float) -> FloatArray:
+        """IBVS + feed-forward on fresh features; the vehicle's velocity at constant height else.
+
+        With ``compensate_latency`` the features are first propagated from their frame's
+        exposure to this tick (:class:`deckland.mission.compensation.LatencyCompensator`).
+        """
         ff = self._feed_forward()
         if clock - self._last_det_clock_s > self.config.feature_hold_s:
             return ff
@@ -785,20 +836,39 @@ class MissionController:
         if servo is None:
             return ff
         s, h_R_c = servo
+        det = self._last_detection
+        if self.config.compensate_latency and det is not None and self._last_t_s is not None:
+            s = self.latency.propagate(
+                s, h_R_c, float(det.t_s), self._last_t_s, self.estimator.velocity_w_mps, h_deck
+            )
         c_R_b, c_t_b_m = camera_from_body(h_R_c, self.b_t_c_m)
         try:
             return self.ibvs.command(s, c_R_b, c_t_b_m, ff)
         except ValueError:
             return ff
 
-    def _deck_relative_w(self, odom: Odometry | None) -> FloatArray | None:
-        """(2,) predicted deck position minus the UAV's, ENU metres (None if unknown)."""
+    def _deck_relative_w(self, odom: Odometry | None, horizon_s: float = 0.0) -> FloatArray | None:
+        """(2,) predicted deck position minus the UAV's, ENU metres (None if unknown).
+
+        With ``horizon_s > 0``: predicted that much later, the UAV following the last command
+        through its velocity response (:func:`deckland.control.response.predict_relative_position`).
+        """
         if odom is None or self._last_t_s is None:
             return None
         deck = self.estimator.position_w_m(self._last_t_s)
         if deck is None or not np.all(np.isfinite(deck)):
             return None
-        return np.asarray(deck - np.asarray(odom.position_w_m, dtype=np.float64)[:2])
+        rel = np.asarray(deck - np.asarray(odom.position_w_m, dtype=np.float64)[:2])
+        if horizon_s > 0.0:
+            c, s = math.cos(self._yaw(odom)), math.sin(self._yaw(odom))
+            u = self._last_cmd_h
+            u_w = np.array([c * u[0] - s * u[1], s * u[0] + c * u[1]])
+            rel = predict_relative_position(
+                rel, self.estimator.velocity_w_mps[:2],
+                np.asarray(odom.velocity_w_mps, dtype=np.float64)[:2], u_w,
+                self.response_model, horizon_s,
+            )
+        return rel
 
     def _correct_altitude(self, odom: Odometry, ranges: FloatArray) -> Odometry:
         """Odometry with its height corrected by the down lidar's view of the road.
@@ -904,19 +974,39 @@ class MissionController:
         out[2] = self.gains.vertical_gain_per_s * (cfg.hover_height_m - float(p[2]))
         return out
 
-    def _deck_within(self, odom: Odometry | None, h_deck: float, slope: float) -> bool:
+    def _precompensate(self, v: FloatArray, odom: Odometry) -> FloatArray:
+        """The horizontal command shaped for the vehicle's velocity response (control.response)."""
+        if not np.all(np.isfinite(v)):
+            return v  # the limiter's fallback handles it
+        v_h = heading_from_world(np.asarray(odom.velocity_w_mps, dtype=np.float64), self._yaw(odom))
+        out = np.array(v, dtype=np.float64)
+        out[:2] = precompensate_velocity(
+            v[:2], v_h[:2], self.response_model, self.config.guidance_response_tau_s
+        )
+        return out
+
+    def _deck_within(
+        self, odom: Odometry | None, h_deck: float, slope: float, horizon_s: float = 0.0
+    ) -> bool:
         """Whether the deck is estimated within ``0.3 m + slope * h_deck`` horizontally.
 
         True when the distance or the height is unknown (the check only ever delays).
+        ``horizon_s``: judge the relative position predicted that much later.
         """
-        rel = self._deck_relative_w(odom)
+        rel = self._deck_relative_w(odom, horizon_s)
         if rel is None or not math.isfinite(h_deck):
             return True
         return float(np.hypot(*rel)) <= 0.3 + slope * max(h_deck, 0.0)
 
     def _descent_guard(self, v: FloatArray, odom: Odometry | None, h_deck: float) -> FloatArray:
-        """No descent in SERVO while the deck is estimated far to the side (outside the cone)."""
-        if v[2] >= 0.0 or self._deck_within(odom, h_deck, self.config.descent_cone_slope):
+        """No descent in SERVO while the deck is estimated far to the side (outside the cone).
+
+        The cone was tuned on the nominal vehicle; a slower one is judged where it will be after
+        its extra response lag (``velocity_response_tau_s - guidance_response_tau_s``).
+        """
+        cfg = self.config
+        horizon = max(cfg.velocity_response_tau_s - cfg.guidance_response_tau_s, 0.0)
+        if v[2] >= 0.0 or self._deck_within(odom, h_deck, cfg.descent_cone_slope, horizon):
             return v
         out = v.copy()
         out[2] = 0.0
@@ -927,7 +1017,9 @@ class MissionController:
         st = self.state
         ff = self._feed_forward()
         if st is MissionState.SERVO:
-            return CommandCandidates(ibvs=self._descent_guard(self._ibvs(clock), odom, h_deck))
+            return CommandCandidates(
+                ibvs=self._descent_guard(self._ibvs(clock, h_deck), odom, h_deck)
+            )
         if st is MissionState.BLIND_FINAL:
             blind = ff + self._blind_correction(odom)
             blind[2] -= cfg.blind_descent_mps

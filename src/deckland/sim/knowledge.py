@@ -14,6 +14,7 @@ from deckland.camera import PinholeCamera
 from deckland.sim.config import GimbalMode, SimConfig
 from deckland.sim.deck import DeckGeometry
 from deckland.sim.sensors import laser_directions_b
+from deckland.sim.velocity_response import RESPONSE_FIGURES
 from deckland.sim.world import Track
 
 
@@ -37,6 +38,8 @@ class StaticKnowledge:
         max_horizontal_speed_mps: Vehicle limit, m/s.
         max_vertical_speed_mps: Vehicle limit, m/s.
         max_yaw_rate_radps: Vehicle limit, rad/s.
+        velocity_response_tau_s: 63 % rise time of the vehicle's velocity-step response, s.
+        velocity_response_gain: Settled velocity per unit set-point of that response.
     """
 
     camera: PinholeCamera
@@ -54,6 +57,8 @@ class StaticKnowledge:
     max_horizontal_speed_mps: float
     max_vertical_speed_mps: float
     max_yaw_rate_radps: float
+    velocity_response_tau_s: float = 0.49
+    velocity_response_gain: float = 1.0
 
 
 def static_knowledge(config: SimConfig) -> StaticKnowledge:
@@ -74,4 +79,6 @@ def static_knowledge(config: SimConfig) -> StaticKnowledge:
         max_horizontal_speed_mps=config.multirotor.max_horizontal_speed_mps,
         max_vertical_speed_mps=config.multirotor.max_vertical_speed_mps,
         max_yaw_rate_radps=config.multirotor.max_yaw_rate_radps,
+        velocity_response_tau_s=RESPONSE_FIGURES[config.multirotor.velocity_response].rise_time_s,
+        velocity_response_gain=RESPONSE_FIGURES[config.multirotor.velocity_response].steady_gain,
     )

@@ -207,6 +207,28 @@ ARDUPILOT_VERTICAL = SCurveParams(max_jerk_mps3=5.0, max_accel_mps2=1.0, approac
 PX4_HORIZONTAL = LagParams(fast_gain=0.6, fast_tau_s=0.2, slow_gain=0.34, slow_tau_s=2.0)
 
 
+@dataclass(frozen=True)
+class ResponseFigures:
+    """What a user reads off a 2 m/s velocity step from hover (e.g. in a SITL log).
+
+    Attributes:
+        rise_time_s: Time to 63 % of the settled velocity, s (first-order time constant).
+        steady_gain: Settled velocity per unit set-point.
+    """
+
+    rise_time_s: float
+    steady_gain: float
+
+
+#: The presets' step figures (checked against the simulated step in the tests); the mission is
+#: given them as its vehicle-response model (``eval.trial.build_setup``).
+RESPONSE_FIGURES: dict[VelocityResponse, ResponseFigures] = {
+    VelocityResponse.M100: ResponseFigures(rise_time_s=0.49, steady_gain=1.0),
+    VelocityResponse.PX4: ResponseFigures(rise_time_s=0.95, steady_gain=0.94),
+    VelocityResponse.ARDUPILOT: ResponseFigures(rise_time_s=0.86, steady_gain=1.0),
+}
+
+
 def make_shaper(response: VelocityResponse) -> SetpointShaper | None:
     """A fresh set-point filter for ``response`` (None for ``m100``: no filter)."""
     if response is VelocityResponse.ARDUPILOT:

@@ -1,0 +1,180 @@
+"""Onboard compute latency: detections delivered only after a modelled detector run time.
+
+In simulation, simulated time waits for the detector, so its cost never shows. On a UAV the
+detector runs on the onboard computer, one frame at a time: a detection becomes available a
+compute time after its frame arrived, frames arriving meanwhile are not processed (the
+detector is busy), and when it is free it takes the newest frame that is waiting.
+:class:`ComputeLatencyTracker` wraps any deck tracker with that single-threaded pipeline:
+
+- ``ComputeModel(latency_s=X)``: every frame costs ``X`` seconds (deterministic);
+- ``ComputeModel(slowdown=K)``: every frame costs the tracker's measured CPU time
+  (``time.thread_time``) times ``K`` (e.g. 4 for a Jetson-class computer against this
+  process's core; not deterministic: it depends on the machine's speed).
+
+The wrapper is driven by the frames it is offered (``update(image, t_s)``, ``t_s`` the frame's
+exposure time); the frames' clock stands in for the computer's (frames reach the mission after
+a constant transport latency, so the order and spacing of events are the same). A detection
+keeps its frame's exposure time, so the mission can propagate it to the command's time
+(:mod:`deckland.control.prediction`). The mission never sees simulator truth through it.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from deckland.messages import DeckDetection
+
+__all__ = ["ComputeLatencyTracker", "ComputeModel"]
+
+_LOG = logging.getLogger(__name__)
+
+#: Events closer than this are simultaneous, s.
+_TIE_S = 1e-9
+
+
+@dataclass(frozen=True)
+class ComputeModel:
+    """How long the onboard computer takes per frame.
+
+    Attributes:
+        latency_s: Fixed compute time per frame, s (>= 0; 0 with no ``slowdown``: no model).
+        slowdown: Measured CPU time of the tracker times this (>= 1), or None (fixed model).
+    """
+
+    latency_s: float = 0.0
+    slowdown: float | None = None
+
+    def __post_init__(self) -> None:
+        lat = self.latency_s
+        if isinstance(lat, bool) or not isinstance(lat, int | float) or not math.isfinite(lat):
+            raise ValueError(f"compute latency_s: must be a finite number, got {lat!r}")
+        if lat < 0.0:
+            raise ValueError(f"compute latency_s: must be >= 0, got {lat}")
+        if lat > 5.0:
+            raise ValueError(f"compute latency_s: must be at most 5 s, got {lat}")
+        k = self.slowdown
+        if k is not None:
+            if isinstance(k, bool) or not isinstance(k, int | float) or not math.isfinite(k):
+                raise ValueError(f"compute slowdown: must be a finite number, got {k!r}")
+            if k < 1.0:
+                raise ValueError(f"compute slowdown: must be >= 1, got {k}")
+            if lat > 0.0:
+                raise ValueError(
+                    "compute model: give either a fixed latency_s or a slowdown, not both"
+                )
+
+    @property
+    def active(self) -> bool:
+        """Whether detections are delayed at all."""
+        return self.slowdown is not None or self.latency_s > 0.0
+
+
+class _TrackerLike(Protocol):
+    """What is wrapped: a deck tracker (the mission's ``DeckTrackerLike``)."""
+
+    def update(self, image: np.ndarray, t_s: float) -> DeckDetection | None:
+        """Detect the deck in one image exposed at ``t_s``."""
+        ...
+
+    def reset(self) -> None:
+        """Forget the track."""
+        ...
+
+
+class ComputeLatencyTracker:
+    """A deck tracker behind a single-threaded onboard detector with a compute time.
+
+    Args:
+        inner: The tracker doing the work (``update(image, t_s)``, ``reset()``).
+        model: Compute time per frame.
+    """
+
+    def __init__(self, inner: _TrackerLike, model: ComputeModel) -> None:
+        self.inner = inner
+        self.model = model
+        self.reset_pipeline()
+
+    def reset_pipeline(self) -> None:
+        """Empty the pipeline (no frame in work, none waiting, nothing to deliver)."""
+        self._busy_until_s = -math.inf
+        self._in_work: DeckDetection | None = None
+        self._in_work_ready_s = math.inf
+        self._waiting: tuple[np.ndarray, float] | None = None
+        self._last_t_s = -math.inf
+        self.frames_processed = 0
+        self.frames_skipped = 0
+        self.last_compute_s = 0.0
+        self.pending = False
+
+    def reset(self) -> None:
+        """Reset the wrapped tracker and the pipeline."""
+        self.inner.reset()
+        self.reset_pipeline()
+
+    def _start(self, image: np.ndarray, start_s: float, t_s: float) -> None:
+        """Run the inner tracker on a frame whose processing starts at ``start_s``."""
+        c0 = time.thread_time()
+        det = self.inner.update(image, t_s)
+        cpu = time.thread_time() - c0
+        cost = self.model.latency_s if self.model.slowdown is None else cpu * self.model.slowdown
+        self.last_compute_s = cost
+        self._in_work = det
+        self._in_work_ready_s = start_s + cost
+        self._busy_until_s = start_s + cost
+        self.frames_processed += 1
+
+    def update(self, image: np.ndarray, t_s: float) -> DeckDetection | None:
+        """Offer the frame exposed at ``t_s``; returns a detection finished by now, if any.
+
+        Args:
+            image: The frame.
+            t_s: Its exposure time, seconds (the pipeline's clock).
+
+        Returns:
+            The newest detection whose compute finished by ``t_s`` (its ``t_s`` is its own
+            frame's exposure time), or None. After the call, :attr:`pending` tells a None that
+            means "no result finished yet" (True) from "the detector found no deck" (False).
+        """
+        t = float(t_s)
+        if not self.model.active:
+            self.pending = False
+            return self.inner.update(image, t)
+        if not math.isfinite(t) or t < self._last_t_s:
+            _LOG.warning("compute model: frame time %r not after %r; frame dropped", t_s,
+                         self._last_t_s)
+            return None
+        self._last_t_s = t
+        delivered: DeckDetection | None = None
+        have_result = False
+        # Let the detector work through what it could have done before this frame arrived.
+        while True:
+            if self._in_work_ready_s <= t + _TIE_S:
+                delivered, have_result = self._in_work, True
+                self._in_work, self._in_work_ready_s = None, math.inf
+            if self._busy_until_s <= t + _TIE_S and self._waiting is not None:
+                if self._busy_until_s >= t - _TIE_S:  # this frame arrives as the detector frees
+                    self._waiting = None  # up: the newest frame is taken
+                    self.frames_skipped += 1
+                    break
+                w_image, w_t = self._waiting
+                self._waiting = None
+                self._start(w_image, max(self._busy_until_s, w_t), w_t)
+                continue
+            break
+        if self._busy_until_s <= t + _TIE_S:
+            self._start(image, t, t)
+            if self._in_work_ready_s <= t + _TIE_S:  # zero cost
+                delivered, have_result = self._in_work, True
+                self._in_work, self._in_work_ready_s = None, math.inf
+        else:
+            if self._waiting is not None:
+                self.frames_skipped += 1  # replaced by a newer frame before it was taken
+            self._waiting = (image, t)
+        self.pending = not have_result
+        return delivered if have_result else None
