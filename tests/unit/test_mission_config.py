@@ -52,6 +52,10 @@ def test_units_are_converted_once() -> None:
         ({"contact_range_m": 0.9}, "contact_range_m"),
         ({"max_retries": -1}, "max_retries"),
         ({"gimbal_gain": 1.5}, "gimbal_gain"),
+        ({"velocity_response_gain": 2.0}, "velocity_response_gain"),
+        ({"velocity_response_gain": 0.0}, "velocity_response_gain"),
+        ({"velocity_response_tau_s": -0.5}, "velocity_response_tau_s"),
+        ({"guidance_response_tau_s": 0.0}, "guidance_response_tau_s"),
     ],
 )
 def test_bad_values_name_the_field(data: dict, match: str) -> None:
@@ -63,7 +67,9 @@ def test_bad_values_name_the_field(data: dict, match: str) -> None:
     ("data", "match"),
     [({"camera_trigger": 1}, "camera_trigger"), ({"trigger_confirm_readings": 2.5},
                                                   "trigger_confirm_readings"),
-     ({"ibvs_gain": "fast"}, "ibvs_gain"), ({"hover_point_w_m": [1.0]}, "hover_point_w_m")],
+     ({"ibvs_gain": "fast"}, "ibvs_gain"), ({"hover_point_w_m": [1.0]}, "hover_point_w_m"),
+     ({"compensate_latency": "yes"}, "compensate_latency"),
+     ({"precompensate_response": 1}, "precompensate_response")],
 )
 def test_bad_types_name_the_field(data: dict, match: str) -> None:
     with pytest.raises(TypeError, match=match):

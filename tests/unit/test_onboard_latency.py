@@ -13,7 +13,7 @@ from deckland.control.prediction import propagate_plane_features
 from deckland.frames import body_R_camera
 from deckland.messages import DeckDetection, GimbalAngles
 from deckland.mission.compensation import LatencyCompensator
-from deckland.mission.onboard import ComputeLatencyTracker, ComputeModel
+from deckland.mission.onboard import ComputeLatencyTracker, ComputeModel, canny_ms
 
 FRAME_DT = 1.0 / 30.0
 
@@ -93,12 +93,15 @@ def test_a_miss_is_a_result_and_no_model_is_transparent() -> None:
     assert inner.processed == []
 
 
-def test_slowdown_uses_measured_cpu_time() -> None:
+def test_slowdown_uses_measured_cpu_time_on_the_reference_scale() -> None:
+    """A 10 ms CPU run on a machine whose Canny takes 2 ms is 5 ms on the reference core;
+    a computer 4 times slower than that takes 20 ms."""
     inner = FakeTracker(spin_s=0.01)
-    trk = ComputeLatencyTracker(inner, ComputeModel(slowdown=4.0))
+    trk = ComputeLatencyTracker(inner, ComputeModel(slowdown=4.0, canny_ms=2.0))
     trk.update(np.ones((2, 2), dtype=np.uint8), 0.0)
-    assert trk.last_compute_s >= 0.04
-    assert trk.last_compute_s < 0.4
+    assert trk.last_compute_s >= 0.02 - 1e-6
+    assert trk.last_compute_s < 0.2
+    assert canny_ms(repeats=3) > 0.0
 
 
 @pytest.mark.parametrize(
@@ -109,6 +112,7 @@ def test_slowdown_uses_measured_cpu_time() -> None:
         ({"slowdown": 0.5}, "slowdown.*>= 1"),
         ({"slowdown": math.inf}, "slowdown"),
         ({"latency_s": 0.1, "slowdown": 2.0}, "not both"),
+        ({"slowdown": 2.0, "canny_ms": 0.0}, "canny_ms"),
     ],
 )
 def test_compute_model_rejects_bad_values(kwargs: dict[str, float], match: str) -> None:

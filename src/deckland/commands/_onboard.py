@@ -42,7 +42,8 @@ def add_onboard_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--compute-slowdown",
         type=float,
-        help="onboard detector: measured CPU time per frame times K (e.g. 4: Jetson class)",
+        help="onboard detector: measured CPU time per frame on a computer K times slower than "
+        "the reference core (Canny of 640x360 in 1 ms); 4 = Jetson class",
     )
     p.add_argument(
         "--no-latency-compensation",

@@ -8,8 +8,12 @@ detector is busy), and when it is free it takes the newest frame that is waiting
 
 - ``ComputeModel(latency_s=X)``: every frame costs ``X`` seconds (deterministic);
 - ``ComputeModel(slowdown=K)``: every frame costs the tracker's measured CPU time
-  (``time.thread_time``) times ``K`` (e.g. 4 for a Jetson-class computer against this
-  process's core; not deterministic: it depends on the machine's speed).
+  (``time.thread_time``) as it would be on a computer ``K`` times slower than the *reference
+  core* (issue 10: one where ``cv2.Canny(gray, 50, 150)`` of a 640x360 noise frame takes
+  1.0 ms; a Jetson-class computer is 3-5 times slower, ``K = 4``). The machine running the
+  simulation is calibrated once by timing that Canny (:func:`canny_ms`), so the modelled
+  latency does not depend on how fast it is; the measured times still vary from run to run
+  (not deterministic).
 
 The wrapper is driven by the frames it is offered (``update(image, t_s)``, ``t_s`` the frame's
 exposure time); the frames' clock stands in for the computer's (frames reach the mission after
@@ -22,6 +26,7 @@ from __future__ import annotations
 
 import logging
 import math
+import statistics
 import time
 from dataclasses import dataclass
 from typing import Protocol
@@ -30,7 +35,7 @@ import numpy as np
 
 from deckland.messages import DeckDetection
 
-__all__ = ["ComputeLatencyTracker", "ComputeModel"]
+__all__ = ["ComputeLatencyTracker", "ComputeModel", "canny_ms"]
 
 _LOG = logging.getLogger(__name__)
 
@@ -44,11 +49,15 @@ class ComputeModel:
 
     Attributes:
         latency_s: Fixed compute time per frame, s (>= 0; 0 with no ``slowdown``: no model).
-        slowdown: Measured CPU time of the tracker times this (>= 1), or None (fixed model).
+        slowdown: How many times slower than the reference core the onboard computer is
+            (>= 1), or None (fixed model).
+        canny_ms: Reference-core calibration of the simulating machine: its Canny time, ms;
+            None measures it (:func:`canny_ms`) when the tracker is built.
     """
 
     latency_s: float = 0.0
     slowdown: float | None = None
+    canny_ms: float | None = None
 
     def __post_init__(self) -> None:
         lat = self.latency_s
@@ -69,10 +78,33 @@ class ComputeModel:
                     "compute model: give either a fixed latency_s or a slowdown, not both"
                 )
 
+        c = self.canny_ms
+        if c is not None and (isinstance(c, bool) or not isinstance(c, int | float)
+                              or not math.isfinite(c) or c <= 0.0):
+            raise ValueError(f"compute canny_ms: must be a finite number > 0, got {c!r}")
+
     @property
     def active(self) -> bool:
         """Whether detections are delayed at all."""
         return self.slowdown is not None or self.latency_s > 0.0
+
+
+def canny_ms(repeats: int = 50) -> float:
+    """Median CPU time of ``cv2.Canny(gray, 50, 150)`` on the reference frame here, ms.
+
+    The frame is uniform noise (``numpy.random.default_rng(0)``, 640x360), as the benchmarks'
+    reference-core yardstick uses.
+    """
+    import cv2
+
+    gray = np.random.default_rng(0).integers(0, 256, size=(360, 640), dtype=np.uint8)
+    cv2.Canny(gray, 50, 150)
+    ts = []
+    for _ in range(repeats):
+        t0 = time.thread_time()
+        cv2.Canny(gray, 50, 150)
+        ts.append(time.thread_time() - t0)
+    return max(1e3 * statistics.median(ts), 1e-3)
 
 
 class _TrackerLike(Protocol):
@@ -98,6 +130,10 @@ class ComputeLatencyTracker:
     def __init__(self, inner: _TrackerLike, model: ComputeModel) -> None:
         self.inner = inner
         self.model = model
+        self.to_reference = 1.0  # reference-core seconds per second of CPU time here
+        if model.slowdown is not None:
+            self.to_reference = 1.0 / (model.canny_ms if model.canny_ms is not None
+                                       else canny_ms())
         self.reset_pipeline()
 
     def reset_pipeline(self) -> None:
@@ -122,7 +158,8 @@ class ComputeLatencyTracker:
         c0 = time.thread_time()
         det = self.inner.update(image, t_s)
         cpu = time.thread_time() - c0
-        cost = self.model.latency_s if self.model.slowdown is None else cpu * self.model.slowdown
+        k = self.model.slowdown
+        cost = self.model.latency_s if k is None else cpu * self.to_reference * k
         self.last_compute_s = cost
         self._in_work = det
         self._in_work_ready_s = start_s + cost
