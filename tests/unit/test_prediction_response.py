@@ -10,9 +10,11 @@ import pytest
 from deckland.control.prediction import camera_displacement_w, propagate_plane_features
 from deckland.control.response import (
     VelocityResponseModel,
+    precompensate_command,
     precompensate_velocity,
     predict_relative_position,
     predict_velocity,
+    relative_after_lag,
 )
 from deckland.frames import body_R_camera, rot_z
 
@@ -112,3 +114,22 @@ def test_predictions_match_the_model_solution() -> None:
         VelocityResponseModel(tau_s=1.0, steady_gain=2.0)
     with pytest.raises(ValueError, match="tau_s"):
         VelocityResponseModel(tau_s=0.0)
+
+
+def test_heading_frame_wrappers_rotate_consistently() -> None:
+    """Shaping in H at yaw psi equals shaping the ENU vectors rotated into H."""
+    m = VelocityResponseModel(tau_s=0.95, steady_gain=0.94)
+    yaw = 0.7
+    c, s = math.cos(yaw), math.sin(yaw)
+    v_w = np.array([3.0, 1.0, -0.2])
+    v_h = np.array([c * v_w[0] + s * v_w[1], -s * v_w[0] + c * v_w[1]])
+    cmd = np.array([4.0, -0.5, -0.8, 0.1])
+    out = precompensate_command(cmd, v_w, yaw, m, 0.49)
+    assert out[:2] == pytest.approx(precompensate_velocity(cmd[:2], v_h, m, 0.49))
+    assert out[2:] == pytest.approx(cmd[2:])  # vertical and yaw rate untouched
+    bad = precompensate_command(np.array([np.nan, 0, 0, 0]), v_w, yaw, m, 0.49)
+    assert np.isnan(bad[0])
+    u_w = np.array([c * cmd[0] - s * cmd[1], s * cmd[0] + c * cmd[1]])
+    rel = np.array([2.0, -1.0])
+    got = relative_after_lag(rel, [4.0, 0.5], v_w, cmd, yaw, m, 0.5)
+    assert got == pytest.approx(predict_relative_position(rel, [4.0, 0.5], v_w[:2], u_w, m, 0.5))

@@ -31,9 +31,11 @@ from deckland._validate import FloatArray, as_float_array, positive_float
 
 __all__ = [
     "VelocityResponseModel",
+    "precompensate_command",
     "precompensate_velocity",
     "predict_relative_position",
     "predict_velocity",
+    "relative_after_lag",
 ]
 
 
@@ -141,3 +143,69 @@ def predict_relative_position(
     gu = model.steady_gain * np.asarray(command_w_mps, dtype=np.float64)
     lag = model.tau_s * (1.0 - math.exp(-horizon_s / model.tau_s))
     return np.asarray(rel + (vt - gu) * horizon_s + (gu - v0) * lag)
+
+
+def _heading_to_world(v_h: FloatArray, yaw_rad: float) -> FloatArray:
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    return np.array([c * v_h[0] - s * v_h[1], s * v_h[0] + c * v_h[1]])
+
+
+def precompensate_command(
+    command_h: object,
+    velocity_w_mps: object,
+    yaw_rad: float,
+    model: VelocityResponseModel,
+    nominal_tau_s: float,
+) -> FloatArray:
+    """A ``[vx, vy, vz, yaw_rate]`` command (heading frame) with its horizontal part shaped.
+
+    Args:
+        command_h: (4,) the guidance's command in the heading frame ``H``; a non-finite one is
+            returned as it is (the command limiter's fallback handles it).
+        velocity_w_mps: (2,) or (3,) the UAV's velocity (odometry), ENU, m/s.
+        yaw_rad: The UAV's yaw (heading of ``H``), radians.
+        model: The vehicle's velocity response.
+        nominal_tau_s: Response time constant the guidance was tuned for, s.
+
+    Returns:
+        (4,) the command with :func:`precompensate_velocity` applied to ``vx, vy``.
+    """
+    cmd = np.array(command_h, dtype=np.float64).reshape(-1)
+    if cmd.shape != (4,) or not np.all(np.isfinite(cmd)):
+        return cmd
+    v_w = np.asarray(velocity_w_mps, dtype=np.float64).reshape(-1)[:2]
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    v_h = np.array([c * v_w[0] + s * v_w[1], -s * v_w[0] + c * v_w[1]])
+    cmd[:2] = precompensate_velocity(cmd[:2], v_h, model, nominal_tau_s)
+    return cmd
+
+
+def relative_after_lag(
+    rel_w_m: object,
+    v_target_w_mps: object,
+    v_uav_w_mps: object,
+    command_h: object,
+    yaw_rad: float,
+    model: VelocityResponseModel,
+    horizon_s: float,
+) -> FloatArray:
+    """:func:`predict_relative_position` in ENU with the held command given in the heading frame.
+
+    Args:
+        rel_w_m: (2,) target minus UAV, ENU metres.
+        v_target_w_mps: (2,) target velocity, ENU m/s.
+        v_uav_w_mps: (2,) or (3,) UAV velocity, ENU m/s.
+        command_h: (2,) or (4,) the command held (heading frame; only vx, vy are used).
+        yaw_rad: The UAV's yaw, radians.
+        model: The vehicle's velocity response.
+        horizon_s: Horizon, s (>= 0).
+
+    Returns:
+        (2,) predicted relative position, ENU metres.
+    """
+    u_h = np.asarray(command_h, dtype=np.float64).reshape(-1)[:2]
+    v_u = np.asarray(v_uav_w_mps, dtype=np.float64).reshape(-1)[:2]
+    v_t = np.asarray(v_target_w_mps, dtype=np.float64).reshape(-1)[:2]
+    return predict_relative_position(
+        rel_w_m, v_t, v_u, _heading_to_world(u_h, yaw_rad), model, horizon_s
+    )

@@ -68,7 +68,7 @@ from deckland.control.heading import HeadingBiasConfig, HeadingBiasEstimator
 from deckland.control.ibvs import IbvsController
 from deckland.control.limits import CommandLimiter
 from deckland.control.mux import CommandCandidates, CommandMux, CommandSource
-from deckland.control.response import precompensate_velocity, predict_relative_position
+from deckland.control.response import precompensate_command, relative_after_lag
 from deckland.control.tracker import (
     goto_velocity_w,
     heading_from_world,
@@ -447,7 +447,8 @@ class MissionController:
         source, raw = self.mux.select(self.state, candidates)
         motors_off = source is CommandSource.MOTORS_OFF
         if self.config.precompensate_response and odom is not None and not motors_off:
-            raw = self._precompensate(raw, odom)
+            raw = precompensate_command(raw, odom.velocity_w_mps, self._yaw(odom),
+                                        self.response_model, self.config.guidance_response_tau_s)
         velocity = self.limiter.velocity(raw, clock, motors_off=motors_off)
         self._last_cmd_h = velocity.as_array()
         gimbal = self.limiter.gimbal(self._gimbal_setpoint_rad)
@@ -714,12 +715,7 @@ class MissionController:
                     self._enter(MissionState.GOTO_HOVER, clock)
 
     def _lost_s(self, clock: float) -> float:
-        """How long the deck has been lost, s: 0 while the newest detector result found it.
-
-        A busy onboard detector (:mod:`deckland.mission.onboard`) delivers results at its own
-        rate; the time between two results that both found the deck is not a loss, unless no
-        result came for longer than ``_MAX_RESULT_WAIT_S``.
-        """
+        """Time the deck has been lost, s (0 while the newest, recent detector result found it)."""
         if self._result_detected and clock - self._result_clock_s <= _MAX_RESULT_WAIT_S:
             return 0.0
         return clock - self._last_det_clock_s
@@ -850,8 +846,8 @@ class MissionController:
     def _deck_relative_w(self, odom: Odometry | None, horizon_s: float = 0.0) -> FloatArray | None:
         """(2,) predicted deck position minus the UAV's, ENU metres (None if unknown).
 
-        With ``horizon_s > 0``: predicted that much later, the UAV following the last command
-        through its velocity response (:func:`deckland.control.response.predict_relative_position`).
+        ``horizon_s > 0``: that much later, the UAV following the last command through its
+        velocity response (:func:`deckland.control.response.relative_after_lag`).
         """
         if odom is None or self._last_t_s is None:
             return None
@@ -860,14 +856,9 @@ class MissionController:
             return None
         rel = np.asarray(deck - np.asarray(odom.position_w_m, dtype=np.float64)[:2])
         if horizon_s > 0.0:
-            c, s = math.cos(self._yaw(odom)), math.sin(self._yaw(odom))
-            u = self._last_cmd_h
-            u_w = np.array([c * u[0] - s * u[1], s * u[0] + c * u[1]])
-            rel = predict_relative_position(
-                rel, self.estimator.velocity_w_mps[:2],
-                np.asarray(odom.velocity_w_mps, dtype=np.float64)[:2], u_w,
-                self.response_model, horizon_s,
-            )
+            rel = relative_after_lag(rel, self.estimator.velocity_w_mps, odom.velocity_w_mps,
+                                     self._last_cmd_h, self._yaw(odom), self.response_model,
+                                     horizon_s)
         return rel
 
     def _correct_altitude(self, odom: Odometry, ranges: FloatArray) -> Odometry:
@@ -972,17 +963,6 @@ class MissionController:
         out = np.zeros(3)
         out[:2] = along * d + across * n
         out[2] = self.gains.vertical_gain_per_s * (cfg.hover_height_m - float(p[2]))
-        return out
-
-    def _precompensate(self, v: FloatArray, odom: Odometry) -> FloatArray:
-        """The horizontal command shaped for the vehicle's velocity response (control.response)."""
-        if not np.all(np.isfinite(v)):
-            return v  # the limiter's fallback handles it
-        v_h = heading_from_world(np.asarray(odom.velocity_w_mps, dtype=np.float64), self._yaw(odom))
-        out = np.array(v, dtype=np.float64)
-        out[:2] = precompensate_velocity(
-            v[:2], v_h[:2], self.response_model, self.config.guidance_response_tau_s
-        )
         return out
 
     def _deck_within(
