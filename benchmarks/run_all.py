@@ -1,6 +1,7 @@
 """Run every benchmark script in this folder (``make bench``); each prints its own figures.
 
-``compare_methods.py`` is left out: it tabulates finished campaigns rather than measuring.
+``compare_methods.py`` is left out: it tabulates finished campaigns rather than measuring; so
+are modules starting with ``_`` (helpers imported by the scripts).
 """
 
 from __future__ import annotations
@@ -13,7 +14,9 @@ from pathlib import Path
 def main() -> int:
     here = Path(__file__).resolve().parent
     skip = {Path(__file__).name, "compare_methods.py"}
-    scripts = sorted(p for p in here.glob("*.py") if p.name not in skip)
+    scripts = sorted(
+        p for p in here.glob("*.py") if p.name not in skip and not p.name.startswith("_")
+    )
     failed = []
     for script in scripts:
         print(f"== {script.name}", flush=True)
