@@ -39,6 +39,7 @@ angle of the width axis in degrees).
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 from collections.abc import Sequence
@@ -240,11 +241,14 @@ def ellipse_distance_px(rect: RotatedRect, pts: NDArray[np.float64]) -> NDArray[
     Measured along the ray from the centre, which equals the normal distance on a circle and
     over-estimates it slightly elsewhere.
     """
-    _, _, a, b, _, _ = _frame(rect)
-    uv = normalized_coords(rect, pts)
-    rr = np.hypot(uv[:, 0], uv[:, 1])
+    cx, cy, a, b, c, s = _frame(rect)
+    dx = pts[:, 0] - cx
+    dy = pts[:, 1] - cy
+    u = (dx * c + dy * s) / a
+    v = (-dx * s + dy * c) / b
+    rr = np.hypot(u, v)
     rr_safe = np.maximum(rr, 1e-9)
-    local = np.hypot(a * uv[:, 0] / rr_safe, b * uv[:, 1] / rr_safe)
+    local = np.hypot(a * u / rr_safe, b * v / rr_safe)
     out: NDArray[np.float64] = np.abs(rr - 1.0) * local
     return out
 
@@ -338,6 +342,31 @@ def shrink_dark_preserving(gray: GrayImage, factor: int) -> GrayImage:
     hh, ww = hgt // factor, wid // factor
     eroded = cv2.erode(gray, np.ones((factor, factor), np.uint8), anchor=(0, 0))
     out: GrayImage = np.ascontiguousarray(eroded[: hh * factor : factor, : ww * factor : factor])
+    return out
+
+
+def drop_small_blobs(mask: GrayImage, min_side_px: int) -> GrayImage:
+    """``mask`` without the 8-connected blobs whose bounding box is under ``min_side_px``.
+
+    Such blobs (texture specks: a noisy frame has ~1500 of them) give no candidate: their outer
+    contour and the holes inside it are all smaller than the smallest accepted ellipse (the
+    bounding-box test of :class:`ContourCandidates`), and removing one leaves every other
+    blob's contours unchanged. Dropping them first makes ``cv2.findContours`` cheaper.
+
+    Args:
+        mask: (H, W) uint8 binary mask (0 or 255).
+        min_side_px: Blobs whose bounding box has both sides below this are removed.
+
+    Returns:
+        The filtered mask (a new array), or ``mask`` itself when nothing was removed.
+    """
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    keep = np.maximum(stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT]) >= min_side_px
+    keep[0] = False  # background
+    if keep[1:].all():
+        return mask
+    lut = np.where(keep, 255, 0).astype(np.uint8)
+    out: GrayImage = lut[labels]
     return out
 
 
@@ -465,8 +494,9 @@ class ContourCandidates:
         dark = cv2.adaptiveThreshold(
             small, 255, cv2.ADAPTIVE_THRESH_MEAN_C, cv2.THRESH_BINARY_INV, block, offset
         )
-        contours, hierarchy = cv2.findContours(dark, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
         self.min_axis = params.min_axis_px / scale
+        dark = drop_small_blobs(dark, math.ceil(self.min_axis))
+        contours, hierarchy = cv2.findContours(dark, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
         self.max_axis = params.max_axis_px * math.hypot(self.width, self.height)
         max_bbox = math.inf if max_minor_px is None else 1.5 * max_minor_px / scale + 2.0
         self._closed: list[tuple[NDArray[np.int32], float]] = []
@@ -671,6 +701,22 @@ def find_candidates(
 # full-resolution refinement
 
 
+_REFINE_SAMPLES = 21
+_REFINE_STEPS = np.linspace(-1.0, 1.0, _REFINE_SAMPLES)
+
+
+@functools.lru_cache(maxsize=8)
+def _ray_directions(
+    n_rays: int,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.intp]]:
+    """cos, sin of ``n_rays`` evenly spaced normalised angles, and the row indices (cached)."""
+    theta = np.linspace(0.0, 2.0 * math.pi, n_rays, endpoint=False)
+    out = (np.cos(theta), np.sin(theta), np.arange(n_rays))
+    for arr in out:
+        arr.setflags(write=False)
+    return out
+
+
 def refine_outer_edge(
     gray: GrayImage,
     rect: RotatedRect,
@@ -697,12 +743,11 @@ def refine_outer_edge(
         The refined ellipse, or None when too few rays found an edge.
     """
     hgt, wid = gray.shape
-    theta = np.linspace(0.0, 2.0 * math.pi, n_rays, endpoint=False)
-    n_s = 21
-    steps = np.linspace(-1.0, 1.0, n_s)
+    ct, st, rows = _ray_directions(n_rays)
+    n_s = _REFINE_SAMPLES
+    steps = _REFINE_STEPS
     for _ in range(iterations):
         cx, cy, a, b, c, s = _frame(rect)
-        ct, st = np.cos(theta), np.sin(theta)
         # Ray directions in pixels per unit normalised radius.
         dx = a * ct * c - b * st * s
         dy = a * ct * s + b * st * c
@@ -718,15 +763,15 @@ def refine_outer_edge(
         deriv = prof[:, 2:] - prof[:, :-2]
         ok_rows = inside.all(axis=1)
         k = np.argmax(deriv, axis=1)
-        peak = deriv[np.arange(n_rays), k]
+        peak = deriv[rows, k]
         if not ok_rows.any():
             return None
         strong = ok_rows & (peak > max(6.0, 0.35 * float(np.median(peak[ok_rows]))))
         # Parabolic sub-sample peak.
         km = np.clip(k, 1, n_s - 4)
-        y0 = deriv[np.arange(n_rays), km - 1]
-        y1 = deriv[np.arange(n_rays), km]
-        y2 = deriv[np.arange(n_rays), km + 1]
+        y0 = deriv[rows, km - 1]
+        y1 = deriv[rows, km]
+        y2 = deriv[rows, km + 1]
         den = y0 - 2.0 * y1 + y2
         frac = np.where(np.abs(den) > 1e-6, 0.5 * (y0 - y2) / np.where(den == 0, 1, den), 0.0)
         frac = np.clip(frac, -1.0, 1.0)
@@ -791,11 +836,16 @@ _THETA = np.linspace(0.0, 2.0 * math.pi, _N_THETA, endpoint=False)
 _HARMONIC4 = np.exp(-4j * _THETA)
 
 
-def _band(lo: float, hi: float) -> NDArray[np.bool_]:
-    return (_RADII >= lo - 1e-9) & (_RADII <= hi + 1e-9)
+_U = _RADII[None, :] * np.cos(_THETA)[:, None]  # (theta, radius) grid, normalised frame
+_V = _RADII[None, :] * np.sin(_THETA)[:, None]
 
 
-#: Radial bands (fractions of the outer radius) of the polar resampling.
+def _band(lo: float, hi: float) -> slice:
+    idx = np.flatnonzero((_RADII >= lo - 1e-9) & (_RADII <= hi + 1e-9))
+    return slice(int(idx[0]), int(idx[-1]) + 1)
+
+
+#: Radial bands (fractions of the outer radius) of the polar resampling, as index slices.
 _B_OUT = _band(1.06, 1.16)  # white square just outside the ring
 _B_RING = _band(0.74, 0.98)  # black ring (any thickness down to ~3 % of the radius)
 _B_DISK = _band(0.3, 0.9)  # white disk with the cross
@@ -821,8 +871,7 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
     """
     hgt, wid = gray.shape
     cx, cy, a, b, c, s = _frame(rect)
-    u = _RADII[None, :] * np.cos(_THETA)[:, None]
-    v = _RADII[None, :] * np.sin(_THETA)[:, None]
+    u, v = _U, _V
     mx = (cx + a * u * c - b * v * s).astype(np.float32)
     my = (cy + a * u * s + b * v * c).astype(np.float32)
     inside = (mx >= 0) & (mx <= wid - 1) & (my >= 0) & (my <= hgt - 1)
