@@ -145,6 +145,7 @@ class DetectorParams:
     full_resolution_max_axis_px: float = 40.0
     max_seeds: int = 4
     small_block_px: int = 11
+    closed_needs_hole: bool = True
 
     def __post_init__(self) -> None:
         positive_int(self.downscale, "downscale")
@@ -251,6 +252,32 @@ def ellipse_distance_px(rect: RotatedRect, pts: NDArray[np.float64]) -> NDArray[
     local = np.hypot(a * u / rr_safe, b * v / rr_safe)
     out: NDArray[np.float64] = np.abs(rr - 1.0) * local
     return out
+
+
+def _median(x: NDArray[np.floating]) -> float:
+    """``float(np.median(x))`` of a non-empty 1-D array without NaNs, with less overhead.
+
+    The same arithmetic as ``np.median`` (the middle value, or the mean of the two middle values
+    in the array's own precision), so the results are identical.
+    """
+    n = x.shape[0]
+    k = n // 2
+    if n % 2:
+        return float(np.partition(x, k)[k])
+    part = np.partition(x, (k - 1, k))
+    return float((part[k - 1] + part[k]) / 2)
+
+
+def _row_median(x: NDArray[np.float32]) -> NDArray[np.float32]:
+    """``np.median(x, axis=1)`` of a 2-D array without NaNs (same arithmetic, less overhead)."""
+    n = x.shape[1]
+    k = n // 2
+    if n % 2:
+        out: NDArray[np.float32] = np.partition(x, k, axis=1)[:, k]
+        return out
+    part = np.partition(x, (k - 1, k), axis=1)
+    half: NDArray[np.float32] = (part[:, k - 1] + part[:, k]) / x.dtype.type(2)
+    return half
 
 
 def _fit(pts: NDArray[np.float64]) -> RotatedRect | None:
@@ -360,13 +387,16 @@ def drop_small_blobs(mask: GrayImage, min_side_px: int) -> GrayImage:
     Returns:
         The filtered mask (a new array), or ``mask`` itself when nothing was removed.
     """
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    hgt, wid = mask.shape
+    # At most one 8-connected blob per 2x2 block: 16-bit labels suffice below that count.
+    ltype = cv2.CV_16U if ((hgt + 1) // 2) * ((wid + 1) // 2) < 65535 else cv2.CV_32S
+    _, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8, ltype=ltype)
     keep = np.maximum(stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT]) >= min_side_px
     keep[0] = False  # background
     if keep[1:].all():
         return mask
     lut = np.where(keep, 255, 0).astype(np.uint8)
-    out: GrayImage = lut[labels]
+    out: GrayImage = np.take(lut, labels)
     return out
 
 
@@ -391,8 +421,8 @@ def _contour_point_sets(
         return []
     # Runs of consecutive non-border points (the contour is cyclic).
     start = int(np.argmax(on_border))
-    keep = np.roll(~on_border, -start)
-    rolled = np.roll(pts, -start, axis=0)
+    keep = np.concatenate((~on_border[start:], ~on_border[:start]))  # np.roll by -start
+    rolled = np.concatenate((pts[start:], pts[:start]))
     edges = np.flatnonzero(np.diff(np.concatenate(([0], keep.astype(np.int8), [0]))))
     out = []
     for s, e in zip(edges[::2], edges[1::2], strict=True):
@@ -524,7 +554,8 @@ class ContourCandidates:
                 area = cv2.contourArea(cnt)
                 solidity = area / max(1.0, cv2.contourArea(cv2.convexHull(cnt)))
                 if solidity >= params.min_solidity:
-                    self._closed.append((cnt, area))
+                    if hier[i][2] != -1 or not params.closed_needs_hole:
+                        self._closed.append((cnt, area))
                 elif (
                     solidity >= params.min_broken_solidity
                     and cnt.shape[0] >= 3 * params.min_contour_points
@@ -766,7 +797,7 @@ def refine_outer_edge(
         peak = deriv[rows, k]
         if not ok_rows.any():
             return None
-        strong = ok_rows & (peak > max(6.0, 0.35 * float(np.median(peak[ok_rows]))))
+        strong = ok_rows & (peak > max(6.0, 0.35 * _median(peak[ok_rows])))
         # Parabolic sub-sample peak.
         km = np.clip(k, 1, n_s - 4)
         y0 = deriv[rows, km - 1]
@@ -882,10 +913,10 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
     prof = cv2.remap(gray, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).astype(
         np.float32
     )
-    out_ray = np.median(prof[:, _B_OUT], axis=1)
+    out_ray = _row_median(prof[:, _B_OUT])
     ring_ray = prof[:, _B_RING].min(axis=1)
-    white_out = float(np.median(out_ray[vis]))
-    black_ring = float(np.median(ring_ray[vis]))
+    white_out = _median(out_ray[vis])
+    black_ring = _median(ring_ray[vis])
     contrast = white_out - black_ring
     if contrast < params.min_contrast:
         return PatternScore(visible, white_out, black_ring)
@@ -902,7 +933,7 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
     ray_black = np.where(vis, ring_ray, black_ring)[disk_rays]
     ray_contrast = np.maximum(ray_white - ray_black, 0.25 * contrast)
     disk = np.where(disk_in, prof[:, _B_DISK], -1.0)[disk_rays]
-    disk_white = float(np.median((disk.max(axis=1) - ray_black) / ray_contrast))
+    disk_white = _median((disk.max(axis=1) - ray_black) / ray_contrast)
     n_disk = np.count_nonzero(disk_in[disk_rays])
     disk_fraction = float(
         np.count_nonzero(disk > (ray_black + 0.5 * ray_contrast)[:, None]) / n_disk
