@@ -42,7 +42,7 @@ from __future__ import annotations
 import functools
 import logging
 import math
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 
 import cv2
@@ -1052,8 +1052,15 @@ class DeckDetector:
         t_s: float = 0.0,
         downscale: int | None = None,
         block_px: int | None = None,
+        stages: Collection[int] | None = None,
     ) -> DeckDetection | None:
         """Detect with the candidate search limited to ``roi``.
+
+        The search runs in stages, in order, until one finds the deck: stage ``k`` (``k <
+        len(threshold_offsets)``) is the pass at threshold offset ``k`` on the shrunk image,
+        and the last stage (only when the search scale is above 1 and
+        :attr:`DetectorParams.full_resolution_fallback` is set) searches the full-resolution
+        windows around the first pass's small closed blobs. See :meth:`n_stages`.
 
         Args:
             gray: (H, W) uint8 full frame (validated by the caller).
@@ -1063,6 +1070,7 @@ class DeckDetector:
             downscale: Search-scale factor overriding ``params.downscale``.
             block_px: Threshold window at the search scale overriding the default (the tracker
                 sizes it from the predicted deck).
+            stages: Run only these stages (the others are skipped), or None for all of them.
         """
         p = self.params
         hgt, wid = gray.shape
@@ -1076,10 +1084,17 @@ class DeckDetector:
         small = shrink_dark_preserving(crop, f)
         best: tuple[float, RotatedRect] | None = None
         seeds: list[tuple[int, int, int, int]] = []
+        n_passes = len(p.threshold_offsets)
+        wanted = set(range(self.n_stages(f))) if stages is None else set(stages)
+        small_stage = f > 1 and p.full_resolution_fallback and n_passes in wanted
         for k, offset in enumerate(p.threshold_offsets):
+            if k not in wanted and not (k == 0 and small_stage):
+                continue
             cc = ContourCandidates(small, p, offset, f, block_px=block_px)
-            if k == 0 and f > 1 and p.full_resolution_fallback:
+            if k == 0 and small_stage:
                 seeds = cc.small_blob_windows(p.full_resolution_max_axis_px, p.max_seeds)
+            if k not in wanted:
+                continue
             best = self._best(gray, cc.closed(), f, x0, y0)
             if best is None:
                 # Broken rings only in the low-offset passes.
@@ -1116,6 +1131,12 @@ class DeckDetector:
             confidence=float(np.clip(conf, 0.0, 1.0)),
             features_px=ellipse_features_px(ell),
         )
+
+    def n_stages(self, downscale: int | None = None) -> int:
+        """Number of search stages of :meth:`detect_in_roi` at this search scale."""
+        p = self.params
+        f = p.downscale if downscale is None else downscale
+        return len(p.threshold_offsets) + int(f > 1 and p.full_resolution_fallback)
 
     def _best(
         self,

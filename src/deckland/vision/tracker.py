@@ -1,11 +1,19 @@
 """Deck tracker: detection in a region of interest predicted from the recent detections.
 
 Each :meth:`DeckTracker.update` predicts the deck's ellipse at the new time stamp with a
-constant-velocity model of its centre and axes (from the last two detections), searches for
+constant-velocity model of its centre and axes (from the last two detections) and searches for
 candidates only in a window around the prediction (cheaper and less exposed to look-alikes
-elsewhere in the frame), and falls back to the full frame when the window gives nothing. The
-deck is *lost* when no detection has been made for ``lost_timeout_s``. Time going backwards
-(a replayed log, a restarted clock) resets the tracker instead of failing.
+elsewhere in the frame), on an image shrunk in proportion to the predicted deck (a deck filling
+the frame is searched at a quarter of the resolution; refinement and the pattern check always
+use full resolution). The deck is *lost* when no detection has been made for ``lost_timeout_s``.
+Time going backwards (a replayed log, a restarted clock) resets the tracker instead of failing.
+
+Bounded cost per frame: the full-frame search (the detector's costliest case, an empty view)
+is split into its stages (:meth:`DeckDetector.detect_in_roi`: the threshold passes and the
+small-deck windows), and a frame runs one of them, in turn, while the deck is not tracked; a
+frame whose window search failed runs one too, unless the window already covered a large part
+of the frame. A deck that only a later stage finds is thus found a few frames later instead of
+every frame costing the whole search.
 
 The five IBVS features come from :class:`deckland.vision.features.FeatureOrderer`, so their
 corner order stays continuous from frame to frame while the deck is tracked (it is reset when
@@ -20,10 +28,29 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from deckland._validate import finite_float, non_negative_float, positive_float
+from deckland._validate import (
+    finite_float,
+    float_in_range,
+    non_negative_float,
+    positive_float,
+)
 from deckland.messages import DeckDetection
 from deckland.vision.detector import DeckDetector, as_gray_image
 from deckland.vision.features import Ellipse, FeatureOrderer
+
+
+def search_scale(minor_px: float, downscale: int) -> int:
+    """Shrink factor of the window search for a deck of predicted minor axis ``minor_px``.
+
+    Full resolution below 60 px (small decks), the detector's ``downscale`` up to 160 px, and
+    twice that above (the ring then still spans 40+ pixels, and the dark-preserving shrink
+    keeps a thin ring).
+    """
+    if minor_px < 60.0:
+        return 1
+    if minor_px < 160.0:
+        return downscale
+    return 2 * downscale
 
 
 class SearchMode(enum.Enum):
@@ -51,6 +78,8 @@ class DeckTracker:
             of its semi-major axis (plus the predicted motion's uncertainty).
         max_prediction_s: Constant-velocity prediction is used over at most this gap; older
             velocities are not trusted (the window is centred on the last detection).
+        large_roi_fraction: A window covering at least this share of the frame is not followed
+            by a full-frame stage in the same update when it finds nothing.
     """
 
     def __init__(
@@ -59,11 +88,16 @@ class DeckTracker:
         lost_timeout_s: float = 0.5,
         roi_margin: float = 0.6,
         max_prediction_s: float = 0.5,
+        large_roi_fraction: float = 0.4,
     ) -> None:
         self.detector = detector if detector is not None else DeckDetector()
         self.lost_timeout_s = non_negative_float(lost_timeout_s, "lost_timeout_s")
         self.roi_margin = positive_float(roi_margin, "roi_margin")
         self.max_prediction_s = positive_float(max_prediction_s, "max_prediction_s")
+        self.large_roi_fraction = float_in_range(
+            large_roi_fraction, "large_roi_fraction", 0.0, 1.0
+        )
+        self._stage = 0
         self._history: list[_Track] = []
         self._last_t_s: float | None = None
         self._orderer = FeatureOrderer()
@@ -75,6 +109,7 @@ class DeckTracker:
         self._history.clear()
         self._last_t_s = None
         self._orderer.reset()
+        self._stage = 0
         self.last_mode = SearchMode.NONE
         self.last_roi = None
 
@@ -147,17 +182,21 @@ class DeckTracker:
         det = None
         roi = self._roi(t, wid, hgt)
         self.last_roi = None
+        large_roi = False
         if roi is not None:
             window, minor = roi
             self.last_roi = window
-            # Small decks are searched at full resolution inside the window.
-            scale = self.detector.params.downscale if minor >= 60.0 else 1
+            scale = search_scale(minor, self.detector.params.downscale)
             # Threshold window about half the deck's minor axis (at the search scale).
             block = int(np.clip(0.5 * minor / scale, 11, 31))
             det = self.detector.detect_in_roi(gray, window, t, downscale=scale, block_px=block)
             self.last_mode = SearchMode.ROI
-        if det is None:
-            det = self.detector.detect_in_roi(gray, None, t)
+            area = (window[2] - window[0]) * (window[3] - window[1])
+            large_roi = area >= self.large_roi_fraction * wid * hgt
+        if det is None and not large_roi:
+            stage = self._stage % self.detector.n_stages()
+            det = self.detector.detect_in_roi(gray, None, t, stages=(stage,))
+            self._stage = 0 if det is not None else stage + 1
             self.last_mode = SearchMode.FULL
         if det is None:
             return None
