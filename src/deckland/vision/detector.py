@@ -140,7 +140,7 @@ class DetectorParams:
     shadow_min_white_fraction: float = 0.15
     min_confidence: float = 0.2
     accept_confidence: float = 0.9
-    max_candidates: int = 12
+    max_candidates: int = 4
     full_resolution_fallback: bool = True
     full_resolution_max_axis_px: float = 40.0
     max_seeds: int = 4
@@ -242,9 +242,16 @@ def ellipse_distance_px(rect: RotatedRect, pts: NDArray[np.float64]) -> NDArray[
     Measured along the ray from the centre, which equals the normal distance on a circle and
     over-estimates it slightly elsewhere.
     """
+    return _distance_xy(rect, pts[:, 0], pts[:, 1])
+
+
+def _distance_xy(
+    rect: RotatedRect, x: NDArray[np.float64], y: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """:func:`ellipse_distance_px` of the points ``(x, y)`` (N,) each."""
     cx, cy, a, b, c, s = _frame(rect)
-    dx = pts[:, 0] - cx
-    dy = pts[:, 1] - cy
+    dx = x - cx
+    dy = y - cy
     u = (dx * c + dy * s) / a
     v = (-dx * s + dy * c) / b
     rr = np.hypot(u, v)
@@ -281,10 +288,14 @@ def _row_median(x: NDArray[np.float32]) -> NDArray[np.float32]:
 
 
 def _fit(pts: NDArray[np.float64]) -> RotatedRect | None:
+    return _fit32(pts.astype(np.float32)) if pts.shape[0] >= 6 else None
+
+
+def _fit32(pts: NDArray[np.float32]) -> RotatedRect | None:
     if pts.shape[0] < 6:
         return None
     try:
-        (cx, cy), (w, h), a = cv2.fitEllipse(pts.astype(np.float32))
+        (cx, cy), (w, h), a = cv2.fitEllipse(pts)
     except cv2.error:
         return None
     if not all(math.isfinite(v) for v in (cx, cy, w, h, a)) or min(w, h) <= 0.0:
@@ -321,20 +332,22 @@ def robust_fit(
     Returns:
         The final ellipse and the inlier mask over ``pts``, or None if a fit failed.
     """
-    rect = _fit(pts) if first is None else first
+    pts32 = pts.astype(np.float32)
+    rect = _fit32(pts32) if first is None else first
     if rect is None:
         return None
     n_pts = pts.shape[0]
+    x, y = pts[:, 0], pts[:, 1]
     inl = np.ones(n_pts, dtype=bool)
     for it in range(iterations + 1):
         tol = max(min_tol_px, tolerance * min(rect[1]) / 2.0)
-        new_inl = ellipse_distance_px(rect, pts) < tol
+        new_inl = _distance_xy(rect, x, y) < tol
         n_in = int(np.count_nonzero(new_inl))
         if it == 0 and n_in < min_first_inliers * n_pts:
             return None
         if n_in == n_pts or n_in < 6 or it == iterations or np.array_equal(new_inl, inl):
             return rect, new_inl
-        refit = _fit(pts[new_inl])
+        refit = _fit32(pts32[new_inl])
         if refit is None:
             return rect, new_inl
         rect, inl = refit, new_inl
