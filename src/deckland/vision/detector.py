@@ -188,32 +188,59 @@ class DetectorParams:
 # input
 
 
+#: Largest accepted frame, (short side, long side) pixels: 4K UHD (3840x2160), either orientation.
+MAX_IMAGE_SIDES_PX = (2160, 3840)
+
+
 def as_gray_image(image: object, name: str = "image") -> GrayImage:
     """Validate an image and return it as a contiguous grayscale uint8 (H, W) array.
 
+    Accepted: (H, W) uint8 grayscale, (H, W, 1) uint8, and (H, W, 3) uint8 BGR (converted with
+    ``cv2.COLOR_BGR2GRAY``, which is lossless for the gray content of 3-channel JPEGs). Any
+    memory layout is accepted (a non-contiguous view is copied). Other dtypes are refused
+    rather than converted with a guessed scale: scale a 16-bit frame to 8 bits first, e.g.
+    ``(img >> 8).astype(np.uint8)`` for full-range data. Frames larger than 4K UHD
+    (:data:`MAX_IMAGE_SIDES_PX`) are refused, so that a wrong frame cannot stall the loop.
+
     Args:
-        image: (H, W) uint8 grayscale, or (H, W, 3) uint8 BGR (converted), or (H, W, 1).
+        image: The frame.
         name: Argument name for error messages.
 
     Raises:
-        TypeError: If ``image`` is not a numpy array of dtype uint8.
-        ValueError: If its shape is not (H, W), (H, W, 1) or (H, W, 3), or it is empty.
+        TypeError: If ``image`` is not a numpy array of dtype uint8 (the message names its
+            dtype and shape).
+        ValueError: If its shape is not (H, W), (H, W, 1) or (H, W, 3), it is empty, or it is
+            larger than 4K (the message names the shape).
     """
     if not isinstance(image, np.ndarray):
         raise TypeError(f"{name}: expected a numpy uint8 array, got {type(image).__name__}")
     if image.dtype != np.uint8:
-        raise TypeError(f"{name}: expected dtype uint8, got {image.dtype}")
+        hint = " (scale it to 8 bits first, e.g. (img >> 8).astype(np.uint8))"
+        raise TypeError(
+            f"{name}: expected dtype uint8, got {image.dtype} of shape {image.shape}"
+            + (hint if image.dtype == np.uint16 else "")
+        )
+    if image.ndim == 3 and image.shape[2] in (1, 3):
+        pass
+    elif image.ndim != 2:
+        raise ValueError(
+            f"{name}: expected shape (H, W), (H, W, 1) or (H, W, 3) uint8, got {image.shape}"
+        )
+    hgt, wid = int(image.shape[0]), int(image.shape[1])
+    if hgt == 0 or wid == 0:
+        raise ValueError(f"{name}: empty image of shape {image.shape}")
+    short, long = sorted((hgt, wid))
+    if short > MAX_IMAGE_SIDES_PX[0] or long > MAX_IMAGE_SIDES_PX[1]:
+        raise ValueError(
+            f"{name}: frame of shape {image.shape} is larger than 4K "
+            f"({MAX_IMAGE_SIDES_PX[1]}x{MAX_IMAGE_SIDES_PX[0]})"
+        )
     if image.ndim == 3 and image.shape[2] == 1:
         image = image[:, :, 0]
-    if image.ndim == 3 and image.shape[2] == 3:
-        if image.shape[0] == 0 or image.shape[1] == 0:
-            raise ValueError(f"{name}: empty image of shape {image.shape}")
-        gray: GrayImage = np.asarray(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY), dtype=np.uint8)
+    if image.ndim == 3:
+        bgr = np.ascontiguousarray(image)
+        gray: GrayImage = np.asarray(cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY), dtype=np.uint8)
         return gray
-    if image.ndim != 2:
-        raise ValueError(f"{name}: expected shape (H, W) or (H, W, 3), got {image.shape}")
-    if image.shape[0] == 0 or image.shape[1] == 0:
-        raise ValueError(f"{name}: empty image of shape {image.shape}")
     return np.ascontiguousarray(image)
 
 
@@ -409,7 +436,10 @@ def drop_small_blobs(mask: GrayImage, min_side_px: int) -> GrayImage:
     if keep[1:].all():
         return mask
     lut = np.where(keep, 255, 0).astype(np.uint8)
-    out: GrayImage = np.take(lut, labels)
+    if ltype == cv2.CV_16U:
+        out: GrayImage = np.take(lut, np.asarray(labels, dtype=np.uint16))
+    else:
+        out = np.take(lut, np.asarray(labels, dtype=np.int32))
     return out
 
 
@@ -534,8 +564,11 @@ class ContourCandidates:
             block = max(3, (params.threshold_block_px * params.downscale) // scale) | 1
         else:
             block = max(3, block_px) | 1
-        dark = cv2.adaptiveThreshold(
-            small, 255, cv2.ADAPTIVE_THRESH_MEAN_C, cv2.THRESH_BINARY_INV, block, offset
+        dark: GrayImage = np.asarray(
+            cv2.adaptiveThreshold(
+                small, 255, cv2.ADAPTIVE_THRESH_MEAN_C, cv2.THRESH_BINARY_INV, block, offset
+            ),
+            dtype=np.uint8,
         )
         self.min_axis = params.min_axis_px / scale
         dark = drop_small_blobs(dark, math.ceil(self.min_axis))

@@ -33,6 +33,7 @@ from deckland._validate import (
     float_in_range,
     non_negative_float,
     positive_float,
+    positive_int,
 )
 from deckland.messages import DeckDetection
 from deckland.vision.detector import DeckDetector, as_gray_image
@@ -80,6 +81,10 @@ class DeckTracker:
             velocities are not trusted (the window is centred on the last detection).
         large_roi_fraction: A window covering at least this share of the frame is not followed
             by a full-frame stage in the same update when it finds nothing.
+        frame_shape_px: (height, width) of the camera's frames, pixels: frames of another
+            size are refused (ValueError naming both shapes). None accepts any size; a frame
+            whose size differs from the previous one's then restarts the track (the
+            prediction is in the old frame's pixels).
     """
 
     def __init__(
@@ -89,15 +94,19 @@ class DeckTracker:
         roi_margin: float = 0.6,
         max_prediction_s: float = 0.5,
         large_roi_fraction: float = 0.4,
+        frame_shape_px: tuple[int, int] | None = None,
     ) -> None:
         self.detector = detector if detector is not None else DeckDetector()
         self.lost_timeout_s = non_negative_float(lost_timeout_s, "lost_timeout_s")
         self.roi_margin = positive_float(roi_margin, "roi_margin")
         self.max_prediction_s = positive_float(max_prediction_s, "max_prediction_s")
-        self.large_roi_fraction = float_in_range(
-            large_roi_fraction, "large_roi_fraction", 0.0, 1.0
-        )
+        self.large_roi_fraction = float_in_range(large_roi_fraction, "large_roi_fraction", 0.0, 1.0)
         self._stage = 0
+        self.frame_shape_px: tuple[int, int] | None = None
+        if frame_shape_px is not None:
+            h_px, w_px = (positive_int(v, "frame_shape_px") for v in frame_shape_px)
+            self.frame_shape_px = (h_px, w_px)
+        self._last_shape: tuple[int, int] | None = None
         self._history: list[_Track] = []
         self._last_t_s: float | None = None
         self._orderer = FeatureOrderer()
@@ -167,10 +176,20 @@ class DeckTracker:
 
         Raises:
             TypeError: If ``image`` is not a uint8 numpy array or ``t_s`` not a number.
-            ValueError: If ``image`` has a bad shape or is empty, or ``t_s`` is not finite.
+            ValueError: If ``image`` has a bad shape, is empty or larger than 4K, or does not
+                match ``frame_shape_px``, or ``t_s`` is not finite.
         """
         gray = as_gray_image(image)
         t = finite_float(t_s, "t_s")
+        shape = (int(gray.shape[0]), int(gray.shape[1]))
+        if self.frame_shape_px is not None and shape != self.frame_shape_px:
+            raise ValueError(
+                f"image: frame of shape {np.shape(image)} does not match the camera's "
+                f"(height, width) = {self.frame_shape_px}"
+            )
+        if self._last_shape is not None and shape != self._last_shape:
+            self.reset()
+        self._last_shape = shape
         if self._last_t_s is not None and t < self._last_t_s:
             self.reset()
         if self._history and t - self._history[-1].t_s > self.lost_timeout_s:
