@@ -21,8 +21,10 @@ dev frames of ``_reference.py``, measured in the same run). One core: ``cv2.setN
     .venv/bin/python benchmarks/tracker_landing.py [--seeds 2] [--families default,outdoor]
         [--cache /tmp/deckland_tracker_landing] [--worst 5] [--profile N]
 
-``--seeds 10`` is the issue's set (20 trials; recording them takes ~15 minutes on this machine
-once, replays take a few minutes). ``--profile N`` prints a cProfile of the N slowest frames.
+``--seeds 10`` is the issue's set (20 trials, ~5300 tracker calls; recording them takes about
+1.5 minutes on this machine once, a replay about a minute). ``--profile N`` prints a cProfile of
+the N slowest frames. Delete the cache to record the landings the current tracker leads to (the
+recording also keeps the recording tracker's results and the trial's outcome).
 """
 
 from __future__ import annotations

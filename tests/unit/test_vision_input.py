@@ -131,7 +131,9 @@ def test_stages_in_turn_cover_the_full_search() -> None:
     full = det.detect(frame.image)
     assert full is not None
     n = det.n_stages()
-    assert n == len(det.params.threshold_offsets) + 1
+    assert n == 3 * len(det.params.threshold_offsets) + det.params.max_seeds
+    steps = det.acquisition_steps()
+    assert sorted(k for step in steps for k in step) == list(range(n))
     first = next(
         d for k in range(n) if (d := det.detect_in_roi(frame.image, None, stages=(k,))) is not None
     )
@@ -151,6 +153,7 @@ def test_tracker_runs_one_stage_per_frame_until_found() -> None:
     det.detect_in_roi = spy  # type: ignore[method-assign]
     tracker = DeckTracker(det)
     empty = np.full((360, 640), 100, np.uint8)
-    for i in range(4):
+    steps = det.acquisition_steps()
+    for i in range(len(steps) + 1):
         assert tracker.update(empty, 0.1 * i) is None
-    assert calls == [(0,), (1,), (2,), (0,)]
+    assert calls == [*steps, steps[0]]

@@ -1063,6 +1063,9 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
 # --------------------------------------------------------------------------------------------
 # the detector
 
+#: Search stages per threshold pass: convex blobs, border arcs and broken rings, inner edges.
+_PARTS = 3
+
 
 class DeckDetector:
     """Finds the deck's outer circle in one grayscale frame (module docstring).
@@ -1102,11 +1105,13 @@ class DeckDetector:
     ) -> DeckDetection | None:
         """Detect with the candidate search limited to ``roi``.
 
-        The search runs in stages, in order, until one finds the deck: stage ``k`` (``k <
-        len(threshold_offsets)``) is the pass at threshold offset ``k`` on the shrunk image,
-        and the last stage (only when the search scale is above 1 and
-        :attr:`DetectorParams.full_resolution_fallback` is set) searches the full-resolution
-        windows around the first pass's small closed blobs. See :meth:`n_stages`.
+        The search runs in stages, in order, until one finds the deck: stages ``3 k``, ``3 k +
+        1`` and ``3 k + 2`` are the convex blobs, the border arcs and broken rings, and the
+        inner edges of the pass at threshold offset ``k`` on the shrunk image; the last
+        :attr:`DetectorParams.max_seeds` stages (only when the search scale is above 1 and
+        :attr:`DetectorParams.full_resolution_fallback` is set) search the full-resolution
+        windows around the first pass's small closed blobs, one window each. See
+        :meth:`n_stages` and :meth:`acquisition_steps`.
 
         Args:
             gray: (H, W) uint8 full frame (validated by the caller).
@@ -1130,28 +1135,31 @@ class DeckDetector:
         small = shrink_dark_preserving(crop, f)
         best: tuple[float, RotatedRect] | None = None
         seeds: list[tuple[int, int, int, int]] = []
-        n_passes = len(p.threshold_offsets)
+        n_pass_stages = _PARTS * len(p.threshold_offsets)
         wanted = set(range(self.n_stages(f))) if stages is None else set(stages)
-        small_stage = f > 1 and p.full_resolution_fallback and n_passes in wanted
+        small_stage = (
+            f > 1 and p.full_resolution_fallback and max(wanted, default=-1) >= n_pass_stages
+        )
         for k, offset in enumerate(p.threshold_offsets):
-            if k not in wanted and not (k == 0 and small_stage):
+            parts = [j for j in range(_PARTS) if _PARTS * k + j in wanted]
+            if not parts and not (k == 0 and small_stage):
                 continue
             cc = ContourCandidates(small, p, offset, f, block_px=block_px)
             if k == 0 and small_stage:
                 seeds = cc.small_blob_windows(p.full_resolution_max_axis_px, p.max_seeds)
-            if k not in wanted:
-                continue
-            best = self._best(gray, cc.closed(), f, x0, y0)
-            if best is None:
+            if 0 in parts:
+                best = self._best(gray, cc.closed(), f, x0, y0)
+            if best is None and 1 in parts:
                 # Broken rings only in the low-offset passes.
                 best = self._best(gray, cc.open(border=True, broken_rings=k > 0), f, x0, y0)
-            if best is None:
+            if best is None and 2 in parts:
                 best = self._best(gray, cc.inner_edges(), f, x0, y0, inner=True)
             if best is not None:
                 break
         # Small decks (minor axis below ~20 px): the shrunk image merges their ring with the
         # square's dark edge, so look again at full resolution around the small dark blobs.
-        for sx0, sy0, sx1, sy1 in seeds if best is None else []:
+        windows = [w for j, w in enumerate(seeds) if n_pass_stages + j in wanted]
+        for sx0, sy0, sx1, sy1 in windows if best is None else []:
             sub = crop[sy0:sy1, sx0:sx1]
             for offset in p.threshold_offsets:
                 cc = ContourCandidates(
@@ -1182,7 +1190,23 @@ class DeckDetector:
         """Number of search stages of :meth:`detect_in_roi` at this search scale."""
         p = self.params
         f = p.downscale if downscale is None else downscale
-        return len(p.threshold_offsets) + int(f > 1 and p.full_resolution_fallback)
+        small = p.max_seeds if f > 1 and p.full_resolution_fallback else 0
+        return _PARTS * len(p.threshold_offsets) + small
+
+    def acquisition_steps(self) -> list[tuple[int, ...]]:
+        """Full-frame stages grouped into steps of bounded cost (for one frame each).
+
+        The first threshold pass is one step (it finds most decks and is the cheapest), each
+        later pass two (its convex blobs and inner edges; its border arcs and broken rings),
+        and the small-deck windows two at a time. Run in order they make the full search.
+        """
+        n_pass = len(self.params.threshold_offsets)
+        steps: list[tuple[int, ...]] = [tuple(range(_PARTS))]
+        for k in range(1, n_pass):
+            steps += [(_PARTS * k, _PARTS * k + 2), (_PARTS * k + 1,)]
+        small = list(range(_PARTS * n_pass, self.n_stages()))
+        steps += [tuple(small[i : i + 2]) for i in range(0, len(small), 2)]
+        return steps
 
     def _best(
         self,

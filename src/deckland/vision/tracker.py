@@ -3,17 +3,18 @@
 Each :meth:`DeckTracker.update` predicts the deck's ellipse at the new time stamp with a
 constant-velocity model of its centre and axes (from the last two detections) and searches for
 candidates only in a window around the prediction (cheaper and less exposed to look-alikes
-elsewhere in the frame), on an image shrunk in proportion to the predicted deck (a deck filling
-the frame is searched at a quarter of the resolution; refinement and the pattern check always
-use full resolution). The deck is *lost* when no detection has been made for ``lost_timeout_s``.
-Time going backwards (a replayed log, a restarted clock) resets the tracker instead of failing.
+elsewhere in the frame), on an image shrunk for the predicted deck (full resolution for small
+decks, see :func:`search_scale`; refinement and the pattern check always use full
+resolution). The deck is *lost* when no detection has been made for ``lost_timeout_s``. Time
+going backwards (a replayed log, a restarted clock) resets the tracker instead of failing.
 
 Bounded cost per frame: the full-frame search (the detector's costliest case, an empty view)
-is split into its stages (:meth:`DeckDetector.detect_in_roi`: the threshold passes and the
-small-deck windows), and a frame runs one of them, in turn, while the deck is not tracked; a
-frame whose window search failed runs one too, unless the window already covered a large part
-of the frame. A deck that only a later stage finds is thus found a few frames later instead of
-every frame costing the whole search.
+is split into steps (:meth:`DeckDetector.acquisition_steps`: parts of the threshold passes,
+pairs of small-deck windows), and a frame runs one of them, in turn, while the deck is not
+tracked (from the first step again when the deck is lost); a frame whose window search failed
+runs one too, unless the window already covered a large part of the frame. A deck that only a
+later step finds is thus found a few frames later instead of every frame costing the whole
+search.
 
 The five IBVS features come from :class:`deckland.vision.features.FeatureOrderer`, so their
 corner order stays continuous from frame to frame while the deck is tracked (it is reset when
@@ -40,16 +41,16 @@ from deckland.vision.detector import DeckDetector, as_gray_image
 from deckland.vision.features import Ellipse, FeatureOrderer
 
 
-def search_scale(minor_px: float, downscale: int) -> int:
+def search_scale(minor_px: float, downscale: int, coarse: bool = False) -> int:
     """Shrink factor of the window search for a deck of predicted minor axis ``minor_px``.
 
-    Full resolution below 60 px (small decks), the detector's ``downscale`` up to 160 px, and
-    twice that above (the ring then still spans 40+ pixels, and the dark-preserving shrink
-    keeps a thin ring).
+    Full resolution below 60 px (small decks), else the detector's ``downscale``; with
+    ``coarse``, twice that from 160 px (the ring then still spans 40+ pixels, and the
+    dark-preserving shrink keeps a thin ring).
     """
     if minor_px < 60.0:
         return 1
-    if minor_px < 160.0:
+    if minor_px < 160.0 or not coarse:
         return downscale
     return 2 * downscale
 
@@ -81,6 +82,9 @@ class DeckTracker:
             velocities are not trusted (the window is centred on the last detection).
         large_roi_fraction: A window covering at least this share of the frame is not followed
             by a full-frame stage in the same update when it finds nothing.
+        coarse_large_decks: Search windows of decks with a minor axis above 160 px at twice the
+            detector's shrink factor (cheaper at close range, but the ellipse found there may
+            differ from the finer search's; on by default).
         frame_shape_px: (height, width) of the camera's frames, pixels: frames of another
             size are refused (ValueError naming both shapes). None accepts any size; a frame
             whose size differs from the previous one's then restarts the track (the
@@ -94,6 +98,7 @@ class DeckTracker:
         roi_margin: float = 0.6,
         max_prediction_s: float = 0.5,
         large_roi_fraction: float = 0.4,
+        coarse_large_decks: bool = True,
         frame_shape_px: tuple[int, int] | None = None,
     ) -> None:
         self.detector = detector if detector is not None else DeckDetector()
@@ -102,6 +107,7 @@ class DeckTracker:
         self.max_prediction_s = positive_float(max_prediction_s, "max_prediction_s")
         self.large_roi_fraction = float_in_range(large_roi_fraction, "large_roi_fraction", 0.0, 1.0)
         self._stage = 0
+        self.coarse_large_decks = bool(coarse_large_decks)
         self.frame_shape_px: tuple[int, int] | None = None
         if frame_shape_px is not None:
             h_px, w_px = (positive_int(v, "frame_shape_px") for v in frame_shape_px)
@@ -193,9 +199,10 @@ class DeckTracker:
         if self._last_t_s is not None and t < self._last_t_s:
             self.reset()
         if self._history and t - self._history[-1].t_s > self.lost_timeout_s:
-            # Lost: forget the track, search the full frame.
+            # Lost: forget the track, search the full frame from its first step.
             self._history.clear()
             self._orderer.reset()
+            self._stage = 0
         self._last_t_s = t
         hgt, wid = gray.shape
         det = None
@@ -205,7 +212,7 @@ class DeckTracker:
         if roi is not None:
             window, minor = roi
             self.last_roi = window
-            scale = search_scale(minor, self.detector.params.downscale)
+            scale = search_scale(minor, self.detector.params.downscale, self.coarse_large_decks)
             # Threshold window about half the deck's minor axis (at the search scale).
             block = int(np.clip(0.5 * minor / scale, 11, 31))
             det = self.detector.detect_in_roi(gray, window, t, downscale=scale, block_px=block)
@@ -213,9 +220,10 @@ class DeckTracker:
             area = (window[2] - window[0]) * (window[3] - window[1])
             large_roi = area >= self.large_roi_fraction * wid * hgt
         if det is None and not large_roi:
-            stage = self._stage % self.detector.n_stages()
-            det = self.detector.detect_in_roi(gray, None, t, stages=(stage,))
-            self._stage = 0 if det is not None else stage + 1
+            steps = self.detector.acquisition_steps()
+            step = self._stage % len(steps)
+            det = self.detector.detect_in_roi(gray, None, t, stages=steps[step])
+            self._stage = 0 if det is not None else step + 1
             self.last_mode = SearchMode.FULL
         if det is None:
             return None
