@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import cv2
 import numpy as np
 import pytest
@@ -15,6 +17,7 @@ from deckland.vision.detector import (
     as_gray_image,
     drop_small_blobs,
 )
+from deckland.vision.tracker import ACQUISITION_BANDS, acquisition_steps
 
 
 def _same(a, b) -> None:
@@ -132,8 +135,12 @@ def test_stages_in_turn_cover_the_full_search() -> None:
     assert full is not None
     n = det.n_stages()
     assert n == 3 * len(det.params.threshold_offsets) + det.params.max_seeds
-    steps = det.acquisition_steps()
-    assert sorted(k for step in steps for k in step) == list(range(n))
+    steps = acquisition_steps(det)
+    covered = {0, 1, 2}.union(*(set(st.extra_stages) | set(st.band_stages) for st in steps))
+    assert covered == set(range(n))
+    bands = [st.band_roi(640, 360) for st in steps if st.band_stages]
+    assert bands[0][1] == 0 and bands[-1][3] == 360
+    assert all(a[3] > b[1] for a, b in itertools.pairwise(bands))  # overlapping
     first = next(
         d for k in range(n) if (d := det.detect_in_roi(frame.image, None, stages=(k,))) is not None
     )
@@ -153,7 +160,13 @@ def test_tracker_runs_one_stage_per_frame_until_found() -> None:
     det.detect_in_roi = spy  # type: ignore[method-assign]
     tracker = DeckTracker(det)
     empty = np.full((360, 640), 100, np.uint8)
-    steps = det.acquisition_steps()
+    steps = acquisition_steps(det)
+    assert len(steps) == 2 + ACQUISITION_BANDS  # windows in pairs, then the second pass in bands
     for i in range(len(steps) + 1):
         assert tracker.update(empty, 0.1 * i) is None
-    assert calls == [*steps, steps[0]]
+    expect = []
+    for step in [*steps, steps[0]]:
+        expect.append((0, 1, 2, *step.extra_stages))
+        if step.band_stages:
+            expect.append(step.band_stages)
+    assert calls == expect

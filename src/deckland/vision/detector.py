@@ -1111,7 +1111,7 @@ class DeckDetector:
         :attr:`DetectorParams.max_seeds` stages (only when the search scale is above 1 and
         :attr:`DetectorParams.full_resolution_fallback` is set) search the full-resolution
         windows around the first pass's small closed blobs, one window each. See
-        :meth:`n_stages` and :meth:`acquisition_steps`.
+        :meth:`n_stages`.
 
         Args:
             gray: (H, W) uint8 full frame (validated by the caller).
@@ -1192,21 +1192,6 @@ class DeckDetector:
         f = p.downscale if downscale is None else downscale
         small = p.max_seeds if f > 1 and p.full_resolution_fallback else 0
         return _PARTS * len(p.threshold_offsets) + small
-
-    def acquisition_steps(self) -> list[tuple[int, ...]]:
-        """Full-frame stages grouped into steps of bounded cost (for one frame each).
-
-        The first threshold pass is one step (it finds most decks and is the cheapest), each
-        later pass two (its convex blobs and inner edges; its border arcs and broken rings),
-        and the small-deck windows two at a time. Run in order they make the full search.
-        """
-        n_pass = len(self.params.threshold_offsets)
-        steps: list[tuple[int, ...]] = [tuple(range(_PARTS))]
-        for k in range(1, n_pass):
-            steps += [(_PARTS * k, _PARTS * k + 2), (_PARTS * k + 1,)]
-        small = list(range(_PARTS * n_pass, self.n_stages()))
-        steps += [tuple(small[i : i + 2]) for i in range(0, len(small), 2)]
-        return steps
 
     def _best(
         self,

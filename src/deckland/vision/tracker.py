@@ -9,9 +9,10 @@ resolution). The deck is *lost* when no detection has been made for ``lost_timeo
 going backwards (a replayed log, a restarted clock) resets the tracker instead of failing.
 
 Bounded cost per frame: the full-frame search (the detector's costliest case, an empty view)
-is split into steps (:meth:`DeckDetector.acquisition_steps`: parts of the threshold passes,
-pairs of small-deck windows), and a frame runs one of them, in turn, while the deck is not
-tracked (from the first step again when the deck is lost); a frame whose window search failed
+is split into steps (:func:`acquisition_steps`): while the deck is not tracked, every frame
+runs the first threshold pass on the whole frame (it finds most decks) and, in turn, two of
+the small-deck windows or a later pass in one horizontal band (from the first step again when
+the deck is lost); a frame whose window search failed
 runs one too, unless the window already covered a large part of the frame. A deck that only a
 later step finds is thus found a few frames later instead of every frame costing the whole
 search.
@@ -53,6 +54,55 @@ def search_scale(minor_px: float, downscale: int, coarse: bool = False) -> int:
     if minor_px < 160.0 or not coarse:
         return downscale
     return 2 * downscale
+
+
+#: Horizontal bands (with overlap) in which a later threshold pass searches, one per frame.
+ACQUISITION_BANDS = 3
+
+
+@dataclass(frozen=True)
+class AcquisitionStep:
+    """One frame's share of the full-frame search while the deck is not tracked.
+
+    Every frame runs the detector's first threshold pass (stages 0-2, the one that finds most
+    decks) on the whole frame, plus ``extra_stages`` of the same search (small-deck windows,
+    which reuse that pass), or a later pass (``band_stages``) in one horizontal band.
+
+    Attributes:
+        extra_stages: Further :meth:`DeckDetector.detect_in_roi` stages on the whole frame.
+        band_stages: Stages run in the band ``band`` (empty: none).
+        band: (index, count) of the horizontal band of the frame, rows overlapping by a
+            quarter of a band on each side.
+    """
+
+    extra_stages: tuple[int, ...] = ()
+    band_stages: tuple[int, ...] = ()
+    band: tuple[int, int] = (0, 1)
+
+    def band_roi(self, width: int, height: int) -> tuple[int, int, int, int]:
+        """The band's window (x0, y0, x1, y1), pixels."""
+        i, n = self.band
+        rows = height / n
+        margin = 0.25 * rows
+        y0 = max(0, math.floor(i * rows - margin))
+        y1 = min(height, math.ceil((i + 1) * rows + margin))
+        return 0, y0, width, y1
+
+
+def acquisition_steps(detector: DeckDetector) -> list[AcquisitionStep]:
+    """The full-frame search split into steps of bounded cost, one per frame, in this order.
+
+    The small-deck windows two at a time, then each later threshold pass in
+    :data:`ACQUISITION_BANDS` bands; together (each with the first pass) they make the whole
+    search of :meth:`DeckDetector.detect`.
+    """
+    n_pass = len(detector.params.threshold_offsets)
+    small = list(range(3 * n_pass, detector.n_stages()))
+    steps = [AcquisitionStep(tuple(small[i : i + 2])) for i in range(0, len(small), 2)]
+    for k in range(1, n_pass):
+        stages = (3 * k, 3 * k + 1, 3 * k + 2)
+        steps += [AcquisitionStep((), stages, (b, ACQUISITION_BANDS)) for b in range(3)]
+    return steps or [AcquisitionStep()]
 
 
 class SearchMode(enum.Enum):
@@ -220,10 +270,13 @@ class DeckTracker:
             area = (window[2] - window[0]) * (window[3] - window[1])
             large_roi = area >= self.large_roi_fraction * wid * hgt
         if det is None and not large_roi:
-            steps = self.detector.acquisition_steps()
-            step = self._stage % len(steps)
-            det = self.detector.detect_in_roi(gray, None, t, stages=steps[step])
-            self._stage = 0 if det is not None else step + 1
+            steps = acquisition_steps(self.detector)
+            step = steps[self._stage % len(steps)]
+            det = self.detector.detect_in_roi(gray, None, t, stages=(0, 1, 2, *step.extra_stages))
+            if det is None and step.band_stages:
+                band = step.band_roi(wid, hgt)
+                det = self.detector.detect_in_roi(gray, band, t, stages=step.band_stages)
+            self._stage = 0 if det is not None else self._stage % len(steps) + 1
             self.last_mode = SearchMode.FULL
         if det is None:
             return None
