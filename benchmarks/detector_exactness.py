@@ -119,6 +119,13 @@ def compare(before: dict[str, Row], after: dict[str, Row]) -> str:
         f"changed ellipse {len(changed)} (max centre diff {d_c:.4f} px, max axis diff "
         f"{d_ax:.4f} px, max confidence diff {d_conf:.4f})"
     )
+    if changed:
+        shifts = np.array([dc for dc, _ in changed])
+        text += (
+            f"\n      centre shift of the changed frames: median {np.median(shifts):.3f} px, "
+            f"95 % {np.percentile(shifts, 95):.3f} px, "
+            f"{np.count_nonzero(shifts < 0.5)} under 0.5 px"
+        )
     worst = sorted(changed, reverse=True)[:3]
     if lost or new or worst:
         text += "\n      e.g. lost " + ", ".join(lost[:4]) + "; new " + ", ".join(new[:4])
