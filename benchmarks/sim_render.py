@@ -1,7 +1,7 @@
 """Renderer throughput: 640x360 frames per second on one core, for typical mission views.
 
 CPU time (``time.thread_time``), with the reference-core figure beside it
-(``rate_reference = rate_here * canny_ms_here``, see ``benchmarks/_refcore.py``); the target
+(``rate_reference = rate_here * canny_ms_here``, see ``benchmarks/_reference.py``); the target
 is >= 1500 frames/s on the reference core at the close servo view.
 
 Run: .venv/bin/python benchmarks/sim_render.py [--frames N]
@@ -16,7 +16,7 @@ import time
 import cv2
 import numpy as np
 
-from _refcore import canny_ms
+from _reference import reference_canny_ms as canny_ms
 from deckland.messages import GimbalAngles
 from deckland.sim.config import load_sim_config
 from deckland.sim.render import Renderer, camera_pose_w

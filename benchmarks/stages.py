@@ -5,7 +5,7 @@ with a :class:`deckland.sim.stages.StageTimer` injected: render, sensors, detect
 tracker), mission (the rest of ``MissionController.update``), physics (the ten 300 Hz steps
 between two 30 Hz ticks: truck, wind, multirotor, gimbal, contact) and logging (the tick's
 record and the mission's telemetry). Prints the table on this machine and scaled to the
-reference core (``benchmarks/_refcore.py``), and which stage dominates.
+reference core (``benchmarks/_reference.py``), and which stage dominates.
 
 Run: .venv/bin/python benchmarks/stages.py [--seeds N] [--family outdoor]
 """
@@ -17,7 +17,7 @@ import argparse
 import cv2
 import pandas as pd
 
-from _refcore import canny_ms
+from _reference import reference_canny_ms as canny_ms
 from deckland.eval.scenarios import sample_scenario
 from deckland.eval.stage_profile import (
     dominant_stage,

@@ -23,7 +23,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from _refcore import canny_ms
+from _reference import reference_canny_ms as canny_ms
 
 _TRIAL = """
 import json, time, cv2

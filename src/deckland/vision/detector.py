@@ -39,9 +39,10 @@ angle of the width axis in degrees).
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 
 import cv2
@@ -139,11 +140,12 @@ class DetectorParams:
     shadow_min_white_fraction: float = 0.15
     min_confidence: float = 0.2
     accept_confidence: float = 0.9
-    max_candidates: int = 12
+    max_candidates: int = 4
     full_resolution_fallback: bool = True
     full_resolution_max_axis_px: float = 40.0
     max_seeds: int = 4
     small_block_px: int = 11
+    closed_needs_hole: bool = True
 
     def __post_init__(self) -> None:
         positive_int(self.downscale, "downscale")
@@ -186,32 +188,59 @@ class DetectorParams:
 # input
 
 
+#: Largest accepted frame, (short side, long side) pixels: 4K UHD (3840x2160), either orientation.
+MAX_IMAGE_SIDES_PX = (2160, 3840)
+
+
 def as_gray_image(image: object, name: str = "image") -> GrayImage:
     """Validate an image and return it as a contiguous grayscale uint8 (H, W) array.
 
+    Accepted: (H, W) uint8 grayscale, (H, W, 1) uint8, and (H, W, 3) uint8 BGR (converted with
+    ``cv2.COLOR_BGR2GRAY``, which is lossless for the gray content of 3-channel JPEGs). Any
+    memory layout is accepted (a non-contiguous view is copied). Other dtypes are refused
+    rather than converted with a guessed scale: scale a 16-bit frame to 8 bits first, e.g.
+    ``(img >> 8).astype(np.uint8)`` for full-range data. Frames larger than 4K UHD
+    (:data:`MAX_IMAGE_SIDES_PX`) are refused, so that a wrong frame cannot stall the loop.
+
     Args:
-        image: (H, W) uint8 grayscale, or (H, W, 3) uint8 BGR (converted), or (H, W, 1).
+        image: The frame.
         name: Argument name for error messages.
 
     Raises:
-        TypeError: If ``image`` is not a numpy array of dtype uint8.
-        ValueError: If its shape is not (H, W), (H, W, 1) or (H, W, 3), or it is empty.
+        TypeError: If ``image`` is not a numpy array of dtype uint8 (the message names its
+            dtype and shape).
+        ValueError: If its shape is not (H, W), (H, W, 1) or (H, W, 3), it is empty, or it is
+            larger than 4K (the message names the shape).
     """
     if not isinstance(image, np.ndarray):
         raise TypeError(f"{name}: expected a numpy uint8 array, got {type(image).__name__}")
     if image.dtype != np.uint8:
-        raise TypeError(f"{name}: expected dtype uint8, got {image.dtype}")
+        hint = " (scale it to 8 bits first, e.g. (img >> 8).astype(np.uint8))"
+        raise TypeError(
+            f"{name}: expected dtype uint8, got {image.dtype} of shape {image.shape}"
+            + (hint if image.dtype == np.uint16 else "")
+        )
+    if image.ndim == 3 and image.shape[2] in (1, 3):
+        pass
+    elif image.ndim != 2:
+        raise ValueError(
+            f"{name}: expected shape (H, W), (H, W, 1) or (H, W, 3) uint8, got {image.shape}"
+        )
+    hgt, wid = int(image.shape[0]), int(image.shape[1])
+    if hgt == 0 or wid == 0:
+        raise ValueError(f"{name}: empty image of shape {image.shape}")
+    short, long = sorted((hgt, wid))
+    if short > MAX_IMAGE_SIDES_PX[0] or long > MAX_IMAGE_SIDES_PX[1]:
+        raise ValueError(
+            f"{name}: frame of shape {image.shape} is larger than 4K "
+            f"({MAX_IMAGE_SIDES_PX[1]}x{MAX_IMAGE_SIDES_PX[0]})"
+        )
     if image.ndim == 3 and image.shape[2] == 1:
         image = image[:, :, 0]
-    if image.ndim == 3 and image.shape[2] == 3:
-        if image.shape[0] == 0 or image.shape[1] == 0:
-            raise ValueError(f"{name}: empty image of shape {image.shape}")
-        gray: GrayImage = np.asarray(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY), dtype=np.uint8)
+    if image.ndim == 3:
+        bgr = np.ascontiguousarray(image)
+        gray: GrayImage = np.asarray(cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY), dtype=np.uint8)
         return gray
-    if image.ndim != 2:
-        raise ValueError(f"{name}: expected shape (H, W) or (H, W, 3), got {image.shape}")
-    if image.shape[0] == 0 or image.shape[1] == 0:
-        raise ValueError(f"{name}: empty image of shape {image.shape}")
     return np.ascontiguousarray(image)
 
 
@@ -240,20 +269,60 @@ def ellipse_distance_px(rect: RotatedRect, pts: NDArray[np.float64]) -> NDArray[
     Measured along the ray from the centre, which equals the normal distance on a circle and
     over-estimates it slightly elsewhere.
     """
-    _, _, a, b, _, _ = _frame(rect)
-    uv = normalized_coords(rect, pts)
-    rr = np.hypot(uv[:, 0], uv[:, 1])
+    return _distance_xy(rect, pts[:, 0], pts[:, 1])
+
+
+def _distance_xy(
+    rect: RotatedRect, x: NDArray[np.float64], y: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """:func:`ellipse_distance_px` of the points ``(x, y)`` (N,) each."""
+    cx, cy, a, b, c, s = _frame(rect)
+    dx = x - cx
+    dy = y - cy
+    u = (dx * c + dy * s) / a
+    v = (-dx * s + dy * c) / b
+    rr = np.hypot(u, v)
     rr_safe = np.maximum(rr, 1e-9)
-    local = np.hypot(a * uv[:, 0] / rr_safe, b * uv[:, 1] / rr_safe)
+    local = np.hypot(a * u / rr_safe, b * v / rr_safe)
     out: NDArray[np.float64] = np.abs(rr - 1.0) * local
     return out
 
 
+def _median(x: NDArray[np.floating]) -> float:
+    """``float(np.median(x))`` of a non-empty 1-D array without NaNs, with less overhead.
+
+    The same arithmetic as ``np.median`` (the middle value, or the mean of the two middle values
+    in the array's own precision), so the results are identical.
+    """
+    n = x.shape[0]
+    k = n // 2
+    if n % 2:
+        return float(np.partition(x, k)[k])
+    part = np.partition(x, (k - 1, k))
+    return float((part[k - 1] + part[k]) / 2)
+
+
+def _row_median(x: NDArray[np.float32]) -> NDArray[np.float32]:
+    """``np.median(x, axis=1)`` of a 2-D array without NaNs (same arithmetic, less overhead)."""
+    n = x.shape[1]
+    k = n // 2
+    if n % 2:
+        out: NDArray[np.float32] = np.partition(x, k, axis=1)[:, k]
+        return out
+    part = np.partition(x, (k - 1, k), axis=1)
+    half: NDArray[np.float32] = (part[:, k - 1] + part[:, k]) / x.dtype.type(2)
+    return half
+
+
 def _fit(pts: NDArray[np.float64]) -> RotatedRect | None:
+    return _fit32(pts.astype(np.float32)) if pts.shape[0] >= 6 else None
+
+
+def _fit32(pts: NDArray[np.float32]) -> RotatedRect | None:
     if pts.shape[0] < 6:
         return None
     try:
-        (cx, cy), (w, h), a = cv2.fitEllipse(pts.astype(np.float32))
+        (cx, cy), (w, h), a = cv2.fitEllipse(pts)
     except cv2.error:
         return None
     if not all(math.isfinite(v) for v in (cx, cy, w, h, a)) or min(w, h) <= 0.0:
@@ -290,20 +359,22 @@ def robust_fit(
     Returns:
         The final ellipse and the inlier mask over ``pts``, or None if a fit failed.
     """
-    rect = _fit(pts) if first is None else first
+    pts32 = pts.astype(np.float32)
+    rect = _fit32(pts32) if first is None else first
     if rect is None:
         return None
     n_pts = pts.shape[0]
+    x, y = pts[:, 0], pts[:, 1]
     inl = np.ones(n_pts, dtype=bool)
     for it in range(iterations + 1):
         tol = max(min_tol_px, tolerance * min(rect[1]) / 2.0)
-        new_inl = ellipse_distance_px(rect, pts) < tol
+        new_inl = _distance_xy(rect, x, y) < tol
         n_in = int(np.count_nonzero(new_inl))
         if it == 0 and n_in < min_first_inliers * n_pts:
             return None
         if n_in == n_pts or n_in < 6 or it == iterations or np.array_equal(new_inl, inl):
             return rect, new_inl
-        refit = _fit(pts[new_inl])
+        refit = _fit32(pts32[new_inl])
         if refit is None:
             return rect, new_inl
         rect, inl = refit, new_inl
@@ -341,6 +412,37 @@ def shrink_dark_preserving(gray: GrayImage, factor: int) -> GrayImage:
     return out
 
 
+def drop_small_blobs(mask: GrayImage, min_side_px: int) -> GrayImage:
+    """``mask`` without the 8-connected blobs whose bounding box is under ``min_side_px``.
+
+    Such blobs (texture specks: a noisy frame has ~1500 of them) give no candidate: their outer
+    contour and the holes inside it are all smaller than the smallest accepted ellipse (the
+    bounding-box test of :class:`ContourCandidates`), and removing one leaves every other
+    blob's contours unchanged. Dropping them first makes ``cv2.findContours`` cheaper.
+
+    Args:
+        mask: (H, W) uint8 binary mask (0 or 255).
+        min_side_px: Blobs whose bounding box has both sides below this are removed.
+
+    Returns:
+        The filtered mask (a new array), or ``mask`` itself when nothing was removed.
+    """
+    hgt, wid = mask.shape
+    # At most one 8-connected blob per 2x2 block: 16-bit labels suffice below that count.
+    ltype = cv2.CV_16U if ((hgt + 1) // 2) * ((wid + 1) // 2) < 65535 else cv2.CV_32S
+    _, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8, ltype=ltype)
+    keep = np.maximum(stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT]) >= min_side_px
+    keep[0] = False  # background
+    if keep[1:].all():
+        return mask
+    lut = np.where(keep, 255, 0).astype(np.uint8)
+    if ltype == cv2.CV_16U:
+        out: GrayImage = np.take(lut, np.asarray(labels, dtype=np.uint16))
+    else:
+        out = np.take(lut, np.asarray(labels, dtype=np.int32))
+    return out
+
+
 def _contour_point_sets(
     contour: NDArray[np.int32], width: int, height: int, min_points: int, min_solidity: float
 ) -> list[NDArray[np.float64]]:
@@ -362,8 +464,8 @@ def _contour_point_sets(
         return []
     # Runs of consecutive non-border points (the contour is cyclic).
     start = int(np.argmax(on_border))
-    keep = np.roll(~on_border, -start)
-    rolled = np.roll(pts, -start, axis=0)
+    keep = np.concatenate((~on_border[start:], ~on_border[:start]))  # np.roll by -start
+    rolled = np.concatenate((pts[start:], pts[:start]))
     edges = np.flatnonzero(np.diff(np.concatenate(([0], keep.astype(np.int8), [0]))))
     out = []
     for s, e in zip(edges[::2], edges[1::2], strict=True):
@@ -462,11 +564,15 @@ class ContourCandidates:
             block = max(3, (params.threshold_block_px * params.downscale) // scale) | 1
         else:
             block = max(3, block_px) | 1
-        dark = cv2.adaptiveThreshold(
-            small, 255, cv2.ADAPTIVE_THRESH_MEAN_C, cv2.THRESH_BINARY_INV, block, offset
+        dark: GrayImage = np.asarray(
+            cv2.adaptiveThreshold(
+                small, 255, cv2.ADAPTIVE_THRESH_MEAN_C, cv2.THRESH_BINARY_INV, block, offset
+            ),
+            dtype=np.uint8,
         )
-        contours, hierarchy = cv2.findContours(dark, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
         self.min_axis = params.min_axis_px / scale
+        dark = drop_small_blobs(dark, math.ceil(self.min_axis))
+        contours, hierarchy = cv2.findContours(dark, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
         self.max_axis = params.max_axis_px * math.hypot(self.width, self.height)
         max_bbox = math.inf if max_minor_px is None else 1.5 * max_minor_px / scale + 2.0
         self._closed: list[tuple[NDArray[np.int32], float]] = []
@@ -494,7 +600,8 @@ class ContourCandidates:
                 area = cv2.contourArea(cnt)
                 solidity = area / max(1.0, cv2.contourArea(cv2.convexHull(cnt)))
                 if solidity >= params.min_solidity:
-                    self._closed.append((cnt, area))
+                    if hier[i][2] != -1 or not params.closed_needs_hole:
+                        self._closed.append((cnt, area))
                 elif (
                     solidity >= params.min_broken_solidity
                     and cnt.shape[0] >= 3 * params.min_contour_points
@@ -671,6 +778,22 @@ def find_candidates(
 # full-resolution refinement
 
 
+_REFINE_SAMPLES = 21
+_REFINE_STEPS = np.linspace(-1.0, 1.0, _REFINE_SAMPLES)
+
+
+@functools.lru_cache(maxsize=8)
+def _ray_directions(
+    n_rays: int,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.intp]]:
+    """cos, sin of ``n_rays`` evenly spaced normalised angles, and the row indices (cached)."""
+    theta = np.linspace(0.0, 2.0 * math.pi, n_rays, endpoint=False)
+    out = (np.cos(theta), np.sin(theta), np.arange(n_rays))
+    for arr in out:
+        arr.setflags(write=False)
+    return out
+
+
 def refine_outer_edge(
     gray: GrayImage,
     rect: RotatedRect,
@@ -697,12 +820,11 @@ def refine_outer_edge(
         The refined ellipse, or None when too few rays found an edge.
     """
     hgt, wid = gray.shape
-    theta = np.linspace(0.0, 2.0 * math.pi, n_rays, endpoint=False)
-    n_s = 21
-    steps = np.linspace(-1.0, 1.0, n_s)
+    ct, st, rows = _ray_directions(n_rays)
+    n_s = _REFINE_SAMPLES
+    steps = _REFINE_STEPS
     for _ in range(iterations):
         cx, cy, a, b, c, s = _frame(rect)
-        ct, st = np.cos(theta), np.sin(theta)
         # Ray directions in pixels per unit normalised radius.
         dx = a * ct * c - b * st * s
         dy = a * ct * s + b * st * c
@@ -718,15 +840,15 @@ def refine_outer_edge(
         deriv = prof[:, 2:] - prof[:, :-2]
         ok_rows = inside.all(axis=1)
         k = np.argmax(deriv, axis=1)
-        peak = deriv[np.arange(n_rays), k]
+        peak = deriv[rows, k]
         if not ok_rows.any():
             return None
-        strong = ok_rows & (peak > max(6.0, 0.35 * float(np.median(peak[ok_rows]))))
+        strong = ok_rows & (peak > max(6.0, 0.35 * _median(peak[ok_rows])))
         # Parabolic sub-sample peak.
         km = np.clip(k, 1, n_s - 4)
-        y0 = deriv[np.arange(n_rays), km - 1]
-        y1 = deriv[np.arange(n_rays), km]
-        y2 = deriv[np.arange(n_rays), km + 1]
+        y0 = deriv[rows, km - 1]
+        y1 = deriv[rows, km]
+        y2 = deriv[rows, km + 1]
         den = y0 - 2.0 * y1 + y2
         frac = np.where(np.abs(den) > 1e-6, 0.5 * (y0 - y2) / np.where(den == 0, 1, den), 0.0)
         frac = np.clip(frac, -1.0, 1.0)
@@ -791,11 +913,16 @@ _THETA = np.linspace(0.0, 2.0 * math.pi, _N_THETA, endpoint=False)
 _HARMONIC4 = np.exp(-4j * _THETA)
 
 
-def _band(lo: float, hi: float) -> NDArray[np.bool_]:
-    return (_RADII >= lo - 1e-9) & (_RADII <= hi + 1e-9)
+_U = _RADII[None, :] * np.cos(_THETA)[:, None]  # (theta, radius) grid, normalised frame
+_V = _RADII[None, :] * np.sin(_THETA)[:, None]
 
 
-#: Radial bands (fractions of the outer radius) of the polar resampling.
+def _band(lo: float, hi: float) -> slice:
+    idx = np.flatnonzero((_RADII >= lo - 1e-9) & (_RADII <= hi + 1e-9))
+    return slice(int(idx[0]), int(idx[-1]) + 1)
+
+
+#: Radial bands (fractions of the outer radius) of the polar resampling, as index slices.
 _B_OUT = _band(1.06, 1.16)  # white square just outside the ring
 _B_RING = _band(0.74, 0.98)  # black ring (any thickness down to ~3 % of the radius)
 _B_DISK = _band(0.3, 0.9)  # white disk with the cross
@@ -821,8 +948,7 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
     """
     hgt, wid = gray.shape
     cx, cy, a, b, c, s = _frame(rect)
-    u = _RADII[None, :] * np.cos(_THETA)[:, None]
-    v = _RADII[None, :] * np.sin(_THETA)[:, None]
+    u, v = _U, _V
     mx = (cx + a * u * c - b * v * s).astype(np.float32)
     my = (cy + a * u * s + b * v * c).astype(np.float32)
     inside = (mx >= 0) & (mx <= wid - 1) & (my >= 0) & (my <= hgt - 1)
@@ -833,10 +959,10 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
     prof = cv2.remap(gray, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).astype(
         np.float32
     )
-    out_ray = np.median(prof[:, _B_OUT], axis=1)
+    out_ray = _row_median(prof[:, _B_OUT])
     ring_ray = prof[:, _B_RING].min(axis=1)
-    white_out = float(np.median(out_ray[vis]))
-    black_ring = float(np.median(ring_ray[vis]))
+    white_out = _median(out_ray[vis])
+    black_ring = _median(ring_ray[vis])
     contrast = white_out - black_ring
     if contrast < params.min_contrast:
         return PatternScore(visible, white_out, black_ring)
@@ -853,7 +979,7 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
     ray_black = np.where(vis, ring_ray, black_ring)[disk_rays]
     ray_contrast = np.maximum(ray_white - ray_black, 0.25 * contrast)
     disk = np.where(disk_in, prof[:, _B_DISK], -1.0)[disk_rays]
-    disk_white = float(np.median((disk.max(axis=1) - ray_black) / ray_contrast))
+    disk_white = _median((disk.max(axis=1) - ray_black) / ray_contrast)
     n_disk = np.count_nonzero(disk_in[disk_rays])
     disk_fraction = float(
         np.count_nonzero(disk > (ray_black + 0.5 * ray_contrast)[:, None]) / n_disk
@@ -937,6 +1063,9 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
 # --------------------------------------------------------------------------------------------
 # the detector
 
+#: Search stages per threshold pass: convex blobs, border arcs and broken rings, inner edges.
+_PARTS = 3
+
 
 class DeckDetector:
     """Finds the deck's outer circle in one grayscale frame (module docstring).
@@ -972,8 +1101,17 @@ class DeckDetector:
         t_s: float = 0.0,
         downscale: int | None = None,
         block_px: int | None = None,
+        stages: Collection[int] | None = None,
     ) -> DeckDetection | None:
         """Detect with the candidate search limited to ``roi``.
+
+        The search runs in stages, in order, until one finds the deck: stages ``3 k``, ``3 k +
+        1`` and ``3 k + 2`` are the convex blobs, the border arcs and broken rings, and the
+        inner edges of the pass at threshold offset ``k`` on the shrunk image; the last
+        :attr:`DetectorParams.max_seeds` stages (only when the search scale is above 1 and
+        :attr:`DetectorParams.full_resolution_fallback` is set) search the full-resolution
+        windows around the first pass's small closed blobs, one window each. See
+        :meth:`n_stages`.
 
         Args:
             gray: (H, W) uint8 full frame (validated by the caller).
@@ -983,6 +1121,7 @@ class DeckDetector:
             downscale: Search-scale factor overriding ``params.downscale``.
             block_px: Threshold window at the search scale overriding the default (the tracker
                 sizes it from the predicted deck).
+            stages: Run only these stages (the others are skipped), or None for all of them.
         """
         p = self.params
         hgt, wid = gray.shape
@@ -996,21 +1135,31 @@ class DeckDetector:
         small = shrink_dark_preserving(crop, f)
         best: tuple[float, RotatedRect] | None = None
         seeds: list[tuple[int, int, int, int]] = []
+        n_pass_stages = _PARTS * len(p.threshold_offsets)
+        wanted = set(range(self.n_stages(f))) if stages is None else set(stages)
+        small_stage = (
+            f > 1 and p.full_resolution_fallback and max(wanted, default=-1) >= n_pass_stages
+        )
         for k, offset in enumerate(p.threshold_offsets):
+            parts = [j for j in range(_PARTS) if _PARTS * k + j in wanted]
+            if not parts and not (k == 0 and small_stage):
+                continue
             cc = ContourCandidates(small, p, offset, f, block_px=block_px)
-            if k == 0 and f > 1 and p.full_resolution_fallback:
+            if k == 0 and small_stage:
                 seeds = cc.small_blob_windows(p.full_resolution_max_axis_px, p.max_seeds)
-            best = self._best(gray, cc.closed(), f, x0, y0)
-            if best is None:
+            if 0 in parts:
+                best = self._best(gray, cc.closed(), f, x0, y0)
+            if best is None and 1 in parts:
                 # Broken rings only in the low-offset passes.
                 best = self._best(gray, cc.open(border=True, broken_rings=k > 0), f, x0, y0)
-            if best is None:
+            if best is None and 2 in parts:
                 best = self._best(gray, cc.inner_edges(), f, x0, y0, inner=True)
             if best is not None:
                 break
         # Small decks (minor axis below ~20 px): the shrunk image merges their ring with the
         # square's dark edge, so look again at full resolution around the small dark blobs.
-        for sx0, sy0, sx1, sy1 in seeds if best is None else []:
+        windows = [w for j, w in enumerate(seeds) if n_pass_stages + j in wanted]
+        for sx0, sy0, sx1, sy1 in windows if best is None else []:
             sub = crop[sy0:sy1, sx0:sx1]
             for offset in p.threshold_offsets:
                 cc = ContourCandidates(
@@ -1036,6 +1185,13 @@ class DeckDetector:
             confidence=float(np.clip(conf, 0.0, 1.0)),
             features_px=ellipse_features_px(ell),
         )
+
+    def n_stages(self, downscale: int | None = None) -> int:
+        """Number of search stages of :meth:`detect_in_roi` at this search scale."""
+        p = self.params
+        f = p.downscale if downscale is None else downscale
+        small = p.max_seeds if f > 1 and p.full_resolution_fallback else 0
+        return _PARTS * len(p.threshold_offsets) + small
 
     def _best(
         self,

@@ -1,11 +1,21 @@
 """Deck tracker: detection in a region of interest predicted from the recent detections.
 
 Each :meth:`DeckTracker.update` predicts the deck's ellipse at the new time stamp with a
-constant-velocity model of its centre and axes (from the last two detections), searches for
+constant-velocity model of its centre and axes (from the last two detections) and searches for
 candidates only in a window around the prediction (cheaper and less exposed to look-alikes
-elsewhere in the frame), and falls back to the full frame when the window gives nothing. The
-deck is *lost* when no detection has been made for ``lost_timeout_s``. Time going backwards
-(a replayed log, a restarted clock) resets the tracker instead of failing.
+elsewhere in the frame), on an image shrunk for the predicted deck (full resolution for small
+decks, see :func:`search_scale`; refinement and the pattern check always use full
+resolution). The deck is *lost* when no detection has been made for ``lost_timeout_s``. Time
+going backwards (a replayed log, a restarted clock) resets the tracker instead of failing.
+
+Bounded cost per frame: the full-frame search (the detector's costliest case, an empty view)
+is split into steps (:func:`acquisition_steps`): while the deck is not tracked, every frame
+runs the first threshold pass on the whole frame (it finds most decks) and, in turn, two of
+the small-deck windows or a later pass in one horizontal band (from the first step again when
+the deck is lost); a frame whose window search failed
+runs one too, unless the window already covered a large part of the frame. A deck that only a
+later step finds is thus found a few frames later instead of every frame costing the whole
+search.
 
 The five IBVS features come from :class:`deckland.vision.features.FeatureOrderer`, so their
 corner order stays continuous from frame to frame while the deck is tracked (it is reset when
@@ -20,10 +30,79 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from deckland._validate import finite_float, non_negative_float, positive_float
+from deckland._validate import (
+    finite_float,
+    float_in_range,
+    non_negative_float,
+    positive_float,
+    positive_int,
+)
 from deckland.messages import DeckDetection
 from deckland.vision.detector import DeckDetector, as_gray_image
 from deckland.vision.features import Ellipse, FeatureOrderer
+
+
+def search_scale(minor_px: float, downscale: int, coarse: bool = False) -> int:
+    """Shrink factor of the window search for a deck of predicted minor axis ``minor_px``.
+
+    Full resolution below 60 px (small decks), else the detector's ``downscale``; with
+    ``coarse``, twice that from 160 px (the ring then still spans 40+ pixels, and the
+    dark-preserving shrink keeps a thin ring).
+    """
+    if minor_px < 60.0:
+        return 1
+    if minor_px < 160.0 or not coarse:
+        return downscale
+    return 2 * downscale
+
+
+#: Horizontal bands (with overlap) in which a later threshold pass searches, one per frame.
+ACQUISITION_BANDS = 3
+
+
+@dataclass(frozen=True)
+class AcquisitionStep:
+    """One frame's share of the full-frame search while the deck is not tracked.
+
+    Every frame runs the detector's first threshold pass (stages 0-2, the one that finds most
+    decks) on the whole frame, plus ``extra_stages`` of the same search (small-deck windows,
+    which reuse that pass), or a later pass (``band_stages``) in one horizontal band.
+
+    Attributes:
+        extra_stages: Further :meth:`DeckDetector.detect_in_roi` stages on the whole frame.
+        band_stages: Stages run in the band ``band`` (empty: none).
+        band: (index, count) of the horizontal band of the frame, rows overlapping by a
+            quarter of a band on each side.
+    """
+
+    extra_stages: tuple[int, ...] = ()
+    band_stages: tuple[int, ...] = ()
+    band: tuple[int, int] = (0, 1)
+
+    def band_roi(self, width: int, height: int) -> tuple[int, int, int, int]:
+        """The band's window (x0, y0, x1, y1), pixels."""
+        i, n = self.band
+        rows = height / n
+        margin = 0.25 * rows
+        y0 = max(0, math.floor(i * rows - margin))
+        y1 = min(height, math.ceil((i + 1) * rows + margin))
+        return 0, y0, width, y1
+
+
+def acquisition_steps(detector: DeckDetector) -> list[AcquisitionStep]:
+    """The full-frame search split into steps of bounded cost, one per frame, in this order.
+
+    The small-deck windows two at a time, then each later threshold pass in
+    :data:`ACQUISITION_BANDS` bands; together (each with the first pass) they make the whole
+    search of :meth:`DeckDetector.detect`.
+    """
+    n_pass = len(detector.params.threshold_offsets)
+    small = list(range(3 * n_pass, detector.n_stages()))
+    steps = [AcquisitionStep(tuple(small[i : i + 2])) for i in range(0, len(small), 2)]
+    for k in range(1, n_pass):
+        stages = (3 * k, 3 * k + 1, 3 * k + 2)
+        steps += [AcquisitionStep((), stages, (b, ACQUISITION_BANDS)) for b in range(3)]
+    return steps or [AcquisitionStep()]
 
 
 class SearchMode(enum.Enum):
@@ -51,6 +130,15 @@ class DeckTracker:
             of its semi-major axis (plus the predicted motion's uncertainty).
         max_prediction_s: Constant-velocity prediction is used over at most this gap; older
             velocities are not trusted (the window is centred on the last detection).
+        large_roi_fraction: A window covering at least this share of the frame is not followed
+            by a full-frame stage in the same update when it finds nothing.
+        coarse_large_decks: Search windows of decks with a minor axis above 160 px at twice the
+            detector's shrink factor (cheaper at close range, but the ellipse found there may
+            differ from the finer search's; on by default).
+        frame_shape_px: (height, width) of the camera's frames, pixels: frames of another
+            size are refused (ValueError naming both shapes). None accepts any size; a frame
+            whose size differs from the previous one's then restarts the track (the
+            prediction is in the old frame's pixels).
     """
 
     def __init__(
@@ -59,11 +147,22 @@ class DeckTracker:
         lost_timeout_s: float = 0.5,
         roi_margin: float = 0.6,
         max_prediction_s: float = 0.5,
+        large_roi_fraction: float = 0.4,
+        coarse_large_decks: bool = True,
+        frame_shape_px: tuple[int, int] | None = None,
     ) -> None:
         self.detector = detector if detector is not None else DeckDetector()
         self.lost_timeout_s = non_negative_float(lost_timeout_s, "lost_timeout_s")
         self.roi_margin = positive_float(roi_margin, "roi_margin")
         self.max_prediction_s = positive_float(max_prediction_s, "max_prediction_s")
+        self.large_roi_fraction = float_in_range(large_roi_fraction, "large_roi_fraction", 0.0, 1.0)
+        self._stage = 0
+        self.coarse_large_decks = bool(coarse_large_decks)
+        self.frame_shape_px: tuple[int, int] | None = None
+        if frame_shape_px is not None:
+            h_px, w_px = (positive_int(v, "frame_shape_px") for v in frame_shape_px)
+            self.frame_shape_px = (h_px, w_px)
+        self._last_shape: tuple[int, int] | None = None
         self._history: list[_Track] = []
         self._last_t_s: float | None = None
         self._orderer = FeatureOrderer()
@@ -75,6 +174,7 @@ class DeckTracker:
         self._history.clear()
         self._last_t_s = None
         self._orderer.reset()
+        self._stage = 0
         self.last_mode = SearchMode.NONE
         self.last_roi = None
 
@@ -132,32 +232,51 @@ class DeckTracker:
 
         Raises:
             TypeError: If ``image`` is not a uint8 numpy array or ``t_s`` not a number.
-            ValueError: If ``image`` has a bad shape or is empty, or ``t_s`` is not finite.
+            ValueError: If ``image`` has a bad shape, is empty or larger than 4K, or does not
+                match ``frame_shape_px``, or ``t_s`` is not finite.
         """
         gray = as_gray_image(image)
         t = finite_float(t_s, "t_s")
+        shape = (int(gray.shape[0]), int(gray.shape[1]))
+        if self.frame_shape_px is not None and shape != self.frame_shape_px:
+            raise ValueError(
+                f"image: frame of shape {np.shape(image)} does not match the camera's "
+                f"(height, width) = {self.frame_shape_px}"
+            )
+        if self._last_shape is not None and shape != self._last_shape:
+            self.reset()
+        self._last_shape = shape
         if self._last_t_s is not None and t < self._last_t_s:
             self.reset()
         if self._history and t - self._history[-1].t_s > self.lost_timeout_s:
-            # Lost: forget the track, search the full frame.
+            # Lost: forget the track, search the full frame from its first step.
             self._history.clear()
             self._orderer.reset()
+            self._stage = 0
         self._last_t_s = t
         hgt, wid = gray.shape
         det = None
         roi = self._roi(t, wid, hgt)
         self.last_roi = None
+        large_roi = False
         if roi is not None:
             window, minor = roi
             self.last_roi = window
-            # Small decks are searched at full resolution inside the window.
-            scale = self.detector.params.downscale if minor >= 60.0 else 1
+            scale = search_scale(minor, self.detector.params.downscale, self.coarse_large_decks)
             # Threshold window about half the deck's minor axis (at the search scale).
             block = int(np.clip(0.5 * minor / scale, 11, 31))
             det = self.detector.detect_in_roi(gray, window, t, downscale=scale, block_px=block)
             self.last_mode = SearchMode.ROI
-        if det is None:
-            det = self.detector.detect_in_roi(gray, None, t)
+            area = (window[2] - window[0]) * (window[3] - window[1])
+            large_roi = area >= self.large_roi_fraction * wid * hgt
+        if det is None and not large_roi:
+            steps = acquisition_steps(self.detector)
+            step = steps[self._stage % len(steps)]
+            det = self.detector.detect_in_roi(gray, None, t, stages=(0, 1, 2, *step.extra_stages))
+            if det is None and step.band_stages:
+                band = step.band_roi(wid, hgt)
+                det = self.detector.detect_in_roi(gray, band, t, stages=step.band_stages)
+            self._stage = 0 if det is not None else self._stage % len(steps) + 1
             self.last_mode = SearchMode.FULL
         if det is None:
             return None
