@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from deckland.adapters.mavlink.dialect import Dialect
 from deckland.adapters.mavlink.link import MavlinkLink, load_signing_key
 from deckland.adapters.mavlink.session import FlightSession, SessionConfig, SessionResult
 from deckland.adapters.site import SiteConfig, load_fly_config
@@ -30,6 +31,7 @@ from deckland.adapters.video.undistort import UndistortingTracker, ideal_camera
 from deckland.messages import DeckDetection
 from deckland.mission.config import MissionConfig
 from deckland.mission.controller import DeckTrackerLike, MissionController, MissionPilot
+from deckland.sim.velocity_response import RESPONSE_FIGURES, VelocityResponse
 from deckland.vision import DeckTracker
 
 _LOG = logging.getLogger(__name__)
@@ -141,6 +143,22 @@ def build_mission(
     return MissionPilot(mission), tracker
 
 
+def with_dialect_response(mission_cfg: MissionConfig, dialect: Dialect) -> MissionConfig:
+    """The mission told the velocity-step response of ``dialect``'s default tuning.
+
+    The figures are those the simulated vehicle's presets reproduce (issue 9: PX4 SIH and
+    ArduPilot copter SITL answering a 2 m/s step from hover), used by the mission to
+    pre-compensate its commands (:mod:`deckland.control.response`).
+    """
+    preset = VelocityResponse.PX4 if dialect.is_px4 else VelocityResponse.ARDUPILOT
+    fig = RESPONSE_FIGURES[preset]
+    return dataclasses.replace(
+        mission_cfg,
+        velocity_response_tau_s=fig.rise_time_s,
+        velocity_response_gain=fig.steady_gain,
+    )
+
+
 def fly_connected(opts: ConnectOptions) -> ConnectedFlight:
     """Fly one companion mission; see :class:`ConnectOptions`.
 
@@ -158,11 +176,16 @@ def fly_connected(opts: ConnectOptions) -> ConnectedFlight:
     def clock() -> float:
         return time.monotonic() - t0
 
-    pilot, tracker = build_mission(mission_cfg, site)
     link = MavlinkLink(opts.url, source_system=opts.source_system, signing_key=key, clock=clock)
     camera: VideoSource | None = None
     try:
         lock, initial = link.wait_for_autopilot(opts.heartbeat_timeout_s)
+        if site.autopilot_response == "auto":
+            mission_cfg = with_dialect_response(mission_cfg, lock.dialect)
+            _LOG.info("velocity response of the %s default tuning: tau %.2f s, gain %.2f",
+                      lock.dialect.autopilot.value, mission_cfg.velocity_response_tau_s,
+                      mission_cfg.velocity_response_gain)
+        pilot, tracker = build_mission(mission_cfg, site)
         if opts.camera is not None:
             camera = VideoSource(opts.camera, clock)
         session = FlightSession(

@@ -25,6 +25,10 @@ Keys (degrees and km/h only here, converted once):
                           ``cx_px``, ``cy_px`` (OpenCV convention), ``distortion`` (5 numbers)
 ``max_horizontal_speed_mps``, ``max_vertical_speed_mps``, ``max_yaw_rate_deg_s``: vehicle limits
 ``control_hz``            mission control rate (set-points are streamed at it, >= 10 Hz)
+``autopilot_response``    ``"auto"`` (default): the mission is told the velocity-step response of
+                          the recognised autopilot's default tuning (PX4 or ArduPilot SITL,
+                          issue 9's figures); ``"mission"``: keep the mission TOML's
+                          ``[response]`` values (for a vehicle tuned otherwise)
 ========================  ======================================================================
 """
 
@@ -52,6 +56,10 @@ SITE_OWNED_MISSION_KEYS = (
 )
 
 
+#: Values of ``[site] autopilot_response``.
+AUTOPILOT_RESPONSE_CHOICES = ("auto", "mission")
+
+
 @dataclass(frozen=True)
 class SiteConfig:
     """The ``[site]`` table (defaults: the simulated vehicle's default site).
@@ -77,6 +85,7 @@ class SiteConfig:
     max_vertical_speed_mps: float = 4.0
     max_yaw_rate_radps: float = math.radians(150.0)
     control_hz: float = 30.0
+    autopilot_response: str = "auto"
 
     def __post_init__(self) -> None:
         for name in ("hover_north_m", "hover_east_m", "road_course_rad"):
@@ -98,6 +107,11 @@ class SiteConfig:
         if not 10.0 <= hz <= 200.0:
             raise ValueError(f"site.control_hz: must be in [10, 200] Hz, got {hz}")
         self.telemetry_config()  # checks the laser ids
+        if self.autopilot_response not in AUTOPILOT_RESPONSE_CHOICES:
+            raise ValueError(
+                f"site.autopilot_response: expected one of {', '.join(AUTOPILOT_RESPONSE_CHOICES)}"
+                f", got {self.autopilot_response!r}"
+            )
 
     def telemetry_config(self) -> TelemetryConfig:
         """The telemetry decoder's laser mapping."""
@@ -171,6 +185,10 @@ class SiteConfig:
                 if base_dir is not None and not p.is_absolute():
                     p = base_dir / p
                 kw["camera"] = load_calibration(p)
+            elif key == "autopilot_response":
+                if not isinstance(value, str):
+                    raise TypeError(f"{label}: expected 'auto' or 'mission', got {value!r}")
+                kw[key] = value
             elif key.startswith("camera_"):
                 cam[key[len("camera_"):]] = value
             elif key in ("hover_north_m", "hover_east_m", "hover_height_m", "deck_height_m",
