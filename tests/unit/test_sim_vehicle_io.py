@@ -235,8 +235,13 @@ def test_vehicle_setup_is_the_fly_family_scenario() -> None:
     from deckland.sim.config import load_sim_config
 
     got = vehicle_setup("outdoor", 7, None, None, "ardupilot")
-    want = build_setup(load_sim_config(**sample_scenario("outdoor", 7).sim_overrides()))
+    # = deckland fly --family outdoor --seed 7 --autopilot-response ardupilot
+    overrides = sample_scenario("outdoor", 7).sim_overrides()
+    want = build_setup(load_sim_config(**overrides, multirotor__velocity_response="ardupilot"))
     assert got.mission == want.mission and got.hover_s_m == want.hover_s_m
-    assert dataclasses.replace(got.sim, multirotor=dataclasses.replace(
-        got.sim.multirotor, velocity_response=want.sim.multirotor.velocity_response)) == want.sim
+    assert got.sim == want.sim
     assert got.sim.multirotor.velocity_response.value == "ardupilot"
+    # the response preset is the only difference from the m100 scenario of the same seed
+    m100 = build_setup(load_sim_config(**overrides))
+    assert dataclasses.replace(got.sim, multirotor=dataclasses.replace(
+        got.sim.multirotor, velocity_response=m100.sim.multirotor.velocity_response)) == m100.sim
