@@ -1,11 +1,12 @@
-"""The whole path in two processes: `deckland fly --connect` lands on `deckland sim-vehicle`.
+"""The whole path through `--external-autopilot`: `deckland fly --connect` lands on the world of
+`deckland sim-vehicle`, whose vehicle is flown by another process standing in for an external
+SITL autopilot.
 
-Runs once the companion adapter (`deckland.adapters.fly_connect`, branch `companion`) is in the
-tree; skipped before. Over loopback MAVLink (TCP) and the MJPEG camera, on the default 15 km/h
-scenario, for each dialect: the vehicle's truth says landed on the deck (offset < 0.5 m,
-relative speed within the contact limits), and the companion reports landed too. Then the same
-through `--external-autopilot`, with a truck-less `sim-vehicle --dialect ardupilot` standing in
-for ArduPilot's SITL (its physics flies the UAV; the proxy's world has the truck and the deck).
+Over loopback MAVLink (TCP) and the MJPEG camera, on the default 15 km/h scenario: a truck-less
+`sim-vehicle --dialect ardupilot` stands in for ArduPilot's SITL (its physics flies the UAV; the
+proxy's world has the truck and the deck); the proxy's truth says landed on the deck (offset
+< 0.5 m, relative speed within the contact limits), and the companion reports landed too. The
+direct dialects are flown over five seeds each by `test_e2e_mavlink.py`.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ if importlib.util.find_spec("deckland.adapters.fly_connect") is None:
 from _sim_vehicle_procs import DECKLAND, free_port, sim_vehicle, wait_http
 
 
-@pytest.mark.parametrize("dialect", ["px4", "ardupilot", "external-ardupilot"])
+@pytest.mark.parametrize("dialect", ["external-ardupilot"])
 def test_fly_connect_lands_on_sim_vehicle(dialect: str, tmp_path: Path) -> None:
     port, cam, ap_port = free_port(), free_port(), free_port()
     cam_url = f"http://127.0.0.1:{cam}/camera.mjpg"

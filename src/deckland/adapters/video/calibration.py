@@ -72,7 +72,12 @@ def _ros_matrix(node: Any) -> Any:
 
 
 def _from_ros_yaml(text: str, source: str) -> PinholeCamera:
-    import yaml
+    try:
+        import yaml
+    except ImportError as exc:  # pragma: no cover - the test extra installs it
+        raise ImportError(
+            f"{source}: reading a ROS camera_info YAML needs PyYAML: pip install 'deckland[video]'"
+        ) from exc
 
     try:
         data = yaml.safe_load(text)
