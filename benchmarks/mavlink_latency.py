@@ -26,6 +26,8 @@ import time
 import cv2
 import numpy as np
 
+from _reference import reference_canny_ms as canny_ms
+
 PEER = textwrap.dedent(
     """
     import json, math, os, select, sys, time
@@ -76,15 +78,6 @@ PEER = textwrap.dedent(
 )
 
 
-def canny_ms() -> float:
-    rng = np.random.default_rng(0)
-    gray = cv2.GaussianBlur(rng.integers(0, 256, (360, 640), dtype=np.uint8), (5, 5), 1.5)
-    ts = []
-    for _ in range(200):
-        t = time.thread_time()
-        cv2.Canny(gray, 50, 150)
-        ts.append(time.thread_time() - t)
-    return float(np.median(ts) * 1000.0)
 
 
 def main() -> int:

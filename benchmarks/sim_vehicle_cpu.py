@@ -24,7 +24,8 @@ from collections import Counter
 from pathlib import Path
 
 import cv2
-import numpy as np
+
+from _reference import reference_canny_ms as canny_ms
 
 
 def _free_port() -> int:
@@ -33,17 +34,6 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def canny_ms() -> float:
-    """Median time of cv2.Canny on a 640x360 frame, ms (the reference-core scale)."""
-    cv2.setNumThreads(1)
-    rng = np.random.default_rng(0)
-    gray = cv2.GaussianBlur((rng.random((360, 640)) * 255).astype(np.uint8), (5, 5), 1.5)
-    ts = []
-    for _ in range(300):
-        t0 = time.thread_time()
-        cv2.Canny(gray, 50, 150)
-        ts.append(time.thread_time() - t0)
-    return float(np.median(ts) * 1000.0)
 
 
 def main() -> int:
