@@ -17,9 +17,10 @@ import cv2
 import numpy as np
 import pytest
 
+from deckland.adapters.mavlink.link import load_signing_key
 from deckland.adapters.sim_vehicle.autopilot import Autopilot, EstimatedState
 from deckland.adapters.sim_vehicle.dialect import ARDUPILOT, PX4, FlightMode
-from deckland.adapters.sim_vehicle.link import StreamScheduler, read_signing_key
+from deckland.adapters.sim_vehicle.link import StreamScheduler
 from deckland.adapters.sim_vehicle.mjpeg import MjpegServer, parse_camera_url
 from deckland.adapters.sim_vehicle.telemetry import (
     VehicleView,
@@ -151,12 +152,12 @@ def test_signing_key_file_formats(tmp_path: Path) -> None:
     (tmp_path / "raw").write_bytes(key)
     (tmp_path / "hex").write_text(key.hex() + "\n")
     (tmp_path / "bad").write_text("short")
-    assert read_signing_key(tmp_path / "raw") == key
-    assert read_signing_key(tmp_path / "hex") == key
+    assert load_signing_key(tmp_path / "raw") == key
+    assert load_signing_key(tmp_path / "hex") == key
     with pytest.raises(ValueError, match="--signing-key"):
-        read_signing_key(tmp_path / "bad")
+        load_signing_key(tmp_path / "bad")
     with pytest.raises(ValueError, match="--signing-key"):
-        read_signing_key(tmp_path / "missing")
+        load_signing_key(tmp_path / "missing")
 
 
 def _free_port() -> int:

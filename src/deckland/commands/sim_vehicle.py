@@ -100,15 +100,15 @@ def vehicle_setup(family: str | None, seed: int, speed_kmh: float | None,
 
 def run(args: argparse.Namespace) -> int:
     """Serve the vehicle until the flight ends; print the truth summary."""
+    from deckland.adapters.mavlink.link import load_signing_key
     from deckland.adapters.sim_vehicle.dialect import dialect_spec
-    from deckland.adapters.sim_vehicle.link import read_signing_key
     from deckland.adapters.sim_vehicle.session import SessionOptions, run_session
 
     _check(args)
     spec = dialect_spec(args.dialect)
     response = spec.velocity_response if args.external_autopilot is None else None
     setup = vehicle_setup(args.family, args.seed, args.speed_kmh, args.config, response)
-    key = read_signing_key(args.signing_key) if args.signing_key is not None else None
+    key = load_signing_key(args.signing_key) if args.signing_key is not None else None
     camera = None if str(args.camera_url).lower() == "none" else str(args.camera_url)
     opts = SessionOptions(
         spec=spec, mavlink_url=args.mavlink, camera_url=camera,

@@ -60,12 +60,17 @@ def require_mavutil() -> Any:
 def load_signing_key(path: str | Path) -> bytes:
     """A MAVLink 2 signing key from a file: 32 raw bytes, or 64 hex characters.
 
+    Used by both ends (``fly --connect`` and ``sim-vehicle``).
+
     Raises:
-        ValueError: If the file holds neither (naming the file and what it holds).
-        OSError: If it cannot be read.
+        ValueError: If the file cannot be read or holds neither (naming the option, the file
+            and what it holds).
     """
     p = Path(path)
-    data = p.read_bytes()
+    try:
+        data = p.read_bytes()
+    except OSError as exc:
+        raise ValueError(f"--signing-key: cannot read {str(p)!r}: {exc.strerror}") from None
     if len(data) == 32:
         return data
     text = data.strip()
@@ -75,7 +80,8 @@ def load_signing_key(path: str | Path) -> bytes:
         except (UnicodeDecodeError, ValueError):
             pass
     raise ValueError(
-        f"--signing-key {p}: expected 32 raw bytes or 64 hex characters, got {len(data)} bytes"
+        f"--signing-key {str(p)!r}: expected 32 raw bytes or 64 hex characters, "
+        f"got {len(data)} bytes"
     )
 
 

@@ -14,7 +14,6 @@ import math
 import os
 import socket
 from collections import Counter
-from pathlib import Path
 from typing import Any
 
 log = logging.getLogger(__name__)
@@ -29,30 +28,6 @@ def import_mavutil() -> Any:
         raise ImportError(
             "deckland sim-vehicle needs pymavlink: pip install 'deckland[mavlink]'") from exc
     return mavutil
-
-
-def read_signing_key(path: str | Path) -> bytes:
-    """A MAVLink 2 signing key from a file: 32 raw bytes, or 64 hex characters.
-
-    Raises:
-        ValueError: If the file holds neither (the message names the option and the file).
-    """
-    p = Path(path)
-    try:
-        data = p.read_bytes()
-    except OSError as exc:
-        raise ValueError(f"--signing-key: cannot read {str(p)!r}: {exc.strerror}") from None
-    text = data.strip()
-    if len(text) == 64:
-        try:
-            return bytes.fromhex(text.decode("ascii"))
-        except (UnicodeDecodeError, ValueError):
-            pass
-    if len(data) == 32:
-        return data
-    raise ValueError(
-        f"--signing-key: {str(p)!r} must hold 32 raw bytes or 64 hex characters, "
-        f"got {len(data)} bytes")
 
 
 class MavlinkLink:
