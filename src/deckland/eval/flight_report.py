@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 import math
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -43,17 +44,11 @@ def write_report_png(run: TrialRun, path: str | Path) -> Path:
     switch) with fixed margins instead of ``tight_layout`` (whose text-extent passes cost as
     much as the drawing), series longer than :data:`MAX_PLOT_POINTS` decimated.
     """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
     from deckland.sim.world import Track
 
     df = _decimate(run.to_dataframe(), MAX_PLOT_POINTS)
     t = df["t_s"].to_numpy()
-    fig = Figure(figsize=(13, 11))
-    FigureCanvasAgg(fig)
-    axes = fig.subplots(3, 2)
-    fig.subplots_adjust(left=0.115, right=0.98, bottom=0.05, top=0.93, wspace=0.22, hspace=0.32)
+    fig, axes = _report_figure()
     ax = axes[0, 0]
     track = Track.from_config(run.setup.sim.world)
     pts = track.sample(0.5)
@@ -68,60 +63,19 @@ def write_report_png(run: TrialRun, path: str | Path) -> Path:
     ax.set_xlim(xs.min() - pad, xs.max() + pad)
     ax.set_ylim(ys.min() - pad, ys.max() + pad)
     ax.set_aspect("equal")
-    ax.set_title("top view (ENU)")
-    ax.set_xlabel("x east (m)")
-    ax.set_ylabel("y north (m)")
-    ax.legend(fontsize=8)
+    _labels(ax, "top view (ENU)", "x east (m)", "y north (m)")
 
     ax = axes[0, 1]
     ax.plot(t, df["uav_z_m"], label="UAV height (truth)")
     ax.plot(t, df["deck_z_m"], label="deck height")
     ax.plot(t, df["odom_z_m"], ls=":", label="UAV height (odometry)")
-    ax.set_title("altitude")
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("z (m)")
-    ax.legend(fontsize=8)
+    _labels(ax, "altitude", "t (s)", "z (m)")
 
-    # Actual velocity in the heading frame (the frame commands are given in).
-    yaw = df["uav_yaw_rad"].to_numpy()
-    c, s = np.cos(yaw), np.sin(yaw)
-    vx_h = c * df["uav_vx_mps"] + s * df["uav_vy_mps"]
-    vy_h = -s * df["uav_vx_mps"] + c * df["uav_vy_mps"]
-    ax = axes[1, 0]
-    for name, cmd, act, col in (
-        ("vx", df["cmd_vx_mps"], vx_h, "tab:blue"),
-        ("vy", df["cmd_vy_mps"], vy_h, "tab:green"),
-        ("vz", df["cmd_vz_mps"], df["uav_vz_mps"], "tab:red"),
-    ):
-        ax.plot(t, cmd, color=col, ls="--", lw=1, label=f"{name} commanded")
-        ax.plot(t, act, color=col, lw=1.5, label=f"{name} actual")
-    ax.plot(t, df["truck_speed_mps"], color="tab:orange", lw=1, label="vehicle speed")
-    ax.set_title("velocity in the heading frame")
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("m/s")
-    ax.legend(fontsize=7, ncol=2)
-
-    ax = axes[1, 1]
-    if "mission_feature_error_norm" in df:
-        ax.plot(t, df["mission_feature_error_norm"], color="tab:purple")
-    ax.set_title("IBVS feature error ||s - s*|| (normalized)")
-    ax.set_xlabel("t (s)")
-
-    ax = axes[2, 0]
-    if "mission_state" in df:
-        codes = df["mission_state"].map({s: i for i, s in enumerate(_STATE_ORDER)})
-        ax.step(t, codes, where="post", color="k")
-        ax.set_yticks(range(len(_STATE_ORDER)), _STATE_ORDER)
-    ax.set_title("mission state")
-    ax.set_xlabel("t (s)")
-
-    ax = axes[2, 1]
-    for name in ("down", "left", "right"):
-        ax.plot(t, df[f"laser_{name}_m"], lw=1, label=f"laser {name}")
-    ax.set_title("lidar ranges")
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("m")
-    ax.legend(fontsize=8)
+    _plot_velocity(axes[1, 0], t, df, df["uav_yaw_rad"].to_numpy(), df["uav_vx_mps"].to_numpy(),
+                   df["uav_vy_mps"].to_numpy(), df["uav_vz_mps"].to_numpy(), "actual")
+    axes[1, 0].plot(t, df["truck_speed_mps"], color="tab:orange", lw=1, label="vehicle speed")
+    axes[1, 0].legend(fontsize=7, ncol=2)
+    _plot_mission_panels(axes, t, df)
 
     r = run.result
     fig.suptitle(
@@ -129,6 +83,69 @@ def write_report_png(run: TrialRun, path: str | Path) -> Path:
         f"offset {_fmt(r.touchdown_offset_m)} m, seed {r.seed}, "
         f"vehicle {r.truck_speed_mps * 3.6:.1f} km/h"
     )
+    return _save(fig, path)
+
+
+def _report_figure() -> tuple[Any, Any]:
+    """The 3x2 report figure on a bare Agg canvas with fixed margins."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(13, 11))
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(3, 2)
+    fig.subplots_adjust(left=0.115, right=0.98, bottom=0.05, top=0.93, wspace=0.22, hspace=0.32)
+    return fig, axes
+
+
+def _labels(ax: Any, title: str, xlabel: str, ylabel: str | None = None,
+            legend_size: float | None = 8) -> None:
+    ax.set_title(title)
+    ax.set_xlabel(xlabel)
+    if ylabel is not None:
+        ax.set_ylabel(ylabel)
+    if legend_size is not None:
+        ax.legend(fontsize=legend_size)
+
+
+def _plot_velocity(ax: Any, t: np.ndarray, df: pd.DataFrame, yaw_rad: np.ndarray,
+                   vx_w: np.ndarray, vy_w: np.ndarray, vz_w: np.ndarray, source: str) -> None:
+    """Commanded vs measured velocity in the heading frame (the frame commands are given in)."""
+    c, s = np.cos(yaw_rad), np.sin(yaw_rad)
+    for name, act, colour in (
+        ("vx", c * vx_w + s * vy_w, "tab:blue"),
+        ("vy", -s * vx_w + c * vy_w, "tab:green"),
+        ("vz", vz_w, "tab:red"),
+    ):
+        cmd = f"cmd_{name}_mps"
+        if cmd in df:
+            ax.plot(t, df[cmd], color=colour, ls="--", lw=1, label=f"{name} commanded")
+        ax.plot(t, act, color=colour, lw=1.5, label=f"{name} {source}")
+    _labels(ax, "velocity in the heading frame", "t (s)", "m/s", legend_size=None)
+
+
+def _plot_mission_panels(axes: Any, t: np.ndarray, df: pd.DataFrame) -> None:
+    """Feature error, state timeline and lidar ranges (the panels both reports share)."""
+    ax = axes[1, 1]
+    if "mission_feature_error_norm" in df:
+        ax.plot(t, df["mission_feature_error_norm"], color="tab:purple")
+    _labels(ax, "IBVS feature error ||s - s*|| (normalized)", "t (s)", legend_size=None)
+
+    ax = axes[2, 0]
+    if "mission_state" in df:
+        codes = df["mission_state"].map({st: i for i, st in enumerate(_STATE_ORDER)})
+        ax.step(t, codes, where="post", color="k")
+        ax.set_yticks(range(len(_STATE_ORDER)), _STATE_ORDER)
+    _labels(ax, "mission state", "t (s)", legend_size=None)
+
+    ax = axes[2, 1]
+    for name in ("down", "left", "right"):
+        if f"laser_{name}_m" in df:
+            ax.plot(t, df[f"laser_{name}_m"], lw=1, label=f"laser {name}")
+    _labels(ax, "lidar ranges", "t (s)", "m")
+
+
+def _save(fig: Any, path: str | Path) -> Path:
     p = Path(path)
     fig.savefig(p, dpi=90, pil_kwargs={"compress_level": 1})
     return p
@@ -220,76 +237,30 @@ def write_telemetry_report_png(
 
     For flights outside the simulator (``deckland fly --connect``): the same panels as
     :func:`write_report_png` drawn from the observation (``odom_*``, ``laser_*``), command
-    (``cmd_*``) and ``mission_*`` columns; truth columns are drawn only where present.
+    (``cmd_*``) and ``mission_*`` columns.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    df = _decimate(df, MAX_PLOT_POINTS)
 
     def col(name: str) -> np.ndarray:
         return df[name].to_numpy(dtype=float) if name in df else np.full(len(df), np.nan)
 
     t = col("t_s")
-    fig, axes = plt.subplots(3, 2, figsize=(13, 11))
+    fig, axes = _report_figure()
     ax = axes[0, 0]
     ax.plot(col("odom_x_m"), col("odom_y_m"), color="tab:blue", label="UAV (odometry)")
     if hover_point_w_m is not None:
         ax.plot(*hover_point_w_m, "k+", ms=12, label="hover point")
     ax.set_aspect("equal", adjustable="datalim")
-    ax.set_title("top view (ENU, the autopilot's local origin)")
-    ax.set_xlabel("x east (m)")
-    ax.set_ylabel("y north (m)")
-    ax.legend(fontsize=8)
+    _labels(ax, "top view (ENU, the autopilot's local origin)", "x east (m)", "y north (m)")
 
     ax = axes[0, 1]
     ax.plot(t, col("odom_z_m"), label="UAV height (odometry)")
     ax.plot(t, col("mission_height_above_deck_m"), ls=":", label="height above deck (mission)")
-    ax.set_title("altitude")
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("m")
-    ax.legend(fontsize=8)
+    _labels(ax, "altitude", "t (s)", "m")
 
-    yaw = col("odom_yaw_rad")
-    c, s = np.cos(yaw), np.sin(yaw)
-    vx, vy = col("odom_vx_mps"), col("odom_vy_mps")
-    ax = axes[1, 0]
-    for name, cmd, act, colour in (
-        ("vx", col("cmd_vx_mps"), c * vx + s * vy, "tab:blue"),
-        ("vy", col("cmd_vy_mps"), -s * vx + c * vy, "tab:green"),
-        ("vz", col("cmd_vz_mps"), col("odom_vz_mps"), "tab:red"),
-    ):
-        ax.plot(t, cmd, color=colour, ls="--", lw=1, label=f"{name} commanded")
-        ax.plot(t, act, color=colour, lw=1.5, label=f"{name} odometry")
-    ax.set_title("velocity in the heading frame")
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("m/s")
-    ax.legend(fontsize=7, ncol=2)
-
-    ax = axes[1, 1]
-    ax.plot(t, col("mission_feature_error_norm"), color="tab:purple")
-    ax.set_title("IBVS feature error ||s - s*|| (normalized)")
-    ax.set_xlabel("t (s)")
-
-    ax = axes[2, 0]
-    if "mission_state" in df:
-        codes = df["mission_state"].map({st: i for i, st in enumerate(_STATE_ORDER)})
-        ax.step(t, codes, where="post", color="k")
-        ax.set_yticks(range(len(_STATE_ORDER)), _STATE_ORDER)
-    ax.set_title("mission state")
-    ax.set_xlabel("t (s)")
-
-    ax = axes[2, 1]
-    for name in ("down", "left", "right"):
-        ax.plot(t, col(f"laser_{name}_m"), lw=1, label=f"laser {name}")
-    ax.set_title("lidar ranges")
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("m")
-    ax.legend(fontsize=8)
-
+    _plot_velocity(axes[1, 0], t, df, col("odom_yaw_rad"), col("odom_vx_mps"),
+                   col("odom_vy_mps"), col("odom_vz_mps"), "odometry")
+    axes[1, 0].legend(fontsize=7, ncol=2)
+    _plot_mission_panels(axes, t, df)
     fig.suptitle(title)
-    fig.tight_layout()
-    p = Path(path)
-    fig.savefig(p, dpi=90)
-    plt.close(fig)
-    return p
+    return _save(fig, path)
