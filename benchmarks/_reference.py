@@ -56,3 +56,19 @@ def reference_canny_ms(repeats: int = 40, dataset: Path = DEFAULT_DATASET) -> fl
     """
     cv2.setNumThreads(1)
     return canny_ms(reference_frames(dataset), repeats)
+
+
+def dev_sequences(dataset: Path = DEFAULT_DATASET) -> list[tuple[str, list[np.ndarray]]]:
+    """Every labelled frame of the real dev sequences, grayscale, in order: ``(name, frames)``."""
+    from deckland.eval.detector_eval import GROUND_TRUTH_FILE, find_sequences, read_ground_truth
+
+    seqs = []
+    for seq_dir in find_sequences(dataset):
+        frames = []
+        for lab in read_ground_truth(seq_dir / GROUND_TRUTH_FILE):
+            img = cv2.imread(str(seq_dir / lab.file), cv2.IMREAD_GRAYSCALE)
+            if img is None:
+                raise SystemExit(f"cannot read {seq_dir / lab.file}")
+            frames.append(img)
+        seqs.append((seq_dir.name, frames))
+    return seqs

@@ -22,22 +22,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from _reference import DEFAULT_DATASET, canny_ms, reference_frames
-from deckland.eval.detector_eval import GROUND_TRUTH_FILE, find_sequences, read_ground_truth
+from _reference import DEFAULT_DATASET, canny_ms, dev_sequences, reference_frames
 from deckland.vision import DeckDetector, DeckTracker
-
-
-def load(dataset: Path) -> list[list[np.ndarray]]:
-    seqs = []
-    for seq_dir in find_sequences(dataset):
-        frames = []
-        for lab in read_ground_truth(seq_dir / GROUND_TRUTH_FILE):
-            img = cv2.imread(str(seq_dir / lab.file), cv2.IMREAD_GRAYSCALE)
-            if img is None:
-                raise SystemExit(f"cannot read {seq_dir / lab.file}")
-            frames.append(img)
-        seqs.append(frames)
-    return seqs
 
 
 def time_detect(seqs: list[list[np.ndarray]]) -> tuple[list[float], int]:
@@ -116,7 +102,7 @@ def main() -> int:
         print(f"dataset not found: {args.dataset}", file=sys.stderr)
         return 1
     cv2.setNumThreads(1)
-    seqs = load(args.dataset)
+    seqs = [frames for _, frames in dev_sequences(args.dataset)]
     ref = reference_frames(args.dataset)
     n = sum(len(s) for s in seqs)
     h, w = seqs[0][0].shape

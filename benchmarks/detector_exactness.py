@@ -27,7 +27,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from deckland.eval.detector_eval import GROUND_TRUTH_FILE, find_sequences, read_ground_truth
+from _reference import dev_sequences
 from deckland.messages import DeckDetection
 from deckland.vision import DeckDetector, DeckTracker
 
@@ -55,17 +55,6 @@ def _row(det: DeckDetection | None) -> Row:
     ]
 
 
-def _dev(dataset: Path) -> Iterator[tuple[str, list[np.ndarray]]]:
-    for seq_dir in find_sequences(dataset):
-        frames = []
-        for lab in read_ground_truth(seq_dir / GROUND_TRUTH_FILE):
-            img = cv2.imread(str(seq_dir / lab.file), cv2.IMREAD_GRAYSCALE)
-            if img is None:
-                raise SystemExit(f"cannot read {seq_dir / lab.file}")
-            frames.append(img)
-        yield seq_dir.name, frames
-
-
 def _landings(cache: Path) -> Iterator[tuple[str, dict[str, np.ndarray]]]:
     for path in sorted(cache.glob("*.npz")):
         with np.load(path) as z:
@@ -81,7 +70,7 @@ def run_all(dataset: Path, cache: Path) -> dict[str, dict[str, Row]]:
         "rendered detect": {},
         "rendered track": {},
     }
-    for name, frames in _dev(dataset):
+    for name, frames in dev_sequences(dataset):
         tracker = DeckTracker(det)
         for i, img in enumerate(frames):
             out["dev detect"][f"{name}/{i}"] = _row(det.detect(img))

@@ -43,8 +43,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from _reference import DEFAULT_DATASET, canny_ms, reference_frames
-from deckland.eval.detector_eval import GROUND_TRUTH_FILE, find_sequences, read_ground_truth
+from _reference import DEFAULT_DATASET, canny_ms, dev_sequences, reference_frames
 from deckland.eval.scenarios import sample_scenario
 from deckland.eval.trial import TrialSetup, build_setup, default_duration_s
 from deckland.messages import DeckDetection
@@ -164,19 +163,6 @@ def replay(data: dict[str, np.ndarray], name: str, out: Timed) -> None:
         out.frames.append((name, i))
 
 
-def load_dev(dataset: Path) -> list[tuple[str, list[np.ndarray]]]:
-    seqs = []
-    for seq_dir in find_sequences(dataset):
-        frames = []
-        for lab in read_ground_truth(seq_dir / GROUND_TRUTH_FILE):
-            img = cv2.imread(str(seq_dir / lab.file), cv2.IMREAD_GRAYSCALE)
-            if img is None:
-                raise SystemExit(f"cannot read {seq_dir / lab.file}")
-            frames.append(img)
-        seqs.append((seq_dir.name, frames))
-    return seqs
-
-
 def replay_dev(seqs: list[tuple[str, list[np.ndarray]]], out: Timed) -> None:
     for name, frames in seqs:
         tracker = DeckTracker()
@@ -251,7 +237,7 @@ def main() -> int:
     dev = Timed([], [], [], [], [])
     dev_seqs: list[tuple[str, list[np.ndarray]]] = []
     if args.dataset.is_dir():
-        dev_seqs = load_dev(args.dataset)
+        dev_seqs = dev_sequences(args.dataset)
         replay_dev(dev_seqs, dev)
     canny = 0.5 * (canny0 + canny_ms(ref))
     print(f"cv2 threads {cv2.getNumThreads()}; Canny 640x360 here {canny:.2f} ms (reference 1.0)")
