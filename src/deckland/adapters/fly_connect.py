@@ -18,7 +18,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pandas as pd
 
 from deckland.adapters.mavlink.dialect import Dialect
@@ -31,6 +30,7 @@ from deckland.adapters.video.undistort import UndistortingTracker, ideal_camera
 from deckland.messages import DeckDetection
 from deckland.mission.config import MissionConfig
 from deckland.mission.controller import DeckTrackerLike, MissionController, MissionPilot
+from deckland.mission.recording import RecordingTracker
 from deckland.sim.velocity_response import RESPONSE_FIGURES, VelocityResponse
 from deckland.vision import DeckTracker
 
@@ -62,25 +62,6 @@ class ConnectOptions:
     source_system: int = 1
     duration_s: float | None = None
     heartbeat_timeout_s: float = 10.0
-
-
-class RecordingTracker:
-    """Keeps every detection a tracker returns (first detection time, logs)."""
-
-    def __init__(self, inner: DeckTrackerLike) -> None:
-        self.inner = inner
-        self.detections: list[DeckDetection] = []
-
-    def update(self, image: np.ndarray, t_s: float) -> DeckDetection | None:
-        """Run the wrapped tracker and record its answer."""
-        det = self.inner.update(image, t_s)
-        if det is not None:
-            self.detections.append(det)
-        return det
-
-    def reset(self) -> None:
-        """Reset the wrapped tracker (records kept)."""
-        self.inner.reset()
 
 
 @dataclass

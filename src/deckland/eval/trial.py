@@ -32,6 +32,7 @@ from deckland.mission.controller import (
     MissionState,
 )
 from deckland.mission.onboard import ComputeLatencyTracker, ComputeModel
+from deckland.mission.recording import RecordingTracker
 from deckland.sim.config import SimConfig, load_sim_config
 from deckland.sim.contact import ContactOutcome
 from deckland.sim.knowledge import static_knowledge
@@ -230,8 +231,8 @@ def with_onboard_options(
     return dataclasses.replace(setup, mission=mission, compute=compute)
 
 
-class RecordingTracker:
-    """Wraps a deck tracker and keeps every detection it returns (for overlays and logs).
+class TimedRecordingTracker(RecordingTracker):
+    """:class:`RecordingTracker` whose time can be charged to the profiling stages.
 
     Attributes:
         timer: If set, the tracker's time is charged to ``Stage.DETECT`` and the mission's time
@@ -239,30 +240,18 @@ class RecordingTracker:
     """
 
     def __init__(self, inner: DeckTrackerLike) -> None:
-        self.inner = inner
-        self.detections: list[DeckDetection] = []
+        super().__init__(inner)
         self.timer: StageTimer | None = None
 
-    def update(self, image: np.ndarray, t_s: float) -> DeckDetection | None:
-        """Run the wrapped tracker and record its answer."""
-        tm = self.timer
-        if tm is not None:
-            tm.lap(Stage.MISSION)
-        det = self.inner.update(image, t_s)
-        if tm is not None:
-            tm.lap(Stage.DETECT)
-        if det is not None:
-            self.detections.append(det)
-        return det
+    def before_update(self) -> None:
+        """Charge the time since the last lap to the mission."""
+        if self.timer is not None:
+            self.timer.lap(Stage.MISSION)
 
-    @property
-    def pending(self) -> bool:
-        """Whether the wrapped tracker's last None meant "no result yet" (a busy detector)."""
-        return bool(getattr(self.inner, "pending", False))
-
-    def reset(self) -> None:
-        """Reset the wrapped tracker (recorded detections are kept)."""
-        self.inner.reset()
+    def after_update(self) -> None:
+        """Charge the tracker's time to detection."""
+        if self.timer is not None:
+            self.timer.lap(Stage.DETECT)
 
 
 class RecordingPilot(MissionPilot):
@@ -320,13 +309,15 @@ def default_duration_s(setup: TrialSetup, lead_time_s: float = 9.0) -> float:
     return lead_time_s + track.length_m / speed + RETRY_MARGIN_S
 
 
-def make_mission(setup: TrialSetup, method: Method) -> tuple[MissionController, RecordingTracker]:
+def make_mission(
+    setup: TrialSetup, method: Method
+) -> tuple[MissionController, TimedRecordingTracker]:
     """The landing controller for ``method`` with a recording deck tracker."""
     know = static_knowledge(setup.sim)
     inner: DeckTrackerLike = DeckTracker()
     if setup.compute.active:
         inner = ComputeLatencyTracker(inner, setup.compute)
-    tracker = RecordingTracker(inner)
+    tracker = TimedRecordingTracker(inner)
     if method is Method.IBVS:
         return MissionController(setup.mission, know.camera, know.b_t_c_m, tracker), tracker
     if method is Method.PBVS:

@@ -22,6 +22,60 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from enum import Enum
 
+from deckland.adapters.mavlink.dialect import (
+    AP_BRAKE,
+    AP_GUIDED,
+    AP_LAND,
+    AP_LOITER,
+    AP_STABILIZE,
+    PX4_MAIN_AUTO,
+    PX4_MAIN_MANUAL,
+    PX4_MAIN_OFFBOARD,
+    PX4_MAIN_POSCTL,
+    PX4_SUB_LAND,
+    PX4_SUB_LOITER,
+    PX4_SUB_TAKEOFF,
+)
+from deckland.adapters.mavlink.ids import (
+    MAV_AUTOPILOT_ARDUPILOTMEGA,
+    MAV_AUTOPILOT_PX4,
+    MSG_ATTITUDE,
+    MSG_DISTANCE_SENSOR,
+    MSG_EXTENDED_SYS_STATE,
+    MSG_GIMBAL_DEVICE_ATTITUDE_STATUS,
+    MSG_GLOBAL_POSITION_INT,
+    MSG_HEARTBEAT,
+    MSG_HOME_POSITION,
+    MSG_LOCAL_POSITION_NED,
+    MSG_MOUNT_STATUS,
+    MSG_ODOMETRY,
+    MSG_SYS_STATUS,
+    MSG_SYSTEM_TIME,
+)
+
+__all__ = [
+    "ARDUPILOT",
+    "MAV_AUTOPILOT_ARDUPILOTMEGA",
+    "MAV_AUTOPILOT_PX4",
+    "MSG_ATTITUDE",
+    "MSG_DISTANCE_SENSOR",
+    "MSG_EXTENDED_SYS_STATE",
+    "MSG_GIMBAL_DEVICE_ATTITUDE_STATUS",
+    "MSG_GLOBAL_POSITION_INT",
+    "MSG_HEARTBEAT",
+    "MSG_HOME_POSITION",
+    "MSG_LOCAL_POSITION_NED",
+    "MSG_MOUNT_STATUS",
+    "MSG_ODOMETRY",
+    "MSG_SYSTEM_TIME",
+    "MSG_SYS_STATUS",
+    "PX4",
+    "Dialect",
+    "DialectSpec",
+    "FlightMode",
+    "dialect_spec",
+]
+
 
 class Dialect(Enum):
     """The autopilot the simulated vehicle behaves like."""
@@ -40,52 +94,34 @@ class FlightMode(Enum):
     LAND = "land"  # PX4 AUTO LAND, ArduPilot LAND
 
 
-# MAVLink numbers (common.xml MAV_AUTOPILOT)
-MAV_AUTOPILOT_ARDUPILOTMEGA = 3
-MAV_AUTOPILOT_PX4 = 12
-
-# MAVLink message ids used in the stream tables
-MSG_HEARTBEAT = 0
-MSG_SYS_STATUS = 1
-MSG_SYSTEM_TIME = 2
-MSG_ATTITUDE = 30
-MSG_LOCAL_POSITION_NED = 32
-MSG_GLOBAL_POSITION_INT = 33
-MSG_DISTANCE_SENSOR = 132
-MSG_MOUNT_STATUS = 158
-MSG_HOME_POSITION = 242
-MSG_EXTENDED_SYS_STATE = 245
-MSG_GIMBAL_DEVICE_ATTITUDE_STATUS = 285
-MSG_ODOMETRY = 331
-
 _PX4_MODES: dict[tuple[int, int], FlightMode] = {
-    (1, 0): FlightMode.MANUAL,  # MANUAL
-    (3, 0): FlightMode.HOLD,  # POSCTL
-    (4, 2): FlightMode.TAKEOFF,  # AUTO TAKEOFF
-    (4, 3): FlightMode.HOLD,  # AUTO LOITER
-    (4, 6): FlightMode.LAND,  # AUTO LAND
-    (6, 0): FlightMode.OFFBOARD,  # OFFBOARD
+    (PX4_MAIN_MANUAL, 0): FlightMode.MANUAL,
+    (PX4_MAIN_POSCTL, 0): FlightMode.HOLD,
+    (PX4_MAIN_AUTO, PX4_SUB_TAKEOFF): FlightMode.TAKEOFF,
+    (PX4_MAIN_AUTO, PX4_SUB_LOITER): FlightMode.HOLD,
+    (PX4_MAIN_AUTO, PX4_SUB_LAND): FlightMode.LAND,
+    (PX4_MAIN_OFFBOARD, 0): FlightMode.OFFBOARD,
 }
 _PX4_REPORT: dict[FlightMode, tuple[int, int]] = {
-    FlightMode.MANUAL: (1, 0),
-    FlightMode.TAKEOFF: (4, 2),
-    FlightMode.HOLD: (4, 3),
-    FlightMode.OFFBOARD: (6, 0),
-    FlightMode.LAND: (4, 6),
+    FlightMode.MANUAL: (PX4_MAIN_MANUAL, 0),
+    FlightMode.TAKEOFF: (PX4_MAIN_AUTO, PX4_SUB_TAKEOFF),
+    FlightMode.HOLD: (PX4_MAIN_AUTO, PX4_SUB_LOITER),
+    FlightMode.OFFBOARD: (PX4_MAIN_OFFBOARD, 0),
+    FlightMode.LAND: (PX4_MAIN_AUTO, PX4_SUB_LAND),
 }
 _ARDUPILOT_MODES: dict[int, FlightMode] = {
-    0: FlightMode.MANUAL,  # STABILIZE
-    4: FlightMode.OFFBOARD,  # GUIDED
-    5: FlightMode.HOLD,  # LOITER
-    9: FlightMode.LAND,  # LAND
-    17: FlightMode.HOLD,  # BRAKE
+    AP_STABILIZE: FlightMode.MANUAL,
+    AP_GUIDED: FlightMode.OFFBOARD,
+    AP_LOITER: FlightMode.HOLD,
+    AP_LAND: FlightMode.LAND,
+    AP_BRAKE: FlightMode.HOLD,
 }
 _ARDUPILOT_REPORT: dict[FlightMode, int] = {
-    FlightMode.MANUAL: 0,
-    FlightMode.TAKEOFF: 4,  # ArduPilot takes off in GUIDED
-    FlightMode.HOLD: 5,
-    FlightMode.OFFBOARD: 4,
-    FlightMode.LAND: 9,
+    FlightMode.MANUAL: AP_STABILIZE,
+    FlightMode.TAKEOFF: AP_GUIDED,  # ArduPilot takes off in GUIDED
+    FlightMode.HOLD: AP_LOITER,
+    FlightMode.OFFBOARD: AP_GUIDED,
+    FlightMode.LAND: AP_LAND,
 }
 
 
@@ -139,7 +175,7 @@ class DialectSpec:
             sub_mode: PX4 sub mode (ignored for ArduPilot and for PX4 modes without one).
         """
         if self.dialect is Dialect.PX4:
-            if main_mode in (1, 3, 6):
+            if main_mode in (PX4_MAIN_MANUAL, PX4_MAIN_POSCTL, PX4_MAIN_OFFBOARD):
                 sub_mode = 0
             return _PX4_MODES.get((main_mode, sub_mode))
         return _ARDUPILOT_MODES.get(main_mode)
@@ -170,7 +206,7 @@ class DialectSpec:
     def encode_request(self, main_mode: int, sub_mode: int) -> int:
         """The custom mode number a request ``(main, sub)`` selects."""
         if self.dialect is Dialect.PX4:
-            if main_mode in (1, 3, 6):
+            if main_mode in (PX4_MAIN_MANUAL, PX4_MAIN_POSCTL, PX4_MAIN_OFFBOARD):
                 sub_mode = 0
             return (main_mode << 16) | (sub_mode << 24)
         return main_mode
