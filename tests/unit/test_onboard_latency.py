@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import math
 import time
+from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
@@ -13,7 +15,12 @@ from deckland.control.prediction import propagate_plane_features
 from deckland.frames import body_R_camera
 from deckland.messages import DeckDetection, GimbalAngles
 from deckland.mission.compensation import LatencyCompensator
-from deckland.mission.onboard import ComputeLatencyTracker, ComputeModel, canny_ms
+from deckland.mission.onboard import (
+    ComputeLatencyTracker,
+    ComputeModel,
+    canny_ms,
+    yardstick_frame,
+)
 
 FRAME_DT = 1.0 / 30.0
 
@@ -102,6 +109,33 @@ def test_slowdown_uses_measured_cpu_time_on_the_reference_scale() -> None:
     assert trk.last_compute_s >= 0.02 - 1e-6
     assert trk.last_compute_s < 0.2
     assert canny_ms(repeats=3) > 0.0
+
+
+DEV_DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "mbzirc_deck"
+
+
+def test_yardstick_frame_is_deterministic_and_edged_like_the_dev_frames() -> None:
+    """The calibration frame is the same every time and, as the benchmarks' yardstick (the first
+    frame of each real dev sequence), has Canny edges on a fraction of pixels between those
+    frames' quartiles (Canny's cost grows with its edge pixels; uniform noise has 4x more)."""
+    cv2.setNumThreads(1)
+    a, b = yardstick_frame(), yardstick_frame()
+    assert a.shape == (360, 640) and a.dtype == np.uint8
+    assert np.array_equal(a, b)
+    frac = float(np.count_nonzero(cv2.Canny(a, 50, 150))) / a.size
+    if not DEV_DATA.is_dir():
+        pytest.skip("real dev data not found")
+    fracs = []
+    for seq in sorted(p for p in DEV_DATA.iterdir() if p.is_dir()):
+        files = sorted(seq.glob("*.jpg"))
+        if files:
+            img = cv2.imread(str(files[0]), cv2.IMREAD_GRAYSCALE)
+            fracs.append(float(np.count_nonzero(cv2.Canny(img, 50, 150))) / img.size)
+    assert len(fracs) >= 5
+    q1, q3 = np.percentile(fracs, [25, 75])
+    assert q1 <= frac <= q3, (frac, fracs)
+    noise = np.random.default_rng(0).integers(0, 256, size=(360, 640), dtype=np.uint8)
+    assert np.count_nonzero(cv2.Canny(noise, 50, 150)) / noise.size > 3 * frac
 
 
 @pytest.mark.parametrize(

@@ -35,7 +35,7 @@ import numpy as np
 
 from deckland.messages import DeckDetection
 
-__all__ = ["ComputeLatencyTracker", "ComputeModel", "canny_ms"]
+__all__ = ["ComputeLatencyTracker", "ComputeModel", "canny_ms", "yardstick_frame"]
 
 _LOG = logging.getLogger(__name__)
 
@@ -89,15 +89,43 @@ class ComputeModel:
         return self.slowdown is not None or self.latency_s > 0.0
 
 
-def canny_ms(repeats: int = 50) -> float:
-    """Median CPU time of ``cv2.Canny(gray, 50, 150)`` on the reference frame here, ms.
+#: Yardstick frame: Gaussian-blurred white noise, blur sigma (px), grey-level std, mean, seed.
+#: Chosen so that Canny costs what it costs on the benchmarks' yardstick
+#: (``benchmarks/_reference.py``: the first frame of each real dev sequence): measured
+#: interleaved on the development machine, 1.01x their median (sigma 2.5-3.5 and std 20-34
+#: span 0.4x-1.6x); its edge density (11 % of pixels) lies between those frames' (4-30 %).
+YARDSTICK_BLUR_PX = 3.0
+YARDSTICK_STD = 28.0
+YARDSTICK_MEAN = 128.0
+YARDSTICK_SEED = 0
 
-    The frame is uniform noise (``numpy.random.default_rng(0)``, 640x360), as the benchmarks'
-    reference-core yardstick uses.
+
+def yardstick_frame() -> np.ndarray:
+    """The deterministic 640x360 uint8 frame :func:`canny_ms` times (no data files needed).
+
+    Smooth random texture (blob edges at a few-pixel scale, like ground and road texture) whose
+    ``cv2.Canny(gray, 50, 150)`` costs the same as on the real dev frames the benchmarks scale
+    with, unlike uniform noise (about 3x costlier) or a flat frame (about 0.3x).
     """
     import cv2
 
-    gray = np.random.default_rng(0).integers(0, 256, size=(360, 640), dtype=np.uint8)
+    noise = np.random.default_rng(YARDSTICK_SEED).normal(0.0, 1.0, (360, 640)).astype(np.float32)
+    smooth = cv2.GaussianBlur(noise, (0, 0), YARDSTICK_BLUR_PX)
+    smooth *= YARDSTICK_STD / float(smooth.std())
+    smooth += YARDSTICK_MEAN
+    out: np.ndarray = np.clip(np.rint(smooth), 0, 255).astype(np.uint8)
+    return out
+
+
+def canny_ms(repeats: int = 50) -> float:
+    """Median CPU time of ``cv2.Canny(gray, 50, 150)`` on :func:`yardstick_frame` here, ms.
+
+    This machine's speed relative to the reference core (1.0 ms there), the same scale as the
+    benchmarks' ``reference_canny_ms`` (within about 10 %), without reading the real data.
+    """
+    import cv2
+
+    gray = yardstick_frame()
     cv2.Canny(gray, 50, 150)
     ts = []
     for _ in range(repeats):
