@@ -110,9 +110,8 @@ def yardstick_frame() -> np.ndarray:
     import cv2
 
     noise = np.random.default_rng(YARDSTICK_SEED).normal(0.0, 1.0, (360, 640)).astype(np.float32)
-    smooth = cv2.GaussianBlur(noise, (0, 0), YARDSTICK_BLUR_PX)
-    smooth *= YARDSTICK_STD / float(smooth.std())
-    smooth += YARDSTICK_MEAN
+    smooth = np.asarray(cv2.GaussianBlur(noise, (0, 0), YARDSTICK_BLUR_PX), dtype=np.float32)
+    smooth = smooth * np.float32(YARDSTICK_STD / float(smooth.std())) + np.float32(YARDSTICK_MEAN)
     out: np.ndarray = np.clip(np.rint(smooth), 0, 255).astype(np.uint8)
     return out
 
