@@ -67,6 +67,12 @@ _UAV_SHADOW_SPANS: tuple[tuple[int, int], ...] = tuple(
         np.cumsum([0] + [len(sh) for sh in _UAV_SHADOW_BODY])[:-1], _UAV_SHADOW_BODY, strict=True)
 )
 
+#: Index arrays (K, N) of the shadow's parts with N vertices each, for batched fills.
+_UAV_SHADOW_GROUPS: tuple[np.ndarray, ...] = tuple(
+    np.array([list(range(a, b)) for a, b in _UAV_SHADOW_SPANS if b - a == n])
+    for n in sorted({b - a for a, b in _UAV_SHADOW_SPANS})
+)
+
 
 def camera_pose_w(
     uav_position_w_m: FloatArray,
@@ -163,27 +169,29 @@ def _fixed(polys: list[FloatArray]) -> list[np.ndarray]:
 
 
 def _fixed_quads(quads: FloatArray) -> list[np.ndarray | None]:
-    """:func:`_fixed` of many quadrilaterals (K, 4, 2) at once, with the same arithmetic.
+    """:func:`_fixed` of many convex polygons (K, N, 2) at once, with the same arithmetic.
 
     Every operation is the elementwise IEEE one :func:`_shrink_convex` does in Python floats (in
     the same order; edge lengths by ``math.hypot`` as there), so the fixed-point vertices are
-    identical; quads that need its special cases (repeated vertices, degenerate area or
+    identical; polygons that need its special cases (repeated vertices, degenerate area or
     corners) go through :func:`_shrink_convex` itself.
 
     Returns:
-        Per quad the (4, 1, 2) int32 fixed-point polygon, or None where it vanishes.
+        Per polygon the (N, 1, 2) int32 fixed-point polygon, or None where it vanishes.
     """
-    k = quads.shape[0]
+    k, n = quads.shape[0], quads.shape[1]
     x, y = quads[:, :, 0], quads[:, :, 1]
     x1, y1 = np.roll(x, -1, axis=1), np.roll(y, -1, axis=1)
     ex, ey = x1 - x, y1 - y
     odd = (np.abs(ex) + np.abs(ey) <= 1e-6).any(axis=1)
     t = x * y1 - x1 * y
-    area2 = t[:, 0] + t[:, 1] + t[:, 2] + t[:, 3]
+    area2 = t[:, 0] + t[:, 1]
+    for j in range(2, n):  # summed in _shrink_convex's order
+        area2 = area2 + t[:, j]
     odd |= np.abs(area2) < 1e-9
     sgn = np.where(area2 > 0, 1.0, -1.0)[:, None]
     ln = np.array([math.hypot(a, b) for a, b in zip(ex.ravel().tolist(), ey.ravel().tolist(),
-                                                     strict=True)]).reshape(k, 4)
+                                                     strict=True)]).reshape(k, n)
     with np.errstate(divide="ignore", invalid="ignore"):
         dx, dy = ex / ln, ey / ln
         ox = x + _AA_BLOAT_PX * (-sgn * dy)
@@ -197,10 +205,12 @@ def _fixed_quads(quads: FloatArray) -> list[np.ndarray | None]:
         cx, cy = pox + tt * ux, poy + tt * uy
         c1x, c1y = np.roll(cx, -1, axis=1), np.roll(cy, -1, axis=1)
         a = cx * c1y - c1x * cy
-        a2 = a[:, 0] + a[:, 1] + a[:, 2] + a[:, 3]
+        a2 = a[:, 0] + a[:, 1]
+        for j in range(2, n):
+            a2 = a2 + a[:, j]
         gone = a2 * sgn[:, 0] <= 0
         xy = np.stack([np.where(odd[:, None], 0.0, cx), np.where(odd[:, None], 0.0, cy)], axis=2)
-    fixed = np.round(xy * _SCALE).astype(np.int32).reshape(k, 4, 1, 2)
+    fixed = np.round(xy * _SCALE).astype(np.int32).reshape(k, n, 1, 2)
     out: list[np.ndarray | None] = []
     for i in range(k):
         if odd[i]:
@@ -211,11 +221,19 @@ def _fixed_quads(quads: FloatArray) -> list[np.ndarray | None]:
     return out
 
 
+def _fill_union(img: np.ndarray, fixed: list[np.ndarray], value: int) -> None:
+    """Anti-aliased fill of the union of fixed-point polygons (as :func:`_fixed` makes them).
+
+    One ``cv2.fillPoly`` per polygon: given several contours at once it fills by the even-odd
+    rule, so where two of them overlap (the parts of a shadow) it would leave a hole.
+    """
+    for f in fixed:
+        cv2.fillPoly(img, [f], int(value), cv2.LINE_AA, _SHIFT)
+
+
 def _fill(img: np.ndarray, polys: list[FloatArray], value: int) -> None:
-    """Anti-aliased fill of convex polygons given in dst-index coordinates (float)."""
-    fixed = _fixed(polys)
-    if fixed:
-        cv2.fillPoly(img, fixed, int(value), cv2.LINE_AA, _SHIFT)
+    """Anti-aliased fill of the union of convex polygons given in dst-index coordinates."""
+    _fill_union(img, _fixed(polys), value)
 
 
 def _clip_near(points_c: FloatArray, near: float = _NEAR_M) -> FloatArray:
@@ -339,10 +357,14 @@ class Renderer:
                                for v in (b.lo_t_m[k], b.hi_t_m[k])})
         self._order_cache: dict[tuple[bool, ...], list[int]] = {}
         self._faces = _box_faces(self.boxes)
+        self._deck_index = next(i for i, b in enumerate(self.boxes) if b.name == "deck")
         self._shadow_corners_t = np.vstack([b.corners() for b in self.boxes
                                             if b.name in ("chassis", "cab", "deck")])
         self._glare_spots: dict[int, np.ndarray] = {}
         hs = 0.5 * config.truck.deck.side_m
+        dc, dz = config.truck.deck_center_x_m, config.truck.deck.height_m
+        self._deck_top_t = np.array([[dc + hs, hs, dz], [dc - hs, hs, dz],
+                                     [dc - hs, -hs, dz], [dc + hs, -hs, dz]])
         self._deck_square_f32 = np.array([[hs, hs], [-hs, hs], [-hs, -hs], [hs, -hs]],
                                          np.float32)
         im = config.imaging
@@ -584,19 +606,19 @@ class Renderer:
         im = self.config.imaging
         alb, light = self._albedo, self._light
         # ground plane z = 0: texture index -> ground (x, y) -> pixel -> dst index
+        order = job.paint_order
+        if order is None:  # not in view (decided in prepare)
+            truck = None
+        # the deck's top, where it hides everything below it (None: it hides nothing)
+        cover = None if truck is None else self._deck_cover_px(truck, c_R_w, t)
         H = self._T_half @ self._plane_homography(c_R_w, t, np.eye(3), np.zeros(3))
-        M = H @ self._A_ground
-        cv2.warpPerspective(self.ground.image, M, (w, h), dst=alb, flags=cv2.INTER_LINEAR,
-                            borderMode=cv2.BORDER_CONSTANT, borderValue=self.ground.mean_value)
+        self._warp_ground(H @ self._A_ground, cover)
         light.fill(self._ground_light)
         # sky: pixels whose ray does not descend
         self._fill_sky(R, t)
         # shadows on the ground (skip what cannot be in view)
-        order = job.paint_order
-        if order is None:  # not in view (decided in prepare)
-            truck = None
         if truck is not None:
-            self._truck_shadows(truck, c_R_w, t)
+            self._truck_shadows(truck, c_R_w, t, cover)
         deck_plane = truck is not None and self._uav_shadow_on_deck(uav_position_w_m, truck)
         if uav_position_w_m is not None and not deck_plane and uav_position_w_m[2] > 0.0:
             s_w = self.sun_w
@@ -605,7 +627,7 @@ class Renderer:
                 self._uav_shadow(uav_position_w_m, uav_yaw_rad, 0.0, c_R_w, t, None)
         deck_quad: np.ndarray | None = None
         if truck is not None:
-            deck_quad = self._draw_truck(truck, c_R_w, t, order or [])
+            deck_quad = self._draw_truck(truck, c_R_w, t, order or [], cover)
             if uav_position_w_m is not None and deck_plane and deck_quad is not None:
                 self._uav_shadow(uav_position_w_m, uav_yaw_rad, self.config.truck.deck.height_m,
                                  c_R_w, t, truck)
@@ -614,7 +636,7 @@ class Renderer:
         if not effects:
             return out.copy()
         if self.glare_active and truck is not None and deck_quad is not None:
-            self._glare(truck, c_R_w, t, out)
+            self._glare(truck, c_R_w, t, out, cover)
         if im.vignetting > 0:
             cv2.multiply(out, self._vignette, dst=out, scale=1.0 / 255.0)
         if im.motion_blur:
@@ -626,6 +648,47 @@ class Renderer:
             cv2.add(out, self._noise_pos[oy:oy + h, ox:ox + w], dst=out)
             cv2.subtract(out, self._noise_neg[oy:oy + h, ox:ox + w], dst=out)
         return out.copy()
+
+    def _deck_cover_px(self, truck: TruckState, c_R_w: FloatArray, w_t_c: FloatArray
+                       ) -> FloatArray | None:
+        """The deck top's pixel quad (dst index coordinates) when it hides what is below it.
+
+        From above the deck's plane, the deck plate is the truck's topmost box and drawn last
+        (painter's order), so its top face overwrites every pixel inside its image (the deck
+        texture's warp writes each pixel whose bilinear footprint lies on the texture); the
+        ground, the ground shadows and the lower boxes need not be drawn there.
+
+        Returns:
+            (4, 2) convex quad, or None (camera at or below the deck's plane, or a corner
+            behind the camera).
+        """
+        cfg = self.config.truck
+        cam_t = truck.to_truck(w_t_c)
+        if cam_t[2] <= cfg.deck.height_m + 1e-3:
+            return None
+        pc = (truck.to_world(self._deck_top_t) - w_t_c) @ c_R_w.T
+        if not bool(np.all(pc[:, 2] >= _NEAR_M)):
+            return None
+        uvw = pc @ self.K.T
+        quad: FloatArray = uvw[:, :2] / uvw[:, 2:3] - 0.5
+        return quad
+
+    def _warp_ground(self, M: FloatArray, cover: FloatArray | None) -> None:
+        """Warp the ground albedo into ``self._albedo``, except where ``cover`` hides it.
+
+        The image is cut into bands of rows; in each band the pixels whose centres lie inside
+        the convex ``cover`` (by :data:`_COVER_MARGIN_PX`) on every row of the band are skipped,
+        the rest warped band by band (the same homography, translated to each piece).
+        """
+        w, h = self.width_px, self.height_px
+        img, alb, mean = self.ground.image, self._albedo, self.ground.mean_value
+        pieces = _uncovered_pieces(cover, w, h) if cover is not None else [(0, 0, w, h)]
+        for x0, y0, x1, y1 in pieces:
+            Mp = M if x0 == 0 and y0 == 0 else np.array(
+                [[1.0, 0.0, -x0], [0.0, 1.0, -y0], [0.0, 0.0, 1.0]]) @ M
+            cv2.warpPerspective(img, Mp, (x1 - x0, y1 - y0), dst=alb[y0:y1, x0:x1],
+                                flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                                borderValue=mean)
 
     def _fill_sky(self, w_R_c: FloatArray, w_t_c: FloatArray) -> None:
         # d_z(u, v) = row 2 of (w_R_c @ K^-1) . (u, v, 1), with u = i + 0.5
@@ -656,7 +719,9 @@ class Renderer:
             cv2.fillPoly(self._albedo, fx, _SKY_VALUE, cv2.LINE_AA, _SHIFT)
             cv2.fillPoly(self._light, fx, 255, cv2.LINE_AA, _SHIFT)
 
-    def _truck_shadows(self, truck: TruckState, c_R_w: FloatArray, w_t_c: FloatArray) -> None:
+    def _truck_shadows(self, truck: TruckState, c_R_w: FloatArray, w_t_c: FloatArray,
+                       cover: FloatArray | None = None) -> None:
+        """The truck's shadow on the ground (in ``self._light``); none where ``cover`` hides it."""
         s = self.sun_w
         shade = round(255.0 * self._ambient)
         polys = []
@@ -664,7 +729,17 @@ class Renderer:
         # cab and deck corners, all at once (elementwise, as per box)
         cw = truck.to_world(self._shadow_corners_t)
         ground = (cw[:, :2] - (cw[:, 2:3] / s[2]) * s[np.newaxis, :2]).astype(np.float32)
+        hidden = [False] * (ground.shape[0] // 8)
+        if cover is not None:  # a box's shadow wholly under the deck's image is not drawn
+            g3 = np.column_stack([ground.astype(np.float64), np.zeros(ground.shape[0])])
+            pc = (g3 - w_t_c) @ c_R_w.T
+            if bool(np.all(pc[:, 2] >= _NEAR_M)):
+                uvw = pc @ self.K.T
+                ins = _inside_convex(cover, uvw[:, :2] / uvw[:, 2:3] - 0.5, _COVER_MARGIN_PX)
+                hidden = [bool(x) for x in ins.reshape(-1, 8).all(axis=1)]
         for i in range(0, ground.shape[0], 8):
+            if hidden[i // 8]:
+                continue
             hull = cv2.convexHull(ground[i:i + 8]).reshape(-1, 2).astype(np.float64)
             p = self._poly_px(np.column_stack([hull, np.zeros(hull.shape[0])]), c_R_w, w_t_c)
             if p is not None:
@@ -701,8 +776,8 @@ class Renderer:
                 uv = uvw[:, :2] / uvw[:, 2:3] - 0.5
                 np.clip(uv, -1e5, 1e5, out=uv)
                 fx = np.round(uv * _SCALE).astype(np.int32)
-                cv2.fillPoly(self._light, [fx[a:b].reshape(-1, 1, 2) for a, b in _UAV_SHADOW_SPANS],
-                             shade, cv2.LINE_AA, _SHIFT)
+                _fill_union(self._light, [fx[a:b].reshape(-1, 1, 2)
+                                          for a, b in _UAV_SHADOW_SPANS], shade)
                 return
         polys = []
         if truck is not None:  # on the deck: every part at once, then clipped to the square
@@ -713,8 +788,30 @@ class Renderer:
             pts = pts - ((pts[:, 2:3] - plane_z) / s[2]) * s[np.newaxis, :]
             pt = truck.to_truck(pts)
             pt[:, 0] -= self.config.truck.deck_center_x_m
+            hs = float(self._deck_square_f32[0, 0])
+            pc = (pts - w_t_c) @ c_R_w.T
+            a_xy = np.abs(pt[:, :2])
+            inside = np.maximum(a_xy[:, 0], a_xy[:, 1]) < hs - 1e-3
+            if bool(np.all(pc[:, 2] >= _NEAR_M)):
+                # parts wholly on the deck (the clip changes nothing): one projection, batched
+                uvw = pc @ self.K.T
+                uv = uvw[:, :2] / uvw[:, 2:3] - 0.5
+                np.clip(uv, -1e5, 1e5, out=uv)
+                ins_part = inside.tolist()
+                fixed = []
+                for group in _UAV_SHADOW_GROUPS:
+                    keep = [row for row in group if all(ins_part[j] for j in row)]
+                    if keep:
+                        fixed += [f for f in _fixed_quads(uv[np.array(keep)]) if f is not None]
+                _fill_union(self._light, fixed, shade)
+                spans = [(a, b) for a, b in _UAV_SHADOW_SPANS if not bool(np.all(inside[a:b]))]
+            else:
+                spans = list(_UAV_SHADOW_SPANS)
             pt32 = pt[:, :2].astype(np.float32)
-            for a, b in _UAV_SHADOW_SPANS:
+            for a, b in spans:  # the parts crossing the deck's edge, clipped to its square
+                if bool(np.any(np.all(pt[a:b, :2] > hs, axis=0))) or bool(
+                        np.any(np.all(pt[a:b, :2] < -hs, axis=0))):
+                    continue  # wholly off the deck
                 area, inter = cv2.intersectConvexConvex(cv2.convexHull(pt32[a:b]),
                                                         self._deck_square_f32)
                 if area <= 0 or inter is None:
@@ -755,8 +852,12 @@ class Renderer:
         return order
 
     def _draw_truck(self, truck: TruckState, c_R_w: FloatArray, w_t_c: FloatArray,
-                    order: list[int]) -> FloatArray | None:
-        """Draw the truck boxes in ``order``; returns the deck top's pixel polygon if drawn."""
+                    order: list[int], cover: FloatArray | None = None) -> FloatArray | None:
+        """Draw the truck boxes in ``order``; returns the deck top's pixel polygon if drawn.
+
+        Faces inside ``cover`` (see :meth:`_deck_cover_px`) are not drawn: the deck's top,
+        drawn after them, overwrites them.
+        """
         cam_t = truck.to_truck(w_t_c)
         ch, sh = math.cos(truck.heading_rad), math.sin(truck.heading_rad)
         ax = (ch, sh, 0.0), (-sh, ch, 0.0), (0.0, 0.0, 1.0)
@@ -784,6 +885,13 @@ class Renderer:
             hi = uvb.max(axis=1)
             out_view = [bool(x) for x in ((hi[:, 0] < -1) | (lo[:, 0] > w + 1)
                                           | (hi[:, 1] < -1) | (lo[:, 1] > h + 1))]
+        hidden_corner: np.ndarray | None = None
+        hidden_box = [False] * nb
+        if cover is not None:  # corners the deck's top hides (it is drawn after them)
+            with np.errstate(invalid="ignore"):
+                hidden_corner = _inside_convex(cover, uv, _COVER_MARGIN_PX) & front
+            hidden_box = [bool(x) and i != self._deck_index for i, x in
+                          enumerate(np.asarray(hidden_corner.reshape(nb, 8).all(axis=1)))]
         deck_poly: FloatArray | None = None
         # visible faces in painter's order: (polygon, albedo, light, is the deck top)
         faces: list[tuple[FloatArray, int, int, bool]] = []
@@ -791,13 +899,16 @@ class Renderer:
             box = self.boxes[i]
             all_front = all_fr[i]
             if all_front:
-                if out_view[i]:
-                    continue  # outside the view
+                if out_view[i] or hidden_box[i]:
+                    continue  # outside the view, or under the deck
             elif not any_fr[i]:
                 continue
             for axis, side, bound, rows, deck_top in self._faces[i]:
                 if (cam_t[axis] > bound) != side:
                     continue  # back face
+                if (hidden_corner is not None and all_front and not deck_top
+                        and bool(hidden_corner[rows].all())):
+                    continue  # under the deck
                 if all_front:
                     poly: FloatArray | None = uv[rows]
                 else:
@@ -814,8 +925,9 @@ class Renderer:
             starts = np.cumsum([0, *counts[:-1]])
             lo = np.minimum.reduceat(pts, starts, axis=0)
             hi = np.maximum.reduceat(pts, starts, axis=0)
-            off = ((hi[:, 0] < -m) | (lo[:, 0] > w + m) | (hi[:, 1] < -m)
-                   | (lo[:, 1] > h + m)).tolist()
+            off_view = ((hi[:, 0] < -m) | (lo[:, 0] > w + m) | (hi[:, 1] < -m)
+                        | (lo[:, 1] > h + m))
+            off = off_view.tolist()
             faces = [f for f, o in zip(faces, off, strict=True) if not o]
         quads = [j for j, f in enumerate(faces) if not f[3] and f[0].shape[0] == 4]
         fixed: dict[int, np.ndarray | None] = {}
@@ -855,24 +967,34 @@ class Renderer:
         T_roi = np.array([[1.0, 0.0, -x0], [0.0, 1.0, -y0], [0.0, 0.0, 1.0]])
         M = T_roi @ H @ self._A_deck
         roi_w, roi_h = x1 - x0, y1 - y0
-        # texture and coverage both warped with a zero border: bilinear sampling puts the
-        # coverage's 50 % level exactly on the deck's edge (premultiplied alpha compositing)
+        roi = self._albedo[y0:y1, x0:x1]
+        if poly.shape[0] == 4:
+            # one warp composites the texture over what is drawn: with a transparent border,
+            # OpenCV's bilinear sampling takes the destination's own pixel for the samples that
+            # fall off the texture, i.e. ``dst * (1 - coverage) + texture``, the premultiplied
+            # compositing with the deck edge's coverage at 50 % exactly on the edge
+            cv2.warpPerspective(self.deck_texture, M, (roi_w, roi_h), dst=roi,
+                                flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_TRANSPARENT)
+            return True
+        # clipped by the near plane: the texture and its coverage warped with a zero border,
+        # the mirrored samples behind the camera dropped by the polygon's mask
         tex = cv2.warpPerspective(self.deck_texture, M, (roi_w, roi_h), flags=cv2.INTER_LINEAR,
                                   borderMode=cv2.BORDER_CONSTANT, borderValue=0)
         alpha = cv2.warpPerspective(self._deck_ones, M, (roi_w, roi_h), flags=cv2.INTER_LINEAR,
                                     borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-        if poly.shape[0] != 4:  # clipped by the near plane: drop mirrored samples behind
-            mask = np.zeros((roi_h, roi_w), np.uint8)
-            _fill(mask, [poly - np.array([x0, y0])], 255)
-            cv2.multiply(alpha, mask, dst=alpha, scale=1.0 / 255.0)
-        roi = self._albedo[y0:y1, x0:x1]
+        mask = np.zeros((roi_h, roi_w), np.uint8)
+        _fill(mask, [poly - np.array([x0, y0])], 255)
+        cv2.multiply(alpha, mask, dst=alpha, scale=1.0 / 255.0)
         cv2.multiply(roi, cv2.bitwise_not(alpha), dst=roi, scale=1.0 / 255.0)
         cv2.add(roi, tex, dst=roi)
         return True
 
     def _glare(self, truck: TruckState, c_R_w: FloatArray, w_t_c: FloatArray,
-               out: np.ndarray) -> None:
-        """Specular sun reflection on the deck (Gaussian spot, saturating)."""
+               out: np.ndarray, cover: FloatArray | None = None) -> None:
+        """Specular sun reflection on the deck (Gaussian spot, saturating).
+
+        ``cover``: the deck top's pixel quad if known (see :meth:`_deck_cover_px`).
+        """
         cfg = self.config.truck
         hgt = cfg.deck.height_m
         s = self.sun_w
@@ -911,10 +1033,14 @@ class Renderer:
         poly = self._poly_px(truck.to_world(wall), c_R_w, w_t_c)
         if poly is None:
             return
+        roi = out[y0:y1, x0:x1]
+        box = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=np.float64) - 0.5
+        if cover is not None and bool(np.all(_inside_convex(cover, box, _COVER_MARGIN_PX))):
+            cv2.add(roi, blob, dst=roi)  # the spot's square lies on the deck: no mask needed
+            return
         mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
         _fill(mask, [poly - np.array([x0, y0])], 255)
         add = cv2.multiply(blob, mask, scale=1.0 / 255.0)
-        roi = out[y0:y1, x0:x1]
         cv2.add(roi, add, dst=roi)
 
     def _blur(self, img: np.ndarray, blur_px: tuple[float, float]) -> np.ndarray:
@@ -933,6 +1059,79 @@ class Renderer:
                 kern[iy, ix] += 1.0
         kern /= kern.sum()
         return np.asarray(cv2.filter2D(img, -1, kern, borderType=cv2.BORDER_REPLICATE))
+
+
+#: Pixels this far inside the deck's image count as hidden by it (its edge is anti-aliased
+#: over about one pixel), pixels.
+_COVER_MARGIN_PX = 2.0
+#: Height of the row bands the ground is warped in around the deck, pixels.
+_BAND_PX = 40
+#: Narrower uncovered pieces are widened to the band (fewer, larger warps), pixels.
+_MIN_PIECE_PX = 24
+
+
+def _inside_convex(poly: FloatArray, pts: FloatArray, margin: float) -> np.ndarray:
+    """(M,) bool: points (M, 2) at least ``margin`` inside a convex polygon (N, 2), any winding."""
+    a = poly
+    e = np.roll(poly, -1, axis=0) - a
+    ln = np.hypot(e[:, 0], e[:, 1])
+    area2 = float(np.sum(a[:, 0] * np.roll(a[:, 1], -1) - np.roll(a[:, 0], -1) * a[:, 1]))
+    if not np.all(ln > 1e-9) or abs(area2) < 1e-9:
+        return np.zeros(pts.shape[0], dtype=bool)
+    sgn = 1.0 if area2 > 0 else -1.0
+    # signed distance of each point to each edge's line, positive inside
+    d = sgn * (e[None, :, 0] * (pts[:, None, 1] - a[None, :, 1])
+               - e[None, :, 1] * (pts[:, None, 0] - a[None, :, 0])) / ln[None, :]
+    out: np.ndarray = np.all(d >= margin, axis=1)
+    return out
+
+
+def _row_span(poly: FloatArray, y: float) -> tuple[float, float]:
+    """``(x_min, x_max)`` of a convex polygon (N, 2) on the row ``y`` (empty: min > max)."""
+    lo, hi = math.inf, -math.inf
+    n = poly.shape[0]
+    pts = poly.tolist()
+    for i in range(n):
+        xa, ya = pts[i]
+        xb, yb = pts[(i + 1) % n]
+        if (ya - y) * (yb - y) > 0.0 or ya == yb:
+            continue
+        x = xa + (y - ya) * (xb - xa) / (yb - ya)
+        lo, hi = min(lo, x), max(hi, x)
+    return lo, hi
+
+
+def _uncovered_pieces(cover: FloatArray, w: int, h: int) -> list[tuple[int, int, int, int]]:
+    """Rectangles ``(x0, y0, x1, y1)`` covering every pixel not well inside a convex ``cover``.
+
+    ``cover`` is in dst index coordinates (pixel ``(i, j)``'s centre at ``(i, j)``). A pixel is
+    left out only if the points :data:`_COVER_MARGIN_PX` around its centre lie inside ``cover``
+    on every row of its band (a convex polygon's row
+    span over a band is the intersection of its spans on the band's first and last rows).
+    Consecutive fully uncovered bands are merged.
+    """
+    m = _COVER_MARGIN_PX
+    out: list[tuple[int, int, int, int]] = []
+    for y0 in range(0, h, _BAND_PX):
+        y1 = min(h, y0 + _BAND_PX)
+        a0, b0 = _row_span(cover, y0 - m)
+        a1, b1 = _row_span(cover, y1 - 1 + m)
+        lo, hi = max(a0, a1) + m, min(b0, b1) - m
+        xa = xb = 0
+        if hi - lo >= _MIN_PIECE_PX:
+            xa = max(math.ceil(lo), 0)  # first skipped column
+            xb = min(math.floor(hi) + 1, w)  # one past the last
+        if xb - xa < _MIN_PIECE_PX:
+            if out and out[-1][0] == 0 and out[-1][2] == w and out[-1][3] == y0:
+                out[-1] = (0, out[-1][1], w, y1)
+            else:
+                out.append((0, y0, w, y1))
+            continue
+        if xa > 0:
+            out.append((0, y0, xa, y1))
+        if xb < w:
+            out.append((xb, y0, w, y1))
+    return out
 
 
 # corner indices of each box face, bits (x, y, z) = (1, 2, 4); faces ordered as a loop
