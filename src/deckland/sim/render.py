@@ -736,7 +736,7 @@ class Renderer:
             if bool(np.all(pc[:, 2] >= _NEAR_M)):
                 uvw = pc @ self.K.T
                 ins = _inside_convex(cover, uvw[:, :2] / uvw[:, 2:3] - 0.5, _COVER_MARGIN_PX)
-                hidden = [bool(x) for x in ins.reshape(-1, 8).all(axis=1)]
+                hidden = [bool(x) for x in np.asarray(ins.reshape(-1, 8).all(axis=1))]
         for i in range(0, ground.shape[0], 8):
             if hidden[i // 8]:
                 continue
