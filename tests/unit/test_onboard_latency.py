@@ -202,3 +202,32 @@ def test_compensator_propagation_equals_the_pure_function() -> None:
     # no lag, unknown height, or a lag beyond the limit: the features as they are
     assert comp.propagate(s, h_R_c, 0.3, 0.3, np.array([4.0, 0.0]), 3.0) is s
     assert comp.propagate(s, h_R_c, 0.2, 0.3, np.array([4.0, 0.0]), math.nan) is s
+
+
+def test_compensator_displacement_integrates_velocity_not_noisy_positions() -> None:
+    """Uniform acceleration 1.5 m/s^2 from 2 m/s, velocity samples at 50 Hz: the trapezoidal
+    integral is exact for a linear velocity, ``v0 t + a t^2 / 2``, between and beyond samples
+    (held velocity after the newest); positions carrying 0.1 m of white noise do not enter."""
+    rng = np.random.default_rng(5)
+    comp = LatencyCompensator(np.zeros(3))
+    for k in range(20):
+        t = k * 0.02
+        v = np.array([2.0 + 1.5 * t, -1.0, 0.0])
+        p = np.array([2.0 * t + 0.75 * t * t, -t, 4.0]) + rng.normal(0.0, 0.1, 3)
+        comp.record_odometry(t, p, v, 0.0)
+
+    def exact(t: float) -> float:
+        return 2.0 * t + 0.75 * t * t
+
+    d = comp.displacement_w(0.051, 0.287)
+    assert d is not None
+    assert d == pytest.approx([exact(0.287) - exact(0.051), -(0.287 - 0.051), 0.0], abs=1e-12)
+    t_last = 19 * 0.02
+    d = comp.displacement_w(0.3, 0.5)  # beyond the newest sample: its velocity held
+    v_last = 2.0 + 1.5 * t_last
+    assert d is not None
+    assert d[0] == pytest.approx(exact(t_last) - exact(0.3) + v_last * (0.5 - t_last))
+    assert comp.displacement_w(0.2, 0.2) == pytest.approx(np.zeros(3))
+    assert comp.displacement_w(0.3, 0.2) is None
+    assert comp.displacement_w(-1.0, 0.2) is None
+    assert comp.displacement_w(math.nan, 0.2) is None

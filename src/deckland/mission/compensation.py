@@ -6,6 +6,12 @@ gimbal angles *of its frame* and, for IBVS, its features are propagated to the t
 with the deck's estimated velocity and the UAV's own displacement since the exposure
 (:func:`deckland.control.prediction.propagate_plane_features`), as ArduPilot's ``PLND_LAG``
 and PX4's landing-target estimator propagate the target.
+
+The UAV's displacement over the lag is the integral of the odometry's *velocity*
+(:meth:`LatencyCompensator.displacement_w`), not the difference of two position fixes: GPS
+position noise is white at the sample rate (0.1 m per fix in the simulator), so a difference
+over a 0.1-0.2 s lag has about 0.14 m of noise per axis, as much as the relative motion it is
+meant to correct, while the integrated velocity (0.05 m/s noise) is off by millimetres.
 """
 
 from __future__ import annotations
@@ -110,6 +116,39 @@ class LatencyCompensator:
         dyaw = math.remainder(self._odom_yaw[i] - self._odom_yaw[i - 1], 2.0 * math.pi)
         return p, self._odom_yaw[i - 1] + a * dyaw
 
+    def displacement_w(self, t0_s: float, t1_s: float) -> FloatArray | None:
+        """(3,) UAV displacement from ``t0_s`` to ``t1_s``, ENU metres: the integrated velocity.
+
+        Trapezoidal integral of the recorded velocities (linear between samples, held
+        constant after the newest one). None without history, before it, or for
+        non-finite or reversed times.
+        """
+        ts = self._odom_t
+        if (not ts or not (math.isfinite(t0_s) and math.isfinite(t1_s)) or t1_s < t0_s
+                or t0_s < ts[0] - 1e-9):
+            return None
+        vs = self._odom_v
+
+        def vel(t: float, i: int) -> FloatArray:
+            # velocity at t with ts[i - 1] <= t < ts[i] (i == len: after the newest sample)
+            if i >= len(ts):
+                return vs[-1]
+            if i == 0:
+                return vs[0]
+            a = (t - ts[i - 1]) / (ts[i] - ts[i - 1])
+            v: FloatArray = (1.0 - a) * vs[i - 1] + a * vs[i]
+            return v
+
+        i0 = bisect.bisect_right(ts, t0_s)
+        i1 = bisect.bisect_right(ts, t1_s)
+        out = np.zeros(3)
+        t_prev, v_prev = t0_s, vel(t0_s, i0)
+        for j in range(i0, min(i1, len(ts))):  # the samples strictly inside (t0, t1]
+            out += 0.5 * (ts[j] - t_prev) * (v_prev + vs[j])
+            t_prev, v_prev = ts[j], vs[j]
+        out += 0.5 * (t1_s - t_prev) * (v_prev + vel(t1_s, i1))
+        return out
+
     def propagate(
         self,
         s: FloatArray,
@@ -143,7 +182,9 @@ class LatencyCompensator:
             return s
         if not math.isfinite(height_above_deck_now_m):
             return s
-        body_disp = now[0] - then[0]
+        body_disp = self.displacement_w(capture_t_s, now_t_s)
+        if body_disp is None:
+            return s
         d_cam = camera_displacement_w(body_disp, self.b_t_c_m, then[1], now[1])
         cam_height = height_above_deck_now_m - float(body_disp[2]) + float(self.b_t_c_m[2])
         if cam_height <= 0.05:
