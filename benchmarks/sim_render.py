@@ -2,7 +2,8 @@
 
 CPU time (``time.thread_time``), with the reference-core figure beside it
 (``rate_reference = rate_here * canny_ms_here``, see ``benchmarks/_reference.py``); the target
-is >= 1500 frames/s on the reference core at the close servo view.
+is >= 1500 frames/s on the reference core at the close servo view (the camera 1 m above the
+deck, which fills the frame: the costliest servo view; 2 m above it is shown beside it).
 
 Run: .venv/bin/python benchmarks/sim_render.py [--frames N]
 """
@@ -43,7 +44,10 @@ def main() -> None:
         "hover, no truck in view": ((40.0, 0.0, 6.0), 0.0, 90.0),
         "hover, truck below": ((0.0, 0.0, 6.0), 0.0, 90.0),
         "catch-up behind, 45 deg": ((-6.0, 0.0, 4.0), 0.0, 45.0),
+        # the camera 1.0 m above the deck (deck top at 1.5 m): the deck fills the frame
         "servoing close, 80 deg": ((-0.6, 0.0, 2.5), 0.0, 80.0),
+        # 2.0 m above the deck: the deck fills about half the frame
+        "servoing, 2 m above deck": ((-0.8, 0.0, 3.5), 0.0, 80.0),
         "fixed 45 deg, low, oblique": ((-10.0, -3.0, 3.0), 0.3, 20.0),
     }
     total_n, total_t = 0, 0.0
@@ -72,8 +76,10 @@ def main() -> None:
           "(1 core, cv2.setNumThreads(1), 640x360, all effects on, blur every 4th frame)")
     canny = canny_ms()
     close = rates["servoing close, 80 deg"]
+    mid = rates["servoing, 2 m above deck"]
     print(f"cv2.Canny reference frame here: {canny:.2f} ms -> reference core: close servo view "
-          f"{close * canny:.0f} frames/s (target >= 1500), all views "
+          f"{close * canny:.0f} frames/s (target >= 1500), 2 m above the deck "
+          f"{mid * canny:.0f} frames/s, all views "
           f"{total_n / total_t * canny:.0f} frames/s")
 
 

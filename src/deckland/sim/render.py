@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -168,6 +169,13 @@ def _fixed(polys: list[FloatArray]) -> list[np.ndarray]:
     return fixed
 
 
+@lru_cache(maxsize=16)
+def _cyclic(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Index arrays of the next and the previous vertex of an n-gon (``np.roll`` by -1 / +1)."""
+    i = np.arange(n)
+    return (i + 1) % n, (i - 1) % n
+
+
 def _fixed_quads(quads: FloatArray) -> list[np.ndarray | None]:
     """:func:`_fixed` of many convex polygons (K, N, 2) at once, with the same arithmetic.
 
@@ -181,7 +189,8 @@ def _fixed_quads(quads: FloatArray) -> list[np.ndarray | None]:
     """
     k, n = quads.shape[0], quads.shape[1]
     x, y = quads[:, :, 0], quads[:, :, 1]
-    x1, y1 = np.roll(x, -1, axis=1), np.roll(y, -1, axis=1)
+    nxt, prv = _cyclic(n)
+    x1, y1 = x[:, nxt], y[:, nxt]
     ex, ey = x1 - x, y1 - y
     odd = (np.abs(ex) + np.abs(ey) <= 1e-6).any(axis=1)
     t = x * y1 - x1 * y
@@ -197,13 +206,13 @@ def _fixed_quads(quads: FloatArray) -> list[np.ndarray | None]:
         ox = x + _AA_BLOAT_PX * (-sgn * dy)
         oy = y + _AA_BLOAT_PX * (sgn * dx)
         # corner i joins offset edge i-1 (o*, u*) and offset edge i (p*, v*)
-        pox, poy = np.roll(ox, 1, axis=1), np.roll(oy, 1, axis=1)
-        ux, uy = np.roll(dx, 1, axis=1), np.roll(dy, 1, axis=1)
+        pox, poy = ox[:, prv], oy[:, prv]
+        ux, uy = dx[:, prv], dy[:, prv]
         cross = ux * dy - uy * dx
         odd |= (np.abs(cross) < 1e-9).any(axis=1)
         tt = ((ox - pox) * dy - (oy - poy) * dx) / cross
         cx, cy = pox + tt * ux, poy + tt * uy
-        c1x, c1y = np.roll(cx, -1, axis=1), np.roll(cy, -1, axis=1)
+        c1x, c1y = cx[:, nxt], cy[:, nxt]
         a = cx * c1y - c1x * cy
         a2 = a[:, 0] + a[:, 1]
         for j in range(2, n):
@@ -1073,9 +1082,10 @@ _MIN_PIECE_PX = 24
 def _inside_convex(poly: FloatArray, pts: FloatArray, margin: float) -> np.ndarray:
     """(M,) bool: points (M, 2) at least ``margin`` inside a convex polygon (N, 2), any winding."""
     a = poly
-    e = np.roll(poly, -1, axis=0) - a
+    b = poly[_cyclic(poly.shape[0])[0]]
+    e = b - a
     ln = np.hypot(e[:, 0], e[:, 1])
-    area2 = float(np.sum(a[:, 0] * np.roll(a[:, 1], -1) - np.roll(a[:, 0], -1) * a[:, 1]))
+    area2 = float(np.sum(a[:, 0] * b[:, 1] - b[:, 0] * a[:, 1]))
     if not np.all(ln > 1e-9) or abs(area2) < 1e-9:
         return np.zeros(pts.shape[0], dtype=bool)
     sgn = 1.0 if area2 > 0 else -1.0
