@@ -68,6 +68,23 @@ _UAV_SHADOW_SPANS: tuple[tuple[int, int], ...] = tuple(
         np.cumsum([0] + [len(sh) for sh in _UAV_SHADOW_BODY])[:-1], _UAV_SHADOW_BODY, strict=True)
 )
 
+def _inset_miters(shapes: tuple[FloatArray, ...]) -> FloatArray:
+    """(N, 2) per vertex of convex polygons: ``v + d * miter`` insets each polygon by ``d``."""
+    out = []
+    for sh in shapes:
+        e = np.roll(sh, -1, axis=0) - sh
+        area2 = float(np.sum(sh[:, 0] * np.roll(sh[:, 1], -1) - np.roll(sh[:, 0], -1) * sh[:, 1]))
+        sgn = 1.0 if area2 > 0 else -1.0
+        n = sgn * np.column_stack([-e[:, 1], e[:, 0]]) / np.hypot(e[:, 0], e[:, 1])[:, None]
+        n_prev = np.roll(n, 1, axis=0)  # edge i-1 ends at vertex i
+        out.append((n_prev + n) / (1.0 + np.sum(n_prev * n, axis=1))[:, None])
+    return np.vstack(out)
+
+
+#: Inset directions of the shadow's vertices (see :func:`_inset_miters`): the polygons are
+#: inset by :data:`_AA_BLOAT_PX` (converted to metres at the shadow's range) before filling.
+_UAV_SHADOW_MITERS: FloatArray = _inset_miters(_UAV_SHADOW_BODY)
+
 #: Index arrays (K, N) of the shadow's parts with N vertices each, for batched fills.
 _UAV_SHADOW_GROUPS: tuple[np.ndarray, ...] = tuple(
     np.array([list(range(a, b)) for a, b in _UAV_SHADOW_SPANS if b - a == n])
@@ -639,7 +656,7 @@ class Renderer:
             deck_quad = self._draw_truck(truck, c_R_w, t, order or [], cover)
             if uav_position_w_m is not None and deck_plane and deck_quad is not None:
                 self._uav_shadow(uav_position_w_m, uav_yaw_rad, self.config.truck.deck.height_m,
-                                 c_R_w, t, truck)
+                                 c_R_w, t, truck, cover)
         out = self._out
         cv2.multiply(alb, light, dst=out, scale=job.gain / 255.0)
         if not effects:
@@ -767,15 +784,63 @@ class Renderer:
         return self.config.truck.deck.contains_d(qt[0] - self.config.truck.deck_center_x_m,
                                                  qt[1], -0.3)
 
+    def _uav_shadow_masked(self, uv: FloatArray, cover: FloatArray, shade: int,
+                           on_deck: bool) -> bool:
+        """The UAV's shadow on the deck from its parts' pixel vertices, clipped by image masks.
+
+        The parts (:data:`_UAV_SHADOW_SPANS` of ``uv``, dst index coordinates) are filled as a
+        union; unless they lie wholly on the deck (``on_deck``), that coverage is multiplied by
+        the deck top's (``cover``, anti-aliased) and the light darkened toward ``shade`` by it,
+        which is the clip of the parts to the deck's square done on pixels.
+
+        Returns:
+            True when drawn (always, except for degenerate input: then the caller clips).
+        """
+        fx = np.round(uv * _SCALE).astype(np.int32)  # already inset (see _uav_shadow)
+        fixed = [fx[a:b].reshape(-1, 1, 2) for a, b in _UAV_SHADOW_SPANS]
+        if on_deck:
+            _fill_union(self._light, fixed, shade)
+            return True
+        w, h = self.width_px, self.height_px
+        lo = np.floor(np.minimum(uv.min(axis=0), cover.min(axis=0))) - 2
+        hi = np.ceil(np.maximum(uv.max(axis=0), cover.max(axis=0))) + 3
+        lo_sh = np.floor(uv.min(axis=0)) - 2
+        hi_sh = np.ceil(uv.max(axis=0)) + 3
+        x0, y0 = max(0, int(max(lo[0], lo_sh[0]))), max(0, int(max(lo[1], lo_sh[1])))
+        x1, y1 = min(w, int(min(hi[0], hi_sh[0]))), min(h, int(min(hi[1], hi_sh[1])))
+        if x1 <= x0 or y1 <= y0:
+            return True  # not in the image
+        shift = np.array([x0 << _SHIFT, y0 << _SHIFT], dtype=np.int32)
+        m_shadow = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        _fill_union(m_shadow, [f - shift for f in fixed], 255)
+        m_deck = np.zeros_like(m_shadow)
+        _fill(m_deck, [cover - np.array([x0, y0])], 255)
+        cov = cv2.multiply(m_shadow, m_deck, scale=1.0 / 255.0)
+        roi = self._light[y0:y1, x0:x1]
+        # light -> light - (light - shade) * coverage (no brightening where already darker)
+        dark = cv2.multiply(cv2.subtract(roi, np.full_like(roi, shade)), cov, scale=1.0 / 255.0)
+        cv2.subtract(roi, dark, dst=roi)
+        return True
+
     def _uav_shadow(self, uav_p: FloatArray, yaw: float, plane_z: float, c_R_w: FloatArray,
-                    w_t_c: FloatArray, truck: TruckState | None) -> None:
+                    w_t_c: FloatArray, truck: TruckState | None,
+                    cover: FloatArray | None = None) -> None:
+        """The UAV's shadow on the plane ``z = plane_z`` (the ground, or the deck: ``truck``).
+
+        ``cover``: the deck top's pixel quad (see :meth:`_deck_cover_px`), for clipping the
+        shadow to the deck in the image.
+        """
         s = self.sun_w
         if uav_p[2] <= plane_z:
             return
         cy, sy = math.cos(yaw), math.sin(yaw)
         shade = round(255.0 * self._ambient)
+        # the parts inset by the anti-aliased fill's bloat (0.65 px at the shadow's range)
+        centre = np.asarray(uav_p, float) - ((uav_p[2] - plane_z) / s[2]) * s
+        depth = float((c_R_w @ (centre - w_t_c))[2])
+        inset_m = _AA_BLOAT_PX * max(depth, _NEAR_M) / self.camera.fx_px
+        allp = _UAV_SHADOW_ALL + inset_m * _UAV_SHADOW_MITERS
         if truck is None:  # fast path on the ground: one batch projection, one fill
-            allp = _UAV_SHADOW_ALL
             xy = np.column_stack([cy * allp[:, 0] - sy * allp[:, 1],
                                   sy * allp[:, 0] + cy * allp[:, 1]]) + uav_p[:2]
             xy -= ((uav_p[2] - plane_z) / s[2]) * s[np.newaxis, :2]
@@ -790,7 +855,6 @@ class Renderer:
                 return
         polys = []
         if truck is not None:  # on the deck: every part at once, then clipped to the square
-            allp = _UAV_SHADOW_ALL
             xy = np.column_stack([cy * allp[:, 0] - sy * allp[:, 1],
                                   sy * allp[:, 0] + cy * allp[:, 1]])
             pts = np.column_stack([xy + uav_p[:2], np.full(len(xy), uav_p[2])])
@@ -802,10 +866,13 @@ class Renderer:
             a_xy = np.abs(pt[:, :2])
             inside = np.maximum(a_xy[:, 0], a_xy[:, 1]) < hs - 1e-3
             if bool(np.all(pc[:, 2] >= _NEAR_M)):
-                # parts wholly on the deck (the clip changes nothing): one projection, batched
                 uvw = pc @ self.K.T
                 uv = uvw[:, :2] / uvw[:, 2:3] - 0.5
                 np.clip(uv, -1e5, 1e5, out=uv)
+                if cover is not None and self._uav_shadow_masked(uv, cover, shade,
+                                                                 bool(np.all(inside))):
+                    return
+                # parts wholly on the deck (the clip changes nothing): one projection, batched
                 ins_part = inside.tolist()
                 fixed = []
                 for group in _UAV_SHADOW_GROUPS:
