@@ -1,10 +1,13 @@
 """Planar-scene renderer: exact homographies of the ground and deck, shaded truck boxes, effects.
 
 A scene of planes renders exactly by homographies: the ground albedo (one large image, see
-:func:`deckland.sim.world.build_ground`) is warped into the camera with one
-``cv2.warpPerspective`` per frame, the deck texture with a second warp into the deck's region
-only, and the truck body is drawn as flat-shaded box faces in painter's order (separating-axis
-ordering, exact for the disjoint boxes of :func:`deckland.sim.truck.truck_boxes`).
+:func:`deckland.sim.world.build_ground`) is warped into the camera with ``cv2.warpPerspective``,
+the deck texture with a second warp into the deck's region only (a transparent border
+composites it over what is drawn with its edge's coverage in the same pass), and the truck body
+is drawn as flat-shaded box faces in painter's order (separating-axis ordering, exact for the
+disjoint boxes of :func:`deckland.sim.truck.truck_boxes`). From above the deck, what its image
+hides (ground, ground shadows, the boxes and faces below it) is not drawn at all
+(:meth:`Renderer._deck_cover_px`); the pixels are the same.
 
 Image formation: ``pixel = albedo * light / 255 * exposure * 1.1`` where ``light`` is Lambert
 shading (``ambient + (1 - ambient) * max(0, n . sun)``, with the ground in shadow at
