@@ -35,8 +35,6 @@ _LOG = logging.getLogger(__name__)
 MAX_LAG_S = 1.0
 #: How much history is kept, s.
 HISTORY_S = 2.0
-#: Below this height above the deck the features are not propagated, metres (experiment).
-MIN_PROPAGATION_HEIGHT_M = 1.0
 #: Frame times within this of each other are the same frame, s.
 FRAME_MATCH_S = 1e-6
 
@@ -183,8 +181,6 @@ class LatencyCompensator:
         if then is None or now is None or vd.shape != (2,) or not np.all(np.isfinite(vd)):
             return s
         if not math.isfinite(height_above_deck_now_m):
-            return s
-        if height_above_deck_now_m < MIN_PROPAGATION_HEIGHT_M:
             return s
         body_disp = self.displacement_w(capture_t_s, now_t_s)
         if body_disp is None:
