@@ -9,9 +9,11 @@ detector is busy), and when it is free it takes the newest frame that is waiting
 - ``ComputeModel(latency_s=X)``: every frame costs ``X`` seconds (deterministic);
 - ``ComputeModel(slowdown=K)``: every frame costs the tracker's measured CPU time
   (``time.thread_time``) as it would be on a computer ``K`` times slower than the *reference
-  core* (issue 10: one where ``cv2.Canny(gray, 50, 150)`` of a 640x360 noise frame takes
-  1.0 ms; a Jetson-class computer is 3-5 times slower, ``K = 4``). The machine running the
-  simulation is calibrated once by timing that Canny (:func:`canny_ms`), so the modelled
+  core* (issue 10: one where ``cv2.Canny(gray, 50, 150)`` of a 640x360 frame takes 1.0 ms,
+  on the project's yardstick: the first frames of the real dev sequences; a Jetson-class
+  computer is 3-5 times slower, ``K = 4``). The machine running the simulation is calibrated
+  once by timing Canny on a deterministic synthetic frame that costs what those real frames
+  cost (:func:`yardstick_frame`, :func:`canny_ms`; no data files are read), so the modelled
   latency does not depend on how fast it is; the measured times still vary from run to run
   (not deterministic).
 
