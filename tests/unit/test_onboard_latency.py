@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import math
 import time
+from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
@@ -13,7 +15,12 @@ from deckland.control.prediction import propagate_plane_features
 from deckland.frames import body_R_camera
 from deckland.messages import DeckDetection, GimbalAngles
 from deckland.mission.compensation import LatencyCompensator
-from deckland.mission.onboard import ComputeLatencyTracker, ComputeModel, canny_ms
+from deckland.mission.onboard import (
+    ComputeLatencyTracker,
+    ComputeModel,
+    canny_ms,
+    yardstick_frame,
+)
 
 FRAME_DT = 1.0 / 30.0
 
@@ -104,6 +111,33 @@ def test_slowdown_uses_measured_cpu_time_on_the_reference_scale() -> None:
     assert canny_ms(repeats=3) > 0.0
 
 
+DEV_DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "mbzirc_deck"
+
+
+def test_yardstick_frame_is_deterministic_and_edged_like_the_dev_frames() -> None:
+    """The calibration frame is the same every time and, as the benchmarks' yardstick (the first
+    frame of each real dev sequence), has Canny edges on a fraction of pixels between those
+    frames' quartiles (Canny's cost grows with its edge pixels; uniform noise has 4x more)."""
+    cv2.setNumThreads(1)
+    a, b = yardstick_frame(), yardstick_frame()
+    assert a.shape == (360, 640) and a.dtype == np.uint8
+    assert np.array_equal(a, b)
+    frac = float(np.count_nonzero(cv2.Canny(a, 50, 150))) / a.size
+    if not DEV_DATA.is_dir():
+        pytest.skip("real dev data not found")
+    fracs = []
+    for seq in sorted(p for p in DEV_DATA.iterdir() if p.is_dir()):
+        files = sorted(seq.glob("*.jpg"))
+        if files:
+            img = cv2.imread(str(files[0]), cv2.IMREAD_GRAYSCALE)
+            fracs.append(float(np.count_nonzero(cv2.Canny(img, 50, 150))) / img.size)
+    assert len(fracs) >= 5
+    q1, q3 = np.percentile(fracs, [25, 75])
+    assert q1 <= frac <= q3, (frac, fracs)
+    noise = np.random.default_rng(0).integers(0, 256, size=(360, 640), dtype=np.uint8)
+    assert np.count_nonzero(cv2.Canny(noise, 50, 150)) / noise.size > 3 * frac
+
+
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
@@ -168,3 +202,32 @@ def test_compensator_propagation_equals_the_pure_function() -> None:
     # no lag, unknown height, or a lag beyond the limit: the features as they are
     assert comp.propagate(s, h_R_c, 0.3, 0.3, np.array([4.0, 0.0]), 3.0) is s
     assert comp.propagate(s, h_R_c, 0.2, 0.3, np.array([4.0, 0.0]), math.nan) is s
+
+
+def test_compensator_displacement_integrates_velocity_not_noisy_positions() -> None:
+    """Uniform acceleration 1.5 m/s^2 from 2 m/s, velocity samples at 50 Hz: the trapezoidal
+    integral is exact for a linear velocity, ``v0 t + a t^2 / 2``, between and beyond samples
+    (held velocity after the newest); positions carrying 0.1 m of white noise do not enter."""
+    rng = np.random.default_rng(5)
+    comp = LatencyCompensator(np.zeros(3))
+    for k in range(20):
+        t = k * 0.02
+        v = np.array([2.0 + 1.5 * t, -1.0, 0.0])
+        p = np.array([2.0 * t + 0.75 * t * t, -t, 4.0]) + rng.normal(0.0, 0.1, 3)
+        comp.record_odometry(t, p, v, 0.0)
+
+    def exact(t: float) -> float:
+        return 2.0 * t + 0.75 * t * t
+
+    d = comp.displacement_w(0.051, 0.287)
+    assert d is not None
+    assert d == pytest.approx([exact(0.287) - exact(0.051), -(0.287 - 0.051), 0.0], abs=1e-12)
+    t_last = 19 * 0.02
+    d = comp.displacement_w(0.3, 0.5)  # beyond the newest sample: its velocity held
+    v_last = 2.0 + 1.5 * t_last
+    assert d is not None
+    assert d[0] == pytest.approx(exact(t_last) - exact(0.3) + v_last * (0.5 - t_last))
+    assert comp.displacement_w(0.2, 0.2) == pytest.approx(np.zeros(3))
+    assert comp.displacement_w(0.3, 0.2) is None
+    assert comp.displacement_w(-1.0, 0.2) is None
+    assert comp.displacement_w(math.nan, 0.2) is None
