@@ -11,8 +11,9 @@ from deckland.commands._onboard import add_onboard_arguments, onboard_options
 from deckland.commands._progress import ProgressBar
 from deckland.eval.campaign import DaskExecutor, Executor, LocalExecutor, run_campaign
 from deckland.eval.report import campaign_summary, write_campaign_report
-from deckland.eval.scenarios import FAMILIES, family_names
+from deckland.eval.scenarios import FAMILIES, FAULT_FAMILY, family_names
 from deckland.eval.trial import Method, ScenarioTrial
+from deckland.sim.faults import fault_names, parse_fault_name
 from deckland.sim.velocity_response import VelocityResponse
 
 
@@ -32,6 +33,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--trials", type=int, required=True, help="number of trials (>= 1)")
     p.add_argument("--seed", type=int, default=0, help="campaign seed (default 0)")
     p.add_argument("--method", choices=[m.value for m in Method], default="ibvs")
+    p.add_argument(
+        "--fault",
+        help=f"with --family {FAULT_FAMILY}: inject this fault in every trial (default: "
+        "round-robin over all faults); one of " + ", ".join(fault_names()),
+    )
     add_onboard_arguments(p)
     where = p.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, help="local worker processes (default: all cores)")
@@ -54,6 +60,13 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--trials: must be >= 1, got {args.trials}")
     if args.seed < 0:
         raise ValueError(f"--seed: must be >= 0, got {args.seed}")
+    if args.fault is not None:
+        if args.family != FAULT_FAMILY:
+            raise ValueError(f"--fault: needs --family {FAULT_FAMILY}, got --family {args.family}")
+        try:
+            parse_fault_name(args.fault)
+        except ValueError as exc:
+            raise ValueError(f"--fault: {exc}") from None
     onboard = onboard_options(args)
     if args.duration_s is not None and not args.duration_s > 0:
         raise ValueError(f"--duration-s: must be > 0, got {args.duration_s}")
@@ -69,6 +82,7 @@ def run(args: argparse.Namespace) -> int:
     fn = ScenarioTrial(
         args.family, args.method, args.duration_s, onboard.velocity_response.value,
         onboard.compute_latency_s, onboard.compute_slowdown, onboard.compensate_latency,
+        args.fault,
     )
     manifest: dict[str, object] = {
         "family": args.family, "method": args.method, "duration_s": args.duration_s
@@ -82,6 +96,8 @@ def run(args: argparse.Namespace) -> int:
         manifest["compute_slowdown"] = onboard.compute_slowdown
     if not onboard.compensate_latency:
         manifest["compensate_latency"] = False
+    if args.fault is not None:
+        manifest["fault"] = args.fault
     bar = ProgressBar(f"campaign {args.family}/{args.method}", enabled=not args.json)
     df = run_campaign(fn, args.trials, args.seed, out, manifest, executor, bar.count)
     title = (

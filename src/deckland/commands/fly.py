@@ -7,13 +7,14 @@ With ``--connect URL`` the same mission flies a MAVLink vehicle instead (PX4, Ar
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 from pathlib import Path
 
 from deckland.commands._onboard import add_onboard_arguments, onboard_options
 from deckland.commands._progress import ProgressBar
 from deckland.eval.flight_report import write_log, write_report_png, write_video
-from deckland.eval.scenarios import sample_scenario
+from deckland.eval.scenarios import FAULT_FAMILY, sample_fault_for, sample_scenario
 from deckland.eval.stage_profile import (
     dominant_stage,
     format_stage_table,
@@ -23,6 +24,7 @@ from deckland.eval.stage_profile import (
 from deckland.eval.trial import Method, build_setup, run_trial, with_onboard_options
 from deckland.mission.config import MissionConfig, load_mission_config
 from deckland.sim.config import load_sim_config
+from deckland.sim.faults import fault_names
 from deckland.sim.stages import StageTimer
 from deckland.sim.velocity_response import VelocityResponse
 
@@ -46,6 +48,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="fly the scenario a campaign of this family samples for --seed (replays its trial)",
     )
     p.add_argument("--seed", type=int, default=0, help="trial seed (default 0)")
+    p.add_argument(
+        "--fault",
+        help=f"with --family {FAULT_FAMILY}: the fault to inject (default: the seed's); one of "
+        + ", ".join(fault_names()),
+    )
     p.add_argument("--method", choices=[m.value for m in Method], default="ibvs")
     add_onboard_arguments(p)
     p.add_argument(
@@ -99,8 +106,15 @@ def run(args: argparse.Namespace) -> int:
     if args.seed < 0:
         raise ValueError(f"--seed: must be >= 0, got {args.seed}")
     overrides: dict[str, object] = {}
+    fault = None
+    if args.fault is not None and args.family != FAULT_FAMILY:
+        raise ValueError(f"--fault: needs --family {FAULT_FAMILY}, got --family {args.family}")
     if args.family is not None:
         overrides.update(sample_scenario(args.family, args.seed).sim_overrides())
+        try:
+            fault = sample_fault_for(args.family, args.seed, fault=args.fault)
+        except ValueError as exc:
+            raise ValueError(f"--fault: {exc}") from None
     if args.speed_kmh is not None:
         if not 0.0 <= args.speed_kmh <= 50.0:
             raise ValueError(f"--speed-kmh: must be in [0, 50], got {args.speed_kmh}")
@@ -114,6 +128,8 @@ def run(args: argparse.Namespace) -> int:
         build_setup(sim, mission),
         onboard.compute_latency_s, onboard.compute_slowdown, onboard.compensate_latency,
     )
+    if fault is not None:
+        setup = dataclasses.replace(setup, fault=fault)
     bar = ProgressBar("flying", enabled=not args.json)
     timer = StageTimer() if args.profile else None
     run_ = run_trial(
@@ -140,6 +156,12 @@ def run(args: argparse.Namespace) -> int:
     print(f"touchdown offset from deck centre:      {f(r.touchdown_offset_m, 'm')}")
     print(f"relative speed at touchdown:            {f(r.touchdown_rel_speed_mps, 'm/s')}")
     print(f"tries:                    {r.tries}")
+    if r.fault is not None:
+        fr = r.fault
+        window = (f"t={fr.start_s:.2f}-{fr.end_s:.2f} s" if fr.start_s is not None
+                  and fr.end_s is not None else "never started")
+        print(f"fault:                    {fr.name} ({fr.params or 'no parameters'}), {window}, "
+              f"mission {fr.state_at_start} -> {fr.state_at_end}")
     print(f"vehicle speed:            {r.truck_speed_mps * 3.6:.1f} km/h, seed {r.seed}")
     rtf = r.sim_time_s / r.wall_time_s if r.wall_time_s > 0 else float("nan")
     print(f"simulated {r.sim_time_s:.1f} s in {r.wall_time_s:.1f} s wall ({rtf:.1f}x real time)")

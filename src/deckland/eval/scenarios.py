@@ -15,18 +15,31 @@ Families (ranges are uniform unless stated; ``FAMILIES`` holds the numbers):
 * ``stress``: beyond the paper: 15-50 km/h, wind 0-8 m/s with 0.5-2.5 m/s gusts, strong glare in
   half of the trials, exposure 0.6-1.4, latency 50-150 ms, noisier lasers and images, more
   distractor markings, a driver varying speed by 5-10 %.
+* ``faults``: an ``outdoor`` trial (the same conditions as ``outdoor`` for the same seed) plus
+  one fault injected in the simulator's sensors or actuators (:mod:`deckland.sim.faults`):
+  trial ``i`` of a campaign gets the ``i mod 18``-th fault of :class:`FaultName` (equal counts),
+  a single trial flown by seed alone the ``seed mod 18``-th; the fault's start, duration and
+  parameters are sampled from ``(seed, fault)``, so a campaign trial is replayed by its seed and
+  fault name (:func:`sample_fault_for`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
 
+from deckland.sim.faults import FaultName, FaultSpec, parse_fault_name, sample_fault
+
 #: Salt that separates scenario sampling from the trial's simulation streams.
 _SCENARIO_SALT = 0x5CE7A210
+#: Salt of a fault's sampling (its start, duration, parameters), apart from the scenario's.
+_FAULT_SALT = 0xFA0175
+#: The family whose trials carry an injected fault.
+FAULT_FAMILY = "faults"
 
 
 @dataclass(frozen=True)
@@ -103,6 +116,50 @@ FAMILIES: dict[str, FamilySpec] = {
         distractor_count=(40, 80),
     ),
 }
+
+
+FAMILIES[FAULT_FAMILY] = dataclasses.replace(
+    FAMILIES["outdoor"],
+    description="outdoor plus one injected sensor/actuator fault per trial (round-robin)",
+)
+
+
+def fault_for_trial(trial: int) -> FaultName:
+    """The fault of campaign trial ``trial`` (round-robin over :class:`FaultName`)."""
+    order = list(FaultName)
+    return order[int(trial) % len(order)]
+
+
+def sample_fault_for(family: str, seed: int, *, trial: int | None = None,
+                     fault: str | FaultName | None = None) -> FaultSpec | None:
+    """The fault a trial of ``family`` flies with (None outside the ``faults`` family).
+
+    Args:
+        family: Scenario family.
+        seed: Trial seed (>= 0).
+        trial: Campaign trial index: picks the fault round-robin (:func:`fault_for_trial`);
+            without it the fault is the ``seed mod 18``-th.
+        fault: A fixed fault name instead (``--fault``).
+
+    Raises:
+        ValueError: On an unknown fault name, or a fault asked for outside the faults family.
+    """
+    if family != FAULT_FAMILY:
+        if fault is not None:
+            raise ValueError(
+                f"fault: only the {FAULT_FAMILY!r} family injects faults, got family {family!r}")
+        return None
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"seed: must be an integer >= 0, got {seed!r}")
+    if fault is not None:
+        name = parse_fault_name(fault)
+    elif trial is not None:
+        name = fault_for_trial(trial)
+    else:
+        name = list(FaultName)[seed % len(FaultName)]
+    index = list(FaultName).index(name)
+    rng = np.random.default_rng(np.random.SeedSequence([seed, _FAULT_SALT, index]))
+    return sample_fault(name, rng)
 
 
 @dataclass(frozen=True)

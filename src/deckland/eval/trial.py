@@ -34,6 +34,7 @@ from deckland.mission.controller import (
 from deckland.mission.onboard import ComputeLatencyTracker, ComputeModel
 from deckland.sim.config import SimConfig, load_sim_config
 from deckland.sim.contact import ContactOutcome
+from deckland.sim.faults import CATALOG, FaultSpec
 from deckland.sim.knowledge import static_knowledge
 from deckland.sim.runner import SimResult, run_simulation
 from deckland.sim.stages import Stage, StageTimer
@@ -66,12 +67,48 @@ class TrialSetup:
         mission: Mission configuration (what the UAV knows before take-off).
         hover_s_m: Arc length of the hover point on the track, metres.
         compute: Onboard compute-time model of the detector (none by default).
+        fault: A fault the simulator injects in its sensors and actuators (none by default).
     """
 
     sim: SimConfig
     mission: MissionConfig
     hover_s_m: float
     compute: ComputeModel = field(default_factory=ComputeModel)
+    fault: FaultSpec | None = None
+
+
+@dataclass(frozen=True)
+class FaultRecord:
+    """What an injected fault did in one trial (the ``fault_*`` columns).
+
+    Attributes:
+        name: Fault name.
+        params: ``key=value`` parameters (units in the keys).
+        delay_s: Start after the deck first came into view, seconds.
+        duration_s: Duration, seconds.
+        start_s: Simulated start, seconds (None: never started, the deck never came into view).
+        end_s: Scheduled simulated end, seconds (may lie after the end of the trial).
+        injected: Whether the fault started before the trial ended.
+        state_at_start: Mission state at the first tick at or after the start ('none' if none).
+        state_at_end: Mission state at the first tick at or after the end, or at the last tick
+            if the trial ended first ('none' if the fault never started).
+        detectability: Whether the mission can notice it (see :class:`Detectability`).
+    """
+
+    name: str
+    params: str
+    delay_s: float
+    duration_s: float
+    start_s: float | None
+    end_s: float | None
+    injected: bool
+    state_at_start: str
+    state_at_end: str
+    detectability: str
+
+    def as_row(self) -> dict[str, Any]:
+        """Flat ``fault_*`` columns."""
+        return {f"fault_{k}": v for k, v in dataclasses.asdict(self).items()}
 
 
 @dataclass(frozen=True)
@@ -114,10 +151,14 @@ class TrialResult:
     touchdown_dx_m: float | None = None
     touchdown_dy_m: float | None = None
     attempt_time_to_land_s: float | None = None
+    fault: FaultRecord | None = None
 
     def summary(self) -> dict[str, Any]:
-        """The ``deckland fly --json`` object (keys fixed by issue 5)."""
-        return {
+        """The ``deckland fly --json`` object (keys fixed by issue 5).
+
+        With an injected fault the ``fault_*`` columns of :class:`FaultRecord` are added.
+        """
+        out = {
             "outcome": self.outcome.value,
             "time_to_land_s": self.time_to_land_s,
             "touchdown_offset_m": self.touchdown_offset_m,
@@ -129,6 +170,9 @@ class TrialResult:
             "seed": self.seed,
             "truck_speed_mps": self.truck_speed_mps,
         }
+        if self.fault is not None:
+            out.update(self.fault.as_row())
+        return out
 
     def as_row(self) -> dict[str, Any]:
         """One flat row for a campaign's results table (None becomes NaN)."""
@@ -139,6 +183,8 @@ class TrialResult:
         row["touchdown_dx_m"] = self.touchdown_dx_m
         row["touchdown_dy_m"] = self.touchdown_dy_m
         row["attempt_time_to_land_s"] = self.attempt_time_to_land_s
+        if self.fault is not None:
+            row.update(self.fault.as_row())
         return {k: (math.nan if v is None else v) for k, v in row.items()}
 
 
@@ -298,10 +344,16 @@ class TrialRun:
     setup: TrialSetup
 
     def to_dataframe(self) -> pd.DataFrame:
-        """Per control tick: truth, observations and commands beside the mission's telemetry."""
+        """Per control tick: truth, observations and commands beside the mission's telemetry.
+
+        With an injected fault, ``fault_active`` marks the ticks inside its window.
+        """
         df = self.sim.to_dataframe()
         if self.mission_log and len(self.mission_log) == len(df):
             df = pd.concat([df, pd.DataFrame(self.mission_log)], axis=1)
+        if self.sim.fault is not None:
+            t = df["t_s"].to_numpy(dtype=float)
+            df["fault_active"] = (t >= self.sim.fault_start_s) & (t < self.sim.fault_end_s)
         return df
 
 
@@ -360,6 +412,35 @@ def _touchdown_in_deck_axes(sim: SimResult) -> tuple[float | None, float | None]
     return c * dx + s * dy, -s * dx + c * dy
 
 
+def _state_at(records: list[dict[str, Any]], t_s: float) -> str:
+    """The mission state at the first tick at or after ``t_s`` (the last tick's if none)."""
+    for r in records:
+        if float(r["mission_t_s"]) >= t_s:
+            return str(r["mission_state"])
+    return str(records[-1]["mission_state"]) if records else "none"
+
+
+def _fault_record(sim: SimResult, records: list[dict[str, Any]]) -> FaultRecord | None:
+    """The trial's fault columns from the simulator's fault window and the mission's log."""
+    spec = sim.fault
+    if spec is None:
+        return None
+    start, end = sim.fault_start_s, sim.fault_end_s
+    injected = math.isfinite(start) and start <= sim.sim_time_s
+    return FaultRecord(
+        name=spec.name.value,
+        params=spec.params_text(),
+        delay_s=spec.start_s,
+        duration_s=spec.duration_s,
+        start_s=_finite_or_none(start),
+        end_s=_finite_or_none(end),
+        injected=bool(injected),
+        state_at_start=_state_at(records, start) if injected else "none",
+        state_at_end=_state_at(records, end) if injected else "none",
+        detectability=CATALOG[spec.name].detectability.value,
+    )
+
+
 def run_trial(
     setup: TrialSetup,
     seed: int,
@@ -390,7 +471,7 @@ def run_trial(
     limit_s = default_duration_s(setup) if duration_s is None else duration_s
     sim = run_simulation(
         setup.sim, pilot, seed, limit_s, record_video=record_video, progress=progress,
-        stage_timer=stage_timer,
+        stage_timer=stage_timer, fault=setup.fault,
     )
     outcome = _outcome(sim, mission.state)
     first = _finite_or_none(mission.first_detection_t_s)
@@ -428,6 +509,7 @@ def run_trial(
         touchdown_dx_m=dx,
         touchdown_dy_m=dy,
         attempt_time_to_land_s=_finite_or_none(attempt_time),
+        fault=_fault_record(sim, pilot.records),
     )
     return TrialRun(result, sim, pilot.records, tracker.detections, setup)
 
@@ -447,12 +529,14 @@ class ScenarioTrial:
     compute_latency_s: float = 0.0
     compute_slowdown: float | None = None
     compensate_latency: bool = True
+    fault: str | None = None
 
     def __call__(self, trial: int, seed: int) -> dict[str, Any]:
         """Run one trial of the campaign."""
-        from deckland.eval.scenarios import sample_scenario
+        from deckland.eval.scenarios import sample_fault_for, sample_scenario
 
         scenario = sample_scenario(self.family, seed)
+        fault = sample_fault_for(self.family, seed, trial=trial, fault=self.fault)
         overrides = scenario.sim_overrides()
         if self.velocity_response != "m100":
             overrides["multirotor__velocity_response"] = self.velocity_response
@@ -460,5 +544,7 @@ class ScenarioTrial:
             build_setup(load_sim_config(**overrides)),
             self.compute_latency_s, self.compute_slowdown, self.compensate_latency,
         )
+        if fault is not None:
+            setup = dataclasses.replace(setup, fault=fault)
         run = run_trial(setup, seed, Method(self.method), duration_s=self.duration_s)
         return {"method": self.method, **scenario.as_row(), **run.result.as_row()}

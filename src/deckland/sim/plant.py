@@ -19,10 +19,14 @@ from deckland.messages import Command, GimbalAngles, Odometry
 from deckland.sim.config import SimConfig
 from deckland.sim.contact import ContactChecker, ContactEvent, ContactOutcome
 from deckland.sim.dynamics import Gimbal, Multirotor, Wind
+from deckland.sim.faults import FaultInjector, FaultSpec
 from deckland.sim.render import FrameJob, Renderer, camera_pose_w
 from deckland.sim.sensors import Lasers, OdometrySensor
 from deckland.sim.truck import Truck, TruckState, truck_boxes
 from deckland.sim.world import Track
+
+#: Salt of the fault generator's seed (apart from the six component streams).
+_FAULT_SALT = 0xFA017
 
 
 @dataclass(frozen=True)
@@ -50,9 +54,13 @@ class SimWorld:
         seed: Trial seed (>= 0); the six component generators are spawned from it.
         truck_present: False: the truck still drives but nothing sees or touches it (an empty
             world, e.g. for a stand-in autopilot).
+        fault: A fault to inject in the sensors and actuators (:mod:`deckland.sim.faults`);
+            its generator is derived from ``seed`` apart from the six component streams, so
+            the fault-free parts of the trial draw the same numbers as without it.
     """
 
-    def __init__(self, config: SimConfig, seed: int, *, truck_present: bool = True) -> None:
+    def __init__(self, config: SimConfig, seed: int, *, truck_present: bool = True,
+                 fault: FaultSpec | None = None) -> None:
         self.config = config
         ss = np.random.SeedSequence(int(seed))
         (g_truck, g_wind, g_gimbal, g_lasers, g_odom, g_render) = (
@@ -81,6 +89,9 @@ class SimWorld:
         self.frozen = False
         self.low_z_m = (config.truck.deck.height_m + 0.05 + config.multirotor.leg_depth_m
                         + config.multirotor.leg_half_span_m)
+        #: The injected fault (identity methods without one).
+        self.faults = FaultInjector(fault, np.random.default_rng(
+            np.random.SeedSequence([int(seed), _FAULT_SALT])))
 
     def truck_state(self) -> TruckState | None:
         """The truck's truth state, or None when the truck is not part of the world."""
@@ -93,12 +104,17 @@ class SimWorld:
         return TruthSample(np.array(uav.p), w_R_b, uav.yaw, self.gimbal.angles(w_R_b, uav.yaw))
 
     def measure_odometry(self, t_s: float, truth: TruthSample) -> Odometry:
-        """One flight-controller estimate at simulated time ``t_s``."""
-        return self.odometry.measure(t_s, truth.position_w_m, np.array(self.uav.v), truth.w_R_b)
+        """One flight-controller estimate at simulated time ``t_s`` (with the active fault)."""
+        odom = self.odometry.measure(t_s, truth.position_w_m, np.array(self.uav.v), truth.w_R_b)
+        return self.faults.odometry(t_s, odom)
 
-    def measure_lasers(self, truth: TruthSample) -> FloatArray:
-        """One noisy laser reading (3,), metres (NaN: no return)."""
-        return self.lasers.measure(truth.position_w_m, truth.w_R_b, self.truck_state())
+    def measure_lasers(self, truth: TruthSample, t_s: float = math.nan) -> FloatArray:
+        """One noisy laser reading (3,), metres (NaN: no return).
+
+        A laser fault acts when ``t_s`` (simulated time, s) lies in its window.
+        """
+        ranges = self.lasers.measure(truth.position_w_m, truth.w_R_b, self.truck_state())
+        return self.faults.lasers(t_s, ranges, self.config.lasers.min_range_m)
 
     def prepare_frame(self, truth: TruthSample, exposure_start: TruthSample | None
                       ) -> FrameJob:
@@ -155,8 +171,9 @@ class SimWorld:
             airspeed = math.hypot(uav.v[0] - self.wind_now[0], uav.v[1] - self.wind_now[1])
             self.wind_now = self.wind.step(dt_s, airspeed)
             uav.step(dt_s, (v.vx_mps, v.vy_mps, v.vz_mps, v.yaw_rate_radps), v.motors_off,
-                     self.wind_now)
-        self.gimbal.step(dt_s, command.gimbal.pitch_rad)
+                     self.faults.wind(t_end_s - dt_s, self.wind_now))
+        if not self.faults.gimbal_stuck(t_end_s - dt_s):
+            self.gimbal.step(dt_s, command.gimbal.pitch_rad)
         if not check_contact or self.event is not None or uav.p[2] >= self.low_z_m:
             return None
         ev = self.contact.check(np.array(uav.p), np.array(uav.v), uav.w_R_b(),

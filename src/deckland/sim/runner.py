@@ -39,6 +39,8 @@ from deckland.messages import (
 )
 from deckland.sim.config import SimConfig
 from deckland.sim.contact import ContactOutcome, CrashCause
+from deckland.sim.fault_images import PixelFaults, deck_in_view
+from deckland.sim.faults import FaultSpec, FrameEffect
 from deckland.sim.plant import SimWorld, TruthSample
 from deckland.sim.render import DeferredFrame, FrameJob, Renderer
 from deckland.sim.stages import Stage, StageTimer
@@ -135,6 +137,10 @@ class SimResult:
         frames_rendered: Number of camera frames exposed (without ``record_video`` each is
             drawn only when the controller reads its image; see :class:`DeferredFrame`).
         wall_time_s: Wall-clock duration of the run, seconds.
+        fault: The injected fault (None without one).
+        fault_start_s: Simulated start of the fault, seconds (NaN: never anchored, e.g. the
+            deck never came into view).
+        fault_end_s: Its scheduled end, seconds (may lie after the end of the run).
     """
 
     outcome: ContactOutcome
@@ -150,6 +156,9 @@ class SimResult:
     video: list[tuple[float, np.ndarray]] = field(default_factory=list)
     frames_rendered: int = 0
     wall_time_s: float = math.nan
+    fault: FaultSpec | None = None
+    fault_start_s: float = math.nan
+    fault_end_s: float = math.nan
 
     def to_dataframe(self) -> pd.DataFrame:
         """One row per control tick, flat columns with units in their names."""
@@ -177,6 +186,7 @@ def run_simulation(
     stop_on_contact: bool = True,
     progress: Callable[[float], None] | None = None,
     stage_timer: StageTimer | None = None,
+    fault: FaultSpec | None = None,
 ) -> SimResult:
     """Fly ``controller`` in the simulated scenario for ``duration_s`` seconds.
 
@@ -191,6 +201,7 @@ def run_simulation(
         progress: Called with the completed fraction (0..1) about once per simulated second.
         stage_timer: If given, charged with each stage's CPU time and closed at every control
             tick (see :mod:`deckland.sim.stages`); None (default) times nothing.
+        fault: A fault injected in the sensors and actuators (:mod:`deckland.sim.faults`).
 
     Returns:
         The trial's :class:`SimResult`.
@@ -204,7 +215,9 @@ def run_simulation(
             and duration_s > 0):
         raise ValueError(f"duration_s: must be a positive number, got {duration_s!r}")
     wall0 = time.perf_counter()
-    world = SimWorld(config, int(seed))
+    world = SimWorld(config, int(seed), fault=fault)
+    faults = world.faults
+    pixel_faults = PixelFaults(fault, config) if fault is not None else None
     dt = config.physics_dt_s
     n_steps = round(duration_s * config.physics_hz)
     k_ctrl = config.steps_per(config.control_hz)
@@ -221,7 +234,7 @@ def run_simulation(
     pend = _Pending()
     exposure_start: TruthSample | None = None
     result = SimResult(ContactOutcome.NONE, CrashCause.NONE, math.nan, math.nan, math.nan,
-                       math.nan, math.nan, int(seed), 0.0)
+                       math.nan, math.nan, int(seed), 0.0, fault=fault)
     last_odom: Odometry | None = None
     last_laser = np.full(3, np.nan)
     last_laser_t = math.nan
@@ -242,28 +255,45 @@ def run_simulation(
                 exposure_start = truth
         # 1. sensors sample the truth now
         if k % k_odo == 0:
-            pend.odometry.append((k + lat_odo, world.measure_odometry(t, truth)))
+            odom_now = world.measure_odometry(t, truth)
+            if not faults.drops_odometry(t):
+                pend.odometry.append((k + lat_odo, odom_now))
         if k % k_las == 0:
-            pend.lasers.append((k + lat_las, t, world.measure_lasers(truth)))
+            pend.lasers.append((k + lat_las, t, world.measure_lasers(truth, t)))
         if tm is not None:
             tm.lap(Stage.SENSORS)
         if k % k_cam == 0:
             job = world.prepare_frame(truth, exposure_start)
             result.frames_rendered += 1
             cam_frame: CameraFrame
+            effect = FrameEffect.NONE
+            draw = _drawer(world.renderer, job, tm)
+            if fault is not None:
+                if faults.needs_anchor:
+                    faults.observe_deck_in_view(t, deck_in_view(config, job))
+                effect = faults.frame_effect(t)
+                op = None
+                if effect is FrameEffect.PIXELS and pixel_faults is not None:
+                    op = pixel_faults.prepare(t, faults.start_t_s, faults.end_t_s, job)
+                if op is not None:
+                    draw = _post(draw, op)
+            stamp = faults.frame_stamp(t)
             if record_video:
-                img = world.renderer.draw(job)
-                result.video.append((t, img))
-                cam_frame = CameraFrame(img, t, gimbal.measured(truth.gimbal), seq)
+                img = draw()
+                cam_frame = CameraFrame(img, stamp, gimbal.measured(truth.gimbal), seq)
             else:  # drawn only if the controller reads it (same pixels, same random draws)
-                cam_frame = DeferredFrame(_drawer(world.renderer, job, tm), t,
-                                          gimbal.measured(truth.gimbal), seq)
-            pend.frames.append((k + lat_cam, cam_frame))
+                cam_frame = DeferredFrame(draw, stamp, gimbal.measured(truth.gimbal), seq)
+            cam_frame = faults.frozen_frame(t, cam_frame)
+            if record_video:
+                result.video.append((t, cam_frame.image))
+            if effect is not FrameEffect.DROP:
+                pend.frames.append((k + lat_cam, cam_frame))
             seq += 1
             if tm is not None:
                 tm.lap(Stage.RENDER)
         # 2. control tick
         if k % k_ctrl == 0:
+            faults.announce(t)
             while pend.odometry and pend.odometry[0][0] <= k:
                 last_odom = pend.odometry.popleft()[1]
             while pend.lasers and pend.lasers[0][0] <= k:
@@ -280,7 +310,8 @@ def run_simulation(
                 tm.lap(Stage.MISSION)
             if not isinstance(cmd, Command):
                 raise TypeError(f"controller.update: must return a Command, got {cmd!r}")
-            pend.commands.append((k + lat_cmd, cmd))
+            extra = faults.extra_command_delay_s(t)
+            pend.commands.append((k + lat_cmd + round(extra * config.physics_hz), cmd))
             result.ticks.append(_record(t, world, truth.w_R_b, last_odom, last_laser,
                                         last_laser_t, frame, cmd))
             if tm is not None:
@@ -309,6 +340,7 @@ def run_simulation(
         if tm is not None:
             tm.lap(Stage.PHYSICS)
     result.sim_time_s = result.ticks[-1].t_s if result.ticks else 0.0
+    result.fault_start_s, result.fault_end_s = faults.start_t_s, faults.end_t_s
     result.wall_time_s = time.perf_counter() - wall0
     if progress is not None:
         progress(1.0)
@@ -328,6 +360,12 @@ def _drawer(renderer: Renderer, job: FrameJob, timer: StageTimer | None
         return img
 
     return draw
+
+
+def _post(draw: Callable[[], np.ndarray], op: Callable[[np.ndarray], np.ndarray]
+          ) -> Callable[[], np.ndarray]:
+    """``draw`` followed by a pixel fault's post-process."""
+    return lambda: op(draw())
 
 
 def _record(t: float, world: SimWorld, w_R_b: np.ndarray, odom: Odometry | None,
