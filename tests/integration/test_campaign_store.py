@@ -112,3 +112,39 @@ def test_kill_mid_campaign_then_resume_loses_and_duplicates_nothing(tmp_path: Pa
     subprocess.run([sys.executable, str(script), str(fresh), "60"], check=True)
     pd.testing.assert_frame_equal(df, pd.read_parquet(fresh / "results.parquet"))
     assert not list(parts.glob("*.tmp*")), "a killed writer's temporary file was left behind"
+
+
+def _campaign_cli(out: Path, trials: int) -> list[str]:
+    return [sys.executable, "-m", "deckland.cli", "campaign", "--family", "faults", "--trials",
+            str(trials), "--workers", "1", "--duration-s", "2", "--out", str(out), "--json"]
+
+
+def test_killed_faults_campaign_resumes_without_losing_or_rerunning_a_trial(
+        tmp_path: Path) -> None:
+    n = 6
+    out = tmp_path / "faults"
+    proc = subprocess.Popen(_campaign_cli(out, n), start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    parts = out / "parts"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        if parts.is_dir() and len(list(parts.glob("*.parquet"))) >= 2:
+            break
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    before = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in parts.glob("*.parquet")}
+    assert 2 <= len(before) < n, "the kill must land mid-campaign"
+    subprocess.run(_campaign_cli(out, n), check=True, capture_output=True)
+    after = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in parts.glob("*.parquet")}
+    assert {k: after[k] for k in before} == before, "a finished trial was run again"
+    df = pd.read_parquet(out / "results.parquet")
+    assert sorted(df["trial"]) == list(range(n))
+    assert list(df["fault_name"]) == ["camera_freeze", "black_frames", "overexposed_frames",
+                                      "frame_drop_burst", "frame_time_jitter", "laser_stuck"]
+    fresh = tmp_path / "fresh"
+    subprocess.run(_campaign_cli(fresh, n), check=True, capture_output=True)
+    other = pd.read_parquet(fresh / "results.parquet")
+    pd.testing.assert_frame_equal(df.drop(columns="wall_time_s"),
+                                  other.drop(columns="wall_time_s"))
+    assert "## Per fault" in (out / "report.md").read_text()

@@ -10,7 +10,7 @@ from pathlib import Path
 from deckland.commands._onboard import add_onboard_arguments, onboard_options
 from deckland.commands._progress import ProgressBar
 from deckland.eval.campaign import DaskExecutor, Executor, LocalExecutor, run_campaign
-from deckland.eval.report import campaign_summary, write_campaign_report
+from deckland.eval.report import campaign_summary, fault_summary, write_campaign_report
 from deckland.eval.scenarios import FAMILIES, FAULT_FAMILY, family_names
 from deckland.eval.trial import Method, ScenarioTrial
 from deckland.sim.faults import fault_names, parse_fault_name
@@ -118,5 +118,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"results: {out / 'results.parquet'}\nreport:  {report}")
     if args.json:
         keys = ("trials", "landed", "success_rate", "time_to_land_s", "by_outcome", "by_speed_kmh")
-        print(json.dumps({k: s[k] for k in keys}))
+        obj = {k: s[k] for k in keys}
+        faults = fault_summary(df)
+        if faults:
+            obj["by_fault"] = {r.pop("fault"): r for r in faults}
+        print(json.dumps(obj))
     return 0

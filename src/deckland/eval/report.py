@@ -110,6 +110,117 @@ def method_table(results: dict[str, pd.DataFrame]) -> str:
     return "\n".join(lines)
 
 
+#: Mission states in which a UAV still flying at the time limit is safe (hovering or
+#: climbing back to the hover point, waiting for a retry).
+SAFE_FLYING_STATES = frozenset({"abort", "failed", "wait_for_vehicle", "goto_hover"})
+
+
+def _mode(values: pd.Series) -> str:
+    """The most common value and its share, e.g. ``servo (80%)`` ('n/a' if none)."""
+    v = values.dropna()
+    v = v[v != "none"]
+    if v.empty:
+        return "n/a"
+    counts = v.value_counts()
+    return f"{counts.index[0]} ({100 * counts.iloc[0] / len(v):.0f}%)"
+
+
+def fault_summary(df: pd.DataFrame) -> list[dict[str, Any]]:
+    """Per injected fault: counts of each ending, median time to land, the mission's states.
+
+    Endings: ``landed``; ``safe_aborts`` (the mission gave up and holds, or was still hovering
+    or climbing back for a retry at the time limit); ``crashes`` (a crash cause: deck edge,
+    hard touchdown, truck body, ground impact); ``off_deck`` (a gentle landing off the deck);
+    ``unsafe_timeouts`` (still in a landing state at the time limit); ``errors``.
+
+    Returns:
+        One dict per fault in catalog order (empty without a ``fault_name`` column).
+    """
+    if "fault_name" not in df or df.empty:
+        return []
+    from deckland.sim.faults import CATALOG, FaultName
+
+    out = []
+    for name in [f.value for f in FaultName if f.value in set(df["fault_name"])]:
+        d = df[df["fault_name"] == name]
+        outcome = d["outcome"]
+        cause = d["crash_cause"] if "crash_cause" in d else pd.Series("none", index=d.index)
+        crashed = outcome == "crashed"
+        state = d["mission_state"] if "mission_state" in d else pd.Series("", index=d.index)
+        timeout = outcome == "timeout"
+        safe_timeout = timeout & state.isin(SAFE_FLYING_STATES)
+        landed = outcome == "landed"
+        t = d.loc[landed, "time_to_land_s"].dropna()
+        first_try = landed & (d["tries"] <= 1) if "tries" in d else landed
+        info = CATALOG[FaultName(name)]
+        injected = d["fault_injected"].astype(bool) if "fault_injected" in d else landed | ~landed
+        out.append({
+            "fault": name,
+            "trials": len(d),
+            "injected": int(injected.sum()),
+            "landed": int(landed.sum()),
+            "landed_first_try": int(first_try.sum()),
+            "safe_aborts": int((outcome == "aborted").sum() + safe_timeout.sum()),
+            "crashes": int((crashed & (cause != "none")).sum()),
+            "off_deck": int((crashed & (cause == "none")).sum()),
+            "unsafe_timeouts": int((timeout & ~safe_timeout).sum()),
+            "errors": int((outcome == "error").sum()),
+            "median_time_to_land_s": float(t.median()) if len(t) else None,
+            "state_at_start": _mode(d.loc[injected, "fault_state_at_start"])
+            if "fault_state_at_start" in d else "n/a",
+            "state_at_end": _mode(d.loc[injected, "fault_state_at_end"])
+            if "fault_state_at_end" in d else "n/a",
+            "detectability": info.detectability.value,
+            "detect_note": info.detect_note,
+        })
+    return out
+
+
+def fault_table(df: pd.DataFrame) -> str:
+    """The per-fault Markdown table of a ``faults`` campaign ('' without faults)."""
+    rows = fault_summary(df)
+    if not rows:
+        return ""
+    lines = [
+        "| fault | trials | injected | landed (first try) | safe aborts | crashes | off deck "
+        "| other | median time to land (s) | mission state at fault start | at fault end "
+        "| can the mission detect it? |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        other = r["unsafe_timeouts"] + r["errors"]
+        lines.append(
+            f"| {r['fault']} | {r['trials']} | {r['injected']} "
+            f"| {r['landed']} ({100 * r['landed'] / r['trials']:.0f}%; {r['landed_first_try']}) "
+            f"| {r['safe_aborts']} "
+            f"| {r['crashes']} | {r['off_deck']} | {other} "
+            f"| {_fmt(r['median_time_to_land_s'])} | {r['state_at_start']} "
+            f"| {r['state_at_end']} | {r['detectability']}: {r['detect_note']} |"
+        )
+    return "\n".join(lines)
+
+
+def _fault_section(df: pd.DataFrame) -> list[str]:
+    """The report's per-fault section (empty without faults)."""
+    table = fault_table(df)
+    if not table:
+        return []
+    return [
+        "## Per fault",
+        "",
+        "Each trial is an outdoor trial plus one fault injected in the simulator's sensors or "
+        "actuators, starting 0-4 s after the deck first came into the camera's view (truth). "
+        "Safe aborts: the mission gave up and holds, or was hovering or climbing back for a "
+        "retry at the time limit; off deck: a gentle landing beside the deck; other: still in "
+        "a landing state at the time limit, or an error. Time to land counts from the first "
+        "detection (a landing after a retry takes a lap longer). 'injected': the fault started "
+        "before the trial ended.",
+        "",
+        table,
+        "",
+    ]
+
+
 def write_campaign_report(df: pd.DataFrame, out_dir: str | Path, title: str) -> Path:
     """Write ``report.md`` and its plots into ``out_dir``; returns the report's path."""
     import matplotlib
@@ -211,8 +322,8 @@ def write_campaign_report(df: pd.DataFrame, out_dir: str | Path, title: str) -> 
             f"| {k} | {v['trials']} | {v['landed']} | {100 * v['success_rate']:.1f}% "
             f"| {100 * v['ci95'][0]:.1f}-{100 * v['ci95'][1]:.1f}% |"
         )
+    lines += ["", *_fault_section(df)]
     lines += [
-        "",
         "![success against speed](success_vs_speed.png)",
         "![time to land](time_to_land.png)",
         "![touchdown points](touchdown_scatter.png)",
