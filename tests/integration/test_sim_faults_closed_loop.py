@@ -34,7 +34,7 @@ class Pilot:
         if self.read and observation.frame is not None:
             self.images.append((observation.frame.t_s, observation.frame.image))
         go = observation.t_s >= self.t_go
-        pitch = self.pitch if go or self.vx == 0.0 and math.isinf(self.t_go) else math.pi / 2
+        pitch = self.pitch if go or (self.vx == 0.0 and math.isinf(self.t_go)) else math.pi / 2
         return Command(VelocityCommand(self.vx if go else 0.0, 0.0, 0.0), GimbalCommand(pitch))
 
 
@@ -79,7 +79,7 @@ def test_odometry_dropout_leaves_the_last_message_stale() -> None:
 
 
 def test_frame_drop_burst_and_black_frames() -> None:
-    df, pilot = fly(FaultSpec.make("frame_drop_burst", 1.0, 0.5, SIM0))
+    _, pilot = fly(FaultSpec.make("frame_drop_burst", 1.0, 0.5, SIM0))
     exposed = [o.frame.t_s for o in pilot.obs if o.frame is not None]
     assert not [s for s in exposed if 1.0 <= s < 1.5]
     assert len([s for s in exposed if 0.5 <= s < 1.0]) == 15  # 30 Hz elsewhere

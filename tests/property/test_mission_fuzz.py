@@ -1,101 +1,44 @@
-"""Fuzzed observations never give a non-finite or out-of-limit command (hypothesis)."""
+"""Fuzzed observations never give a non-finite or out-of-limit command (hypothesis).
+
+The short run of CI; ``benchmarks/fuzz_mission.py`` runs the same strategies for >= 10,000
+examples. The strategies live in ``tests/mission_fuzz_support.py``.
+"""
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from deckland.camera import PinholeCamera
-from deckland.messages import CameraFrame, DeckDetection, GimbalAngles, Observation, Odometry
-from deckland.mission.config import MissionConfig
+from deckland.messages import Observation, Odometry
 from deckland.mission.controller import MissionController, MissionState
-
-CAM = PinholeCamera.from_diagonal_fov()
-B_T_C_M = np.array([0.10, 0.0, -0.12])
-CONFIG = MissionConfig()
-LIMITS = CONFIG.vehicle_limits()
-
-weird = st.one_of(
-    st.floats(-100.0, 100.0),
-    st.sampled_from([math.nan, math.inf, -math.inf, 0.0, -1.0, 1e300, -1e300]),
+from mission_fuzz_support import (
+    B_T_C_M,
+    CAM,
+    CONFIG,
+    Case,
+    FuzzTracker,
+    cases,
+    check,
+    recordings,
+    run_case,
 )
-sane = st.floats(-20.0, 20.0)
-maybe = st.one_of(sane, weird)
+
+RECORDINGS = recordings()
 
 
-@st.composite
-def detections(draw: st.DrawFn) -> DeckDetection | Exception | None:
-    kind = draw(st.integers(0, 4))
-    if kind == 0:
-        return None
-    if kind == 1:
-        return RuntimeError("tracker fault")
-    c = np.array([draw(st.floats(-2000, 2000)), draw(st.floats(-2000, 2000))])
-    ax = np.array([draw(st.floats(0.5, 3000)), draw(st.floats(0.5, 3000))])
-    if kind == 2:  # degenerate ellipse axes
-        ax = np.array([draw(st.floats(1e-9, 1.0)), 0.0 + draw(st.floats(1e-9, 1.0))])
-    feats = c + np.array([[0, 0], [-1, -1], [1, -1], [1, 1], [-1, 1]]) * ax / 2
-    g = None if draw(st.booleans()) else GimbalAngles(0.0, draw(maybe), 0.0)
-    return DeckDetection(draw(maybe) if kind == 3 else 0.0, c, ax, draw(st.floats(-720, 720)),
-                         draw(st.floats(0, 1)), feats, g)
+def test_the_recordings_visit_every_mission_state() -> None:
+    seen = {s for rec in RECORDINGS for s in rec.states}
+    assert seen == set(MissionState)
 
 
-class FuzzTracker:
-    def __init__(self) -> None:
-        self.next: DeckDetection | Exception | None = None
-
-    def update(self, image: np.ndarray, t_s: float) -> DeckDetection | None:
-        if isinstance(self.next, Exception):
-            raise self.next
-        return self.next
-
-    def reset(self) -> None:
-        pass
-
-
-@st.composite
-def ticks(draw: st.DrawFn):
-    odom = None
-    if draw(st.integers(0, 3)) > 0:
-        odom = Odometry(draw(maybe), np.array([draw(maybe), draw(maybe), draw(maybe)]),
-                        np.array([draw(maybe), draw(maybe), draw(maybe)]),
-                        draw(maybe), draw(maybe), draw(maybe))
-    ranges = np.array([draw(maybe), draw(maybe), draw(maybe)])
-    frame = None
-    if draw(st.booleans()):
-        frame = CameraFrame(np.zeros((2, 2), np.uint8), draw(maybe),
-                            GimbalAngles(draw(maybe), draw(maybe), draw(maybe)))
-    return (draw(maybe), odom, ranges, draw(maybe), frame,
-            GimbalAngles(0.0, draw(maybe), 0.0), draw(detections()))
-
-
-def check(state: MissionState, v, g) -> None:
-    a = v.as_array()
-    assert np.all(np.isfinite(a))
-    assert math.hypot(a[0], a[1]) <= LIMITS.max_horizontal_speed_mps + 1e-9
-    assert abs(a[2]) <= LIMITS.max_vertical_speed_mps + 1e-9
-    assert abs(a[3]) <= LIMITS.max_yaw_rate_radps + 1e-9
-    assert math.isfinite(g.pitch_rad)
-    assert LIMITS.min_gimbal_pitch_rad <= g.pitch_rad <= LIMITS.max_gimbal_pitch_rad
-    assert not v.motors_off or state is MissionState.LANDED
-
-
-@settings(max_examples=300, deadline=None, derandomize=True,
-          suppress_health_check=[HealthCheck.too_slow])
-@given(start=st.sampled_from(list(MissionState)), seq=st.lists(ticks(), min_size=1, max_size=25))
-def test_fuzzed_observations_give_finite_limited_commands(start: MissionState, seq) -> None:
-    tracker = FuzzTracker()
-    mc = MissionController(CONFIG, CAM, B_T_C_M, tracker)
-    mc._enter(start, 0.0)  # start anywhere in the state machine (test-only shortcut)
-    for t, odom, ranges, laser_t, frame, gimbal, det in seq:
-        tracker.next = det
-        state, v, g = mc.update(Observation(t, odom, ranges, laser_t, frame, gimbal))
+@settings(max_examples=300, deadline=None, derandomize=True, database=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+@given(case=cases(RECORDINGS, max_len=25))
+def test_fuzzed_observations_give_finite_limited_commands(case: Case) -> None:
+    rec = RECORDINGS[case.recording]
+    for _, state, v, g in run_case(rec, case.snapshot, case.suffix):
         check(state, v, g)
-        tm = mc.telemetry
-        assert tm is not None and tm.state is state
 
 
 @settings(max_examples=60, deadline=None, derandomize=True)
