@@ -110,6 +110,11 @@ def test_wind_gust_pushes_the_hovering_uav_downwind() -> None:
     dx = blown["uav_x_m"].iloc[-1] - clean["uav_x_m"].iloc[-1]
     dy = blown["uav_y_m"].iloc[-1] - clean["uav_y_m"].iloc[-1]
     assert dy > 0.3 and abs(dx) < 0.2 * dy
+    inside = (blown["t_s"] >= 0.5) & (blown["t_s"] < 2.0)
+    np.testing.assert_allclose((blown["wind_y_mps"] - clean["wind_y_mps"])[inside], 8.0,
+                               atol=1e-9)  # the recorded truth shows the gust
+    np.testing.assert_allclose((blown["wind_y_mps"] - clean["wind_y_mps"])[~inside], 0.0,
+                               atol=1e-9)
 
 
 def test_stuck_gimbal_holds_its_pitch() -> None:

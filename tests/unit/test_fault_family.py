@@ -98,10 +98,11 @@ def test_fault_table_matches_a_hand_count() -> None:
     c = s["camera_freeze"]
     assert (c["trials"], c["injected"], c["landed"], c["landed_first_try"]) == (6, 5, 2, 1)
     assert (c["safe_aborts"], c["crashes"], c["off_deck"], c["unsafe_timeouts"]) == (1, 1, 1, 1)
-    assert c["median_time_to_land_s"] == 33.0
+    assert c["median_time_to_land_s"] == 33.0 and c["median_first_try_time_to_land_s"] == 5.0
     assert c["state_at_start"] == "servo (80%)" and c["state_at_end"] == "touchdown (60%)"
     assert s["laser_dead"]["safe_aborts"] == 1 and s["laser_dead"]["detectability"] == "detectable"
     table = fault_table(df)
-    assert "| camera_freeze | 6 | 5 | 2 (33%; 1) | 1 | 1 | 1 | 1 | 33.00 | servo (80%) |" in table
+    assert ("| camera_freeze | 6 | 5 | 2 (33%; 1) | 1 | 1 | 1 | 1 | 33.00 (5.00) | servo (80%) |"
+            in table)
     assert fault_table(df.drop(columns="fault_name")) == ""
     assert len(fault_names()) == 18

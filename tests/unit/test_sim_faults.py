@@ -97,7 +97,7 @@ def test_window_and_anchor() -> None:
     assert [inj.gimbal_stuck(t) for t in (9.49, 9.5, 11.49, 11.5)] == [False, True, True, False]
     none = FaultInjector(None, np.random.default_rng(0))
     o = odom()
-    assert none.odometry(1.0, o) is o and not none.needs_anchor and none.row() == {}
+    assert none.odometry(1.0, o) is o and not none.needs_anchor
 
 
 def test_odometry_faults_shift_exactly_what_they_name() -> None:
@@ -174,11 +174,3 @@ def test_command_wind_and_gimbal_faults() -> None:
     assert gust.wind(3.0, (1.0, 0.0, 0.0)) == (1.0, 0.0, 0.0)
     stuck = injector("gimbal_stuck", 1.0, 1.0)
     assert not stuck.gimbal_stuck(0.5) and stuck.gimbal_stuck(1.5)
-
-
-def test_row_names_the_fault_and_its_window() -> None:
-    inj = injector("odom_position_jump", 2.0, 3.0, jump_m=2.5, direction_rad=1.0)
-    row = inj.row()
-    assert row["fault_name"] == "odom_position_jump"
-    assert row["fault_params"] == "jump_m=2.5, direction_rad=1"
-    assert (row["fault_start_s"], row["fault_end_s"]) == (2.0, 5.0)

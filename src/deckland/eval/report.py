@@ -152,6 +152,7 @@ def fault_summary(df: pd.DataFrame) -> list[dict[str, Any]]:
         landed = outcome == "landed"
         t = d.loc[landed, "time_to_land_s"].dropna()
         first_try = landed & (d["tries"] <= 1) if "tries" in d else landed
+        t1 = d.loc[first_try, "time_to_land_s"].dropna()
         info = CATALOG[FaultName(name)]
         injected = d["fault_injected"].astype(bool) if "fault_injected" in d else landed | ~landed
         out.append({
@@ -166,6 +167,7 @@ def fault_summary(df: pd.DataFrame) -> list[dict[str, Any]]:
             "unsafe_timeouts": int((timeout & ~safe_timeout).sum()),
             "errors": int((outcome == "error").sum()),
             "median_time_to_land_s": float(t.median()) if len(t) else None,
+            "median_first_try_time_to_land_s": float(t1.median()) if len(t1) else None,
             "state_at_start": _mode(d.loc[injected, "fault_state_at_start"])
             if "fault_state_at_start" in d else "n/a",
             "state_at_end": _mode(d.loc[injected, "fault_state_at_end"])
@@ -183,8 +185,8 @@ def fault_table(df: pd.DataFrame) -> str:
         return ""
     lines = [
         "| fault | trials | injected | landed (first try) | safe aborts | crashes | off deck "
-        "| other | median time to land (s) | mission state at fault start | at fault end "
-        "| can the mission detect it? |",
+        "| other | median time to land, s (first tries) | mission state at fault start "
+        "| at fault end | can the mission detect it? |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
@@ -194,7 +196,8 @@ def fault_table(df: pd.DataFrame) -> str:
             f"| {r['landed']} ({100 * r['landed'] / r['trials']:.0f}%; {r['landed_first_try']}) "
             f"| {r['safe_aborts']} "
             f"| {r['crashes']} | {r['off_deck']} | {other} "
-            f"| {_fmt(r['median_time_to_land_s'])} | {r['state_at_start']} "
+            f"| {_fmt(r['median_time_to_land_s'])} ({_fmt(r['median_first_try_time_to_land_s'])}) "
+            f"| {r['state_at_start']} "
             f"| {r['state_at_end']} | {r['detectability']}: {r['detect_note']} |"
         )
     return "\n".join(lines)

@@ -24,7 +24,6 @@ import logging
 import math
 from dataclasses import dataclass, field, replace
 from enum import Enum
-from typing import Any
 
 import numpy as np
 
@@ -481,20 +480,6 @@ class FaultInjector:
     def gimbal_stuck(self, t_s: float) -> bool:
         """Whether the gimbal ignores its command at ``t_s``."""
         return self._is(FaultName.GIMBAL_STUCK, t_s)
-
-    def row(self) -> dict[str, Any]:
-        """The fault's columns for a results row (``fault_*``)."""
-        spec = self.spec
-        if spec is None:
-            return {}
-        return {
-            "fault_name": spec.name.value,
-            "fault_params": spec.params_text(),
-            "fault_delay_s": spec.start_s,
-            "fault_duration_s": spec.duration_s,
-            "fault_start_s": self.start_t_s,
-            "fault_end_s": self.end_t_s,
-        }
 
 
 class _SameImage(CameraFrame):

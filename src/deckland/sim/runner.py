@@ -372,7 +372,7 @@ def _record(t: float, world: SimWorld, w_R_b: np.ndarray, odom: Odometry | None,
             laser: np.ndarray, laser_t: float, frame: CameraFrame | None, cmd: Command
             ) -> TickRecord:
     uav, truck, config, gimbal = world.uav, world.truck, world.config, world.gimbal
-    wind_now = world.wind_now
+    wind_now = world.faults.wind(t, world.wind_now)  # with a gust burst when injected
     st = truck.state
     dc = deck_center_w(st, config.truck)
     dv = st.point_velocity_w(dc)
