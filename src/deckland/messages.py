@@ -164,6 +164,11 @@ class DeckDetection:
         features_px: (5, 2) the IBVS point features in pixels: the centre, then the four corners
             of the circumscribing axis-aligned rectangle (see :mod:`deckland.vision.features`).
         gimbal: Gimbal angles at the exposure time, if known.
+        verified: True when the whole deck pattern was seen and checked (white square, ring of
+            the right width, white disk, cross); False when the deck was too small or too cut
+            by the image border for all of it to be seen (the detector then also caps the
+            confidence, see :mod:`deckland.vision.pattern`). Detections made without a pattern
+            check (tests, replayed logs) default to True.
     """
 
     t_s: float
@@ -173,6 +178,7 @@ class DeckDetection:
     confidence: float
     features_px: FloatArray
     gimbal: GimbalAngles | None = None
+    verified: bool = True
 
     def __post_init__(self) -> None:
         as_float_array(self.center_px, "center_px", (2,))
@@ -180,6 +186,8 @@ class DeckDetection:
         as_float_array(self.features_px, "features_px", (5, 2))
         finite_float(self.angle_deg, "angle_deg")
         finite_float(self.confidence, "confidence")
+        if not isinstance(self.verified, bool | np.bool_):
+            raise TypeError(f"verified: expected a bool, got {type(self.verified).__name__}")
 
     def in_camera_pixels(self) -> DeckDetection:
         """This detection in :mod:`deckland.camera`'s pixel convention (shifted by +0.5 px)."""

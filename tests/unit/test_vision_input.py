@@ -10,13 +10,9 @@ import pytest
 from test_detector_synthetic import render
 
 from deckland.vision import DeckDetector, DeckTracker, SearchMode
-from deckland.vision.detector import (
-    MAX_IMAGE_SIDES_PX,
-    _median,
-    _row_median,
-    as_gray_image,
-    drop_small_blobs,
-)
+from deckland.vision._ellipse_math import median_1d as _median
+from deckland.vision._ellipse_math import row_median as _row_median
+from deckland.vision.detector import MAX_IMAGE_SIDES_PX, as_gray_image, drop_small_blobs
 from deckland.vision.tracker import ACQUISITION_BANDS, acquisition_steps
 
 

@@ -49,9 +49,12 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from deckland._validate import float_in_range, positive_float, positive_int
+from deckland._validate import float_in_range, non_negative_float, positive_float, positive_int
 from deckland.messages import DeckDetection
+from deckland.vision._ellipse_math import ellipse_frame as _frame
+from deckland.vision._ellipse_math import median_1d as _median
 from deckland.vision.features import Ellipse, ellipse_features_px
+from deckland.vision.pattern import PatternScore, pattern_score
 
 _LOG = logging.getLogger(__name__)
 
@@ -115,6 +118,24 @@ class DetectorParams:
         max_seeds: At most this many windows are searched.
         small_block_px: Threshold window there (small, so that the dark surroundings of a small
             deck do not pull the local mean below its ring), full-resolution pixels.
+        closed_needs_hole: Stage 1 fits only closed blobs with a hole (the ring's inside).
+        verify_min_visible: Share of rays whose band outside the ring must be in the image for
+            the white square (and the ring's width) to be checked (see
+            :mod:`deckland.vision.pattern`).
+        verify_ring_min_px: Smallest semi-minor axis, pixels, at which the ring's width is
+            checked (the thinner pattern's ring is then 10 % of it).
+        verify_ring_width: (min, max) dark run inside the outer edge, fraction of the radius.
+        verify_min_square_rays: Share of visible rays on which the band just outside the ring
+            must be white.
+        verify_square_white: The band's median must be this share of the way from the ring's
+            black to the disk's white (the shadow path uses ``shadow_level``).
+        verify_cross_min_px: Smallest semi-minor axis, pixels, at which the cross is required.
+        verify_min_cross: Smallest four-fold harmonic of the disk (``PatternScore.cross``)
+            when the cross is required.
+        verify_min_crossing_dark: Smallest darkness of the crossing near the centre
+            (``PatternScore.crossing_dark``) when the cross is required.
+        unverified_max_confidence: Confidence cap of candidates that pass unverified (too small
+            or cut by the border for the cross or the square to be seen).
     """
 
     downscale: int = 2
@@ -146,6 +167,15 @@ class DetectorParams:
     max_seeds: int = 4
     small_block_px: int = 11
     closed_needs_hole: bool = True
+    verify_min_visible: float = 0.5
+    verify_ring_min_px: float = 30.0
+    verify_ring_width: tuple[float, float] = (0.06, 0.28)
+    verify_min_square_rays: float = 0.75
+    verify_square_white: float = 0.8
+    verify_cross_min_px: float = 5.0
+    verify_min_cross: float = 0.05
+    verify_min_crossing_dark: float = 0.9
+    unverified_max_confidence: float = 0.7
 
     def __post_init__(self) -> None:
         positive_int(self.downscale, "downscale")
@@ -182,6 +212,19 @@ class DetectorParams:
         positive_float(self.full_resolution_max_axis_px, "full_resolution_max_axis_px")
         positive_int(self.max_seeds, "max_seeds")
         positive_int(self.small_block_px, "small_block_px")
+        float_in_range(self.verify_min_visible, "verify_min_visible", 0.0, 1.0)
+        positive_float(self.verify_ring_min_px, "verify_ring_min_px")
+        lo, hi = self.verify_ring_width
+        float_in_range(lo, "verify_ring_width", 0.0, 1.0)
+        float_in_range(hi, "verify_ring_width", 0.0, 1.0)
+        if lo >= hi:
+            raise ValueError(f"verify_ring_width: min must be < max, got {self.verify_ring_width}")
+        float_in_range(self.verify_min_square_rays, "verify_min_square_rays", 0.0, 1.0)
+        float_in_range(self.verify_square_white, "verify_square_white", 0.0, 1.0)
+        positive_float(self.verify_cross_min_px, "verify_cross_min_px")
+        non_negative_float(self.verify_min_cross, "verify_min_cross")
+        float_in_range(self.verify_min_crossing_dark, "verify_min_crossing_dark", -1.0, 2.0)
+        float_in_range(self.unverified_max_confidence, "unverified_max_confidence", 0.0, 1.0)
 
 
 # --------------------------------------------------------------------------------------------
@@ -248,12 +291,6 @@ def as_gray_image(image: object, name: str = "image") -> GrayImage:
 # ellipse geometry (pure functions)
 
 
-def _frame(rect: RotatedRect) -> tuple[float, float, float, float, float, float]:
-    (cx, cy), (w, h), a = rect
-    t = math.radians(a)
-    return cx, cy, w / 2.0, h / 2.0, math.cos(t), math.sin(t)
-
-
 def normalized_coords(rect: RotatedRect, pts: NDArray[np.float64]) -> NDArray[np.float64]:
     """Points (N, 2) in the ellipse's normalised frame (the ellipse is the unit circle there)."""
     cx, cy, a, b, c, s = _frame(rect)
@@ -286,32 +323,6 @@ def _distance_xy(
     local = np.hypot(a * u / rr_safe, b * v / rr_safe)
     out: NDArray[np.float64] = np.abs(rr - 1.0) * local
     return out
-
-
-def _median(x: NDArray[np.floating]) -> float:
-    """``float(np.median(x))`` of a non-empty 1-D array without NaNs, with less overhead.
-
-    The same arithmetic as ``np.median`` (the middle value, or the mean of the two middle values
-    in the array's own precision), so the results are identical.
-    """
-    n = x.shape[0]
-    k = n // 2
-    if n % 2:
-        return float(np.partition(x, k)[k])
-    part = np.partition(x, (k - 1, k))
-    return float((part[k - 1] + part[k]) / 2)
-
-
-def _row_median(x: NDArray[np.float32]) -> NDArray[np.float32]:
-    """``np.median(x, axis=1)`` of a 2-D array without NaNs (same arithmetic, less overhead)."""
-    n = x.shape[1]
-    k = n // 2
-    if n % 2:
-        out: NDArray[np.float32] = np.partition(x, k, axis=1)[:, k]
-        return out
-    part = np.partition(x, (k - 1, k), axis=1)
-    half: NDArray[np.float32] = (part[:, k - 1] + part[:, k]) / x.dtype.type(2)
-    return half
 
 
 def _fit(pts: NDArray[np.float64]) -> RotatedRect | None:
@@ -869,198 +880,6 @@ def refine_outer_edge(
 
 
 # --------------------------------------------------------------------------------------------
-# pattern check
-
-
-@dataclass(frozen=True)
-class PatternScore:
-    """Measurements of the deck pattern around one ellipse.
-
-    Grey levels are raw; ratios are relative to ``contrast = white_out - black_ring``.
-
-    Attributes:
-        visible: Share of rays whose ring and outer band are inside the image.
-        white_out: Median brightness of the band just outside the ellipse (white square).
-        black_ring: Median over rays of the darkest value just inside the ellipse (black ring).
-        ring_rays: Share of visible rays where outside minus ring exceeds half the contrast.
-        disk_white: (brightest value inside the ring - black_ring) / contrast, median over
-            rays: ~1 when the disk inside the ring is as white as the square outside.
-        disk_fraction: Share of the disk's samples brighter than mid-grey (the rest is cross).
-        centre_dark: (white_out - centre) / contrast: ~1 when the centre (cross) is black.
-        cross: Amplitude of the four-fold angular harmonic of the disk / contrast (the arms).
-        confidence: Combined score in [0, 1]; 0 when a hard check failed.
-    """
-
-    visible: float
-    white_out: float = 0.0
-    black_ring: float = 0.0
-    ring_rays: float = 0.0
-    disk_white: float = 0.0
-    disk_fraction: float = 0.0
-    centre_dark: float = 0.0
-    cross: float = 0.0
-    confidence: float = 0.0
-
-    @property
-    def contrast(self) -> float:
-        """White square minus black ring, grey levels."""
-        return self.white_out - self.black_ring
-
-
-_N_THETA = 48
-_RADII = np.linspace(0.0, 1.2, 61)
-_THETA = np.linspace(0.0, 2.0 * math.pi, _N_THETA, endpoint=False)
-_HARMONIC4 = np.exp(-4j * _THETA)
-
-
-_U = _RADII[None, :] * np.cos(_THETA)[:, None]  # (theta, radius) grid, normalised frame
-_V = _RADII[None, :] * np.sin(_THETA)[:, None]
-
-
-def _band(lo: float, hi: float) -> slice:
-    idx = np.flatnonzero((_RADII >= lo - 1e-9) & (_RADII <= hi + 1e-9))
-    return slice(int(idx[0]), int(idx[-1]) + 1)
-
-
-#: Radial bands (fractions of the outer radius) of the polar resampling, as index slices.
-_B_OUT = _band(1.06, 1.16)  # white square just outside the ring
-_B_RING = _band(0.74, 0.98)  # black ring (any thickness down to ~3 % of the radius)
-_B_DISK = _band(0.3, 0.9)  # white disk with the cross
-_B_CROSS = _band(0.2, 0.6)  # where the cross arms cover a large share of each circle
-_B_CENTRE = _band(0.0, 0.06)  # the cross's crossing
-
-
-def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) -> PatternScore:
-    """Check the deck pattern around ``rect`` on a polar resampling of ``gray``.
-
-    Hard checks (confidence 0 when failed): enough of the ellipse visible, contrast above
-    :attr:`DetectorParams.min_contrast`, a dark ring on at least
-    :attr:`DetectorParams.min_ring_rays` of the rays, a disk inside as white as the square
-    outside (within :attr:`DetectorParams.max_white_mismatch`), and at least
-    :attr:`DetectorParams.min_disk_fraction` of the disk white. The cross (four-fold harmonic)
-    and the dark centre raise the confidence but are not required: they are hidden when the
-    deck is cut by the border, and shifted from the ellipse centre under strong perspective.
-
-    Args:
-        gray: (H, W) uint8 full-resolution image.
-        rect: Candidate outer-ring ellipse (full resolution).
-        params: Detector parameters.
-    """
-    hgt, wid = gray.shape
-    cx, cy, a, b, c, s = _frame(rect)
-    u, v = _U, _V
-    mx = (cx + a * u * c - b * v * s).astype(np.float32)
-    my = (cy + a * u * s + b * v * c).astype(np.float32)
-    inside = (mx >= 0) & (mx <= wid - 1) & (my >= 0) & (my <= hgt - 1)
-    vis = inside[:, _B_OUT].all(axis=1) & inside[:, _B_RING].all(axis=1)
-    visible = float(np.mean(vis))
-    if visible < params.min_visible_fraction:
-        return PatternScore(visible)
-    prof = cv2.remap(gray, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).astype(
-        np.float32
-    )
-    out_ray = _row_median(prof[:, _B_OUT])
-    ring_ray = prof[:, _B_RING].min(axis=1)
-    white_out = _median(out_ray[vis])
-    black_ring = _median(ring_ray[vis])
-    contrast = white_out - black_ring
-    if contrast < params.min_contrast:
-        return PatternScore(visible, white_out, black_ring)
-    ring_rays = float(np.mean((out_ray - ring_ray)[vis] > 0.5 * contrast))
-    # The disk may be cut by the border: use its samples inside the image, on the rays that
-    # keep at least a quarter of their disk stretch.
-    disk_in = inside[:, _B_DISK]
-    disk_rays = disk_in.sum(axis=1) >= max(3, disk_in.shape[1] // 4)
-    if np.count_nonzero(disk_rays) < 3:
-        return PatternScore(visible, white_out, black_ring, ring_rays)
-    # Per-ray white and black levels (global ones where the ray's ring is out of the image), so
-    # that a shadow across the deck darkens the disk and its reference levels together.
-    ray_white = np.where(vis, out_ray, white_out)[disk_rays]
-    ray_black = np.where(vis, ring_ray, black_ring)[disk_rays]
-    ray_contrast = np.maximum(ray_white - ray_black, 0.25 * contrast)
-    disk = np.where(disk_in, prof[:, _B_DISK], -1.0)[disk_rays]
-    disk_white = _median((disk.max(axis=1) - ray_black) / ray_contrast)
-    n_disk = np.count_nonzero(disk_in[disk_rays])
-    disk_fraction = float(
-        np.count_nonzero(disk > (ray_black + 0.5 * ray_contrast)[:, None]) / n_disk
-    )
-    # Shadowed white: grey, clearly above the black of the ring and cross.
-    lit_fraction = float(
-        np.count_nonzero(disk > (ray_black + params.shadow_level * ray_contrast)[:, None]) / n_disk
-    )
-    cen_in = inside[:, _B_CENTRE]
-    centre_dark = (
-        (white_out - float(prof[:, _B_CENTRE][cen_in].mean())) / contrast if cen_in.any() else 0.0
-    )
-    cross_vis = inside[:, _B_CROSS].all(axis=1)
-    cross = 0.0
-    if np.mean(cross_vis) >= 0.75:
-        ang = prof[:, _B_CROSS].mean(axis=1)
-        ang = np.where(cross_vis, ang, float(np.mean(ang[cross_vis])))
-        cross = float(2.0 * np.abs(np.mean(ang * _HARMONIC4)) / contrast)
-    # An occluder (a foot, a leg) hides part of the ring: accept fewer ring rays when the
-    # cross and its dark centre are plainly there.
-    crossed = cross >= params.occluded_min_cross and centre_dark >= 0.5
-    white_ok = abs(disk_white - 1.0) <= params.max_white_mismatch
-    hard_ok = (
-        (
-            ring_rays >= params.min_ring_rays
-            or (crossed and ring_rays >= params.occluded_min_ring_rays)
-        )
-        and white_ok
-        and disk_fraction >= params.min_disk_fraction
-    )
-    ring_score = ring_rays
-    shadowed = False
-    if (
-        (crossed or visible < 0.95)
-        and white_ok
-        and (ring_rays < params.min_ring_rays or disk_fraction < params.min_disk_fraction)
-    ):
-        # A shadow across the deck (the UAV's own, a person's, a leg's): the ring stays
-        # black where the square outside turns grey, and the disk turns grey but not black.
-        # Required: the cross plainly seen, unless the deck is cut by the image border (the
-        # cross's harmonic is then not measurable, the ring and disk checks still hold).
-        lvl = params.shadow_level * contrast
-        shadow_ring_rays = float(
-            np.mean(((out_ray - ring_ray) > lvl)[vis] & (ring_ray[vis] < black_ring + lvl))
-        )
-        shadowed = (
-            shadow_ring_rays >= params.min_ring_rays
-            and lit_fraction >= params.min_disk_fraction
-            and disk_fraction >= params.shadow_min_white_fraction
-        )
-        if shadowed:
-            ring_score = max(ring_rays, shadow_ring_rays)
-    conf = 0.0
-    if hard_ok or shadowed:
-        t_ring = (ring_score - params.min_ring_rays) / max(1e-6, 1.0 - params.min_ring_rays)
-        t_white = 1.0 - abs(disk_white - 1.0) / params.max_white_mismatch
-        t_centre = float(np.clip(centre_dark, 0.0, 1.0))
-        t_cross = float(np.clip(cross / 0.3, 0.0, 1.0))
-        t_contrast = float(np.clip(contrast / (3.0 * params.min_contrast), 0.0, 1.0))
-        conf = (
-            (0.5 + 0.5 * t_ring)
-            * (0.5 + 0.5 * t_white)
-            * (0.6 + 0.4 * t_contrast)
-            * (0.55 + 0.25 * t_cross + 0.2 * t_centre)
-            * (0.7 + 0.3 * visible)  # a deck cut by the border is fitted on an arc only
-            * (0.8 if shadowed else 1.0)  # the shadow path's checks are looser
-        )
-    return PatternScore(
-        visible,
-        white_out,
-        black_ring,
-        ring_rays,
-        disk_white,
-        disk_fraction,
-        centre_dark,
-        cross,
-        float(np.clip(conf, 0.0, 1.0)),
-    )
-
-
-# --------------------------------------------------------------------------------------------
 # the detector
 
 #: Search stages per threshold pass: convex blobs, border arcs and broken rings, inner edges.
@@ -1133,7 +952,7 @@ class DeckDetector:
         f = p.downscale if downscale is None else downscale
         crop = gray[y0:y1, x0:x1]
         small = shrink_dark_preserving(crop, f)
-        best: tuple[float, RotatedRect] | None = None
+        best: tuple[float, RotatedRect, bool] | None = None
         seeds: list[tuple[int, int, int, int]] = []
         n_pass_stages = _PARTS * len(p.threshold_offsets)
         wanted = set(range(self.n_stages(f))) if stages is None else set(stages)
@@ -1175,7 +994,7 @@ class DeckDetector:
                 break
         if best is None:
             return None
-        conf, rect = best
+        conf, rect, verified = best
         ell = Ellipse.from_rotated_rect(rect)
         return DeckDetection(
             t_s=float(t_s),
@@ -1184,6 +1003,7 @@ class DeckDetector:
             angle_deg=ell.angle_deg,
             confidence=float(np.clip(conf, 0.0, 1.0)),
             features_px=ellipse_features_px(ell),
+            verified=verified,
         )
 
     def n_stages(self, downscale: int | None = None) -> int:
@@ -1201,14 +1021,14 @@ class DeckDetector:
         ox: int,
         oy: int,
         inner: bool = False,
-    ) -> tuple[float, RotatedRect] | None:
+    ) -> tuple[float, RotatedRect, bool] | None:
         """Refine and check candidates (search-scale, offset by ``(ox, oy)``); the best one.
 
         With ``inner`` the candidates are the ring's inner edge: the outer edge is searched
         between 1.0 and ~1.33 times their size (rings of 10 % to 20 % of the radius).
         """
         p = self.params
-        best: tuple[float, RotatedRect] | None = None
+        best: tuple[float, RotatedRect, bool] | None = None
         grow, window = (1.16, 0.15) if inner else (1.0, 0.12)
         for rect in cands[: p.max_candidates]:
             full = scale_rect(rect, float(scale)) if scale > 1 else rect
@@ -1224,7 +1044,7 @@ class DeckDetector:
             if score.confidence < p.min_confidence:
                 continue
             if best is None or score.confidence > best[0]:
-                best = (score.confidence, refined)
+                best = (score.confidence, refined, score.verified)
             if score.confidence >= p.accept_confidence:
                 break  # there is one deck: stop at an unambiguous one
         return best

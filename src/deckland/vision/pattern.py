@@ -1,0 +1,411 @@
+"""The deck pattern check: is a candidate ellipse the deck's outer ring, and how sure is that?
+
+The MBZIRC deck is a white square (1.5 m, often with a dark border band), a black ring (outer
+diameter 1 m, width 0.1 m; a thinner version has 0.05 m), the white disk inside it and a black
+cross (arms 0.1 m or 0.05 m wide, 0.74 m tip to tip). A candidate ellipse (the ring's outer edge)
+is resampled on a polar grid of its normalised frame (the affine map taking the unit circle to
+the ellipse; it sends the deck's perpendicular cross arms to perpendicular directions), and:
+
+1. **Base checks** (as before this module existed): enough of the ellipse in the image, a
+   white-to-black contrast, a dark ring just inside on most rays, a white disk inside as white
+   as the band outside; with the shadow and occlusion paths of the detector's docstring.
+2. **Verification** of each part *where it can be seen* (:func:`visible_parts`):
+
+   * the **white square**: just outside the ring (1.06-1.16 of its radius) the visible rays
+     must be white (nearly as white as the disk: the same paint; a shadow's grey on the
+     shadow path), on
+     :attr:`~deckland.vision.detector.DetectorParams.verify_min_square_rays` of the rays;
+     checked when most of that band is in the image;
+   * the **ring's width**: the dark run inside the outer edge must be 6-34 % of the radius
+     (the pattern's is 20 %, or 10 % on the thinner version; a single-line outline is a few
+     pixels); checked when the thinner version's ring would be at least
+     :attr:`~deckland.vision.detector.DetectorParams.verify_ring_min_px` wide;
+   * the **cross**: a four-fold angular pattern in the disk and a dark crossing near the
+     centre; checked when the disk is in the image and the deck is large enough for its arms
+     to be resolved (:attr:`~deckland.vision.detector.DetectorParams.verify_cross_min_px`).
+     This rejects plain rings, dots and calibration boards of rings.
+
+   A part that can be seen and is wrong rejects the candidate (:class:`PatternCheck` names
+   which). A candidate whose every part was seen and right is *verified*; one whose cross or
+   square could not be seen (a small deck, a deck cut by the image border) passes *unverified*,
+   with its confidence capped at
+   :attr:`~deckland.vision.detector.DetectorParams.unverified_max_confidence`.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from deckland.vision._ellipse_math import ellipse_frame as _frame
+from deckland.vision._ellipse_math import median_1d as _median
+from deckland.vision._ellipse_math import row_median as _row_median
+
+if TYPE_CHECKING:
+    from deckland.vision.detector import DetectorParams
+
+GrayImage = NDArray[np.uint8]
+RotatedRect = tuple[tuple[float, float], tuple[float, float], float]
+
+
+class PatternCheck(enum.Enum):
+    """Outcome of the pattern check of one candidate ellipse."""
+
+    VERIFIED = "verified"  # every part of the pattern seen and right
+    UNVERIFIED = "unverified"  # right where seen; the cross or the square could not be seen
+    NOT_VISIBLE = "not_visible"  # too little of the ellipse inside the image
+    LOW_CONTRAST = "low_contrast"  # no white-to-black contrast across the edge
+    NO_RING = "no_ring"  # no dark ring just inside the edge on enough rays
+    NO_DISK = "no_disk"  # no white disk inside the ring (a dot, a dark lid)
+    THIN_RING = "thin_ring"  # the dark band is far narrower than the ring (an outline)
+    WIDE_RING = "wide_ring"  # the dark band is far wider than the ring (a tyre)
+    NO_SQUARE = "no_square"  # the band outside the ring is not white (no square around it)
+    NO_CROSS = "no_cross"  # the disk holds no cross
+
+    @property
+    def passed(self) -> bool:
+        """Whether the candidate is accepted (verified or unverified)."""
+        return self in (PatternCheck.VERIFIED, PatternCheck.UNVERIFIED)
+
+
+@dataclass(frozen=True)
+class PatternScore:
+    """Measurements of the deck pattern around one ellipse.
+
+    Grey levels are raw; ratios are relative to ``contrast = white_out - black_ring``.
+
+    Attributes:
+        visible: Share of rays whose ring and outer band are inside the image.
+        white_out: Median brightness of the band just outside the ellipse (white square).
+        black_ring: Median over rays of the darkest value just inside the ellipse (black ring).
+        ring_rays: Share of visible rays where outside minus ring exceeds half the contrast.
+        disk_white: (brightest value inside the ring - black_ring) / contrast, median over
+            rays: ~1 when the disk inside the ring is as white as the square outside.
+        disk_fraction: Share of the disk's samples brighter than mid-grey (the rest is cross).
+        centre_dark: (white_out - centre) / contrast: ~1 when the centre (cross) is black.
+        cross: Amplitude of the four-fold angular harmonic of the disk / contrast (the arms).
+        confidence: Combined score in [0, 1]; 0 when the candidate is rejected.
+        ring_width: Median over visible rays of the dark run inside the outer edge, as a
+            fraction of the radius (NaN when not measured).
+        square_rays: Share of visible rays whose band just outside is white (NaN if not
+            measured).
+        crossing_dark: (disk white - darkest value within 0.14 of the radius from the centre)
+            / (disk white - ring black): ~1 when the cross's crossing is there.
+        check: The outcome (:class:`PatternCheck`).
+    """
+
+    visible: float
+    white_out: float = 0.0
+    black_ring: float = 0.0
+    ring_rays: float = 0.0
+    disk_white: float = 0.0
+    disk_fraction: float = 0.0
+    centre_dark: float = 0.0
+    cross: float = 0.0
+    confidence: float = 0.0
+    ring_width: float = math.nan
+    square_rays: float = math.nan
+    crossing_dark: float = math.nan
+    check: PatternCheck = PatternCheck.NOT_VISIBLE
+
+    @property
+    def contrast(self) -> float:
+        """White square minus black ring, grey levels."""
+        return self.white_out - self.black_ring
+
+    @property
+    def verified(self) -> bool:
+        """Whether every part of the pattern was seen and right."""
+        return self.check is PatternCheck.VERIFIED
+
+
+_N_THETA = 48
+_RADII = np.linspace(0.0, 1.2, 61)
+_THETA = np.linspace(0.0, 2.0 * math.pi, _N_THETA, endpoint=False)
+_HARMONIC4 = np.exp(-4j * _THETA)
+
+
+_U = _RADII[None, :] * np.cos(_THETA)[:, None]  # (theta, radius) grid, normalised frame
+_V = _RADII[None, :] * np.sin(_THETA)[:, None]
+
+
+def _band(lo: float, hi: float) -> slice:
+    idx = np.flatnonzero((_RADII >= lo - 1e-9) & (_RADII <= hi + 1e-9))
+    return slice(int(idx[0]), int(idx[-1]) + 1)
+
+
+#: Radial bands (fractions of the outer radius) of the polar resampling, as index slices.
+_B_OUT = _band(1.06, 1.16)  # white square just outside the ring
+_B_RING = _band(0.74, 0.98)  # black ring (any thickness down to ~3 % of the radius)
+_B_DISK = _band(0.3, 0.9)  # white disk with the cross
+_B_CROSS = _band(0.2, 0.6)  # where the cross arms cover a large share of each circle
+_B_CENTRE = _band(0.0, 0.06)  # the cross's crossing
+_B_SQUARE = _band(1.04, 1.18)  # the white square's band checked by the verification
+_B_CROSSING = _band(0.0, 0.14)  # where the crossing lies, with room for perspective's shift
+#: Radii (index range) of the ring-width measurement: the dark run from 0.96 inward to 0.5.
+_I_RING_START = int(np.flatnonzero(_RADII <= 0.96 + 1e-9)[-1])
+_I_RING_STOP = int(np.flatnonzero(_RADII >= 0.5 - 1e-9)[0])
+_DR = float(_RADII[1] - _RADII[0])
+
+
+@dataclass(frozen=True)
+class VisibleParts:
+    """Which parts of the pattern a candidate is large enough and inside enough to show.
+
+    Attributes:
+        square: The band just outside the ring is (mostly) inside the image.
+        ring_width: The thinner version's ring would be wide enough to measure.
+        cross: The disk is inside the image and the cross's arms would be resolved.
+    """
+
+    square: bool
+    ring_width: bool
+    cross: bool
+
+
+def visible_parts(
+    rect: RotatedRect, shape_px: tuple[int, int], params: DetectorParams
+) -> VisibleParts:
+    """Which pattern parts an ellipse (the ring's outer edge) shows in a frame of ``shape_px``.
+
+    Pure geometry of the ellipse and the frame (no pixels): used by the pattern check and by the
+    tracker (a tracked ellipse that shows every part but is not verified fails the check).
+
+    Args:
+        rect: The ellipse, full-resolution RotatedRect.
+        shape_px: (height, width) of the frame, pixels.
+        params: Detector parameters (``verify_*``).
+    """
+    hgt, wid = shape_px
+    cx, cy, a, b, c, s = _frame(rect)
+    semi_minor = min(a, b)
+    mx = cx + a * _U * c - b * _V * s
+    my = cy + a * _U * s + b * _V * c
+    inside = (mx >= 0) & (mx <= wid - 1) & (my >= 0) & (my <= hgt - 1)
+    square_in = float(np.mean(inside[:, _B_OUT].all(axis=1) & inside[:, _B_RING].all(axis=1)))
+    cross_in = float(np.mean(inside[:, : _B_DISK.stop].all(axis=1)))
+    return VisibleParts(
+        square=square_in >= params.verify_min_visible,
+        ring_width=semi_minor >= params.verify_ring_min_px
+        and square_in >= params.verify_min_visible,
+        cross=semi_minor >= params.verify_cross_min_px and cross_in >= 0.95,
+    )
+
+
+def _ring_width(
+    prof: NDArray[np.float32], vis: NDArray[np.bool_], dark_level: NDArray[np.float32]
+) -> float:
+    """Median over visible rays of the dark run inward from 0.96 of the radius (fraction)."""
+    run = prof[vis, _I_RING_STOP : _I_RING_START + 1][:, ::-1] < dark_level[vis, None]
+    # Length of the leading run of dark samples on each ray (0 when the first is bright).
+    lead = np.where(run.all(axis=1), run.shape[1], np.argmin(run, axis=1))
+    # The run starts at 0.96; the edge itself is at 1.0.
+    return _median((lead * _DR + 0.04).astype(np.float64))
+
+
+_CROSS_R = np.linspace(0.2, 0.6, 11)
+_CROSS_DU = _CROSS_R[None, :] * np.cos(_THETA)[:, None]
+_CROSS_DV = _CROSS_R[None, :] * np.sin(_THETA)[:, None]
+#: Shifts of the cross's centre along the ellipse's minor axis tried, fraction of the radius.
+_CROSS_SHIFTS = (-0.15, -0.1, -0.05, 0.05, 0.1, 0.15)
+
+
+def _shifted_cross(gray: GrayImage, rect: RotatedRect, contrast: float) -> float:
+    """Largest four-fold harmonic of the disk around centres shifted along the minor axis."""
+    cx, cy, a, b, c, s = _frame(rect)
+    best = 0.0
+    for d in _CROSS_SHIFTS:
+        u0, v0 = (0.0, d) if b < a else (d, 0.0)
+        u, v = u0 + _CROSS_DU, v0 + _CROSS_DV
+        mx = (cx + a * u * c - b * v * s).astype(np.float32)
+        my = (cy + a * u * s + b * v * c).astype(np.float32)
+        prof = cv2.remap(gray, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        ang = prof.astype(np.float32).mean(axis=1)
+        best = max(best, float(2.0 * np.abs(np.mean(ang * _HARMONIC4)) / contrast))
+    return best
+
+
+def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) -> PatternScore:
+    """Check the deck pattern around ``rect`` on a polar resampling of ``gray``.
+
+    Base checks (confidence 0 when failed): enough of the ellipse visible, contrast above
+    :attr:`~deckland.vision.detector.DetectorParams.min_contrast`, a dark ring on at least
+    ``min_ring_rays`` of the rays, a disk inside as white as the square outside (within
+    ``max_white_mismatch``), and at least ``min_disk_fraction`` of the disk white. Then the
+    verification of the module docstring: the square, the ring's width and the cross where
+    they can be seen.
+
+    Args:
+        gray: (H, W) uint8 full-resolution image.
+        rect: Candidate outer-ring ellipse (full resolution).
+        params: Detector parameters.
+    """
+    hgt, wid = gray.shape
+    cx, cy, a, b, c, s = _frame(rect)
+    u, v = _U, _V
+    mx = (cx + a * u * c - b * v * s).astype(np.float32)
+    my = (cy + a * u * s + b * v * c).astype(np.float32)
+    inside = (mx >= 0) & (mx <= wid - 1) & (my >= 0) & (my <= hgt - 1)
+    vis = inside[:, _B_OUT].all(axis=1) & inside[:, _B_RING].all(axis=1)
+    visible = float(np.mean(vis))
+    if visible < params.min_visible_fraction:
+        return PatternScore(visible, check=PatternCheck.NOT_VISIBLE)
+    prof = cv2.remap(gray, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).astype(
+        np.float32
+    )
+    out_ray = _row_median(prof[:, _B_OUT])
+    ring_ray = prof[:, _B_RING].min(axis=1)
+    white_out = _median(out_ray[vis])
+    black_ring = _median(ring_ray[vis])
+    contrast = white_out - black_ring
+    if contrast < params.min_contrast:
+        return PatternScore(visible, white_out, black_ring, check=PatternCheck.LOW_CONTRAST)
+    ring_rays = float(np.mean((out_ray - ring_ray)[vis] > 0.5 * contrast))
+    # The disk may be cut by the border: use its samples inside the image, on the rays that
+    # keep at least a quarter of their disk stretch.
+    disk_in = inside[:, _B_DISK]
+    disk_rays = disk_in.sum(axis=1) >= max(3, disk_in.shape[1] // 4)
+    if np.count_nonzero(disk_rays) < 3:
+        return PatternScore(
+            visible, white_out, black_ring, ring_rays, check=PatternCheck.NO_DISK
+        )
+    # Per-ray white and black levels (global ones where the ray's ring is out of the image), so
+    # that a shadow across the deck darkens the disk and its reference levels together.
+    ray_white = np.where(vis, out_ray, white_out)[disk_rays]
+    ray_black = np.where(vis, ring_ray, black_ring)[disk_rays]
+    ray_contrast = np.maximum(ray_white - ray_black, 0.25 * contrast)
+    disk = np.where(disk_in, prof[:, _B_DISK], -1.0)[disk_rays]
+    disk_max = disk.max(axis=1)
+    disk_white = _median((disk_max - ray_black) / ray_contrast)
+    n_disk = np.count_nonzero(disk_in[disk_rays])
+    disk_fraction = float(
+        np.count_nonzero(disk > (ray_black + 0.5 * ray_contrast)[:, None]) / n_disk
+    )
+    # Shadowed white: grey, clearly above the black of the ring and cross.
+    lit_fraction = float(
+        np.count_nonzero(disk > (ray_black + params.shadow_level * ray_contrast)[:, None]) / n_disk
+    )
+    cen_in = inside[:, _B_CENTRE]
+    centre_dark = (
+        (white_out - float(prof[:, _B_CENTRE][cen_in].mean())) / contrast if cen_in.any() else 0.0
+    )
+    cross_vis = inside[:, _B_CROSS].all(axis=1)
+    cross = 0.0
+    if np.mean(cross_vis) >= 0.75:
+        ang = prof[:, _B_CROSS].mean(axis=1)
+        ang = np.where(cross_vis, ang, float(np.mean(ang[cross_vis])))
+        cross = float(2.0 * np.abs(np.mean(ang * _HARMONIC4)) / contrast)
+    # An occluder (a foot, a leg) hides part of the ring: accept fewer ring rays when the
+    # cross and its dark centre are plainly there.
+    crossed = cross >= params.occluded_min_cross and centre_dark >= 0.5
+    white_ok = abs(disk_white - 1.0) <= params.max_white_mismatch
+    hard_ok = (
+        (
+            ring_rays >= params.min_ring_rays
+            or (crossed and ring_rays >= params.occluded_min_ring_rays)
+        )
+        and white_ok
+        and disk_fraction >= params.min_disk_fraction
+    )
+    ring_score = ring_rays
+    shadowed = False
+    if (
+        (crossed or visible < 0.95)
+        and white_ok
+        and (ring_rays < params.min_ring_rays or disk_fraction < params.min_disk_fraction)
+    ):
+        # A shadow across the deck (the UAV's own, a person's, a leg's): the ring stays
+        # black where the square outside turns grey, and the disk turns grey but not black.
+        # Required: the cross plainly seen, unless the deck is cut by the image border (the
+        # cross's harmonic is then not measurable, the ring and disk checks still hold).
+        lvl = params.shadow_level * contrast
+        shadow_ring_rays = float(
+            np.mean(((out_ray - ring_ray) > lvl)[vis] & (ring_ray[vis] < black_ring + lvl))
+        )
+        shadowed = (
+            shadow_ring_rays >= params.min_ring_rays
+            and lit_fraction >= params.min_disk_fraction
+            and disk_fraction >= params.shadow_min_white_fraction
+        )
+        if shadowed:
+            ring_score = max(ring_rays, shadow_ring_rays)
+    base = PatternScore(
+        visible, white_out, black_ring, ring_rays, disk_white, disk_fraction, centre_dark, cross
+    )
+    if not (hard_ok or shadowed):
+        failed = PatternCheck.NO_RING if ring_score < params.min_ring_rays else PatternCheck.NO_DISK
+        return _with(base, check=failed)
+    # ---- verification of the parts that can be seen
+    parts = visible_parts(rect, (hgt, wid), params)
+    disk_level = _median(disk_max)
+    level = params.shadow_level if shadowed else 0.5
+    span = max(disk_level - black_ring, 0.25 * contrast)
+    ring_width = math.nan
+    square_rays = math.nan
+    crossing_dark = math.nan
+    check = PatternCheck.VERIFIED
+    if parts.ring_width:
+        dark = np.where(vis, ring_ray + 0.5 * (out_ray - ring_ray), black_ring + 0.5 * contrast)
+        ring_width = _ring_width(prof, vis, dark.astype(np.float32))
+        if ring_width < params.verify_ring_width[0]:
+            check = PatternCheck.THIN_RING
+        elif ring_width > params.verify_ring_width[1]:
+            check = PatternCheck.WIDE_RING
+    if check is PatternCheck.VERIFIED and parts.square:
+        # The square is as white as the disk (the same paint), a shadow's grey at least.
+        # A small deck's band lies within a pixel or two of the ring's blurred edge: ask less.
+        k = params.verify_square_white * min(1.0, 0.3 + min(a, b) / 30.0)
+        k = params.shadow_level if shadowed else k
+        # Per ray, against that ray's own disk and ring (a shadow darkens them together).
+        ray_disk = np.where(disk_in, prof[:, _B_DISK], -1.0).max(axis=1)[vis]
+        ray_span = np.maximum(ray_disk - ring_ray[vis], 0.25 * contrast)
+        square_rays = float(np.mean(out_ray[vis] >= ring_ray[vis] + k * ray_span))
+        if square_rays < params.verify_min_square_rays:
+            check = PatternCheck.NO_SQUARE
+    if check is PatternCheck.VERIFIED and parts.cross:
+        crossing_dark = (disk_level - float(prof[:, _B_CROSSING].min())) / span
+        if cross < params.verify_min_cross:
+            # Seen close and steep, the cross's crossing lies off the ellipse's centre (toward
+            # the near side, along the minor axis): look for the arms around shifted centres.
+            cross = max(cross, _shifted_cross(gray, rect, contrast))
+        if cross < params.verify_min_cross or crossing_dark < params.verify_min_crossing_dark:
+            check = PatternCheck.NO_CROSS
+    if check is PatternCheck.VERIFIED and not (parts.square and parts.cross):
+        check = PatternCheck.UNVERIFIED
+    conf = 0.0
+    if check.passed:
+        t_ring = (ring_score - params.min_ring_rays) / max(1e-6, 1.0 - params.min_ring_rays)
+        t_white = 1.0 - abs(disk_white - 1.0) / params.max_white_mismatch
+        t_centre = float(np.clip(centre_dark, 0.0, 1.0))
+        t_cross = float(np.clip(cross / 0.3, 0.0, 1.0))
+        t_contrast = float(np.clip(contrast / (3.0 * params.min_contrast), 0.0, 1.0))
+        conf = (
+            (0.5 + 0.5 * t_ring)
+            * (0.5 + 0.5 * t_white)
+            * (0.6 + 0.4 * t_contrast)
+            * (0.55 + 0.25 * t_cross + 0.2 * t_centre)
+            * (0.7 + 0.3 * visible)  # a deck cut by the border is fitted on an arc only
+            * (0.8 if shadowed else 1.0)  # the shadow path's checks are looser
+        )
+        if check is PatternCheck.UNVERIFIED:
+            conf = min(conf, params.unverified_max_confidence)
+    return _with(
+        base,
+        confidence=float(np.clip(conf, 0.0, 1.0)),
+        ring_width=ring_width,
+        square_rays=square_rays,
+        crossing_dark=crossing_dark,
+        check=check,
+    )
+
+
+def _with(score: PatternScore, **changes: object) -> PatternScore:
+    from dataclasses import replace
+
+    return replace(score, **changes)  # type: ignore[arg-type]
