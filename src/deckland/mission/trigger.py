@@ -16,7 +16,9 @@ real laser also returns single spurious short ranges (dust, a bird, multipath) a
 * readings are taken once per new laser time stamp; a stamp going backwards is ignored (by more
   than ``max_gap_s``: the laser's state restarts).
 
-The camera trigger fires after ``confirm_detections`` consecutive frames with a deck detection.
+The camera trigger fires after ``confirm_detections`` consecutive frames with a *verified* deck
+detection (``DeckDetection.verified``: the whole pattern seen, not only a ring that a small or
+border-cut look-alike could also give).
 """
 
 from __future__ import annotations
@@ -186,11 +188,17 @@ class CameraTrigger:
     Args:
         confirm_detections: Consecutive detections needed.
         min_confidence: Detections below this confidence count as misses.
+        require_verified: Unverified detections (``DeckDetection.verified`` False: too small
+            or cut by the border for the whole pattern to be checked, or failing it) count as
+            misses.
     """
 
-    def __init__(self, confirm_detections: int = 2, min_confidence: float = 0.5) -> None:
+    def __init__(
+        self, confirm_detections: int = 2, min_confidence: float = 0.5, require_verified: bool = True
+    ) -> None:
         self.confirm_detections = positive_int(confirm_detections, "confirm_detections")
         self.min_confidence = float(min_confidence)
+        self.require_verified = bool(require_verified)
         self._streak = 0
 
     def reset(self) -> None:
@@ -199,7 +207,11 @@ class CameraTrigger:
 
     def update(self, detection: DeckDetection | None) -> bool:
         """Feed the result of one *frame* (call only when a frame arrived); True when firing."""
-        if detection is None or not detection.confidence >= self.min_confidence:
+        if (
+            detection is None
+            or not detection.confidence >= self.min_confidence
+            or (self.require_verified and not detection.verified)
+        ):
             self._streak = 0
             return False
         self._streak += 1

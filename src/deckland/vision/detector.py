@@ -169,11 +169,11 @@ class DetectorParams:
     closed_needs_hole: bool = True
     verify_min_visible: float = 0.5
     verify_ring_min_px: float = 30.0
-    verify_ring_width: tuple[float, float] = (0.06, 0.28)
+    verify_ring_width: tuple[float, float] = (0.08, 0.28)
     verify_min_square_rays: float = 0.75
     verify_square_white: float = 0.8
     verify_cross_min_px: float = 5.0
-    verify_min_cross: float = 0.05
+    verify_min_cross: float = 0.12
     verify_min_crossing_dark: float = 0.9
     unverified_max_confidence: float = 0.7
 
@@ -921,6 +921,7 @@ class DeckDetector:
         downscale: int | None = None,
         block_px: int | None = None,
         stages: Collection[int] | None = None,
+        keep_failed: bool = False,
     ) -> DeckDetection | None:
         """Detect with the candidate search limited to ``roi``.
 
@@ -941,6 +942,10 @@ class DeckDetector:
             block_px: Threshold window at the search scale overriding the default (the tracker
                 sizes it from the predicted deck).
             stages: Run only these stages (the others are skipped), or None for all of them.
+            keep_failed: Also return a candidate that passes the base checks but fails the
+                verification of a part it shows (``verified`` False, confidence capped at
+                ``unverified_max_confidence``) when no candidate passes; the tracker uses it
+                to drop a lock only after a few such frames.
         """
         p = self.params
         hgt, wid = gray.shape
@@ -967,12 +972,21 @@ class DeckDetector:
             if k == 0 and small_stage:
                 seeds = cc.small_blob_windows(p.full_resolution_max_axis_px, p.max_seeds)
             if 0 in parts:
-                best = self._best(gray, cc.closed(), f, x0, y0)
+                best = self._best(gray, cc.closed(), f, x0, y0, keep_failed=keep_failed)
             if best is None and 1 in parts:
                 # Broken rings only in the low-offset passes.
-                best = self._best(gray, cc.open(border=True, broken_rings=k > 0), f, x0, y0)
+                best = self._best(
+                    gray,
+                    cc.open(border=True, broken_rings=k > 0),
+                    f,
+                    x0,
+                    y0,
+                    keep_failed=keep_failed,
+                )
             if best is None and 2 in parts:
-                best = self._best(gray, cc.inner_edges(), f, x0, y0, inner=True)
+                best = self._best(
+                    gray, cc.inner_edges(), f, x0, y0, inner=True, keep_failed=keep_failed
+                )
             if best is not None:
                 break
         # Small decks (minor axis below ~20 px): the shrunk image merges their ring with the
@@ -1021,14 +1035,18 @@ class DeckDetector:
         ox: int,
         oy: int,
         inner: bool = False,
+        keep_failed: bool = False,
     ) -> tuple[float, RotatedRect, bool] | None:
         """Refine and check candidates (search-scale, offset by ``(ox, oy)``); the best one.
 
         With ``inner`` the candidates are the ring's inner edge: the outer edge is searched
-        between 1.0 and ~1.33 times their size (rings of 10 % to 20 % of the radius).
+        between 1.0 and ~1.33 times their size (rings of 10 % to 20 % of the radius). With
+        ``keep_failed``, the best candidate that failed only the verification is returned when
+        none passes (see :meth:`detect_in_roi`).
         """
         p = self.params
         best: tuple[float, RotatedRect, bool] | None = None
+        failed: tuple[float, RotatedRect, bool] | None = None
         grow, window = (1.16, 0.15) if inner else (1.0, 0.12)
         for rect in cands[: p.max_candidates]:
             full = scale_rect(rect, float(scale)) if scale > 1 else rect
@@ -1041,10 +1059,14 @@ class DeckDetector:
             if refined is None:
                 continue
             score = pattern_score(gray, refined, p)
+            if keep_failed and score.check.failed_verification:
+                conf_f = min(score.base_confidence, p.unverified_max_confidence)
+                if conf_f >= p.min_confidence and (failed is None or conf_f > failed[0]):
+                    failed = (conf_f, refined, False)
             if score.confidence < p.min_confidence:
                 continue
             if best is None or score.confidence > best[0]:
                 best = (score.confidence, refined, score.verified)
             if score.confidence >= p.accept_confidence:
                 break  # there is one deck: stop at an unambiguous one
-        return best
+        return best if best is not None else failed

@@ -73,6 +73,16 @@ class PatternCheck(enum.Enum):
         """Whether the candidate is accepted (verified or unverified)."""
         return self in (PatternCheck.VERIFIED, PatternCheck.UNVERIFIED)
 
+    @property
+    def failed_verification(self) -> bool:
+        """Whether the base checks passed but a part of the pattern that was seen is wrong."""
+        return self in _VERIFICATION_FAILURES
+
+
+_VERIFICATION_FAILURES = frozenset(
+    {PatternCheck.THIN_RING, PatternCheck.WIDE_RING, PatternCheck.NO_SQUARE, PatternCheck.NO_CROSS}
+)
+
 
 @dataclass(frozen=True)
 class PatternScore:
@@ -98,6 +108,8 @@ class PatternScore:
         crossing_dark: (disk white - darkest value within 0.14 of the radius from the centre)
             / (disk white - ring black): ~1 when the cross's crossing is there.
         check: The outcome (:class:`PatternCheck`).
+        base_confidence: The confidence the base checks alone give (also when the
+            verification failed; 0 when a base check failed).
     """
 
     visible: float
@@ -113,6 +125,7 @@ class PatternScore:
     square_rays: float = math.nan
     crossing_dark: float = math.nan
     check: PatternCheck = PatternCheck.NOT_VISIBLE
+    base_confidence: float = 0.0
 
     @property
     def contrast(self) -> float:
@@ -147,6 +160,7 @@ _B_DISK = _band(0.3, 0.9)  # white disk with the cross
 _B_CROSS = _band(0.2, 0.6)  # where the cross arms cover a large share of each circle
 _B_CENTRE = _band(0.0, 0.06)  # the cross's crossing
 _B_SQUARE = _band(1.04, 1.18)  # the white square's band checked by the verification
+_B_ARMS = _band(0.3, 0.7)  # where every ray from near the centre crosses the arms' ends
 _B_CROSSING = _band(0.0, 0.14)  # where the crossing lies, with room for perspective's shift
 #: Radii (index range) of the ring-width measurement: the dark run from 0.96 inward to 0.5.
 _I_RING_START = int(np.flatnonzero(_RADII <= 0.96 + 1e-9)[-1])
@@ -272,9 +286,7 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
     disk_in = inside[:, _B_DISK]
     disk_rays = disk_in.sum(axis=1) >= max(3, disk_in.shape[1] // 4)
     if np.count_nonzero(disk_rays) < 3:
-        return PatternScore(
-            visible, white_out, black_ring, ring_rays, check=PatternCheck.NO_DISK
-        )
+        return PatternScore(visible, white_out, black_ring, ring_rays, check=PatternCheck.NO_DISK)
     # Per-ray white and black levels (global ones where the ray's ring is out of the image), so
     # that a shadow across the deck darkens the disk and its reference levels together.
     ray_white = np.where(vis, out_ray, white_out)[disk_rays]
@@ -344,7 +356,6 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
     # ---- verification of the parts that can be seen
     parts = visible_parts(rect, (hgt, wid), params)
     disk_level = _median(disk_max)
-    level = params.shadow_level if shadowed else 0.5
     span = max(disk_level - black_ring, 0.25 * contrast)
     ring_width = math.nan
     square_rays = math.nan
@@ -376,28 +387,49 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
             cross = max(cross, _shifted_cross(gray, rect, contrast))
         if cross < params.verify_min_cross or crossing_dark < params.verify_min_crossing_dark:
             check = PatternCheck.NO_CROSS
+    if (
+        check is PatternCheck.VERIFIED
+        and not parts.cross
+        and min(a, b) >= params.verify_cross_min_px
+    ):
+        # Cut by the border: the cross cannot be checked whole, but any 150 deg of the disk
+        # hold parts of at least one arm.
+        arms_in = inside[:, _B_ARMS].all(axis=1)
+        if np.mean(arms_in) >= 150.0 / 360.0:
+            ray_lvl = np.where(
+                vis, ring_ray + 0.5 * (out_ray - ring_ray), black_ring + 0.5 * contrast
+            )
+            arm_rays = np.count_nonzero(prof[arms_in, _B_ARMS].min(axis=1) < ray_lvl[arms_in])
+            if arm_rays == 0:
+                check = PatternCheck.NO_CROSS
     if check is PatternCheck.VERIFIED and not (parts.square and parts.cross):
         check = PatternCheck.UNVERIFIED
-    conf = 0.0
-    if check.passed:
-        t_ring = (ring_score - params.min_ring_rays) / max(1e-6, 1.0 - params.min_ring_rays)
-        t_white = 1.0 - abs(disk_white - 1.0) / params.max_white_mismatch
-        t_centre = float(np.clip(centre_dark, 0.0, 1.0))
-        t_cross = float(np.clip(cross / 0.3, 0.0, 1.0))
-        t_contrast = float(np.clip(contrast / (3.0 * params.min_contrast), 0.0, 1.0))
-        conf = (
+    t_ring = (ring_score - params.min_ring_rays) / max(1e-6, 1.0 - params.min_ring_rays)
+    t_white = 1.0 - abs(disk_white - 1.0) / params.max_white_mismatch
+    t_centre = float(np.clip(centre_dark, 0.0, 1.0))
+    t_cross = float(np.clip(cross / 0.3, 0.0, 1.0))
+    t_contrast = float(np.clip(contrast / (3.0 * params.min_contrast), 0.0, 1.0))
+    base_conf = float(
+        np.clip(
             (0.5 + 0.5 * t_ring)
             * (0.5 + 0.5 * t_white)
             * (0.6 + 0.4 * t_contrast)
             * (0.55 + 0.25 * t_cross + 0.2 * t_centre)
             * (0.7 + 0.3 * visible)  # a deck cut by the border is fitted on an arc only
-            * (0.8 if shadowed else 1.0)  # the shadow path's checks are looser
+            * (0.8 if shadowed else 1.0),  # the shadow path's checks are looser
+            0.0,
+            1.0,
         )
-        if check is PatternCheck.UNVERIFIED:
-            conf = min(conf, params.unverified_max_confidence)
+    )
+    conf = 0.0
+    if check is PatternCheck.VERIFIED:
+        conf = base_conf
+    elif check is PatternCheck.UNVERIFIED:
+        conf = min(base_conf, params.unverified_max_confidence)
     return _with(
         base,
-        confidence=float(np.clip(conf, 0.0, 1.0)),
+        confidence=conf,
+        base_confidence=base_conf,
         ring_width=ring_width,
         square_rays=square_rays,
         crossing_dark=crossing_dark,

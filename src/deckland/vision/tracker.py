@@ -17,6 +17,13 @@ runs one too, unless the window already covered a large part of the frame. A dec
 later step finds is thus found a few frames later instead of every frame costing the whole
 search.
 
+A wrong lock does not last: in its window search the tracker also takes a candidate that shows
+every part of the deck pattern but fails its verification (a shadow across the cross, or a
+look-alike; such a detection has ``verified`` False), and drops the track when that happens in
+``max_failed_frames`` consecutive frames (the full-frame search that follows accepts only
+candidates that pass). A deck too small or too cut by the border to show every part is not
+counted against the track.
+
 The five IBVS features come from :class:`deckland.vision.features.FeatureOrderer`, so their
 corner order stays continuous from frame to frame while the deck is tracked (it is reset when
 the deck is lost).
@@ -40,6 +47,7 @@ from deckland._validate import (
 from deckland.messages import DeckDetection
 from deckland.vision.detector import DeckDetector, as_gray_image
 from deckland.vision.features import Ellipse, FeatureOrderer
+from deckland.vision.pattern import visible_parts
 
 
 def search_scale(minor_px: float, downscale: int, coarse: bool = False) -> int:
@@ -139,6 +147,9 @@ class DeckTracker:
             size are refused (ValueError naming both shapes). None accepts any size; a frame
             whose size differs from the previous one's then restarts the track (the
             prediction is in the old frame's pixels).
+        max_failed_frames: The track is dropped after this many consecutive frames whose
+            window search found only a candidate failing the pattern's verification (1 drops
+            it at the first such frame).
     """
 
     def __init__(
@@ -150,7 +161,10 @@ class DeckTracker:
         large_roi_fraction: float = 0.4,
         coarse_large_decks: bool = True,
         frame_shape_px: tuple[int, int] | None = None,
+        max_failed_frames: int = 3,
     ) -> None:
+        self.max_failed_frames = positive_int(max_failed_frames, "max_failed_frames")
+        self._failed_frames = 0
         self.detector = detector if detector is not None else DeckDetector()
         self.lost_timeout_s = non_negative_float(lost_timeout_s, "lost_timeout_s")
         self.roi_margin = positive_float(roi_margin, "roi_margin")
@@ -175,6 +189,7 @@ class DeckTracker:
         self._last_t_s = None
         self._orderer.reset()
         self._stage = 0
+        self._failed_frames = 0
         self.last_mode = SearchMode.NONE
         self.last_roi = None
 
@@ -220,6 +235,15 @@ class DeckTracker:
             return None
         return (x0, y0, x1, y1), pred[1][0]
 
+    def _shows_every_part(self, det: DeckDetection, shape_px: tuple[int, int]) -> bool:
+        rect = (
+            (float(det.center_px[0]), float(det.center_px[1])),
+            (float(det.axes_px[0]), float(det.axes_px[1])),
+            float(det.angle_deg),
+        )
+        parts = visible_parts(rect, shape_px, self.detector.params)
+        return parts.square and parts.cross
+
     def update(self, image: np.ndarray, t_s: float) -> DeckDetection | None:
         """Detect the deck in a new frame.
 
@@ -253,6 +277,7 @@ class DeckTracker:
             self._history.clear()
             self._orderer.reset()
             self._stage = 0
+            self._failed_frames = 0
         self._last_t_s = t
         hgt, wid = gray.shape
         det = None
@@ -265,11 +290,26 @@ class DeckTracker:
             scale = search_scale(minor, self.detector.params.downscale, self.coarse_large_decks)
             # Threshold window about half the deck's minor axis (at the search scale).
             block = int(np.clip(0.5 * minor / scale, 11, 31))
-            det = self.detector.detect_in_roi(gray, window, t, downscale=scale, block_px=block)
+            det = self.detector.detect_in_roi(
+                gray, window, t, downscale=scale, block_px=block, keep_failed=True
+            )
             self.last_mode = SearchMode.ROI
+            if det is not None and not det.verified and self._shows_every_part(det, (hgt, wid)):
+                self._failed_frames += 1
+                if self._failed_frames >= self.max_failed_frames:
+                    # A wrong lock (or a deck that keeps failing): drop the track; the
+                    # full-frame search below accepts only candidates that pass.
+                    self._history.clear()
+                    self._orderer.reset()
+                    self._stage = 0
+                    self._failed_frames = 0
+                    det = None
+                    roi = None
+            elif det is not None:
+                self._failed_frames = 0
             area = (window[2] - window[0]) * (window[3] - window[1])
             large_roi = area >= self.large_roi_fraction * wid * hgt
-        if det is None and not large_roi:
+        if det is None and (roi is None or not large_roi):
             steps = acquisition_steps(self.detector)
             step = steps[self._stage % len(steps)]
             det = self.detector.detect_in_roi(gray, None, t, stages=(0, 1, 2, *step.extra_stages))
