@@ -1,7 +1,9 @@
 """``deckland detect PATH [--jsonl OUT] [--overlay DIR] [--track]``: find the deck in images.
 
-PATH is an image, a folder (searched recursively; a frame's sequence is its folder relative to
-PATH) or a video file (the sequence is the video's stem, frames are named ``frame%06d``). One
+PATH is an image (8- or 16-bit, grayscale or colour; a 16-bit one is scaled to 8 bits by its
+sensor's bit depth, see :func:`deckland.vision.detector.to_gray_u8`), a folder (searched
+recursively; a frame's sequence is its folder relative to PATH) or a video file (the
+sequence is the video's stem, frames are named ``frame%06d``). One
 JSON line per frame (keys :data:`deckland.eval.detector_eval.RECORD_KEYS`) goes to OUT, or to
 standard output without ``--jsonl``. ``--overlay DIR`` writes each frame with the detection drawn
 (green ellipse and the five IBVS features) under ``DIR/<sequence>/``.
@@ -20,7 +22,7 @@ from typing import TextIO
 import cv2
 import numpy as np
 
-from deckland.eval.detector_eval import detection_record
+from deckland.eval.detector_eval import detection_record, read_gray_u8
 from deckland.messages import DeckDetection
 from deckland.vision import DeckDetector, DeckTracker
 
@@ -89,10 +91,7 @@ def iter_frames(path: Path) -> Iterator[tuple[str, str, np.ndarray]]:
 
 
 def _read(f: Path) -> np.ndarray:
-    img = cv2.imread(str(f), cv2.IMREAD_GRAYSCALE)
-    if img is None:
-        raise ValueError(f"path: cannot read image {f}")
-    return np.asarray(img, dtype=np.uint8)
+    return read_gray_u8(f, "path")
 
 
 def draw_detection(gray: np.ndarray, det: DeckDetection | None) -> np.ndarray:

@@ -34,9 +34,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
+import numpy as np
 
 from deckland.messages import DeckDetection
 from deckland.vision import DeckDetector, DeckTracker
+from deckland.vision.detector import to_gray_u8
 
 GROUND_TRUTH_FILE = "ground_truth.txt"
 _HEADER = (
@@ -429,3 +431,171 @@ def guesses_from_records(
         else:
             out[key] = None
     return out
+
+
+# --------------------------------------------------------------------------------------------
+# negatives: folders of frames without the deck
+
+#: Image suffixes read from a negatives folder.
+NEGATIVE_SUFFIXES = frozenset({".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm"})
+
+
+def read_gray_u8(path: Path, name: str = "path") -> np.ndarray:
+    """Read an image file (8- or 16-bit, grayscale or colour) as 8-bit grayscale.
+
+    8-bit files are decoded as ``cv2.IMREAD_GRAYSCALE`` does; 16-bit ones are scaled by their
+    bit depth (:func:`deckland.vision.detector.to_gray_u8`).
+
+    Raises:
+        ValueError: If the file cannot be read as an image (naming ``name`` and the path).
+    """
+    img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE | cv2.IMREAD_ANYDEPTH)
+    if img is None:
+        raise ValueError(f"{name}: cannot read image {path}")
+    return to_gray_u8(img, f"{name} {path}")
+
+
+@dataclass(frozen=True)
+class NegativeFrameResult:
+    """One negative frame: where it is and what the detector said.
+
+    Attributes:
+        file: Path relative to the negatives folder (POSIX).
+        kind: Its first folder (the scene kind of ``deckland make-negatives``), or "".
+        shape: (height, width) of the frame as read, pixels.
+        detection: The detection (every one is false), or None.
+        confidence: Its confidence, or None.
+        verified: Its ``verified`` flag, or None.
+    """
+
+    file: str
+    kind: str
+    shape: tuple[int, int]
+    detection: EllipseGuess | None
+    confidence: float | None = None
+    verified: bool | None = None
+
+
+@dataclass(frozen=True)
+class NegativesResult:
+    """False positives of the detector on frames that hold no deck."""
+
+    frames: tuple[NegativeFrameResult, ...]
+
+    @property
+    def false_positives(self) -> tuple[NegativeFrameResult, ...]:
+        """The frames with a detection."""
+        return tuple(f for f in self.frames if f.detection is not None)
+
+    @property
+    def rate(self) -> float:
+        """False positives per frame (0 for an empty set)."""
+        return len(self.false_positives) / len(self.frames) if self.frames else 0.0
+
+    def per_kind(self) -> dict[str, tuple[int, int]]:
+        """Kind -> (false positives, frames)."""
+        out: dict[str, tuple[int, int]] = {}
+        for f in self.frames:
+            fp, n = out.get(f.kind, (0, 0))
+            out[f.kind] = (fp + (f.detection is not None), n + 1)
+        return dict(sorted(out.items()))
+
+    def summary(self) -> dict[str, object]:
+        """JSON-friendly figures: counts, rate, frames with a detection, confidence range."""
+        fps = self.false_positives
+        confs = [f.confidence for f in fps if f.confidence is not None]
+        return {
+            "frames": len(self.frames),
+            "false_positives": len(fps),
+            "false_positives_verified": sum(1 for f in fps if f.verified),
+            "rate": self.rate,
+            "confidence_range": [min(confs), max(confs)] if confs else None,
+            "per_kind": {
+                k: {"false_positives": a, "frames": b} for k, (a, b) in self.per_kind().items()
+            },
+            "false_positive_frames": [
+                {
+                    "file": f.file,
+                    "confidence": f.confidence,
+                    "verified": f.verified,
+                    "center_px": list(f.detection.center_px) if f.detection else None,
+                    "axes_px": list(f.detection.axes_px) if f.detection else None,
+                }
+                for f in fps
+            ],
+        }
+
+    def table(self) -> str:
+        """Fixed-width text: false positives per kind and in total, then each such frame."""
+        kinds = self.per_kind()
+        name_w = max([len("total"), *(len(k or ".") for k in kinds)])
+        head = f"{'kind':<{name_w}}  {'frames':>6} {'FP':>4} {'FP/frame':>8}"
+        rows = [head, "-" * len(head)]
+        for k, (fp, n) in kinds.items():
+            rows.append(f"{k or '.':<{name_w}}  {n:>6} {fp:>4} {fp / n if n else 0.0:>8.4f}")
+        rows.append("-" * len(head))
+        n_fp = len(self.false_positives)
+        rows.append(f"{'total':<{name_w}}  {len(self.frames):>6} {n_fp:>4} {self.rate:>8.4f}")
+        confs = [f.confidence for f in self.false_positives if f.confidence is not None]
+        if confs:
+            n_ver = sum(1 for f in self.false_positives if f.verified)
+            rows.append(
+                f"false positives: {n_fp} ({n_ver} verified), confidence {min(confs):.3f}-"
+                f"{max(confs):.3f}"
+            )
+            for f in self.false_positives:
+                rows.append(
+                    f"  {f.file}  confidence {f.confidence:.3f}"
+                    f"{'' if f.verified else ' (unverified)'}"
+                )
+        return "\n".join(rows)
+
+
+def run_on_negatives(
+    negatives_dir: Path, detector: DeckDetector | None = None, track: bool = False
+) -> NegativesResult:
+    """Run the detector (or a tracker per folder, frames in name order) on frames without a deck.
+
+    Args:
+        negatives_dir: Folder searched recursively for images (see :data:`NEGATIVE_SUFFIXES`).
+        detector: Detector to use; default parameters if None.
+        track: Use a :class:`DeckTracker` per folder (time stamps ``index / 30`` s; a frame of
+            another size restarts its track).
+
+    Raises:
+        ValueError: If the folder does not exist, holds no images, or an image is unreadable.
+    """
+    if not negatives_dir.is_dir():
+        raise ValueError(f"negatives: not a directory: {negatives_dir}")
+    files = sorted(
+        p for p in negatives_dir.rglob("*") if p.is_file() and p.suffix.lower() in NEGATIVE_SUFFIXES
+    )
+    if not files:
+        raise ValueError(f"negatives: no images under {negatives_dir}")
+    det = detector if detector is not None else DeckDetector()
+    trackers: dict[str, DeckTracker] = {}
+    counts: dict[str, int] = {}
+    out: list[NegativeFrameResult] = []
+    for f in files:
+        rel = f.relative_to(negatives_dir)
+        kind = rel.parts[0] if len(rel.parts) > 1 else ""
+        gray = read_gray_u8(f, "negatives")
+        if track:
+            folder = rel.parent.as_posix()
+            tracker = trackers.setdefault(folder, DeckTracker(det))
+            n = counts.get(folder, 0)
+            counts[folder] = n + 1
+            found = tracker.update(gray, n / 30.0)
+        else:
+            found = det.detect(gray)
+        out.append(
+            NegativeFrameResult(
+                rel.as_posix(),
+                kind,
+                (int(gray.shape[0]), int(gray.shape[1])),
+                guess_from_detection(found),
+                None if found is None else round(float(found.confidence), 4),
+                None if found is None else bool(found.verified),
+            )
+        )
+    return NegativesResult(tuple(out))

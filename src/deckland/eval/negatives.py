@@ -164,7 +164,9 @@ class _Canvas:
         cv2.fillPoly(self.value, [p], float(level))
         cv2.fillPoly(self.alpha, [p], 1.0)
 
-    def line(self, p0: tuple[float, float], p1: tuple[float, float], level: float, w: float) -> None:
+    def line(
+        self, p0: tuple[float, float], p1: tuple[float, float], level: float, w: float
+    ) -> None:
         """Straight stroke ``w`` px wide."""
         a = (round(_SS * p0[0]), round(_SS * p0[1]))
         b = (round(_SS * p1[0]), round(_SS * p1[1]))
@@ -185,7 +187,7 @@ class _Canvas:
 
 def _finish(rng: np.random.Generator, img: FloatImage) -> NDArray[np.uint8]:
     """Optical blur, sensor noise, quantisation."""
-    img = cv2.GaussianBlur(img, (0, 0), rng.uniform(0.4, 1.2))
+    img = np.asarray(cv2.GaussianBlur(img, (0, 0), rng.uniform(0.4, 1.2)), dtype=np.float32)
     img = img + rng.normal(0.0, rng.uniform(1.5, 5.0), img.shape).astype(np.float32)
     return np.clip(np.rint(img), 0, 255).astype(np.uint8)
 
@@ -193,7 +195,7 @@ def _finish(rng: np.random.Generator, img: FloatImage) -> NDArray[np.uint8]:
 def _random_homography(
     rng: np.random.Generator, w: int, h: int, strength: float
 ) -> NDArray[np.float64]:
-    """A homography of the frame onto itself moving its corners by up to ``strength`` of its size."""
+    """A homography of the frame onto itself moving its corners up to ``strength`` of its size."""
     src = np.array([[0, 0], [w, 0], [w, h], [0, h]], np.float32)
     jitter = rng.uniform(-strength, strength, (4, 2)) * np.array([w, h])
     dst = (src + jitter).astype(np.float32)
@@ -221,8 +223,13 @@ def _scene_outline(rng: np.random.Generator, shape: tuple[int, int]) -> NDArray[
         minor = major * rng.uniform(0.3, 1.0)
         level = rng.uniform(210, 250) if dark and rng.random() < 0.5 else rng.uniform(10, 60)
         cv.ellipse(
-            rng.uniform(0.2, 0.8) * w, rng.uniform(0.2, 0.8) * h, minor, major,
-            rng.uniform(0, 180), level, int(rng.integers(1, 4)),
+            rng.uniform(0.2, 0.8) * w,
+            rng.uniform(0.2, 0.8) * h,
+            minor,
+            major,
+            rng.uniform(0, 180),
+            level,
+            int(rng.integers(1, 4)),
         )
     img = cv.flush()
     for _ in range(int(rng.integers(0, 3))):  # occluders
@@ -254,7 +261,9 @@ def _scene_ring_width(rng: np.random.Generator, shape: tuple[int, int]) -> NDArr
 
 
 def _board(
-    rng: np.random.Generator, shape: tuple[int, int], draw: Callable[[_Canvas, float, float, float], None]
+    rng: np.random.Generator,
+    shape: tuple[int, int],
+    draw: Callable[[_Canvas, float, float, float], None],
 ) -> NDArray[np.uint8]:
     """A white calibration board with a grid of marks, in perspective, on a background."""
     h, w = shape
@@ -296,8 +305,14 @@ def _scene_dots(rng: np.random.Generator, shape: tuple[int, int]) -> NDArray[np.
         cv = _Canvas(_background(rng, shape, "paper"))
         for _ in range(int(rng.integers(1, 6))):
             d = rng.uniform(8, 0.5 * min(h, w))
-            cv.ellipse(rng.uniform(0.2, 0.8) * w, rng.uniform(0.2, 0.8) * h, d * rng.uniform(0.5, 1), d,
-                       rng.uniform(0, 180), level)
+            cv.ellipse(
+                rng.uniform(0.2, 0.8) * w,
+                rng.uniform(0.2, 0.8) * h,
+                d * rng.uniform(0.5, 1),
+                d,
+                rng.uniform(0, 180),
+                level,
+            )
         return _finish(rng, cv.flush())
 
     def dot(cv: _Canvas, x: float, y: float, r: float) -> None:
@@ -361,16 +376,22 @@ def _scene_manhole(rng: np.random.Generator, shape: tuple[int, int]) -> NDArray[
     t = math.radians(ang)
     if style == 0:  # concentric grooves
         for f in np.arange(0.75, 0.1, -0.15):
-            cv.ellipse(cx, cy, 2 * f * r * ratio, 2 * f * r, ang, metal + 40, max(1, round(0.03 * r)))
+            cv.ellipse(
+                cx, cy, 2 * f * r * ratio, 2 * f * r, ang, metal + 40, max(1, round(0.03 * r))
+            )
     elif style == 1:  # a grid of bars
         for f in np.linspace(-0.7, 0.7, 7):
             for vert in (False, True):
                 a = (f, -0.7) if vert else (-0.7, f)
                 b = (f, 0.7) if vert else (0.7, f)
-                pa = (cx + r * (a[0] * ratio * math.cos(t) - a[1] * math.sin(t)),
-                      cy + r * (a[0] * ratio * math.sin(t) + a[1] * math.cos(t)))
-                pb = (cx + r * (b[0] * ratio * math.cos(t) - b[1] * math.sin(t)),
-                      cy + r * (b[0] * ratio * math.sin(t) + b[1] * math.cos(t)))
+                pa = (
+                    cx + r * (a[0] * ratio * math.cos(t) - a[1] * math.sin(t)),
+                    cy + r * (a[0] * ratio * math.sin(t) + a[1] * math.cos(t)),
+                )
+                pb = (
+                    cx + r * (b[0] * ratio * math.cos(t) - b[1] * math.sin(t)),
+                    cy + r * (b[0] * ratio * math.sin(t) + b[1] * math.cos(t)),
+                )
                 cv.line(pa, pb, metal + 50, max(1.0, 0.04 * r))
     else:  # a light cover with a dark ring around (a painted utility lid)
         cv.ellipse(cx, cy, 2 * 0.8 * r * ratio, 2 * 0.8 * r, ang, rng.uniform(150, 220))
@@ -379,7 +400,15 @@ def _scene_manhole(rng: np.random.Generator, shape: tuple[int, int]) -> NDArray[
 
 def _arrow(cx: float, cy: float, s: float, phi: float) -> NDArray[np.float64]:
     shape = np.array(
-        [[-1.0, -0.12], [0.3, -0.12], [0.3, -0.35], [1.0, 0.0], [0.3, 0.35], [0.3, 0.12], [-1.0, 0.12]]
+        [
+            [-1.0, -0.12],
+            [0.3, -0.12],
+            [0.3, -0.35],
+            [1.0, 0.0],
+            [0.3, 0.35],
+            [0.3, 0.12],
+            [-1.0, 0.12],
+        ]
     )
     c, sn = math.cos(phi), math.sin(phi)
     rot = np.array([[c, -sn], [sn, c]])
@@ -403,7 +432,9 @@ def _scene_road_marking(rng: np.random.Generator, shape: tuple[int, int]) -> NDA
         if what == 0:
             cv.poly(_arrow(cx, cy, s, rng.uniform(0, 2 * math.pi)), paint)
         elif what == 1:  # painted white ring (asphalt inside)
-            cv.ellipse(cx, cy, 2 * s * ratio, 2 * s, ang, paint, max(2, round(s * rng.uniform(0.1, 0.3))))
+            cv.ellipse(
+                cx, cy, 2 * s * ratio, 2 * s, ang, paint, max(2, round(s * rng.uniform(0.1, 0.3)))
+            )
         elif what == 2:  # white disk with a dark painted outline (a roundabout centre)
             cv.ellipse(cx, cy, 2 * s * ratio, 2 * s, ang, rng.uniform(20, 50))
             cv.ellipse(cx, cy, 2 * 0.85 * s * ratio, 2 * 0.85 * s, ang, paint)
@@ -412,10 +443,14 @@ def _scene_road_marking(rng: np.random.Generator, shape: tuple[int, int]) -> NDA
     return _finish(rng, cv.flush())
 
 
-def _pattern_texture(n: int, cross: bool, square: bool, ring_frac: float, border: bool) -> FloatImage:
-    """The deck pattern seen from above on an ``n``-px texture (1.5 m deck, 1 m circle);
-    reflectance 0 (black) / 1 (white); with ``square`` false, the area outside the circle is
-    NaN (to be filled with the ground)."""
+def _pattern_texture(
+    n: int, cross: bool, square: bool, ring_frac: float, border: bool
+) -> FloatImage:
+    """The deck pattern seen from above on an ``n``-px texture (1.5 m deck, 1 m circle).
+
+    Reflectance 0 (black) / 1 (white); with ``square`` false, the area outside the circle is
+    NaN (to be filled with the ground).
+    """
     ss = 4
     m = n * ss
     c = (np.arange(m) + 0.5) / m * 1.5 - 0.75
@@ -428,7 +463,9 @@ def _pattern_texture(n: int, cross: bool, square: bool, ring_frac: float, border
     if cross:
         u, v = (x + y) / math.sqrt(2), (y - x) / math.sqrt(2)
         half_w = 0.05 * ring_frac / 0.2
-        arms = ((np.abs(u) <= 0.37) & (np.abs(v) <= half_w)) | ((np.abs(v) <= 0.37) & (np.abs(u) <= half_w))
+        arms = ((np.abs(u) <= 0.37) & (np.abs(v) <= half_w)) | (
+            (np.abs(v) <= 0.37) & (np.abs(u) <= half_w)
+        )
         out[arms] = 0.0
     lo = cv2.resize(out, (n, n), interpolation=cv2.INTER_AREA)
     if not square:
@@ -438,7 +475,11 @@ def _pattern_texture(n: int, cross: bool, square: bool, ring_frac: float, border
 
 
 def _place_texture(
-    rng: np.random.Generator, shape: tuple[int, int], tex: FloatImage, diameter_px: float, bg: FloatImage
+    rng: np.random.Generator,
+    shape: tuple[int, int],
+    tex: FloatImage,
+    diameter_px: float,
+    bg: FloatImage,
 ) -> FloatImage:
     """Warp a deck-like texture into the frame: circle of ``diameter_px``, tilt up to ~55 deg."""
     h, w = shape
@@ -468,7 +509,9 @@ def _place_texture(
 def _scene_no_cross(rng: np.random.Generator, shape: tuple[int, int]) -> NDArray[np.uint8]:
     h, w = shape
     bg = _background(rng, shape, str(rng.choice(["asphalt", "grass", "grey"])))
-    tex = _pattern_texture(300, False, True, float(rng.choice([0.2, 0.1])), bool(rng.random() < 0.6))
+    tex = _pattern_texture(
+        300, False, True, float(rng.choice([0.2, 0.1])), bool(rng.random() < 0.6)
+    )
     # Large enough for the cross to be seen: circle 50 px up to most of the frame.
     diameter = rng.uniform(50, 0.6 * min(h, w))
     return _finish(rng, _place_texture(rng, shape, tex, diameter, bg))
@@ -498,7 +541,9 @@ _SCENES: dict[NegativeKind, Callable[[np.random.Generator, tuple[int, int]], NDA
 SYNTHETIC_KINDS: tuple[NegativeKind, ...] = tuple(_SCENES)
 
 
-def _encode(rng: np.random.Generator, gray: NDArray[np.uint8], fmt: ImageFormat) -> NDArray[np.generic]:
+def _encode(
+    rng: np.random.Generator, gray: NDArray[np.uint8], fmt: ImageFormat
+) -> NDArray[np.generic]:
     if fmt is ImageFormat.GRAY8:
         return gray
     if fmt is ImageFormat.GRAY16:
@@ -510,7 +555,9 @@ def _encode(rng: np.random.Generator, gray: NDArray[np.uint8], fmt: ImageFormat)
 
 
 def synthetic_negatives(
-    seed: int = 0, per_kind: int = DEFAULT_PER_KIND, kinds: tuple[NegativeKind, ...] = SYNTHETIC_KINDS
+    seed: int = 0,
+    per_kind: int = DEFAULT_PER_KIND,
+    kinds: tuple[NegativeKind, ...] = SYNTHETIC_KINDS,
 ) -> Iterator[NegativeFrame]:
     """The synthetic scenes, ``per_kind`` of each kind, deterministic in ``seed``.
 
@@ -552,14 +599,17 @@ def mask_deck(
     mask = np.zeros((h, w), np.float32)
     (cx, cy), (aw, ah), ang = rect
     cv2.ellipse(mask, ((cx, cy), (aw * grow, ah * grow), ang), 1.0, -1)
-    mask = cv2.GaussianBlur(mask, (0, 0), 2.0)
+    mask = np.asarray(cv2.GaussianBlur(mask, (0, 0), 2.0), dtype=np.float32)
     road = _background(rng, (h, w), "asphalt")
     road += float(np.median(gray)) - float(np.mean(road))
     out = gray.astype(np.float32) * (1.0 - mask) + road * mask
-    return np.clip(np.rint(out), 0, 255).astype(np.uint8)
+    masked: NDArray[np.uint8] = np.clip(np.rint(out), 0, 255).astype(np.uint8)
+    return masked
 
 
-def real_masked_negatives(dataset_dir: Path, seed: int = 0, every: int = 1) -> Iterator[NegativeFrame]:
+def real_masked_negatives(
+    dataset_dir: Path, seed: int = 0, every: int = 1
+) -> Iterator[NegativeFrame]:
     """Dev frames with the deck masked (ellipse labels) and the frames labelled without a deck.
 
     Frames whose deck has no ellipse label (``HasTarget = 1`` with -1 values) are skipped: the
@@ -603,7 +653,7 @@ def write_negatives(frames: Iterator[NegativeFrame], out_dir: Path) -> list[Mani
         folder = out_dir / fr.kind.value
         folder.mkdir(exist_ok=True)
         path = folder / fr.name
-        if not cv2.imwrite(str(path), fr.image):
+        if not cv2.imwrite(str(path), np.asarray(fr.image)):
             raise ValueError(f"out_dir: cannot write {path}")
         img = fr.image
         fmt = (
@@ -613,11 +663,12 @@ def write_negatives(frames: Iterator[NegativeFrame], out_dir: Path) -> list[Mani
         )
         entries.append(
             ManifestEntry(
-                f"{fr.kind.value}/{fr.name}", fr.kind.value, int(img.shape[1]), int(img.shape[0]),
+                f"{fr.kind.value}/{fr.name}",
+                fr.kind.value,
+                int(img.shape[1]),
+                int(img.shape[0]),
                 fmt.value,
             )
         )
-    (out_dir / MANIFEST_FILE).write_text(
-        json.dumps([asdict(e) for e in entries], indent=1) + "\n"
-    )
+    (out_dir / MANIFEST_FILE).write_text(json.dumps([asdict(e) for e in entries], indent=1) + "\n")
     return entries

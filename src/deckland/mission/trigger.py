@@ -194,7 +194,10 @@ class CameraTrigger:
     """
 
     def __init__(
-        self, confirm_detections: int = 2, min_confidence: float = 0.5, require_verified: bool = True
+        self,
+        confirm_detections: int = 2,
+        min_confidence: float = 0.5,
+        require_verified: bool = True,
     ) -> None:
         self.confirm_detections = positive_int(confirm_detections, "confirm_detections")
         self.min_confidence = float(min_confidence)

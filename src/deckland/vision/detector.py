@@ -54,7 +54,7 @@ from deckland.messages import DeckDetection
 from deckland.vision._ellipse_math import ellipse_frame as _frame
 from deckland.vision._ellipse_math import median_1d as _median
 from deckland.vision.features import Ellipse, ellipse_features_px
-from deckland.vision.pattern import PatternScore, pattern_score
+from deckland.vision.pattern import pattern_score
 
 _LOG = logging.getLogger(__name__)
 
@@ -285,6 +285,29 @@ def as_gray_image(image: object, name: str = "image") -> GrayImage:
         gray: GrayImage = np.asarray(cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY), dtype=np.uint8)
         return gray
     return np.ascontiguousarray(image)
+
+
+def to_gray_u8(image: object, name: str = "image") -> GrayImage:
+    """A frame of any common format as 8-bit grayscale: for files and folders of images.
+
+    8-bit frames go through :func:`as_gray_image` unchanged. A 16-bit frame (grayscale, or 3 or
+    4 channels) is scaled to 8 bits by its sensor's bit depth, taken as the smallest of 8, 10,
+    12, 14 and 16 bits that holds its largest value (a 12-bit sensor's frame in a 16-bit file
+    is divided by 16, a full-range one by 256); a 4-channel frame drops its alpha channel. The
+    detector and the tracker themselves refuse 16-bit frames (the scale is a guess).
+
+    Raises:
+        TypeError: If ``image`` is not a uint8 or uint16 numpy array (naming dtype and shape).
+        ValueError: As :func:`as_gray_image`.
+    """
+    if isinstance(image, np.ndarray) and image.ndim == 3 and image.shape[2] == 4:
+        image = image[:, :, :3]
+    if isinstance(image, np.ndarray) and image.dtype == np.uint16 and image.size:
+        top = int(image.max())
+        bits = next((k for k in (8, 10, 12, 14) if top < (1 << k)), 16)
+        scaled = (image.astype(np.float32) * (255.0 / ((1 << bits) - 1))).round()
+        image = scaled.astype(np.uint8)
+    return as_gray_image(image, name)
 
 
 # --------------------------------------------------------------------------------------------
