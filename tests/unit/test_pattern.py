@@ -105,13 +105,27 @@ def test_ring_without_white_square_around_it_is_rejected() -> None:
     assert _check(img) is PatternCheck.NO_SQUARE
 
 
-def test_small_and_border_cut_decks_are_unverified_with_capped_confidence() -> None:
-    frame = render(3.0, 20.0, 10.0, (40.0, 180.0), rng=np.random.default_rng(5))  # cut
-    det = DeckDetector().detect(frame.image)
+def test_border_cut_decks_are_verified_on_their_visible_part_or_unverified() -> None:
+    """Half a deck in view shows its square, ring, disk and two cross arms: verified. A deck
+    whose centre is out of the frame shows too little: unverified, confidence capped."""
+    half = render(3.0, 20.0, 10.0, (40.0, 180.0), rng=np.random.default_rng(5))
+    det = DeckDetector().detect(half.image)
+    assert det is not None and det.verified
+    assert not visible_parts(half.outer, half.image.shape, P).cross  # not whole
+    sliver = render(3.0, 20.0, 10.0, (-25.0, 180.0), rng=np.random.default_rng(5))
+    det = DeckDetector().detect(sliver.image)
     assert det is not None and not det.verified
     assert det.confidence <= P.unverified_max_confidence
-    parts = visible_parts(frame.outer, frame.image.shape, P)
-    assert not parts.cross
+    score = pattern_score(sliver.image, sliver.outer, P)
+    assert score.check is PatternCheck.UNVERIFIED
+
+
+def test_border_cut_ring_without_arms_is_rejected() -> None:
+    """A ring without the cross, half in view: the visible half of its disk holds no arm."""
+    geo = DeckGeometry(cross_arm_width_m=1e-4)
+    frame = render(3.0, 20.0, 10.0, (40.0, 180.0), geometry=geo, rng=np.random.default_rng(5))
+    assert pattern_score(frame.image, frame.outer, P).check is PatternCheck.NO_CROSS
+    assert DeckDetector().detect(frame.image) is None
 
 
 @pytest.mark.parametrize(

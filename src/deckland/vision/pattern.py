@@ -198,10 +198,14 @@ def visible_parts(
     """
     hgt, wid = shape_px
     cx, cy, a, b, c, s = _frame(rect)
-    semi_minor = min(a, b)
     mx = cx + a * _U * c - b * _V * s
     my = cy + a * _U * s + b * _V * c
     inside = (mx >= 0) & (mx <= wid - 1) & (my >= 0) & (my <= hgt - 1)
+    return _parts(inside, min(a, b), params)
+
+
+def _parts(inside: NDArray[np.bool_], semi_minor: float, params: DetectorParams) -> VisibleParts:
+    """:func:`visible_parts` from the polar grid's inside-the-image mask."""
     square_in = float(np.mean(inside[:, _B_OUT].all(axis=1) & inside[:, _B_RING].all(axis=1)))
     cross_in = float(np.mean(inside[:, : _B_DISK.stop].all(axis=1)))
     return VisibleParts(
@@ -347,14 +351,14 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
         )
         if shadowed:
             ring_score = max(ring_rays, shadow_ring_rays)
-    base = PatternScore(
-        visible, white_out, black_ring, ring_rays, disk_white, disk_fraction, centre_dark, cross
-    )
     if not (hard_ok or shadowed):
         failed = PatternCheck.NO_RING if ring_score < params.min_ring_rays else PatternCheck.NO_DISK
-        return _with(base, check=failed)
+        return PatternScore(
+            visible, white_out, black_ring, ring_rays, disk_white, disk_fraction, centre_dark,
+            cross, check=failed,
+        )
     # ---- verification of the parts that can be seen
-    parts = visible_parts(rect, (hgt, wid), params)
+    parts = _parts(inside, min(a, b), params)
     disk_level = _median(disk_max)
     span = max(disk_level - black_ring, 0.25 * contrast)
     ring_width = math.nan
@@ -387,22 +391,24 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
             cross = max(cross, _shifted_cross(gray, rect, contrast))
         if cross < params.verify_min_cross or crossing_dark < params.verify_min_crossing_dark:
             check = PatternCheck.NO_CROSS
-    if (
-        check is PatternCheck.VERIFIED
-        and not parts.cross
-        and min(a, b) >= params.verify_cross_min_px
-    ):
+    cross_seen = parts.cross
+    small = min(a, b) < params.verify_cross_min_px
+    if check is PatternCheck.VERIFIED and not parts.cross and not small:
         # Cut by the border: the cross cannot be checked whole, but any 150 deg of the disk
-        # hold parts of at least one arm.
+        # hold a part of at least one arm (a ray from near the centre meets it), and 180 deg
+        # two arms: with two seen, the visible part of the pattern is verified.
         arms_in = inside[:, _B_ARMS].all(axis=1)
         if np.mean(arms_in) >= 150.0 / 360.0:
-            ray_lvl = np.where(
-                vis, ring_ray + 0.5 * (out_ray - ring_ray), black_ring + 0.5 * contrast
-            )
-            arm_rays = np.count_nonzero(prof[arms_in, _B_ARMS].min(axis=1) < ray_lvl[arms_in])
-            if arm_rays == 0:
+            mid = ring_ray + 0.5 * (out_ray - ring_ray)
+            arm_lvl = np.where(vis, mid, black_ring + 0.5 * contrast)
+            is_arm = np.zeros(_N_THETA, dtype=bool)
+            is_arm[arms_in] = prof[arms_in, _B_ARMS].min(axis=1) < arm_lvl[arms_in]
+            if not is_arm.any():
                 check = PatternCheck.NO_CROSS
-    if check is PatternCheck.VERIFIED and not (parts.square and parts.cross):
+            else:
+                runs = int(np.count_nonzero(is_arm & ~np.roll(is_arm, 1)))
+                cross_seen = runs >= 2
+    if check is PatternCheck.VERIFIED and not (parts.square and cross_seen):
         check = PatternCheck.UNVERIFIED
     t_ring = (ring_score - params.min_ring_rays) / max(1e-6, 1.0 - params.min_ring_rays)
     t_white = 1.0 - abs(disk_white - 1.0) / params.max_white_mismatch
@@ -426,18 +432,19 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
         conf = base_conf
     elif check is PatternCheck.UNVERIFIED:
         conf = min(base_conf, params.unverified_max_confidence)
-    return _with(
-        base,
-        confidence=conf,
-        base_confidence=base_conf,
-        ring_width=ring_width,
-        square_rays=square_rays,
-        crossing_dark=crossing_dark,
-        check=check,
+    return PatternScore(
+        visible,
+        white_out,
+        black_ring,
+        ring_rays,
+        disk_white,
+        disk_fraction,
+        centre_dark,
+        cross,
+        conf,
+        ring_width,
+        square_rays,
+        crossing_dark,
+        check,
+        base_conf,
     )
-
-
-def _with(score: PatternScore, **changes: object) -> PatternScore:
-    from dataclasses import replace
-
-    return replace(score, **changes)  # type: ignore[arg-type]
