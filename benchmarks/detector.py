@@ -62,6 +62,8 @@ def time_bad_inputs(repeats: int) -> list[tuple[str, float, str]]:
         "non-contiguous (every 2nd column of 640x1280)": np.zeros((360, 1280), np.uint8)[:, ::2],
         "over 4K (4096x2160)": np.zeros((2160, 4096), np.uint8),
         "uint16 640x360": np.zeros((360, 640), np.uint16),
+        "textured 1024x769": cv2.resize(noise, (1024, 769), interpolation=cv2.INTER_LINEAR),
+        "textured 300x300": np.ascontiguousarray(noise[:300, :300]),
     }
     det = DeckDetector()
     out = []

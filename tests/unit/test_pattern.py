@@ -259,8 +259,13 @@ def _det(verified: bool, confidence: float = 0.8) -> DeckDetection:
 
 def test_camera_trigger_needs_verified_detections() -> None:
     trig = CameraTrigger(2)
-    assert not trig.update(_det(False)) and not trig.update(_det(False))
+    assert not any(trig.update(_det(False)) for _ in range(5))  # a ring never verified
+    assert trig.update(_det(True))  # the deck, now seen whole, confirms the streak
+    trig.reset()
     assert not trig.update(_det(True)) and trig.update(_det(True))
+    trig.reset()
+    assert not trig.update(_det(True)) and not trig.update(None) and not trig.update(_det(True))
+    assert not trig.update(_det(True, confidence=0.3))  # a weak detection breaks the streak
     loose = CameraTrigger(2, require_verified=False)
     assert not loose.update(_det(False)) and loose.update(_det(False))
     assert (

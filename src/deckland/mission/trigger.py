@@ -16,9 +16,10 @@ real laser also returns single spurious short ranges (dust, a bird, multipath) a
 * readings are taken once per new laser time stamp; a stamp going backwards is ignored (by more
   than ``max_gap_s``: the laser's state restarts).
 
-The camera trigger fires after ``confirm_detections`` consecutive frames with a *verified* deck
-detection (``DeckDetection.verified``: the whole pattern seen, not only a ring that a small or
-border-cut look-alike could also give).
+The camera trigger fires after ``confirm_detections`` consecutive frames with a confident deck
+detection, the last of them *verified* (``DeckDetection.verified``: the deck pattern seen, not
+only a ring that a small or border-cut look-alike could also give); the earlier ones may be
+unverified (the deck entering the view across the image border).
 """
 
 from __future__ import annotations
@@ -183,14 +184,14 @@ class LaserDropTrigger:
 
 
 class CameraTrigger:
-    """Fires after ``confirm_detections`` consecutive frames with a confident deck detection.
+    """Fires after ``confirm_detections`` consecutive confident detections, the last verified.
 
     Args:
         confirm_detections: Consecutive detections needed.
         min_confidence: Detections below this confidence count as misses.
-        require_verified: Unverified detections (``DeckDetection.verified`` False: too small
-            or cut by the border for the whole pattern to be checked, or failing it) count as
-            misses.
+        require_verified: The confirming (last) detection must be verified
+            (``DeckDetection.verified``); unverified ones (too small or cut by the border for
+            the pattern to be checked, or failing it) extend the streak but never fire it.
     """
 
     def __init__(
@@ -210,12 +211,10 @@ class CameraTrigger:
 
     def update(self, detection: DeckDetection | None) -> bool:
         """Feed the result of one *frame* (call only when a frame arrived); True when firing."""
-        if (
-            detection is None
-            or not detection.confidence >= self.min_confidence
-            or (self.require_verified and not detection.verified)
-        ):
+        if detection is None or not detection.confidence >= self.min_confidence:
             self._streak = 0
             return False
         self._streak += 1
+        if self.require_verified and not detection.verified:
+            return False
         return self._streak >= self.confirm_detections
