@@ -174,7 +174,7 @@ class DetectorParams:
     verify_square_white: float = 0.8
     verify_cross_min_px: float = 5.0
     verify_min_cross: float = 0.12
-    verify_min_crossing_dark: float = 0.9
+    verify_min_crossing_dark: float = 0.75
     unverified_max_confidence: float = 0.7
 
     def __post_init__(self) -> None:

@@ -385,11 +385,13 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
             check = PatternCheck.NO_SQUARE
     if check is PatternCheck.VERIFIED and parts.cross:
         crossing_dark = (disk_level - float(prof[:, _B_CROSSING].min())) / span
-        if cross < params.verify_min_cross:
+        cross_v = cross
+        if cross_v < params.verify_min_cross:
             # Seen close and steep, the cross's crossing lies off the ellipse's centre (toward
-            # the near side, along the minor axis): look for the arms around shifted centres.
-            cross = max(cross, _shifted_cross(gray, rect, contrast))
-        if cross < params.verify_min_cross or crossing_dark < params.verify_min_crossing_dark:
+            # the near side, along the minor axis): look for the arms around shifted centres
+            # (for the check only: the confidence keeps the centred harmonic).
+            cross_v = max(cross_v, _shifted_cross(gray, rect, contrast))
+        if cross_v < params.verify_min_cross or crossing_dark < params.verify_min_crossing_dark:
             check = PatternCheck.NO_CROSS
     cross_seen = parts.cross
     small = min(a, b) < params.verify_cross_min_px
