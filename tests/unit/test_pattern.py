@@ -92,6 +92,25 @@ def test_each_lookalike_is_rejected_for_its_reason(draw, reason) -> None:
     assert _check(draw()) is reason
 
 
+def _spokes(img: np.ndarray, n: int, black: float = 25.0) -> np.ndarray:
+    """``n`` spokes from the centre to the ring, evenly spaced (a wheel's, not the cross)."""
+    (cx, cy), (w, _), _ = RECT
+    r = 0.8 * w / 2
+    for k in range(n):
+        a = 2.0 * math.pi * k / n + 0.3
+        p1 = (int(cx + r * math.cos(a)), int(cy + r * math.sin(a)))
+        cv2.line(img, (int(cx), int(cy)), p1, black, int(0.1 * w), cv2.LINE_AA)
+    return img
+
+
+@pytest.mark.parametrize("spokes", [3, 5, 6])
+def test_a_wheel_with_other_than_four_spokes_is_not_the_cross(spokes) -> None:
+    """The cross meets every circle of the disk in four arms; a Y or a star does not."""
+    assert _check(_spokes(_ring(_paper(), 0.2, cross=False), spokes)) is PatternCheck.NO_CROSS
+    # Four spokes are the cross's shape (a check against the arm count itself).
+    assert _check(_spokes(_ring(_paper(), 0.2, cross=False), 4)) is PatternCheck.VERIFIED
+
+
 def test_ring_without_white_square_around_it_is_rejected() -> None:
     """The cross and disk are there, but on 40 % of the rays the band just outside the ring is
     grey (asphalt where the square should be): not the deck."""

@@ -148,6 +148,31 @@ _U = _RADII[None, :] * np.cos(_THETA)[:, None]  # (theta, radius) grid, normalis
 _V = _RADII[None, :] * np.sin(_THETA)[:, None]
 
 
+def _arm_count(prof: np.ndarray, disk_level: float, black_level: float) -> int:
+    """How many dark arms cross the circles of the disk between 0.3 and 0.6 of the radius.
+
+    Args:
+        prof: Polar profile, (theta, radius) grey levels on the normalised ellipse grid.
+        disk_level: Grey level of the white disk.
+        black_level: Grey level of the black ring.
+
+    Returns:
+        The number of circular runs of angles whose mean level over the band is darker than
+        the midpoint between the black level and the disk's local white (a shadow greys part
+        of the disk).
+    """
+    ang = prof[:, _B_ARM_COUNT].mean(axis=1)
+    # The white level around each angle (a shadow greys part of the disk): the brightest
+    # within +-45 deg, which always holds disk between two arms 90 deg apart.
+    half = _N_THETA // 8
+    idx = (np.arange(_N_THETA)[:, None] + np.arange(-half, half + 1)[None, :]) % _N_THETA
+    white = np.minimum(ang[idx].max(axis=1), disk_level)
+    dark = ang < 0.5 * (white + black_level)
+    if dark.all():
+        return 0
+    return int(np.count_nonzero(dark & ~np.roll(dark, 1)))
+
+
 def _band(lo: float, hi: float) -> slice:
     idx = np.flatnonzero((_RADII >= lo - 1e-9) & (_RADII <= hi + 1e-9))
     return slice(int(idx[0]), int(idx[-1]) + 1)
@@ -160,6 +185,7 @@ _B_DISK = _band(0.3, 0.9)  # white disk with the cross
 _B_CROSS = _band(0.2, 0.6)  # where the cross arms cover a large share of each circle
 _B_CENTRE = _band(0.0, 0.06)  # the cross's crossing
 _B_SQUARE = _band(1.04, 1.18)  # the white square's band checked by the verification
+_B_ARM_COUNT = _band(0.3, 0.6)  # circles on which the four arms are counted
 _B_ARMS = _band(0.3, 0.7)  # where every ray from near the centre crosses the arms' ends
 _B_CROSSING = _band(0.0, 0.14)  # where the crossing lies, with room for perspective's shift
 #: Radii (index range) of the ring-width measurement: the dark run from 0.96 inward to 0.5.
@@ -393,6 +419,12 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
             cross_v = max(cross_v, _shifted_cross(gray, rect, contrast))
         if cross_v < params.verify_min_cross or crossing_dark < params.verify_min_crossing_dark:
             check = PatternCheck.NO_CROSS
+        elif not shadowed:
+            # Seen whole, the cross meets every circle of the disk in four arms:
+            # a three- or five-spoke wheel, a Y or a star is not the deck.
+            arms = _arm_count(prof, disk_level, black_ring)
+            if arms != 4:
+                check = PatternCheck.NO_CROSS
     cross_seen = parts.cross
     small = min(a, b) < params.verify_cross_min_px
     if check is PatternCheck.VERIFIED and not parts.cross and not small:
