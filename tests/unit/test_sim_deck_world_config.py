@@ -123,11 +123,11 @@ def test_default_config_equals_documented_toml() -> None:
 
 def test_config_values_and_overrides() -> None:
     cfg = load_sim_config(
-        REPO / "configs" / "sim_fixed_camera.toml", truck__speed_mps=8.0, wind={"direction_deg": 90}
+        REPO / "configs" / "sim_fixed_camera.toml", truck__speed_mps=7.0, wind={"direction_deg": 90}
     )
     assert cfg.gimbal.mode is GimbalMode.FIXED
     assert cfg.gimbal.fixed_pitch_rad == pytest.approx(math.pi / 4)
-    assert cfg.truck.speed_mps == 8.0
+    assert cfg.truck.speed_mps == 7.0
     assert cfg.wind.direction_rad == pytest.approx(math.pi / 2)
     assert cfg.camera.camera.fx_px == pytest.approx(342.38, abs=0.01)
     assert cfg.steps_per(cfg.control_hz) == 10

@@ -4,14 +4,17 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 from pathlib import Path
+
+import pandas as pd
 
 from deckland.commands._onboard import add_onboard_arguments, onboard_options
 from deckland.commands._progress import ProgressBar
 from deckland.eval.campaign import DaskExecutor, Executor, LocalExecutor, run_campaign
-from deckland.eval.report import campaign_summary, write_campaign_report
-from deckland.eval.scenarios import FAMILIES, family_names
+from deckland.eval.report import campaign_summary, write_campaign_report, write_speed_sweep
+from deckland.eval.scenarios import FAMILIES, family_names, family_speed_limit_kmh
 from deckland.eval.trial import Method, ScenarioTrial
 from deckland.sim.velocity_response import VelocityResponse
 
@@ -39,9 +42,78 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument(
         "--duration-s", type=float, help="simulated time limit, s (default: room for one retry)"
     )
+    speed = p.add_mutually_exclusive_group()
+    speed.add_argument(
+        "--speed-kmh", type=float,
+        help="fix the vehicle's nominal speed, km/h, for any family (no traffic profile); "
+        "at most what the family's road allows (figure 8: 26.5 km/h, highway: 108 km/h)",
+    )
+    speed.add_argument(
+        "--speeds-kmh", type=parse_speeds_kmh, metavar="V1,V2,...",
+        help="fixed speeds, km/h, cycled over the trials (trial i flies speed i mod n), for a "
+        "success-against-speed sweep in one folder, e.g. 5,10,15,20,25,30,35,40,45,50,55,60",
+    )
+    p.add_argument(
+        "--compare", type=Path, action="append", default=[], metavar="DIR",
+        help="another campaign folder (e.g. the other method's) whose results.parquet joins "
+        "this one's in the success-against-speed plot (speed_sweep.png); repeatable",
+    )
     p.add_argument("--out", type=Path, help="output folder (default runs/campaign-FAMILY-METHOD)")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     p.set_defaults(func=run)
+
+
+def parse_speeds_kmh(text: str) -> tuple[float, ...]:
+    """``--speeds-kmh``: comma-separated speeds, km/h (argparse type)."""
+    try:
+        out = tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(
+            f"--speeds-kmh: expected comma-separated numbers, got {text!r}") from exc
+    if not out:
+        raise argparse.ArgumentTypeError(f"--speeds-kmh: no speed given in {text!r}")
+    return out
+
+
+def checked_speeds_kmh(
+    family: str, speed_kmh: float | None, speeds_kmh: tuple[float, ...] | None
+) -> tuple[float, ...]:
+    """The fixed speeds of a campaign (empty: the family's own), checked against the road.
+
+    Each must be finite, >= 0 and within the family road's curve limit.
+
+    Raises:
+        ValueError: On a negative or non-finite speed, or one above the road's limit (the
+            message names the option, the speed and the limit).
+    """
+    name = "--speed-kmh" if speed_kmh is not None else "--speeds-kmh"
+    speeds = (speed_kmh,) if speed_kmh is not None else tuple(speeds_kmh or ())
+    limit = family_speed_limit_kmh(family)
+    for v in speeds:
+        if not math.isfinite(v) or v < 0.0:
+            raise ValueError(f"{name}: speeds must be finite and >= 0 km/h, got {v}")
+        if v > limit + 1e-9:
+            raise ValueError(
+                f"{name}: {v:g} km/h exceeds the {limit:.1f} km/h the {family} family's road "
+                "allows (v_max = sqrt(a_lat * R_min) at 3 m/s^2 lateral acceleration)"
+            )
+    return speeds
+
+
+def with_compared(df: pd.DataFrame, method: str, folders: list[Path]) -> pd.DataFrame:
+    """This campaign's rows joined by those of the ``--compare`` folders (for the speed plot).
+
+    Raises:
+        ValueError: If a folder holds no readable ``results.parquet`` (named).
+    """
+    frames = [df if "method" in df else df.assign(method=method)]
+    for folder in folders:
+        path = Path(folder) / "results.parquet"
+        try:
+            frames.append(pd.read_parquet(path))
+        except (OSError, ValueError) as exc:
+            raise ValueError(f"--compare: cannot read {path}: {exc}") from exc
+    return pd.concat(frames, ignore_index=True)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -54,6 +126,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--trials: must be >= 1, got {args.trials}")
     if args.seed < 0:
         raise ValueError(f"--seed: must be >= 0, got {args.seed}")
+    speeds = checked_speeds_kmh(args.family, args.speed_kmh, args.speeds_kmh)
     onboard = onboard_options(args)
     if args.duration_s is not None and not args.duration_s > 0:
         raise ValueError(f"--duration-s: must be > 0, got {args.duration_s}")
@@ -69,10 +142,13 @@ def run(args: argparse.Namespace) -> int:
     fn = ScenarioTrial(
         args.family, args.method, args.duration_s, onboard.velocity_response.value,
         onboard.compute_latency_s, onboard.compute_slowdown, onboard.compensate_latency,
+        speeds,
     )
     manifest: dict[str, object] = {
         "family": args.family, "method": args.method, "duration_s": args.duration_s
     }
+    if speeds:
+        manifest["speeds_kmh"] = list(speeds)
     # only non-default options enter the manifest (older campaign folders stay resumable)
     if onboard.velocity_response is not VelocityResponse.M100:
         manifest["velocity_response"] = onboard.velocity_response.value
@@ -88,6 +164,8 @@ def run(args: argparse.Namespace) -> int:
         f"deckland campaign: {args.family}, {args.method}, {args.trials} trials, seed {args.seed}"
     )
     report = write_campaign_report(df, out, title)
+    sweep = write_speed_sweep(with_compared(df, args.method, args.compare), out, title)
+    report.write_text(report.read_text() + "\n" + sweep.read_text())
     s = campaign_summary(df)
     t = s["time_to_land_s"]
 

@@ -8,12 +8,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 
 from deckland.commands._onboard import add_onboard_arguments, onboard_options
 from deckland.commands._progress import ProgressBar
 from deckland.eval.flight_report import write_log, write_report_png, write_video
-from deckland.eval.scenarios import sample_scenario
+from deckland.eval.scenarios import fixed_speed_overrides, sample_scenario
 from deckland.eval.stage_profile import (
     dominant_stage,
     format_stage_table,
@@ -40,7 +41,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     p.add_argument("--config", type=Path, help="simulator scenario TOML (configs/mbzirc2017.toml)")
     p.add_argument("--mission", type=Path, help="mission parameters TOML (configs/mission.toml)")
-    p.add_argument("--speed-kmh", type=float, help="vehicle speed, km/h (default 15)")
+    p.add_argument(
+        "--speed-kmh", type=float,
+        help="fix the vehicle's speed, km/h (default 15; no traffic profile); at most what the "
+        "road's curves allow (figure 8: 26.5 km/h, highway: 108 km/h)",
+    )
     p.add_argument(
         "--family",
         help="fly the scenario a campaign of this family samples for --seed (replays its trial)",
@@ -102,13 +107,18 @@ def run(args: argparse.Namespace) -> int:
     if args.family is not None:
         overrides.update(sample_scenario(args.family, args.seed).sim_overrides())
     if args.speed_kmh is not None:
-        if not 0.0 <= args.speed_kmh <= 50.0:
-            raise ValueError(f"--speed-kmh: must be in [0, 50], got {args.speed_kmh}")
-        overrides["truck__speed_mps"] = args.speed_kmh / 3.6
+        if not (math.isfinite(args.speed_kmh) and args.speed_kmh >= 0.0):
+            raise ValueError(f"--speed-kmh: must be a finite speed >= 0, got {args.speed_kmh}")
+        overrides.update(fixed_speed_overrides(args.speed_kmh))
     onboard = onboard_options(args)
     if onboard.velocity_response is not VelocityResponse.M100:
         overrides["multirotor__velocity_response"] = onboard.velocity_response
-    sim = load_sim_config(args.config, **overrides)
+    try:
+        sim = load_sim_config(args.config, **overrides)
+    except ValueError as exc:  # above the road's curve limit: name the option
+        if args.speed_kmh is not None and str(exc).startswith("truck.speed_mps:"):
+            raise ValueError(f"--speed-kmh: {exc}") from None
+        raise
     mission = load_mission_config(args.mission) if args.mission else MissionConfig()
     setup = with_onboard_options(
         build_setup(sim, mission),

@@ -222,3 +222,114 @@ def write_campaign_report(df: pd.DataFrame, out_dir: str | Path, title: str) -> 
     path = out / "report.md"
     path.write_text("\n".join(lines))
     return path
+
+
+# ---------------------------------------------------------------------------------------------
+# Success against the vehicle's speed, 5-60 km/h, per method (issue 11)
+
+#: Range of the success-against-speed sweep plot, km/h.
+SPEED_SWEEP_KMH = (5.0, 60.0)
+
+
+def trial_speed_kmh(df: pd.DataFrame) -> pd.Series:
+    """Each trial's vehicle speed, km/h.
+
+    The fixed campaign speed (``fixed_speed_kmh``) where set, else the true speed at the first
+    detection (``truck_speed_at_detection_mps``), else the nominal speed (``truck_speed_mps``);
+    NaN where none is known.
+    """
+    out = pd.Series(np.nan, index=df.index, dtype=float)
+    for col, scale in (("truck_speed_mps", 3.6), ("truck_speed_at_detection_mps", 3.6),
+                       ("fixed_speed_kmh", 1.0)):
+        if col in df:
+            v = pd.to_numeric(df[col], errors="coerce") * scale
+            out = v.where(v.notna(), out)
+    return out
+
+
+def success_by_speed(df: pd.DataFrame, bin_kmh: float = SPEED_BIN_KMH) -> pd.DataFrame:
+    """Landed fraction per method and speed bin with Wilson 95 % intervals.
+
+    Args:
+        df: Campaign results (one row per trial; ``method`` column optional: ``all``).
+        bin_kmh: Bin width, km/h; bins are centred on multiples of it.
+
+    Returns:
+        Columns ``method``, ``speed_kmh`` (bin centre), ``trials``, ``landed``, ``crashed``,
+        ``success_rate``, ``ci_low``, ``ci_high``, sorted by method and speed.
+    """
+    cols = ["method", "speed_kmh", "trials", "landed", "crashed", "success_rate", "ci_low",
+            "ci_high"]
+    if not bin_kmh > 0 or not math.isfinite(bin_kmh):
+        raise ValueError(f"bin_kmh: must be a positive number, got {bin_kmh}")
+    if df.empty:
+        return pd.DataFrame(columns=cols)
+    speed = trial_speed_kmh(df)
+    method = df["method"].astype(str) if "method" in df else pd.Series("all", index=df.index)
+    rows = []
+    frame = pd.DataFrame({"method": method, "bin": bin_kmh * np.round(speed / bin_kmh),
+                          "outcome": df["outcome"].astype(str)}).dropna(subset=["bin"])
+    for key, g in frame.groupby(["method", "bin"], sort=True):
+        m, b = key
+        centre = float(b)  # type: ignore[arg-type]
+        k, n = int((g["outcome"] == "landed").sum()), len(g)
+        lo, hi = wilson_interval(k, n)
+        rows.append([str(m), centre, n, k, int((g["outcome"] == "crashed").sum()), k / n, lo,
+                     hi])
+    return pd.DataFrame(rows, columns=cols)
+
+
+def write_speed_sweep(df: pd.DataFrame, out_dir: str | Path, title: str = "") -> Path:
+    """Plot landed fraction against vehicle speed, 5-60 km/h, one line per method.
+
+    Writes ``speed_sweep.png`` and ``speed_sweep.md`` (the table) into ``out_dir``; the data
+    are the speed bins of :func:`success_by_speed` (5 km/h, Wilson 95 % intervals).
+
+    Returns:
+        The path of ``speed_sweep.md``.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    table = success_by_speed(df)
+    lo_kmh, hi_kmh = SPEED_SWEEP_KMH
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for i, (m, g) in enumerate(table.groupby("method", sort=True)):
+        x = g["speed_kmh"].to_numpy(float) + (i - 0.5) * 0.6  # side by side, not on top
+        y = g["success_rate"].to_numpy(float)
+        err = np.clip(np.vstack([y - g["ci_low"].to_numpy(float),
+                                 g["ci_high"].to_numpy(float) - y]), 0.0, None)
+        ax.errorbar(x, y, yerr=err, fmt="o-", capsize=3, label=str(m))
+    ax.axvline(15.0, color="tab:green", ls=":", label="paper 15 km/h")
+    ax.axvline(50.0, color="tab:red", ls=":", label="Borowczyk et al. 2017: 50 km/h (GPS link)")
+    ax.set_xlim(lo_kmh - 2.5, hi_kmh + 2.5)
+    ax.set_ylim(0.0, 1.05)
+    ax.set_xlabel("vehicle speed (km/h, 5 km/h bins)")
+    ax.set_ylabel("landed fraction (95% Wilson CI)")
+    if title:
+        ax.set_title(title, fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="lower left")
+    fig.tight_layout()
+    fig.savefig(out / "speed_sweep.png", dpi=110)
+    plt.close(fig)
+    lines = [
+        "## Success against vehicle speed (5-60 km/h)",
+        "",
+        "| method | speed (km/h) | trials | landed | crashed | success | 95% CI |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in table.to_dict("records"):
+        lines.append(
+            f"| {r['method']} | {float(r['speed_kmh']):g} | {int(r['trials'])} "
+            f"| {int(r['landed'])} | {int(r['crashed'])} | {100 * float(r['success_rate']):.1f}% "
+            f"| {100 * float(r['ci_low']):.1f}-{100 * float(r['ci_high']):.1f}% |"
+        )
+    lines += ["", "![success against speed, per method](speed_sweep.png)", ""]
+    path = out / "speed_sweep.md"
+    path.write_text("\n".join(lines))
+    return path

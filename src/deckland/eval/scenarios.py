@@ -12,9 +12,20 @@ Families (ranges are uniform unless stated; ``FAMILIES`` holds the numbers):
   failures were sun reflections that hid the pattern): 15 km/h with a human driver's few-percent
   speed variation, sun anywhere 20-80 deg above the horizon, exposure 0.8-1.2, a specular glare
   in 20 % of trials, light wind (0-4 m/s steady, gusts 0-1 m/s), command latency 20-80 ms.
-* ``stress``: beyond the paper: 15-50 km/h, wind 0-8 m/s with 0.5-2.5 m/s gusts, strong glare in
-  half of the trials, exposure 0.6-1.4, latency 50-150 ms, noisier lasers and images, more
-  distractor markings, a driver varying speed by 5-10 %.
+* ``stress``: beyond the paper: 15-25 km/h on the figure 8 (its 18 m curves allow at most
+  ``sqrt(3 m/s^2 * 18 m)`` = 7.35 m/s = 26.5 km/h at the default lateral-acceleration bound;
+  the driver's speed variation is capped there), wind 0-8 m/s with 0.5-2.5 m/s gusts, strong
+  glare in half of the trials, exposure 0.6-1.4, latency 50-150 ms, noisier lasers and images,
+  more distractor markings, a driver varying speed by 5-10 %.
+* ``highway``: beyond the paper: the endless highway (:mod:`deckland.sim.highway`: straights
+  joined by 300 m curves) at 30-60 km/h in traffic (a seeded profile accelerating and braking at
+  0.5 m/s^2 between speeds drawn in 30-60 km/h; the start speed drawn there too); sun, glare,
+  wind, latency and noise as ``outdoor``; distractor markings at the outdoor density along the
+  longer road. The mission is told nothing of the vehicle's speed (no prior).
+
+A campaign can fix the vehicle's speed for any family (:func:`fixed_speed_overrides`,
+``deckland campaign --speed-kmh``); :func:`family_speed_limit_kmh` is what the family's road
+allows.
 """
 
 from __future__ import annotations
@@ -48,7 +59,21 @@ class FamilySpec:
     laser_dropout_probability: tuple[float, float]
     command_latency_s: tuple[float, float]
     distractor_count: tuple[int, int]
+    track_kind: str = "figure8"
+    traffic_accel_mps2: float = 0.0
+    traffic_speed_kmh: tuple[float, float] = (0.0, 0.0)
 
+
+#: The highway family's road and ground (equal to ``configs/highway.toml``'s ``[world]``).
+HIGHWAY_WORLD: dict[str, Any] = {
+    "world__track_kind": "highway",
+    "world__road_width_m": 7.0,
+    "world__ground_px_per_m": 30.0,
+    "world__ground_margin_m": 35.0,
+    "world__highway_curve_radius_m": 300.0,
+    "world__highway_curve_angle_rad": math.radians(12.0),
+    "world__highway_straight_m": 50.0,
+}
 
 FAMILIES: dict[str, FamilySpec] = {
     "indoor": FamilySpec(
@@ -86,8 +111,9 @@ FAMILIES: dict[str, FamilySpec] = {
         distractor_count=(20, 50),
     ),
     "stress": FamilySpec(
-        description="15-50 km/h, wind to 8 m/s with gusts, strong glare, long latency",
-        truck_speed_kmh=(15.0, 50.0),
+        description="15-25 km/h on the figure 8, wind to 8 m/s with gusts, strong glare, long "
+        "latency",
+        truck_speed_kmh=(15.0, 25.0),
         speed_variation_frac=(0.05, 0.10),
         wind_speed_mps=(0.0, 8.0),
         gust_sigma_mps=(0.5, 2.5),
@@ -101,6 +127,27 @@ FAMILIES: dict[str, FamilySpec] = {
         laser_dropout_probability=(0.02, 0.08),
         command_latency_s=(0.05, 0.15),
         distractor_count=(40, 80),
+    ),
+    "highway": FamilySpec(
+        description="endless highway (300 m curves), 30-60 km/h in traffic (+-0.5 m/s^2), "
+        "outdoor light and wind, no speed prior",
+        truck_speed_kmh=(30.0, 60.0),
+        speed_variation_frac=(0.0, 0.02),
+        wind_speed_mps=(0.0, 4.0),
+        gust_sigma_mps=(0.0, 1.0),
+        sun_elevation_deg=(20.0, 80.0),
+        ambient_fraction=(0.4, 0.7),
+        exposure=(0.8, 1.2),
+        glare_probability=0.2,
+        glare_strength=(80.0, 200.0),
+        image_noise_sigma=(1.5, 3.0),
+        laser_noise_sigma_m=(0.03, 0.06),
+        laser_dropout_probability=(0.01, 0.04),
+        command_latency_s=(0.02, 0.08),
+        distractor_count=(40, 95),
+        track_kind="highway",
+        traffic_accel_mps2=0.5,
+        traffic_speed_kmh=(30.0, 60.0),
     ),
 }
 
@@ -126,9 +173,23 @@ class Scenario:
     laser_dropout_probability: float
     command_latency_s: float
     distractor_count: int
+    track_kind: str = "figure8"
+    traffic_accel_mps2: float = 0.0
+    traffic_min_speed_mps: float = 0.0
+    traffic_max_speed_mps: float = 0.0
 
     def sim_overrides(self) -> dict[str, Any]:
         """Keyword overrides for :func:`deckland.sim.config.load_sim_config`."""
+        out = self._common_overrides()
+        if self.track_kind == "highway":
+            out.update(HIGHWAY_WORLD)
+        if self.traffic_accel_mps2 > 0.0:
+            out["truck__traffic_accel_mps2"] = self.traffic_accel_mps2
+            out["truck__traffic_min_speed_mps"] = self.traffic_min_speed_mps
+            out["truck__traffic_max_speed_mps"] = self.traffic_max_speed_mps
+        return out
+
+    def _common_overrides(self) -> dict[str, Any]:
         return {
             "truck__speed_mps": self.truck_speed_mps,
             "truck__speed_variation_frac": self.speed_variation_frac,
@@ -194,4 +255,41 @@ def sample_scenario(family: str, seed: int) -> Scenario:
         laser_dropout_probability=u(spec.laser_dropout_probability),
         command_latency_s=u(spec.command_latency_s),
         distractor_count=int(rng.integers(lo, hi + 1)),
+        track_kind=spec.track_kind,
+        traffic_accel_mps2=spec.traffic_accel_mps2,
+        traffic_min_speed_mps=spec.traffic_speed_kmh[0] / 3.6,
+        traffic_max_speed_mps=spec.traffic_speed_kmh[1] / 3.6,
     )
+
+
+def fixed_speed_overrides(speed_kmh: float) -> dict[str, Any]:
+    """Overrides that fix the vehicle's nominal speed (and switch any traffic profile off).
+
+    Raises:
+        ValueError: If the speed is not finite or negative (the message names it).
+    """
+    v = float(speed_kmh)
+    if not math.isfinite(v) or v < 0.0:
+        raise ValueError(f"speed_kmh: must be a finite speed >= 0 km/h, got {speed_kmh!r}")
+    return {"truck__speed_mps": v / 3.6, "truck__traffic_accel_mps2": 0.0}
+
+
+def family_speed_limit_kmh(family: str) -> float:
+    """The highest vehicle speed the family's road allows, km/h.
+
+    That of its tightest curve at the default lateral-acceleration bound.
+
+    Raises:
+        ValueError: If the family is unknown.
+    """
+    from deckland.sim.config import (
+        DEFAULT_MAX_LATERAL_ACCEL_MPS2,
+        curve_speed_limit_mps,
+        load_sim_config,
+    )
+
+    spec = FAMILIES.get(family)
+    if spec is None:
+        raise ValueError(f"family: unknown family {family!r} (known: {', '.join(family_names())})")
+    world = load_sim_config(**(HIGHWAY_WORLD if spec.track_kind == "highway" else {})).world
+    return 3.6 * curve_speed_limit_mps(world, DEFAULT_MAX_LATERAL_ACCEL_MPS2)

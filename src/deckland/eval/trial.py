@@ -158,6 +158,7 @@ def build_setup(
     hover_after_straight_start_m: float = 2.0,
     start_offset_m: tuple[float, float] = (-3.0, 2.0),
     lead_time_s: float = 9.0,
+    speed_prior: bool | None = None,
 ) -> TrialSetup:
     """Compose a trial from a simulator config and base mission parameters.
 
@@ -168,6 +169,9 @@ def build_setup(
         hover_after_straight_start_m: Hover point distance into the long straight, metres.
         start_offset_m: UAV start relative to the hover point (along, left of the road), metres.
         lead_time_s: Time from take-off until the truck reaches the hover point, seconds.
+        speed_prior: Whether the mission is told the vehicle's nominal speed (the paper's
+            known-speed assumption); None: told on a closed track (the figure 8), not on an
+            endless road (the highway), where the mission measures it.
 
     Returns:
         The set-up, with the truck's start and the UAV's initial pose written into ``sim``.
@@ -177,11 +181,17 @@ def build_setup(
     know = static_knowledge(sim)
     track = know.track
     hover_s = (long_straight_start_s(track) + hover_after_straight_start_m) % track.length_m
+    truck_start = hover_s - sim.truck.speed_mps * lead_time_s
+    if track.closed:
+        truck_start %= track.length_m
+    else:  # an endless road: hover as many periods down the road as the truck needs
+        periods = max(0, math.ceil(-truck_start / track.length_m))
+        hover_s += periods * track.length_m
+        truck_start += periods * track.length_m
     hover_xy, heading = track.point_at(hover_s)
     d = np.array([math.cos(heading), math.sin(heading)])
     n = np.array([-d[1], d[0]])
     start_xy = hover_xy + start_offset_m[0] * d + start_offset_m[1] * n
-    truck_start = (hover_s - sim.truck.speed_mps * lead_time_s) % track.length_m
     sim = dataclasses.replace(
         sim,
         truck=dataclasses.replace(sim.truck, start_s_m=float(truck_start)),
@@ -202,6 +212,8 @@ def build_setup(
         laser_tilt_rad=know.laser_tilt_rad,
         laser_mount_z_m=float(know.b_t_l_m[2]),
         truck_speed_prior_mps=sim.truck.speed_mps,
+        use_speed_prior=(base.use_speed_prior and track.closed) if speed_prior is None
+        else bool(speed_prior),
         max_horizontal_speed_mps=know.max_horizontal_speed_mps,
         max_vertical_speed_mps=know.max_vertical_speed_mps,
         max_yaw_rate_radps=know.max_yaw_rate_radps,
@@ -447,13 +459,23 @@ class ScenarioTrial:
     compute_latency_s: float = 0.0
     compute_slowdown: float | None = None
     compensate_latency: bool = True
+    speeds_kmh: tuple[float, ...] = ()
 
     def __call__(self, trial: int, seed: int) -> dict[str, Any]:
-        """Run one trial of the campaign."""
-        from deckland.eval.scenarios import sample_scenario
+        """Run one trial of the campaign.
+
+        With ``speeds_kmh`` the vehicle's nominal speed is fixed (no traffic profile): trial
+        ``i`` drives at ``speeds_kmh[i % len(speeds_kmh)]``; the row's ``fixed_speed_kmh``
+        records it (NaN when the family's sampled speed is flown).
+        """
+        from deckland.eval.scenarios import fixed_speed_overrides, sample_scenario
 
         scenario = sample_scenario(self.family, seed)
         overrides = scenario.sim_overrides()
+        fixed = math.nan
+        if self.speeds_kmh:
+            fixed = float(self.speeds_kmh[trial % len(self.speeds_kmh)])
+            overrides.update(fixed_speed_overrides(fixed))
         if self.velocity_response != "m100":
             overrides["multirotor__velocity_response"] = self.velocity_response
         setup = with_onboard_options(
@@ -461,4 +483,15 @@ class ScenarioTrial:
             self.compute_latency_s, self.compute_slowdown, self.compensate_latency,
         )
         run = run_trial(setup, seed, Method(self.method), duration_s=self.duration_s)
-        return {"method": self.method, **scenario.as_row(), **run.result.as_row()}
+        first = run.result.first_detection_t_s
+        return {"method": self.method, **scenario.as_row(), **run.result.as_row(),
+                "fixed_speed_kmh": fixed, "speed_prior": bool(setup.mission.use_speed_prior),
+                "truck_speed_at_detection_mps": truck_speed_at(run.sim, first)}
+
+
+def truck_speed_at(sim: SimResult, t_s: float | None) -> float:
+    """The vehicle's true speed at the control tick nearest ``t_s``, m/s (NaN without one)."""
+    if t_s is None or not sim.ticks or not math.isfinite(t_s):
+        return math.nan
+    times = np.array([tk.t_s for tk in sim.ticks])
+    return float(sim.ticks[int(np.argmin(np.abs(times - t_s)))].truck_speed_mps)

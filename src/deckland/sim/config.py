@@ -52,12 +52,29 @@ def _vec(obj: Any, name: str, n: int) -> None:
         finite_float(x, f"{obj.SECTION}.{name}[{i}]")
 
 
+class TrackKind(Enum):
+    """Which road the world holds."""
+
+    FIGURE8 = "figure8"  # the MBZIRC 2017 arena's figure 8 (closed loop)
+    HIGHWAY = "highway"  # an open road: straights joined by gentle curves (sim/highway.py)
+
+
+#: Default bound on the vehicle's lateral acceleration in curves, m/s^2 (a comfortable driver).
+DEFAULT_MAX_LATERAL_ACCEL_MPS2 = 3.0
+
+
 @dataclass(frozen=True)
 class WorldConfig:
     """Arena and road (MBZIRC 2017 Challenge 1: 90 x 60 m arena, figure-8 track).
 
     The road centreline is two circles of radius ``track_radius_m`` centred at
     ``(+-track_center_offset_m, 0)`` joined by two straights crossing at the origin.
+
+    With ``track_kind = "highway"`` the road is instead an endless highway (see
+    :mod:`deckland.sim.highway`): a pattern of four straights and four curves of radius
+    ``highway_curve_radius_m`` turning ``highway_curve_angle_rad`` each (left, right, right,
+    left), repeated along east every ``~4 * (highway_straight_m + arc)`` metres; the arena
+    fields are then unused.
     """
 
     SECTION: typing.ClassVar[str] = "world"
@@ -71,12 +88,26 @@ class WorldConfig:
     distractor_count: int = 40
     lane_lines: bool = True
     texture_seed: int = 0
+    track_kind: TrackKind = TrackKind.FIGURE8
+    highway_curve_radius_m: float = 300.0
+    highway_curve_angle_rad: float = math.radians(12.0)
+    highway_straight_m: float = 50.0
 
     def __post_init__(self) -> None:
+        if not isinstance(self.track_kind, TrackKind):
+            raise TypeError(f"world.track_kind: expected TrackKind, got {self.track_kind!r}")
         for n in ("arena_x_m", "arena_y_m", "road_width_m", "track_radius_m",
-                  "track_center_offset_m", "ground_px_per_m"):
+                  "track_center_offset_m", "ground_px_per_m", "highway_straight_m"):
             _pos(self, n)
         _nonneg(self, "ground_margin_m")
+        r = finite_float(self.highway_curve_radius_m, "world.highway_curve_radius_m")
+        if r < 300.0:
+            raise ValueError(f"world.highway_curve_radius_m: must be >= 300 m, got {r}")
+        a = finite_float(self.highway_curve_angle_rad, "world.highway_curve_angle_rad")
+        if not 0.0 < a <= math.radians(45.0):
+            raise ValueError(
+                f"world.highway_curve_angle_rad: must be in (0, 45] deg, got {math.degrees(a)}"
+            )
         if self.track_center_offset_m <= self.track_radius_m:
             raise ValueError(
                 "world.track_center_offset_m: must exceed track_radius_m for the straights to "
@@ -87,9 +118,33 @@ class WorldConfig:
         if isinstance(self.texture_seed, bool) or self.texture_seed < 0:
             raise ValueError(f"world.texture_seed: must be >= 0, got {self.texture_seed}")
         half_w = 0.5 * self.road_width_m
-        if (self.track_center_offset_m + self.track_radius_m + half_w > 0.5 * self.arena_x_m
-                or self.track_radius_m + half_w > 0.5 * self.arena_y_m):
+        fig8 = self.track_kind is TrackKind.FIGURE8
+        lobe_x = self.track_center_offset_m + self.track_radius_m + half_w
+        if fig8 and (lobe_x > 0.5 * self.arena_x_m
+                     or self.track_radius_m + half_w > 0.5 * self.arena_y_m):
             raise ValueError("world.track_radius_m: the road does not fit inside the arena")
+
+    @property
+    def min_curve_radius_m(self) -> float:
+        """Radius of the road's tightest curve, metres."""
+        if self.track_kind is TrackKind.HIGHWAY:
+            return self.highway_curve_radius_m
+        return self.track_radius_m
+
+
+def curve_speed_limit_mps(world: WorldConfig, max_lateral_accel_mps2: float) -> float:
+    """Highest speed the road's tightest curve allows: ``v_max = sqrt(a_lat * R_min)``, m/s.
+
+    Args:
+        world: The road.
+        max_lateral_accel_mps2: Bound on the vehicle's lateral acceleration, m/s^2 (> 0).
+    """
+    a = positive_float(max_lateral_accel_mps2, "truck.max_lateral_accel_mps2")
+    return math.sqrt(a * world.min_curve_radius_m)
+
+
+#: Highest configurable vehicle speed, m/s (120 km/h; a road's curves usually allow less).
+MAX_TRUCK_SPEED_MPS = 120.0 / 3.6
 
 
 @dataclass(frozen=True)
@@ -97,6 +152,14 @@ class TruckConfig:
     """The vehicle carrying the deck, following the road centreline.
 
     Body: a chassis box, a lower cab in front and the deck plate on top (highest point).
+
+    Speed: ``speed_mps`` with a driver's slow relative variation (``speed_variation_frac``),
+    never above the curve limit ``sqrt(max_lateral_accel_mps2 * R_min)`` of the road
+    (:func:`curve_speed_limit_mps`; a configured speed above it is refused by
+    :class:`SimConfig`). With ``traffic_accel_mps2 > 0`` the nominal speed follows a seeded
+    traffic profile instead: new target speeds drawn in ``[traffic_min_speed_mps,
+    traffic_max_speed_mps]`` about every ``traffic_hold_s`` seconds, reached by accelerating or
+    braking at ``traffic_accel_mps2``.
     """
 
     SECTION: typing.ClassVar[str] = "truck"
@@ -115,9 +178,26 @@ class TruckConfig:
     deck_center_x_m: float = -0.4
     deck_thickness_m: float = 0.05
     deck: DeckGeometry = field(default_factory=DeckGeometry)
+    max_lateral_accel_mps2: float = DEFAULT_MAX_LATERAL_ACCEL_MPS2
+    traffic_accel_mps2: float = 0.0
+    traffic_min_speed_mps: float = 0.0
+    traffic_max_speed_mps: float = 0.0
+    traffic_hold_s: float = 6.0
 
     def __post_init__(self) -> None:
         _nonneg(self, "speed_mps")
+        _pos(self, "max_lateral_accel_mps2")
+        _nonneg(self, "traffic_accel_mps2")
+        _nonneg(self, "traffic_min_speed_mps")
+        _nonneg(self, "traffic_max_speed_mps")
+        _pos(self, "traffic_hold_s")
+        if self.traffic_accel_mps2 > 0.0 and not (
+                self.traffic_min_speed_mps <= self.speed_mps <= self.traffic_max_speed_mps):
+            raise ValueError(
+                "truck.traffic_min_speed_mps: with traffic_accel_mps2 > 0 need "
+                "traffic_min_speed_mps <= speed_mps <= traffic_max_speed_mps, got "
+                f"{self.traffic_min_speed_mps}, {self.speed_mps}, {self.traffic_max_speed_mps}"
+            )
         _nonneg(self, "speed_variation_frac")
         _pos(self, "speed_variation_tau_s")
         _nonneg(self, "lateral_wander_m")
@@ -128,8 +208,11 @@ class TruckConfig:
             _pos(self, n)
         _nonneg(self, "chassis_bottom_m")
         _fin(self, "deck_center_x_m")
-        if self.speed_mps > 50.0 / 3.6 + 1e-9:
-            raise ValueError(f"truck.speed_mps: at most 50 km/h (13.9 m/s), got {self.speed_mps}")
+        if self.speed_mps > MAX_TRUCK_SPEED_MPS + 1e-9:
+            raise ValueError(
+                f"truck.speed_mps: at most {MAX_TRUCK_SPEED_MPS * 3.6:.0f} km/h "
+                f"({MAX_TRUCK_SPEED_MPS:.1f} m/s), got {self.speed_mps}"
+            )
         if self.chassis_bottom_m >= self.chassis_top_m:
             raise ValueError("truck.chassis_bottom_m: must be below chassis_top_m")
         if self.cab_top_m >= self.deck.height_m - self.deck_thickness_m:
@@ -405,6 +488,7 @@ class SimConfig:
     def __post_init__(self) -> None:
         _pos(self, "physics_hz")
         _pos(self, "control_hz")
+        self._check_curve_speed()
         if not 100.0 <= self.physics_hz <= 1000.0:
             raise ValueError(f"sim.physics_hz: must be in [100, 1000] Hz, got {self.physics_hz}")
         for name, rate in (
@@ -418,6 +502,23 @@ class SimConfig:
                 raise ValueError(
                     f"{name}: physics_hz / {name.split('.')[-1]} must be an integer >= 1, "
                     f"got {self.physics_hz} / {rate} = {ratio:.6g}"
+                )
+
+    def _check_curve_speed(self) -> None:
+        """Refuse a configured speed above what the road's curves allow (named, with the limit)."""
+        tr = self.truck
+        limit = curve_speed_limit_mps(self.world, tr.max_lateral_accel_mps2)
+        speeds = [("truck.speed_mps", tr.speed_mps)]
+        if tr.traffic_accel_mps2 > 0.0:
+            speeds.append(("truck.traffic_max_speed_mps", tr.traffic_max_speed_mps))
+        for name, v in speeds:
+            if v > limit + 1e-9:
+                raise ValueError(
+                    f"{name}: {v * 3.6:.1f} km/h ({v:.2f} m/s) exceeds the {limit * 3.6:.1f} km/h "
+                    f"({limit:.2f} m/s) the road's tightest curve allows: v_max = sqrt(a_lat * "
+                    f"R_min) with truck.max_lateral_accel_mps2 = {tr.max_lateral_accel_mps2:g} "
+                    f"m/s^2 and R_min = {self.world.min_curve_radius_m:g} m "
+                    f"({self.world.track_kind.value})"
                 )
 
     @property

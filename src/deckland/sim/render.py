@@ -586,8 +586,9 @@ class Renderer:
         # ground plane z = 0: texture index -> ground (x, y) -> pixel -> dst index
         H = self._T_half @ self._plane_homography(c_R_w, t, np.eye(3), np.zeros(3))
         M = H @ self._A_ground
+        border = cv2.BORDER_WRAP if self.ground.wrap else cv2.BORDER_CONSTANT
         cv2.warpPerspective(self.ground.image, M, (w, h), dst=alb, flags=cv2.INTER_LINEAR,
-                            borderMode=cv2.BORDER_CONSTANT, borderValue=self.ground.mean_value)
+                            borderMode=border, borderValue=self.ground.mean_value)
         light.fill(self._ground_light)
         # sky: pixels whose ray does not descend
         self._fill_sky(R, t)

@@ -132,16 +132,65 @@ def deck_center_w(state: TruckState, cfg: TruckConfig) -> FloatArray:
     return state.to_world(np.array([cfg.deck_center_x_m, 0.0, cfg.deck.height_m]))
 
 
+def curve_limited_speed_mps(cfg: TruckConfig, track: Track) -> float:
+    """Highest speed the track's tightest curve allows the truck, m/s.
+
+    ``v_max = sqrt(max_lateral_accel_mps2 * R_min)`` (inf on a road without curves).
+    """
+    return math.sqrt(cfg.max_lateral_accel_mps2 * track.min_radius_m)
+
+
+class TrafficProfile:
+    """A seeded traffic speed profile: hold a speed, then accelerate or brake to a new one.
+
+    Target speeds are uniform in ``[traffic_min_speed_mps, traffic_max_speed_mps]``; each is
+    held for ``U(0.5, 1.5) * traffic_hold_s`` seconds after it is reached, and reached at
+    ``+-traffic_accel_mps2``. Starts at ``speed_mps``, holding.
+
+    Args:
+        cfg: Truck parameters (``traffic_accel_mps2 > 0``).
+        rng: Random generator of the profile (its own stream).
+    """
+
+    def __init__(self, cfg: TruckConfig, rng: np.random.Generator) -> None:
+        self.cfg = cfg
+        self._rng = rng
+        self.speed_mps = cfg.speed_mps
+        self._target = cfg.speed_mps
+        self._hold_s = self._draw_hold()
+
+    def _draw_hold(self) -> float:
+        return float(self._rng.uniform(0.5, 1.5)) * self.cfg.traffic_hold_s
+
+    def step(self, dt_s: float) -> float:
+        """Advance by ``dt_s`` seconds; returns the new nominal speed, m/s."""
+        cfg = self.cfg
+        gap = self._target - self.speed_mps
+        if gap == 0.0:
+            self._hold_s -= dt_s
+            if self._hold_s <= 0.0:
+                self._target = float(self._rng.uniform(cfg.traffic_min_speed_mps,
+                                                       cfg.traffic_max_speed_mps))
+                self._hold_s = self._draw_hold()
+        else:
+            dv = cfg.traffic_accel_mps2 * dt_s
+            self.speed_mps = self._target if abs(gap) <= dv else self.speed_mps + math.copysign(
+                dv, gap)
+        return self.speed_mps
+
+
 class Truck:
     """A human-driven truck following the road centreline.
 
-    Speed varies slowly (Ornstein-Uhlenbeck, relative ``speed_variation_frac``) and the driver
+    Speed varies slowly (Ornstein-Uhlenbeck, relative ``speed_variation_frac``) about the
+    nominal speed (``speed_mps``, or a :class:`TrafficProfile` when ``traffic_accel_mps2 > 0``)
+    and never exceeds the track's curve limit (:func:`curve_limited_speed_mps`); the driver
     wanders laterally (OU, ``lateral_wander_m``).
 
     Args:
         cfg: Truck parameters.
         track: Road centreline.
-        rng: Random generator for speed and wander variation.
+        rng: Random generator for speed and wander variation (and the traffic profile).
     """
 
     def __init__(self, cfg: TruckConfig, track: Track, rng: np.random.Generator) -> None:
@@ -155,6 +204,12 @@ class Truck:
         self._lat_prev = 0.0
         self._noise = rng.standard_normal((4096, 2))
         self._k = 0
+        self.speed_limit_mps = curve_limited_speed_mps(cfg, track)
+        self._traffic: TrafficProfile | None = None
+        self._nominal_mps = cfg.speed_mps
+        if cfg.traffic_accel_mps2 > 0.0:
+            seed = int(rng.integers(0, 2**63 - 1))
+            self._traffic = TrafficProfile(cfg, np.random.default_rng(seed))
         self._state: TruckState | None = self._make_state(0.0)
 
     @property
@@ -194,13 +249,16 @@ class Truck:
         lat_rate = (cfg.lateral_wander_m * self._lat_x - lat_old) / dt_s
         # smooth the white-noise derivative (a driver does not jerk the wheel)
         self._lat_prev += 0.02 * (lat_rate - self._lat_prev)
+        if self._traffic is not None:
+            self._nominal_mps = self._traffic.step(dt_s)
         self._s += self._speed() * dt_s
         self._t += dt_s
         self._state = None
 
     def _speed(self) -> float:
         cfg = self.cfg
-        return max(0.0, cfg.speed_mps * (1.0 + cfg.speed_variation_frac * self._speed_x))
+        v = self._nominal_mps * (1.0 + cfg.speed_variation_frac * self._speed_x)
+        return min(max(0.0, v), self.speed_limit_mps)
 
 
 def ray_cast(

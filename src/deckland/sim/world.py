@@ -27,7 +27,7 @@ import deckland.frames as frames_module
 from deckland._validate import FloatArray, as_float_array, finite_float
 from deckland.frames import wrap_angle
 from deckland.sim.cache import cached_image
-from deckland.sim.config import WorldConfig
+from deckland.sim.config import TrackKind, WorldConfig
 
 
 class SegmentKind(Enum):
@@ -128,11 +128,52 @@ class Track:
         self.segments: tuple[TrackSegment, ...] = tuple(segs)
         self._starts = [sg.s0_m for sg in segs]
         self.length_m: float = s0
+        self.period_w_m: tuple[float, float] = (0.0, 0.0)
+
+    @classmethod
+    def from_segments(
+        cls, segments: tuple[TrackSegment, ...], period_w_m: tuple[float, float]
+    ) -> Track:
+        """A road made of ``segments`` (contiguous from arc length 0), repeated endlessly.
+
+        Args:
+            segments: One period of the road, ``s0_m`` increasing from 0.
+            period_w_m: (x, y) displacement of the road after one period, metres; (0, 0) for a
+                closed loop (arc length wraps), otherwise arc length grows without bound and
+                the road repeats shifted by this vector.
+        """
+        if not segments:
+            raise ValueError("segments: need at least one segment")
+        self = cls.__new__(cls)
+        arcs = [sg.radius_m for sg in segments if sg.kind is SegmentKind.ARC]
+        self.radius_m = min(arcs) if arcs else math.inf
+        self.center_offset_m = math.nan
+        self.crossing_angle_rad = math.nan
+        self.segments = tuple(segments)
+        self._starts = [sg.s0_m for sg in segments]
+        self.length_m = segments[-1].s0_m + segments[-1].length_m
+        self.period_w_m = (float(period_w_m[0]), float(period_w_m[1]))
+        return self
 
     @classmethod
     def from_config(cls, world: WorldConfig) -> Track:
-        """The track of a :class:`WorldConfig`."""
+        """The track of a :class:`WorldConfig` (the figure 8 or the highway)."""
+        if world.track_kind is TrackKind.HIGHWAY:
+            from deckland.sim.highway import highway_track
+
+            return highway_track(world)
         return cls(world.track_radius_m, world.track_center_offset_m)
+
+    @property
+    def closed(self) -> bool:
+        """Whether the road is a closed loop (arc length wraps) rather than an endless road."""
+        return self.period_w_m == (0.0, 0.0)
+
+    @property
+    def min_radius_m(self) -> float:
+        """Radius of the tightest curve, metres (inf without curves)."""
+        arcs = [sg.radius_m for sg in self.segments if sg.kind is SegmentKind.ARC]
+        return min(arcs) if arcs else math.inf
 
     def segment_at(self, s_m: float) -> tuple[TrackSegment, float]:
         """The segment containing arc length ``s_m`` (wrapped) and the offset into it."""
@@ -149,6 +190,10 @@ class Track:
         """
         seg, ds = self.segment_at(s_m)
         x, y, h = seg.point_at(ds)
+        if not self.closed:  # endless road: the k-th repetition is shifted k periods
+            k = math.floor(finite_float(s_m, "s_m") / self.length_m)
+            x += k * self.period_w_m[0]
+            y += k * self.period_w_m[1]
         return np.array([x, y]), h
 
     def curvature_at(self, s_m: float) -> float:
@@ -165,10 +210,22 @@ class Track:
     def nearest(self, position_w_m: object) -> float:
         """Arc length of the centreline point nearest to a (2,) or (3,) ENU position, metres.
 
-        At the crossing both straights are equally near; the first one found is returned.
+        At the crossing both straights are equally near; the first one found is returned. On
+        an endless road (not :attr:`closed`) the arc length is not wrapped.
         """
         p = np.asarray(position_w_m, dtype=np.float64).ravel()
         p = as_float_array(p[:2], "position_w_m", (2,))
+        if not self.closed:  # endless road: search the repetitions around the point
+            per = np.array(self.period_w_m)
+            k0 = math.floor(float(p @ per) / float(per @ per))
+            best_k = (math.inf, 0.0)
+            for k in (k0 - 1, k0, k0 + 1):
+                q = p - k * per
+                for seg in self.segments:
+                    t, d = seg.closest(float(q[0]), float(q[1]))
+                    if d < best_k[0] - 1e-12:
+                        best_k = (d, k * self.length_m + seg.s0_m + t)
+            return best_k[1]
         best = (math.inf, 0.0)
         for seg in self.segments:
             t, d = seg.closest(float(p[0]), float(p[1]))
@@ -196,6 +253,8 @@ class GroundMap:
         x_min_m: World x of the image's left edge, metres.
         y_max_m: World y of the image's top edge, metres.
         mean_value: Mean grey level (used beyond the image's border).
+        wrap: Whether the image tiles the plane (an endless road's ground repeats with its
+            period; the renderer then wraps instead of filling with ``mean_value``).
     """
 
     image: np.ndarray
@@ -203,6 +262,7 @@ class GroundMap:
     x_min_m: float
     y_max_m: float
     mean_value: int
+    wrap: bool = False
 
     def texture_px_to_world_m(self) -> FloatArray:
         """(3, 3) affine map from pixel indices ``(col, row, 1)`` (centres) to ``(x, y, 1)``."""
@@ -254,6 +314,10 @@ def build_ground(world: WorldConfig) -> GroundMap:
     fire on: painted white rings and discs of various sizes, arcs, straight lines, arrows and
     dark tyre-mark arcs (as on the real test grounds in ``../shared/data/mbzirc_deck``).
     """
+    if world.track_kind is TrackKind.HIGHWAY:
+        from deckland.sim.highway import build_highway_ground
+
+        return build_highway_ground(world)
     return _build_ground_cached(world)
 
 
@@ -322,7 +386,35 @@ def _build_ground_cached(world: WorldConfig) -> GroundMap:
     rng = np.random.default_rng(np.random.SeedSequence([world.texture_seed, 2017, 1]))
     # distractors
     hx, hy = 0.5 * world.arena_x_m, 0.5 * world.arena_y_m
-    for _ in range(world.distractor_count):
+    draw_distractors(img, gm, line, rng, world.distractor_count, (-hx, hx, -hy, hy))
+    img.setflags(write=False)
+    return GroundMap(img, ppm, gm.x_min_m, gm.y_max_m, int(np.mean(img[::16, ::16])))
+
+
+def draw_distractors(
+    img: np.ndarray,
+    gm: GroundMap,
+    line: FloatArray,
+    rng: np.random.Generator,
+    count: int,
+    bounds_w_m: tuple[float, float, float, float],
+) -> None:
+    """Paint ``count`` markings a circle detector may fire on into the ground image (in place).
+
+    Painted rings and discs of various sizes, arcs, straight lines, arrows and dark tyre-mark
+    arcs; 60 % near the road (within 8 m of a centreline sample), the rest uniform in
+    ``bounds_w_m = (x_min, x_max, y_min, y_max)``, metres.
+
+    Args:
+        img: (rows, cols) uint8 ground albedo, drawn into.
+        gm: The map of ``img`` to the world plane.
+        line: (N, 3) centreline samples ``(x, y, heading)``.
+        rng: Random generator of the layout.
+        count: Number of markings.
+        bounds_w_m: Where the markings off the road may lie, metres.
+    """
+    ppm = gm.px_per_m
+    for _ in range(count):
         kind = rng.integers(0, 6)
         if rng.random() < 0.6:  # near the road, where the camera looks
             k = int(rng.integers(0, line.shape[0]))
@@ -330,7 +422,8 @@ def _build_ground_cached(world: WorldConfig) -> GroundMap:
             cx = line[k, 0] - math.sin(line[k, 2]) * off
             cy = line[k, 1] + math.cos(line[k, 2]) * off
         else:
-            cx, cy = rng.uniform(-hx, hx), rng.uniform(-hy, hy)
+            cx = rng.uniform(bounds_w_m[0], bounds_w_m[1])
+            cy = rng.uniform(bounds_w_m[2], bounds_w_m[3])
         c_px = gm.world_to_px(np.array([[cx, cy]]))[0]
         val = int(rng.uniform(190, 225))
         lw = rng.uniform(0.08, 0.18) * ppm
@@ -370,5 +463,3 @@ def _build_ground_cached(world: WorldConfig) -> GroundMap:
                         (round(rad * 16), round(rad * 16 * rng.uniform(0.6, 1.0))),
                         rng.uniform(0, 180), a0, a0 + rng.uniform(90, 300),
                         int(rng.uniform(55, 80)), max(1, round(0.2 * ppm)), cv2.LINE_AA, 4)
-    img.setflags(write=False)
-    return GroundMap(img, ppm, gm.x_min_m, gm.y_max_m, int(np.mean(img[::16, ::16])))
