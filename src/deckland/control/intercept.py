@@ -1,0 +1,276 @@
+"""Intercept guidance within the vehicle's limits: pure functions of the relative motion.
+
+The UAV closes on a deck moving at (estimated) velocity ``v_t`` and must arrive *with* the
+deck's velocity (a rendezvous, not a hit): the time-optimal law for a double integrator with
+bounded acceleration ``a`` is bang-bang, whose feedback form commands the closing speed
+``sqrt(2 a d)`` at distance ``d`` (brake at ``a`` and arrive at rest relative to the deck). Here
+that closing speed is added to the deck's velocity along the line of sight, capped so that the
+commanded ground speed stays within ``max_speed_mps`` (:func:`closing_speed_limit_mps`), and
+made linear (gain ``k``) close in so the law is smooth at the deck.
+
+Also: the straight constant-speed intercept time (:func:`intercept_time_s`), true proportional
+navigation (:func:`pn_acceleration_w`), the deck's motion on a constant-turn path
+(:func:`predict_constant_turn`, for a feed-forward that follows curves), the gap at which a
+moving start matches speed as the vehicle arrives (:func:`moving_start_gap_m`), and whether a
+target can be landed on at all (:func:`intercept_feasibility`: the vehicle faster than the UAV
+can fly is not). Frames: 2-D horizontal ENU vectors (``_w``), metres, m/s, m/s^2.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import Enum
+
+import numpy as np
+
+from deckland._validate import FloatArray, as_float_array, positive_float
+
+__all__ = [
+    "Feasibility",
+    "InterceptLimits",
+    "closing_speed_limit_mps",
+    "curve_feed_forward_w",
+    "intercept_feasibility",
+    "intercept_time_s",
+    "moving_start_gap_m",
+    "pn_acceleration_w",
+    "predict_constant_turn",
+    "rendezvous_velocity_w",
+]
+
+#: Standard gravity, m/s^2.
+G_MPS2 = 9.80665
+
+
+@dataclass(frozen=True)
+class InterceptLimits:
+    """What the intercept may ask of the vehicle (defaults: DJI M100 class).
+
+    Attributes:
+        max_speed_mps: Horizontal speed limit, m/s (M100: 17).
+        max_tilt_rad: Tilt limit, radians (M100: 35 deg): horizontal acceleration up to
+            ``g tan(max_tilt_rad)`` (6.9 m/s^2 at 35 deg).
+        accel_fraction: Fraction of that acceleration the plan uses (the rest is margin for
+            wind, drag and the velocity loop's lag), in (0, 1].
+        speed_margin_mps: A deck faster than ``max_speed_mps - speed_margin_mps`` cannot be
+            caught and matched with margin: not attempted.
+        close_gain_per_s: Linear closing gain near the deck (the law is
+            ``min(sqrt(2 a d), close_gain_per_s * d)``), 1/s.
+    """
+
+    max_speed_mps: float = 17.0
+    max_tilt_rad: float = math.radians(35.0)
+    accel_fraction: float = 0.6
+    speed_margin_mps: float = 1.0
+    close_gain_per_s: float = 1.2
+
+    def __post_init__(self) -> None:
+        positive_float(self.max_speed_mps, "max_speed_mps")
+        t = positive_float(self.max_tilt_rad, "max_tilt_rad")
+        if not t < math.radians(80.0):
+            raise ValueError(f"max_tilt_rad: must be in (0, 80) deg, got {math.degrees(t)}")
+        f = positive_float(self.accel_fraction, "accel_fraction")
+        if f > 1.0:
+            raise ValueError(f"accel_fraction: must be in (0, 1], got {f}")
+        if not 0.0 <= self.speed_margin_mps < self.max_speed_mps:
+            raise ValueError(
+                f"speed_margin_mps: must be in [0, max_speed_mps), got {self.speed_margin_mps}"
+            )
+        positive_float(self.close_gain_per_s, "close_gain_per_s")
+
+    @property
+    def max_accel_mps2(self) -> float:
+        """Horizontal acceleration the plan uses, m/s^2: ``fraction * g * tan(tilt)``."""
+        return self.accel_fraction * G_MPS2 * math.tan(self.max_tilt_rad)
+
+
+class Feasibility(Enum):
+    """Whether an intercept is attempted."""
+
+    FEASIBLE = "feasible"
+    TARGET_TOO_FAST = "target_too_fast"  # the deck is faster than the UAV can fly with margin
+    NO_ESTIMATE = "no_estimate"  # the deck's velocity is not finite
+
+
+def _vec2(v: object, name: str) -> FloatArray:
+    return as_float_array(np.asarray(v, dtype=np.float64).ravel(), name, (2,))
+
+
+def intercept_feasibility(target_velocity_w_mps: object, limits: InterceptLimits) -> Feasibility:
+    """Whether the UAV can catch the deck and match its velocity within its limits.
+
+    Args:
+        target_velocity_w_mps: (2,) deck velocity, m/s (non-finite: no estimate).
+        limits: Vehicle limits.
+    """
+    v = np.asarray(target_velocity_w_mps, dtype=np.float64).ravel()
+    if v.shape != (2,) or not np.all(np.isfinite(v)):
+        return Feasibility.NO_ESTIMATE
+    if float(np.hypot(*v)) > limits.max_speed_mps - limits.speed_margin_mps:
+        return Feasibility.TARGET_TOO_FAST
+    return Feasibility.FEASIBLE
+
+
+def closing_speed_limit_mps(
+    target_velocity_w_mps: object, direction_w: object, max_speed_mps: float
+) -> float:
+    """Largest ``c >= 0`` with ``|v_t + c u| <= max_speed_mps``, m/s (0 if there is none).
+
+    Args:
+        target_velocity_w_mps: (2,) deck velocity ``v_t``, m/s.
+        direction_w: (2,) direction ``u`` of the closing velocity (normalised here).
+        max_speed_mps: Ground speed limit, m/s.
+    """
+    v = _vec2(target_velocity_w_mps, "target_velocity_w_mps")
+    u = _vec2(direction_w, "direction_w")
+    n = float(np.hypot(*u))
+    if n < 1e-12:
+        return 0.0
+    u = u / n
+    b = float(v @ u)
+    disc = b * b - float(v @ v) + max_speed_mps * max_speed_mps
+    if disc < 0.0:
+        return 0.0
+    return max(0.0, -b + math.sqrt(disc))
+
+
+def rendezvous_velocity_w(
+    rel_w_m: object, target_velocity_w_mps: object, limits: InterceptLimits
+) -> FloatArray:
+    """(2,) velocity to command to reach the deck with its velocity, in minimum time.
+
+    ``v_t + c(d) u`` with ``u`` the line of sight, ``d`` the distance and
+    ``c(d) = min(sqrt(2 a d), k d, c_max)``: the closing speed from which braking at ``a``
+    stops exactly at the deck (bang-bang feedback), linear close in, and no more than the speed
+    limit leaves (:func:`closing_speed_limit_mps`). The result's norm never exceeds
+    ``max(|v_t|, max_speed_mps)``; call :func:`intercept_feasibility` first.
+
+    Args:
+        rel_w_m: (2,) aim point (deck) minus UAV, ENU metres.
+        target_velocity_w_mps: (2,) deck velocity, m/s.
+        limits: Vehicle limits.
+    """
+    rel = _vec2(rel_w_m, "rel_w_m")
+    v_t = _vec2(target_velocity_w_mps, "target_velocity_w_mps")
+    d = float(np.hypot(*rel))
+    if d < 1e-9:
+        return v_t.copy()
+    u = rel / d
+    c = min(math.sqrt(2.0 * limits.max_accel_mps2 * d), limits.close_gain_per_s * d,
+            closing_speed_limit_mps(v_t, u, limits.max_speed_mps))
+    out: FloatArray = v_t + c * u
+    return out
+
+
+def intercept_time_s(
+    rel_w_m: object, target_velocity_w_mps: object, speed_mps: float
+) -> float | None:
+    """Earliest time a pursuer flying straight at ``speed_mps`` meets the deck, seconds.
+
+    The smallest ``T > 0`` with ``|r + v_t T| = speed_mps * T`` (constant velocities), or None if
+    the deck cannot be reached (it is as fast or faster and not coming closer).
+
+    Args:
+        rel_w_m: (2,) deck minus pursuer, ENU metres.
+        target_velocity_w_mps: (2,) deck velocity, m/s.
+        speed_mps: Pursuer's speed, m/s (> 0).
+    """
+    r = _vec2(rel_w_m, "rel_w_m")
+    v = _vec2(target_velocity_w_mps, "target_velocity_w_mps")
+    s = positive_float(speed_mps, "speed_mps")
+    a = float(v @ v) - s * s
+    b = 2.0 * float(r @ v)
+    c = float(r @ r)
+    if c < 1e-18:
+        return 0.0
+    if abs(a) < 1e-12:
+        return -c / b if b < 0.0 else None
+    disc = b * b - 4.0 * a * c
+    if disc < 0.0:
+        return None
+    sq = math.sqrt(disc)
+    roots = [t for t in ((-b - sq) / (2.0 * a), (-b + sq) / (2.0 * a)) if t > 0.0]
+    return min(roots) if roots else None
+
+
+def pn_acceleration_w(
+    rel_w_m: object, rel_velocity_w_mps: object, navigation_constant: float = 3.0
+) -> FloatArray:
+    """(2,) true proportional-navigation acceleration, m/s^2.
+
+    ``a = N * V_c * lambda_dot`` perpendicular to the line of sight, with the line-of-sight rate
+    ``lambda_dot = (r x v_r) / |r|^2`` and the closing speed ``V_c = -(r . v_r) / |r|``; zero on
+    a collision course (constant bearing).
+
+    Args:
+        rel_w_m: (2,) target minus pursuer, metres.
+        rel_velocity_w_mps: (2,) target velocity minus pursuer velocity, m/s.
+        navigation_constant: ``N`` (3-5 typical).
+    """
+    r = _vec2(rel_w_m, "rel_w_m")
+    vr = _vec2(rel_velocity_w_mps, "rel_velocity_w_mps")
+    n = positive_float(navigation_constant, "navigation_constant")
+    d2 = float(r @ r)
+    if d2 < 1e-12:
+        return np.zeros(2)
+    d = math.sqrt(d2)
+    los_rate = (r[0] * vr[1] - r[1] * vr[0]) / d2
+    closing = -float(r @ vr) / d
+    perp = np.array([-r[1], r[0]]) / d
+    out: FloatArray = n * closing * los_rate * perp
+    return out
+
+
+def predict_constant_turn(
+    position_w_m: object, velocity_w_mps: object, yaw_rate_radps: float, dt_s: float
+) -> tuple[FloatArray, FloatArray]:
+    """The deck ``dt_s`` later on a constant-speed, constant-turn-rate path.
+
+    Args:
+        position_w_m: (2,) position now, metres.
+        velocity_w_mps: (2,) velocity now, m/s.
+        yaw_rate_radps: Turn rate (positive counter-clockwise), rad/s.
+        dt_s: Prediction horizon, seconds (may be negative).
+
+    Returns:
+        ``(position_w_m, velocity_w_mps)``, each (2,).
+    """
+    p = _vec2(position_w_m, "position_w_m")
+    v = _vec2(velocity_w_mps, "velocity_w_mps")
+    w, t = float(yaw_rate_radps), float(dt_s)
+    if not (math.isfinite(w) and math.isfinite(t)):
+        raise ValueError(f"yaw_rate_radps, dt_s: must be finite, got {yaw_rate_radps}, {dt_s}")
+    th = w * t
+    c, s = math.cos(th), math.sin(th)
+    v_new = np.array([c * v[0] - s * v[1], s * v[0] + c * v[1]])
+    if abs(th) < 1e-9:
+        return p + v * t, v_new
+    # integral of R(w tau) v over [0, t] = (1/w) [[s, c - 1], [1 - c, s]] v
+    dp = np.array([s * v[0] - (1.0 - c) * v[1], (1.0 - c) * v[0] + s * v[1]]) / w
+    return p + dp, v_new
+
+
+def curve_feed_forward_w(
+    velocity_w_mps: object, yaw_rate_radps: float, lead_s: float
+) -> FloatArray:
+    """(2,) the deck's velocity ``lead_s`` ahead on its turn (feed-forward through curves).
+
+    A vehicle whose velocity loop lags by ``lead_s`` follows a turning deck only if it is
+    commanded the velocity the deck will have then: ``R(yaw_rate * lead_s) v``.
+    """
+    return predict_constant_turn(np.zeros(2), velocity_w_mps, yaw_rate_radps, lead_s)[1]
+
+
+def moving_start_gap_m(target_speed_mps: float, accel_mps2: float) -> float:
+    """Distance behind the UAV at which the deck must be when the UAV starts from rest.
+
+    Accelerating at ``a`` the UAV reaches the deck's speed ``V`` after ``V / a`` seconds and
+    ``V^2 / (2a)`` metres, while the deck covers ``V^2 / a``: they meet at equal speed when the
+    deck started ``V^2 / (2a)`` behind.
+    """
+    v = float(target_speed_mps)
+    if not math.isfinite(v) or v < 0.0:
+        raise ValueError(f"target_speed_mps: must be finite and >= 0, got {target_speed_mps}")
+    a = positive_float(accel_mps2, "accel_mps2")
+    return v * v / (2.0 * a)
