@@ -466,7 +466,7 @@ def test_height_bias_of_odometry_is_removed_with_the_lidar_over_the_road() -> No
     assert tel is not None
     # Not over the deck: the height above the deck plane comes from the corrected odometry.
     assert tel.height_above_deck_m == pytest.approx(4.2 - 1.5, abs=1e-6)
-    assert rig.mc._alt_bias_m == pytest.approx(0.8, abs=1e-6)
+    assert rig.mc.belief.altitude_bias_m == pytest.approx(0.8, abs=1e-6)
     # A passing vehicle (a sudden 2.6 m shorter range) does not move the estimate.
     rig.tick(ranges=np.array([1.5, 6.0, 6.0]), n=2)
-    assert rig.mc._alt_bias_m == pytest.approx(0.8, abs=1e-6)
+    assert rig.mc.belief.altitude_bias_m == pytest.approx(0.8, abs=1e-6)

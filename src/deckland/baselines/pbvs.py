@@ -21,13 +21,14 @@ import numpy as np
 from deckland._validate import FloatArray, non_negative_float, positive_float
 from deckland.baselines.circle_pose import circle_center_from_ellipse
 from deckland.camera import PinholeCamera
+from deckland.control import guidance
 from deckland.control.deck_geometry import CameraPose
-from deckland.control.mux import CommandCandidates
 from deckland.control.tracker import heading_from_world
 from deckland.frames import wrap_angle
-from deckland.messages import DeckDetection, Odometry
+from deckland.messages import DeckDetection
+from deckland.mission.belief import Belief
 from deckland.mission.config import MissionConfig
-from deckland.mission.controller import DeckTrackerLike, MissionController, MissionState
+from deckland.mission.controller import DeckTrackerLike, MissionController
 
 __all__ = ["PbvsConfig", "PbvsMissionController"]
 
@@ -93,16 +94,17 @@ class PbvsMissionController(MissionController):
         self._deck_height_est_m = float(pose.w_t_c_m[2] - deck_w[2])
         return deck_w
 
-    def _pbvs_command(self, odom: Odometry | None, h_deck: float) -> FloatArray:
+    def _servo_command(self, b: Belief) -> FloatArray:
         """``[vx, vy, vz, yaw_rate]`` in the heading frame: follow, descend when aligned."""
-        ff = self._feed_forward()
-        rel = self._deck_relative_w(odom)
-        if odom is None or rel is None:
+        ff = guidance.feed_forward(b)
+        rel = b.deck_relative_w_m
+        if b.odometry is None or rel is None:
             return ff
         g = self.pbvs
-        yaw = self._yaw(odom)
+        yaw = b.yaw_rad
         v_w = np.zeros(3)
-        v_w[:2] = self.estimator.velocity_w_mps + g.position_gain_per_s * rel
+        v_w[:2] = b.deck_velocity_w_mps + g.position_gain_per_s * rel
+        h_deck = b.height_above_deck_m
         height = h_deck if math.isfinite(h_deck) else self._deck_height_est_m
         if math.isfinite(height):
             aligned = float(np.hypot(*rel)) < g.align_radius_m + g.align_radius_slope * height
@@ -112,8 +114,3 @@ class PbvsMissionController(MissionController):
         out[:3] = heading_from_world(v_w, yaw)
         out[3] = g.yaw_gain_per_s * wrap_angle(self.config.road_direction_rad - yaw)
         return out
-
-    def _candidates(self, odom: Odometry | None, h_deck: float, clock: float) -> CommandCandidates:
-        if self.state is MissionState.SERVO:
-            return CommandCandidates(ibvs=self._pbvs_command(odom, h_deck))
-        return super()._candidates(odom, h_deck, clock)

@@ -27,6 +27,7 @@ from deckland._validate import (
 )
 from deckland.control.estimator import EstimatorConfig
 from deckland.control.gimbal import GimbalPitchController
+from deckland.control.guidance import GuidanceParams
 from deckland.control.limits import VehicleLimits
 from deckland.control.response import VelocityResponseModel
 from deckland.control.tracker import TrackerGains
@@ -398,6 +399,23 @@ class MissionConfig:
             cross_track_gain_per_s=self.cross_track_gain_per_s,
             vertical_gain_per_s=self.vertical_gain_per_s,
             yaw_gain_per_s=self.yaw_gain_per_s,
+        )
+
+    def guidance_params(self) -> GuidanceParams:
+        """Parameters of the per-state guidance laws (:mod:`deckland.control.guidance`)."""
+        return GuidanceParams(
+            hover_point_w_m=(float(self.hover_point_w_m[0]), float(self.hover_point_w_m[1])),
+            hover_height_m=self.hover_height_m,
+            road_direction_rad=self.road_direction_rad,
+            gains=self.tracker_gains(),
+            catch_up_speed_margin_mps=self.catch_up_speed_margin_mps,
+            catch_up_gain_per_s=self.catch_up_gain_per_s,
+            catch_up_standoff_m=self.catch_up_standoff_m,
+            abort_climb_mps=self.abort_climb_mps,
+            blind_position_gain_per_s=self.blind_position_gain_per_s,
+            blind_descent_mps=self.blind_descent_mps,
+            touchdown_descent_mps=self.touchdown_descent_mps,
+            descent_cone_slope=self.descent_cone_slope,
         )
 
     # --- TOML --------------------------------------------------------------------------------

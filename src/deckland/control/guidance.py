@@ -1,0 +1,324 @@
+"""Guidance per mission state: the belief in, a raw command candidate out (pure functions).
+
+Each law reads what the mission believes (:class:`GuidanceBelief`: the UAV's corrected
+odometry, the deck's predicted position and velocity, the servo features propagated to the
+tick) and returns a raw ``[vx, vy, vz, yaw_rate]`` command in the heading frame H (m/s, rad/s),
+not yet shaped or saturated (the mission passes it through the response precompensation and
+:class:`deckland.control.limits.CommandLimiter`). ``control`` does not know the mission's
+states: the mission picks the law of its state.
+
+Laws (Keipour et al., Sensors 2022, Sections 3.2-3.5):
+
+* :func:`goto_hover_command`: fly to the hover point, yaw along the road (also holding there
+  while waiting, and after FAILED).
+* :func:`catch_up_command`: along the road toward a point behind the predicted deck.
+* :func:`abort_command`: climb in place.
+* :func:`ibvs_servo_command` with :func:`descent_guard`: IBVS + the deck's velocity fed forward.
+* :func:`blind_final_command`: the deck's velocity, steering toward its predicted centre,
+  descending.
+* :func:`touchdown_command`: the deck's velocity, descending fast.
+* :func:`gimbal_pitch_at_deck_rad`: the gimbal pitch that looks at the predicted deck.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from deckland._validate import FloatArray
+from deckland.control.estimator import feed_forward_heading
+from deckland.control.ibvs import IbvsController
+from deckland.control.tracker import (
+    TrackerGains,
+    goto_velocity_w,
+    heading_from_world,
+    line_velocity_w,
+    track_command,
+)
+from deckland.frames import camera_from_body
+
+__all__ = [
+    "GuidanceBelief",
+    "GuidanceParams",
+    "ServoFeatures",
+    "abort_command",
+    "blind_final_command",
+    "catch_up_command",
+    "deck_within",
+    "descent_guard",
+    "feed_forward",
+    "gimbal_pitch_at_deck_rad",
+    "goto_hover_command",
+    "ibvs_servo_command",
+    "touchdown_command",
+]
+
+
+@dataclass(frozen=True)
+class ServoFeatures:
+    """The newest detection's servo features, in the camera they are expressed in.
+
+    Attributes:
+        s: (5, 2) normalized features of the detection's frame (ellipse centre + 4 corners).
+        h_R_c: (3, 3) orientation of their camera in the heading frame H.
+        s_now: (5, 2) ``s`` propagated from the frame's exposure to the tick's time, or ``s``
+            itself without latency compensation.
+    """
+
+    s: FloatArray
+    h_R_c: FloatArray
+    s_now: FloatArray
+
+
+class GuidanceBelief(Protocol):
+    """What the guidance laws read of the mission's belief (all in ENU unless named H)."""
+
+    @property
+    def position_w_m(self) -> FloatArray | None:
+        """(3,) UAV position (height corrected by the lidar), metres; None without odometry."""
+        ...
+
+    @property
+    def yaw_rad(self) -> float:
+        """UAV yaw corrected by the compass bias (the last known one), radians."""
+        ...
+
+    @property
+    def deck_velocity_w_mps(self) -> FloatArray:
+        """(2,) estimated deck velocity, m/s (the prior before any detection)."""
+        ...
+
+    @property
+    def deck_relative_w_m(self) -> FloatArray | None:
+        """(2,) predicted deck centre minus the UAV's position, metres; None if unknown."""
+        ...
+
+    @property
+    def deck_relative_lagged_w_m(self) -> FloatArray | None:
+        """(2,) the same predicted after the vehicle's extra response lag; None if unknown."""
+        ...
+
+    @property
+    def height_above_deck_m(self) -> float:
+        """Body height above the deck, metres (NaN if unknown)."""
+        ...
+
+    @property
+    def servo_features(self) -> ServoFeatures | None:
+        """Fresh servo features (None if none, or older than the hold time)."""
+        ...
+
+
+@dataclass(frozen=True)
+class GuidanceParams:
+    """Static parameters of the guidance laws (built by ``MissionConfig.guidance_params``).
+
+    Attributes:
+        hover_point_w_m: (2,) ENU point of the road to hover over, metres.
+        hover_height_m: Hover height, ENU z, metres.
+        road_direction_rad: The vehicle's direction of travel (ENU yaw), radians.
+        gains: Path-tracker gains.
+        catch_up_speed_margin_mps: Catch-up speed above the deck's, m/s.
+        catch_up_gain_per_s: Catch-up gain on the position error, 1/s.
+        catch_up_standoff_m: Catch-up aim point behind the deck, metres.
+        abort_climb_mps: Climb speed of an abort, m/s.
+        blind_position_gain_per_s: Blind final's gain toward the predicted deck, 1/s.
+        blind_descent_mps: Blind final's descent speed, m/s.
+        touchdown_descent_mps: Touchdown's descent speed, m/s.
+        descent_cone_slope: Descent cone: the deck within ``0.3 m + slope * height``.
+    """
+
+    hover_point_w_m: tuple[float, float]
+    hover_height_m: float
+    road_direction_rad: float
+    gains: TrackerGains
+    catch_up_speed_margin_mps: float
+    catch_up_gain_per_s: float
+    catch_up_standoff_m: float
+    abort_climb_mps: float
+    blind_position_gain_per_s: float
+    blind_descent_mps: float
+    touchdown_descent_mps: float
+    descent_cone_slope: float
+
+    @property
+    def hover_w_m(self) -> FloatArray:
+        """(3,) the hover point with its height, ENU metres."""
+        return np.array([self.hover_point_w_m[0], self.hover_point_w_m[1], self.hover_height_m])
+
+    @property
+    def road_w(self) -> FloatArray:
+        """(2,) unit vector of the road direction, ENU."""
+        return np.array([math.cos(self.road_direction_rad), math.sin(self.road_direction_rad)])
+
+
+def feed_forward(belief: GuidanceBelief) -> FloatArray:
+    """(4,) the deck's estimated velocity in the heading frame ``[vx, vy, 0, 0]``, m/s."""
+    return feed_forward_heading(belief.deck_velocity_w_mps, belief.yaw_rad)
+
+
+def deck_within(rel_w_m: FloatArray | None, height_m: float, slope: float) -> bool:
+    """Whether the deck is within ``0.3 m + slope * height`` horizontally.
+
+    Args:
+        rel_w_m: (2,) deck minus UAV, ENU metres, or None if unknown.
+        height_m: Height above the deck, metres (NaN if unknown).
+        slope: Growth of the radius per metre of height.
+
+    Returns:
+        True when the distance or the height is unknown (the check only ever delays).
+    """
+    if rel_w_m is None or not math.isfinite(height_m):
+        return True
+    return float(np.hypot(*rel_w_m)) <= 0.3 + slope * max(height_m, 0.0)
+
+
+def goto_hover_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray | None:
+    """Fly to the hover point, yaw along the road (None without odometry: the mux hovers)."""
+    p = belief.position_w_m
+    if p is None:
+        return None
+    v_w = goto_velocity_w(p, params.hover_w_m, params.gains)
+    return track_command(v_w, belief.yaw_rad, params.road_direction_rad, params.gains)
+
+
+def abort_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray | None:
+    """Climb at ``abort_climb_mps`` in place (None without odometry)."""
+    if belief.position_w_m is None:
+        return None
+    v_w = np.array([0.0, 0.0, params.abort_climb_mps])
+    return track_command(v_w, belief.yaw_rad, params.road_direction_rad, params.gains)
+
+
+def catch_up_velocity_w(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray | None:
+    """(3,) ENU velocity toward a point ``catch_up_standoff_m`` behind the predicted deck.
+
+    The velocity is the deck's plus a proportional correction; the along-road speed is capped
+    at the deck's speed + ``catch_up_speed_margin_mps`` (and never backwards), the height held
+    at the hover height. Without any deck position: straight along the road at the capped
+    speed (Hoffmann line through the hover point). None without odometry.
+    """
+    p = belief.position_w_m
+    if p is None:
+        return None
+    v_deck = belief.deck_velocity_w_mps
+    speed_cap = float(np.hypot(*v_deck)) + params.catch_up_speed_margin_mps
+    rel = belief.deck_relative_w_m
+    if rel is None:
+        return line_velocity_w(
+            p, params.hover_w_m, params.road_direction_rad, speed_cap, params.hover_height_m,
+            params.gains,
+        )
+    d = params.road_w
+    n = np.array([-d[1], d[0]])
+    aim = rel - params.catch_up_standoff_m * d
+    v = v_deck + params.catch_up_gain_per_s * aim
+    along = min(max(float(v @ d), 0.0), speed_cap)
+    across = float(np.clip(v @ n, -speed_cap, speed_cap))
+    out = np.zeros(3)
+    out[:2] = along * d + across * n
+    out[2] = params.gains.vertical_gain_per_s * (params.hover_height_m - float(p[2]))
+    return out
+
+
+def catch_up_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray | None:
+    """(4,) :func:`catch_up_velocity_w` in H, yaw along the road (None without odometry)."""
+    v_w = catch_up_velocity_w(belief, params)
+    if v_w is None:
+        return None
+    return track_command(v_w, belief.yaw_rad, params.road_direction_rad, params.gains)
+
+
+def descent_guard(
+    command_h: FloatArray, belief: GuidanceBelief, params: GuidanceParams
+) -> FloatArray:
+    """No descent while the deck is estimated outside the descent cone.
+
+    The cone is judged on the relative position predicted after the vehicle's extra response
+    lag (:attr:`GuidanceBelief.deck_relative_lagged_w_m`).
+    """
+    if command_h[2] >= 0.0 or deck_within(
+        belief.deck_relative_lagged_w_m, belief.height_above_deck_m, params.descent_cone_slope
+    ):
+        return command_h
+    out = command_h.copy()
+    out[2] = 0.0
+    return out
+
+
+def ibvs_servo_command(
+    belief: GuidanceBelief, params: GuidanceParams, ibvs: IbvsController, b_t_c_m: FloatArray
+) -> FloatArray:
+    """IBVS on fresh features + the deck's velocity fed forward, within the descent cone.
+
+    Without fresh features (or if IBVS rejects them) the UAV keeps the deck's velocity at
+    constant height.
+
+    Args:
+        belief: The mission's belief.
+        params: Guidance parameters.
+        ibvs: The IBVS law (constant ``L(s*, Z*)``).
+        b_t_c_m: (3,) camera optical centre in the body frame FLU, metres.
+    """
+    ff = feed_forward(belief)
+    servo = belief.servo_features
+    if servo is None:
+        v = ff
+    else:
+        c_R_b, c_t_b_m = camera_from_body(servo.h_R_c, b_t_c_m)
+        try:
+            v = ibvs.command(servo.s_now, c_R_b, c_t_b_m, ff)
+        except ValueError:
+            v = ff
+    return descent_guard(v, belief, params)
+
+
+def blind_correction_h(belief: GuidanceBelief, gain_per_s: float) -> FloatArray:
+    """(4,) horizontal correction toward the predicted deck centre, heading frame, m/s."""
+    out = np.zeros(4)
+    rel = belief.deck_relative_w_m
+    if belief.position_w_m is None or rel is None:
+        return out
+    corr_w = np.array([*(gain_per_s * rel), 0.0])
+    out[:3] = heading_from_world(corr_w, belief.yaw_rad)
+    return out
+
+
+def blind_final_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray:
+    """The deck's velocity + a correction toward its predicted centre, descending.
+
+    The deck-velocity estimator keeps predicting the deck's position from its last detections
+    (constant velocity); steering toward that prediction keeps the blind final over the deck
+    instead of only matching the vehicle's velocity.
+    """
+    out = feed_forward(belief) + blind_correction_h(belief, params.blind_position_gain_per_s)
+    out[2] -= params.blind_descent_mps
+    return out
+
+
+def touchdown_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray:
+    """The deck's velocity, descending at ``touchdown_descent_mps``."""
+    out: FloatArray = feed_forward(belief) + np.array(
+        [0.0, 0.0, -params.touchdown_descent_mps, 0.0]
+    )
+    return out
+
+
+def gimbal_pitch_at_deck_rad(
+    belief: GuidanceBelief, b_t_c_m: FloatArray, deck_plane_z_w_m: float
+) -> float | None:
+    """Gimbal pitch (optical axis below the horizon) that looks at the predicted deck, radians.
+
+    In the heading frame's x-z plane; None when the deck or the UAV's position is unknown.
+    """
+    rel = belief.deck_relative_w_m
+    p = belief.position_w_m
+    if rel is None or p is None:
+        return None
+    yaw = belief.yaw_rad
+    ahead = math.cos(yaw) * rel[0] + math.sin(yaw) * rel[1]
+    cam_z = float(p[2]) + float(b_t_c_m[2]) - deck_plane_z_w_m
+    return math.atan2(max(cam_z, 0.1), ahead - float(b_t_c_m[0]))

@@ -1,0 +1,709 @@
+"""The mission's belief: observations in, one estimate of the UAV and the deck out.
+
+:class:`MissionBelief` is the mission's only state estimator (as ArduPilot keeps
+``AC_PrecLand``'s estimator apart from the land mode). Per tick, :meth:`MissionBelief.observe`
+
+* conditions the sensors: the time stamp (a non-finite or backward stamp does not advance the
+  mission clock; a forward jump advances it by at most ``max_dt_s``), the odometry (missing,
+  stale, non-finite or absurd messages are dropped), the laser ranges (NaN = no return);
+* corrects the odometry: the height bias is learnt from the down lidar over the road
+  (:meth:`MissionBelief.altitude_bias_m`), the compass bias from the course flown
+  (:class:`deckland.control.heading.HeadingBiasEstimator`);
+* runs the deck detector on an arriving frame (at a reduced rate while searching), pairs the
+  detection with its own frame's gimbal angles, measures the deck's position from it
+  (back-projection onto the deck plane, or an injected measurement) and feeds the deck's
+  constant-velocity Kalman filter (:class:`deckland.control.estimator.DeckVelocityEstimator`);
+* counts the down lidar's consecutive new readings at the landing height / beyond the abort
+  range;
+
+and returns a frozen :class:`Belief`: the deck's predicted position, velocity and relative
+position (also after the vehicle's response lag), the height above the deck, the servo
+features propagated to the tick (:class:`deckland.mission.compensation.LatencyCompensator`),
+and how long the deck has been lost. The mode logic may ask it to forget the deck track, to seed
+it from a laser trigger, or to restart the detection streak; :meth:`MissionBelief.estimate` then
+gives the updated estimate.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from deckland._validate import FloatArray
+from deckland.camera import PinholeCamera
+from deckland.control.deck_geometry import (
+    CameraPose,
+    back_project_to_plane,
+    camera_pose_world,
+    rotate_ellipse,
+)
+from deckland.control.estimator import DeckVelocityEstimator
+from deckland.control.guidance import ServoFeatures
+from deckland.control.heading import HeadingBiasConfig, HeadingBiasEstimator
+from deckland.control.response import relative_after_lag
+from deckland.frames import body_R_camera
+from deckland.messages import DeckDetection, GimbalAngles, Observation, Odometry
+from deckland.mission.compensation import LatencyCompensator
+from deckland.mission.config import MissionConfig
+from deckland.mission.landing_pose import features_from_ellipse
+from deckland.mission.trigger import LaserTriggerEvent
+
+__all__ = [
+    "Belief",
+    "DeckMeasurement",
+    "DeckTrackerLike",
+    "MissionBelief",
+    "plane_deck_position_w",
+    "valid_gimbal",
+    "valid_odometry",
+]
+
+_LOG = logging.getLogger(__name__)
+
+#: Height-bias filter of :meth:`MissionBelief._correct_altitude`: innovation gate (m),
+#: smallest gain, and readings needed before the correction is applied.
+_ALT_BIAS_GATE_M = 1.0
+_ALT_BIAS_ALPHA = 0.02
+_ALT_BIAS_MIN_READINGS = 10
+
+#: A detector result older than this no longer vouches for the deck being in view, s.
+_MAX_RESULT_WAIT_S = 0.5
+
+#: Odometry beyond these magnitudes is treated as corrupted (missing).
+_MAX_POSITION_M = 1e6
+_MAX_SPEED_MPS = 1e3
+
+#: Measures the deck centre in ENU from a detection and the camera's pose (None: not measurable).
+DeckMeasurement = Callable[[DeckDetection, CameraPose], "FloatArray | None"]
+
+
+@runtime_checkable
+class DeckTrackerLike(Protocol):
+    """What the mission needs from the deck detector/tracker (vision.DeckTracker satisfies it)."""
+
+    def update(self, image: np.ndarray, t_s: float) -> DeckDetection | None:
+        """Detect the deck in one image exposed at ``t_s``."""
+        ...
+
+    def reset(self) -> None:
+        """Forget the track."""
+        ...
+
+
+def valid_odometry(odom: Odometry | None, t_s: float, timeout_s: float) -> Odometry | None:
+    """``odom`` if it is well formed, finite, plausible and not older than ``timeout_s``."""
+    if odom is None:
+        return None
+    try:
+        p = np.asarray(odom.position_w_m, dtype=np.float64)
+        v = np.asarray(odom.velocity_w_mps, dtype=np.float64)
+        angles = (float(odom.roll_rad), float(odom.pitch_rad), float(odom.yaw_rad))
+        ot = float(odom.t_s)
+    except (TypeError, ValueError):
+        return None
+    if p.shape != (3,) or v.shape != (3,):
+        return None
+    if not (np.all(np.isfinite(p)) and np.all(np.isfinite(v)) and all(map(math.isfinite, angles))):
+        return None
+    if np.max(np.abs(p)) > _MAX_POSITION_M or np.max(np.abs(v)) > _MAX_SPEED_MPS:
+        return None  # physically absurd: a corrupted message
+    if not math.isfinite(ot) or (math.isfinite(t_s) and t_s - ot > timeout_s):
+        return None
+    return odom
+
+
+def finite_t(t: object) -> float:
+    """A time stamp as a float (NaN if it is not a number)."""
+    try:
+        return float(t)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def valid_gimbal(g: GimbalAngles | None) -> GimbalAngles | None:
+    """``g`` if its three angles are finite numbers, else None."""
+    if g is None:
+        return None
+    try:
+        vals = (float(g.roll_rad), float(g.pitch_rad), float(g.yaw_rad))
+    except (TypeError, ValueError):
+        return None
+    return g if all(map(math.isfinite, vals)) else None
+
+
+def sanitized_ranges(obs: Observation) -> FloatArray:
+    """(3,) laser ranges of ``obs`` (down, left, right), metres; NaN for no or invalid return."""
+    try:
+        r = np.asarray(obs.laser_ranges_m, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        return np.full(3, np.nan)
+    if r.shape != (3,):
+        return np.full(3, np.nan)
+    return np.where(np.isfinite(r) & (r > 0.0), r, np.nan)
+
+
+def down_height_m(ranges: FloatArray, odom: Odometry | None) -> float:
+    """Vertical distance below the down lidar (body -z), metres; NaN without a return."""
+    r = float(ranges[0])
+    if not math.isfinite(r):
+        return math.nan
+    if odom is None:
+        return r
+    return r * math.cos(float(odom.roll_rad)) * math.cos(float(odom.pitch_rad))
+
+
+def plane_deck_position_w(
+    camera: PinholeCamera, det: DeckDetection, pose: CameraPose, deck_plane_z_w_m: float
+) -> FloatArray | None:
+    """The deck centre in ENU: the ray through the ellipse centre meets the deck plane.
+
+    Args:
+        camera: The camera's intrinsics.
+        det: The detection (camera-model pixels).
+        pose: The camera's pose in ENU when its frame was exposed.
+        deck_plane_z_w_m: ENU z of the deck's surface (the known deck height), metres.
+
+    Returns:
+        (3,) the deck centre, ENU metres, or None if the ray misses the plane.
+    """
+    return back_project_to_plane(camera, det.center_px, pose, deck_plane_z_w_m)
+
+
+@dataclass(frozen=True)
+class Belief:
+    """The mission's estimate at one tick (frames: ENU unless named; H = heading frame).
+
+    Attributes:
+        t_s: Observation time, seconds (NaN if the stamp was not a number).
+        clock_s: Mission clock, seconds.
+        odometry: Valid odometry, height corrected by the lidar (None if missing or stale).
+        yaw_rad: UAV yaw corrected by the compass bias (the last known one), radians.
+        ranges_m: (3,) laser ranges (down, left, right), metres, NaN = no return.
+        laser_t_s: Time stamp of the ranges, seconds (NaN if none).
+        down_m: Vertical distance below the down lidar, metres (NaN without a return).
+        lidar_over_deck: Whether the down lidar sees something well above the road.
+        height_above_deck_m: Body height above the deck (lidar over the deck, else odometry;
+            NaN if unknown), metres.
+        detection: This tick's accepted deck detection (camera-model pixels), or None.
+        detection_s: (5, 2) its normalized features, or None.
+        detection_gimbal: The gimbal angles of its frame, or None.
+        frame_arrived: Whether a detector result arrived this tick (found or not).
+        detection_streak: Consecutive frames with an accepted detection.
+        lost_s: Time the deck has been lost, s (0 while the newest recent result found it).
+        since_detection_s: Mission time since the last accepted detection, s (inf if none).
+        deck_velocity_w_mps: (2,) estimated deck velocity, m/s (the prior before detections).
+        deck_updates: Detections fused into the deck estimate since its last reset.
+        deck_relative_w_m: (2,) predicted deck centre minus the UAV, metres (None if unknown).
+        deck_relative_lagged_w_m: (2,) the same after the vehicle's extra response lag
+            (``velocity_response_tau_s - guidance_response_tau_s``), the last command held.
+        servo: The newest servo features (None before any detection).
+        servo_fresh: Whether they are at most ``feature_hold_s`` old.
+        landing_streak: Consecutive new down-lidar readings at the landing height over the deck.
+        far_streak: Consecutive new down-lidar readings beyond ``touchdown_abort_range_m``.
+        heading_bias_rad: Estimated compass bias (reported minus true yaw), radians.
+    """
+
+    t_s: float
+    clock_s: float
+    odometry: Odometry | None
+    yaw_rad: float
+    ranges_m: FloatArray
+    laser_t_s: float
+    down_m: float
+    lidar_over_deck: bool
+    height_above_deck_m: float
+    detection: DeckDetection | None
+    detection_s: FloatArray | None
+    detection_gimbal: GimbalAngles | None
+    frame_arrived: bool
+    detection_streak: int
+    lost_s: float
+    since_detection_s: float
+    deck_velocity_w_mps: FloatArray
+    deck_updates: int
+    deck_relative_w_m: FloatArray | None
+    deck_relative_lagged_w_m: FloatArray | None
+    servo: ServoFeatures | None
+    servo_fresh: bool
+    landing_streak: int
+    far_streak: int
+    heading_bias_rad: float
+
+    @property
+    def position_w_m(self) -> FloatArray | None:
+        """(3,) corrected UAV position, metres (None without odometry)."""
+        if self.odometry is None:
+            return None
+        return np.asarray(self.odometry.position_w_m, dtype=np.float64)
+
+    @property
+    def velocity_w_mps(self) -> FloatArray | None:
+        """(3,) UAV velocity, m/s (None without odometry)."""
+        if self.odometry is None:
+            return None
+        return np.asarray(self.odometry.velocity_w_mps, dtype=np.float64)
+
+    @property
+    def servo_features(self) -> ServoFeatures | None:
+        """The servo features if fresh, else None (what IBVS may servo on)."""
+        return self.servo if self.servo_fresh else None
+
+    @property
+    def deck_offset_m(self) -> float:
+        """Predicted horizontal distance from the UAV to the deck centre, metres (0 if unknown).
+
+        Unknown counts as 0 so that missing estimates never block anything by themselves.
+        """
+        rel = self.deck_relative_w_m
+        return 0.0 if rel is None else float(np.hypot(*rel))
+
+
+class MissionBelief:
+    """The mission's state estimator (see the module docstring).
+
+    Args:
+        config: Mission parameters.
+        camera: The camera's intrinsics.
+        b_t_c_m: (3,) camera optical centre in the body frame FLU, metres.
+        tracker: The deck detector/tracker (called once per arriving frame).
+        measure_deck: The deck centre in ENU from a detection and the camera's pose
+            (default: the ray through the ellipse centre meets the deck plane).
+    """
+
+    def __init__(
+        self,
+        config: MissionConfig,
+        camera: PinholeCamera,
+        b_t_c_m: FloatArray,
+        tracker: DeckTrackerLike,
+        measure_deck: DeckMeasurement | None = None,
+    ) -> None:
+        self.config = config
+        self.camera = camera
+        self.b_t_c_m = b_t_c_m
+        self.tracker = tracker
+        self.measure_deck: DeckMeasurement = measure_deck or self._plane_deck_position_w
+        self.latency = LatencyCompensator(b_t_c_m)
+        self.estimator = DeckVelocityEstimator(config.estimator_config())
+        self.heading_bias = HeadingBiasEstimator(
+            HeadingBiasConfig(response_tau_s=config.velocity_response_tau_s)
+        )
+        self.response_model = config.response_model()
+        self._ideal_camera = dataclasses.replace(camera, distortion=(0.0, 0.0, 0.0, 0.0, 0.0))
+        self._h_R_virtual = body_R_camera(
+            0.0, config.landing_gimbal_pitch_rad + config.gimbal_mount_pitch_offset_rad, 0.0
+        )
+        self._lag_horizon_s = max(
+            config.velocity_response_tau_s - config.guidance_response_tau_s, 0.0
+        )
+        self._clear()
+
+    def reset(self) -> None:
+        """Forget everything (tracker, deck track, biases, histories)."""
+        try:
+            self.tracker.reset()
+        except Exception:  # a faulty tracker must not stop the mission
+            _LOG.exception("tracker.reset() failed")
+        self._clear()
+
+    def _clear(self) -> None:
+        self.estimator.reset()
+        self.heading_bias.reset()
+        self.latency.reset()
+        self._clock_s = 0.0
+        self._alt_bias_m = 0.0
+        self._alt_bias_n = 0
+        self._idle_frames = 0
+        self._last_t_s: float | None = None
+        self._last_det_clock_s = -math.inf
+        self._result_clock_s = -math.inf
+        self._result_detected = False
+        self._last_detection: DeckDetection | None = None
+        self._servo: tuple[FloatArray, FloatArray] | None = None
+        self._det_streak = 0
+        self._last_yaw_rad = self.config.road_direction_rad
+        self._lidar_t_s: float | None = None
+        self._last_cmd_h: FloatArray = np.zeros(4)
+        self._landing_streak = 0
+        self._far_streak = 0
+        # this tick's conditioned inputs
+        self._t_s = math.nan
+        self._odom: Odometry | None = None
+        self._ranges: FloatArray = np.full(3, np.nan)
+        self._laser_t_s = math.nan
+        self._down_m = math.nan
+        self._h_deck = math.nan
+        self._detection: DeckDetection | None = None
+        self._detection_s: FloatArray | None = None
+        self._detection_gimbal: GimbalAngles | None = None
+        self._frame_arrived = False
+
+    # --- read-outs --------------------------------------------------------------------------
+
+    @property
+    def clock_s(self) -> float:
+        """Mission clock (monotonic, advanced by the clamped observation time steps), s."""
+        return self._clock_s
+
+    @property
+    def altitude_bias_m(self) -> float:
+        """Learnt odometry height bias (odometry minus lidar height over the road), metres."""
+        return self._alt_bias_m
+
+    # --- the tick ---------------------------------------------------------------------------
+
+    def observe(
+        self, obs: Observation, *, over_road: bool, searching: bool, tracking_deck: bool
+    ) -> Belief:
+        """Condition one tick's observation and update the estimate.
+
+        Args:
+            obs: Sensor data of this tick.
+            over_road: The UAV hovers over the road (the down lidar's height learns the
+                odometry's height bias).
+            searching: Only watching for the vehicle (the detector runs at a reduced rate).
+            tracking_deck: Detections feed the deck estimate.
+
+        Returns:
+            The estimate after this observation.
+        """
+        try:
+            t_s = float(obs.t_s)
+        except (TypeError, ValueError):
+            t_s = math.nan
+        dt_s = 0.0
+        if math.isfinite(t_s):
+            if self._last_t_s is not None:
+                dt_s = min(max(t_s - self._last_t_s, 0.0), self.config.max_dt_s)
+                self._clock_s += dt_s
+            self._last_t_s = t_s
+        self._t_s = t_s
+        odom = valid_odometry(obs.odometry, t_s, self.config.odometry_timeout_s)
+        ranges = sanitized_ranges(obs)
+        if odom is not None:
+            odom = self._correct_altitude(odom, ranges, over_road)
+            if self.config.estimate_heading_bias:
+                self.heading_bias.update(
+                    self._last_cmd_h[:2], odom.velocity_w_mps, float(odom.yaw_rad), dt_s
+                )
+            self._last_yaw_rad = self._yaw(odom)
+            self.latency.record_odometry(
+                float(odom.t_s), odom.position_w_m, odom.velocity_w_mps, self._last_yaw_rad
+            )
+        if obs.frame is not None:
+            self.latency.record_frame(finite_t(obs.frame.t_s), valid_gimbal(obs.frame.gimbal))
+        self._odom = odom
+        self._ranges = ranges
+        self._laser_t_s = finite_t(obs.laser_t_s)
+        self._down_m = down_height_m(ranges, odom)
+        self._detect(obs, odom, searching, tracking_deck)
+        self._h_deck = self._height_above_deck_m(odom, self._down_m)
+        self._update_lidar_streaks(odom, self._down_m)
+        return self.estimate()
+
+    def estimate(self) -> Belief:
+        """The current estimate (after :meth:`observe` and any request of the mode logic)."""
+        clock = self._clock_s
+        odom = self._odom
+        rel = self._deck_relative_w(odom, 0.0)
+        lagged = rel
+        if rel is not None and self._lag_horizon_s > 0.0:
+            lagged = self._deck_relative_w(odom, self._lag_horizon_s)
+        since = clock - self._last_det_clock_s
+        fresh = since <= self.config.feature_hold_s
+        servo = None
+        if self._servo is not None:
+            s, h_R_c = self._servo
+            s_now = s
+            det = self._last_detection
+            if fresh and self.config.compensate_latency and det is not None and (
+                self._last_t_s is not None
+            ):
+                s_now = self.latency.propagate(
+                    s, h_R_c, float(det.t_s), self._last_t_s, self.estimator.velocity_w_mps,
+                    self._h_deck,
+                )
+            servo = ServoFeatures(s, h_R_c, s_now)
+        return Belief(
+            t_s=self._t_s,
+            clock_s=clock,
+            odometry=odom,
+            yaw_rad=self._last_yaw_rad,
+            ranges_m=self._ranges,
+            laser_t_s=self._laser_t_s,
+            down_m=self._down_m,
+            lidar_over_deck=self._lidar_over_deck(odom, self._down_m),
+            height_above_deck_m=self._h_deck,
+            detection=self._detection,
+            detection_s=self._detection_s,
+            detection_gimbal=self._detection_gimbal,
+            frame_arrived=self._frame_arrived,
+            detection_streak=self._det_streak,
+            lost_s=self._lost_s(clock),
+            since_detection_s=since,
+            deck_velocity_w_mps=self.estimator.velocity_w_mps,
+            deck_updates=self.estimator.n_updates,
+            deck_relative_w_m=rel,
+            deck_relative_lagged_w_m=lagged,
+            servo=servo,
+            servo_fresh=fresh,
+            landing_streak=self._landing_streak,
+            far_streak=self._far_streak,
+            heading_bias_rad=self.heading_bias.bias_rad,
+        )
+
+    def record_command(self, command_h: FloatArray) -> None:
+        """The (limited) command sent this tick, ``[vx, vy, vz, yaw_rate]`` in H.
+
+        It is the input of the compass-bias estimate and of the lagged relative position.
+        """
+        self._last_cmd_h = np.asarray(command_h, dtype=np.float64)
+
+    # --- requests of the mode logic ---------------------------------------------------------
+
+    def forget_deck(self) -> None:
+        """Restart the deck track (a new wait for the vehicle)."""
+        self.estimator.reset()
+
+    def restart_detection_streak(self) -> None:
+        """Count consecutive detections from zero (a new attempt)."""
+        self._det_streak = 0
+
+    def hold_detection_clock(self) -> None:
+        """Treat the deck as just seen (entering SERVO: its loss timers start now)."""
+        self._last_det_clock_s = max(self._last_det_clock_s, self._clock_s - 1e-9)
+
+    def seed_from_laser(self, event: LaserTriggerEvent) -> None:
+        """Rough deck position when a laser fires: its hit point, moved back to the deck.
+
+        Only before any detection and with odometry; the first detection replaces it.
+        """
+        odom = self._odom
+        if odom is None or self.estimator.n_updates != 0:
+            return
+        cfg = self.config
+        p = np.asarray(odom.position_w_m, dtype=np.float64)
+        yaw = self._yaw(odom)
+        h = max(float(p[2]) - cfg.deck_plane_z_w_m, 0.0)
+        side = (0.0, 1.0, -1.0)[event.laser_index]
+        lateral = side * h * math.tan(cfg.laser_tilt_rad)
+        hit = p[:2] + lateral * np.array([-math.sin(yaw), math.cos(yaw)])
+        d = np.array([math.cos(cfg.road_direction_rad), math.sin(cfg.road_direction_rad)])
+        self.estimator.seed(hit - cfg.front_to_deck_m * d, self._t_s, cfg.trigger_position_sigma_m)
+
+    # --- sensing ----------------------------------------------------------------------------
+
+    def _yaw(self, odom: Odometry) -> float:
+        """Reported yaw corrected by the estimated compass bias, radians."""
+        return float(odom.yaw_rad) - self.heading_bias.bias_rad
+
+    def _lidar_over_deck(self, odom: Odometry | None, down_m: float) -> bool:
+        """Whether the down lidar sees something well above the road (the deck)."""
+        if not math.isfinite(down_m):
+            return False
+        if odom is None:
+            return down_m < self.config.hover_height_m - self.config.ground_height_w_m - (
+                self.config.trigger_drop_m
+            )
+        above_ground = float(odom.position_w_m[2]) - self.config.ground_height_w_m
+        return down_m < above_ground - 0.5 * self.config.deck_height_m
+
+    def _height_above_deck_m(self, odom: Odometry | None, down_m: float) -> float:
+        if self._lidar_over_deck(odom, down_m):
+            return down_m
+        if odom is None:
+            return math.nan
+        return float(odom.position_w_m[2]) - self.config.deck_plane_z_w_m
+
+    def _camera_gimbal(self, gimbal: GimbalAngles) -> GimbalAngles:
+        """Angles of the optical axis (reported gimbal angles + the mount pitch offset)."""
+        return GimbalAngles(
+            gimbal.roll_rad,
+            gimbal.pitch_rad + self.config.gimbal_mount_pitch_offset_rad,
+            gimbal.yaw_rad,
+        )
+
+    def _detect(
+        self, obs: Observation, odom: Odometry | None, searching: bool, tracking_deck: bool
+    ) -> None:
+        """Run the detector on an arriving frame; accept, pair and measure its detection."""
+        self._detection = None
+        self._detection_s = None
+        self._detection_gimbal = None
+        self._frame_arrived = False
+        frame = obs.frame
+        if frame is None:
+            return
+        if searching:
+            # Waiting for the vehicle, the deck is searched at a lower rate (a full-frame search
+            # of an empty view is the costliest case of the detector).
+            self._idle_frames += 1
+            if (self._idle_frames - 1) % self.config.idle_detection_stride:
+                return
+        else:
+            self._idle_frames = 0
+        try:
+            det = self.tracker.update(frame.image, float(frame.t_s))
+        except Exception:  # a detector fault is a missed frame, never a crash in flight
+            _LOG.exception("deck tracker failed on frame %s", getattr(frame, "seq", "?"))
+            det = None
+        if det is None and getattr(self.tracker, "pending", False):
+            return  # a busy onboard detector: no result yet, not a miss
+        clock = self._clock_s
+        self._frame_arrived = True
+        self._result_clock_s = clock
+        self._result_detected = False
+        if det is not None and not (det.confidence >= self.config.min_detection_confidence):
+            det = None
+        gimbal = None
+        if det is not None:
+            # the angles of the detection's own frame (it may be older than this one)
+            gimbal = valid_gimbal(det.gimbal) or self.latency.gimbal_at(finite_t(det.t_s))
+            gimbal = gimbal or valid_gimbal(frame.gimbal)
+            gimbal = gimbal or valid_gimbal(obs.gimbal)
+            if gimbal is None:
+                det = None
+        if det is None or gimbal is None:
+            self._det_streak = 0
+            return
+        det = det.in_camera_pixels()  # OpenCV pixel centres -> the camera model's convention
+        s = self.camera.pixel_to_normalized(det.features_px)
+        if not np.all(np.isfinite(s)):
+            self._det_streak = 0
+            return
+        self._det_streak += 1
+        self._result_detected = True
+        self._last_detection = det
+        self._servo = self._servo_features(det, s, gimbal)
+        self._last_det_clock_s = clock
+        self._detection = det
+        self._detection_s = s
+        self._detection_gimbal = gimbal
+        if odom is not None and tracking_deck:
+            self._update_estimator(det, gimbal, odom)
+
+    def _servo_features(
+        self, det: DeckDetection, s: FloatArray, gimbal: GimbalAngles
+    ) -> tuple[FloatArray, FloatArray]:
+        """``(s, h_R_c)``: the features to servo on and the orientation of their camera in H.
+
+        With ``servo_virtual_camera`` the detected ellipse is de-rotated into a virtual camera
+        with the landing pose's gimbal angles (exact for a pure rotation), so the gimbal's
+        tracking does not hide the vehicle's position error from IBVS; otherwise (or if the
+        de-rotation fails) the detected features with the real camera's angles are used.
+        """
+        cg = self._camera_gimbal(gimbal)
+        h_R_c = body_R_camera(cg.roll_rad, cg.pitch_rad, cg.yaw_rad)
+        if self.config.servo_virtual_camera:
+            try:
+                v_R_c = self._h_R_virtual.T @ h_R_c
+                ell = rotate_ellipse(
+                    self.camera, det.center_px, det.axes_px, det.angle_deg, v_R_c
+                )
+                if ell is not None:
+                    s_v = features_from_ellipse(ell, self._ideal_camera)
+                    if np.all(np.isfinite(s_v)):
+                        return s_v, self._h_R_virtual
+            except (ValueError, np.linalg.LinAlgError):
+                pass
+        return s, h_R_c
+
+    def _update_estimator(self, det: DeckDetection, gimbal: GimbalAngles, odom: Odometry) -> None:
+        """Feed the deck's position measured in this detection to the velocity estimator."""
+        dt = min(max(float(det.t_s) - float(odom.t_s), -0.5), 0.5)
+        if not math.isfinite(dt):
+            return
+        p = np.asarray(odom.position_w_m, dtype=np.float64)
+        p_exp = p + np.asarray(odom.velocity_w_mps, dtype=np.float64) * dt
+        yaw = self._yaw(odom)
+        then = self.latency.pose_at(float(det.t_s)) if self.config.compensate_latency else None
+        if then is not None:  # the UAV's own pose when the frame was exposed
+            p_exp, yaw = then
+        try:
+            pose = camera_pose_world(
+                p_exp, odom.roll_rad, odom.pitch_rad, yaw,
+                self._camera_gimbal(gimbal), self.b_t_c_m,
+            )
+            deck_w = self.measure_deck(det, pose)
+        except ValueError:
+            return
+        if deck_w is not None and np.all(np.isfinite(deck_w)):
+            self.estimator.update(deck_w[:2], float(det.t_s))
+
+    def _plane_deck_position_w(self, det: DeckDetection, pose: CameraPose) -> FloatArray | None:
+        return plane_deck_position_w(self.camera, det, pose, self.config.deck_plane_z_w_m)
+
+    def _lost_s(self, clock: float) -> float:
+        """Time the deck has been lost, s (0 while the newest, recent detector result found it)."""
+        if self._result_detected and clock - self._result_clock_s <= _MAX_RESULT_WAIT_S:
+            return 0.0
+        return clock - self._last_det_clock_s
+
+    def _update_lidar_streaks(self, odom: Odometry | None, down_m: float) -> None:
+        """Count consecutive *new* down-lidar readings at landing height / beyond abort range.
+
+        One spurious short return must not start TOUCHDOWN, so both need
+        ``lidar_confirm_readings`` consecutive readings; dropouts (NaN) are neutral.
+        """
+        t_l = self._laser_t_s
+        if not math.isfinite(t_l) or (self._lidar_t_s is not None and t_l == self._lidar_t_s):
+            return
+        self._lidar_t_s = t_l
+        if not math.isfinite(down_m):
+            return
+        cfg = self.config
+        if self._lidar_over_deck(odom, down_m) and down_m <= cfg.lidar_landing_height_m:
+            self._landing_streak += 1
+        else:
+            self._landing_streak = 0
+        self._far_streak = self._far_streak + 1 if down_m > cfg.touchdown_abort_range_m else 0
+
+    def _deck_relative_w(self, odom: Odometry | None, horizon_s: float) -> FloatArray | None:
+        """(2,) predicted deck position minus the UAV's, ENU metres (None if unknown).
+
+        ``horizon_s > 0``: that much later, the UAV following the last command through its
+        velocity response (:func:`deckland.control.response.relative_after_lag`).
+        """
+        if odom is None or self._last_t_s is None:
+            return None
+        deck = self.estimator.position_w_m(self._last_t_s)
+        if deck is None or not np.all(np.isfinite(deck)):
+            return None
+        rel = np.asarray(deck - np.asarray(odom.position_w_m, dtype=np.float64)[:2])
+        if horizon_s > 0.0:
+            rel = relative_after_lag(rel, self.estimator.velocity_w_mps, odom.velocity_w_mps,
+                                     self._last_cmd_h, self._yaw(odom), self.response_model,
+                                     horizon_s)
+        return rel
+
+    def _correct_altitude(self, odom: Odometry, ranges: FloatArray, over_road: bool) -> Odometry:
+        """Odometry with its height corrected by the down lidar's view of the road.
+
+        GPS/barometric height drifts by a metre or more; the back-projection of the deck and
+        the height above it scale with that error. While the UAV flies over the road the down
+        lidar measures the height above the road, so the height bias is tracked there (a
+        low-pass filter, returns more than ``_ALT_BIAS_GATE_M`` from the current estimate, e.g.
+        the vehicle passing, are ignored) and removed from every odometry message.
+        """
+        if over_road:
+            down = down_height_m(ranges, odom)
+            if math.isfinite(down):
+                lidar_z = self.config.ground_height_w_m + down - self.config.laser_mount_z_m
+                bias = float(odom.position_w_m[2]) - lidar_z
+                if self._alt_bias_n == 0:
+                    self._alt_bias_m, self._alt_bias_n = bias, 1
+                elif abs(bias - self._alt_bias_m) < _ALT_BIAS_GATE_M:
+                    self._alt_bias_n += 1
+                    k = max(1.0 / self._alt_bias_n, _ALT_BIAS_ALPHA)
+                    self._alt_bias_m += k * (bias - self._alt_bias_m)
+        if self._alt_bias_n < _ALT_BIAS_MIN_READINGS:
+            return odom
+        p = np.asarray(odom.position_w_m, dtype=np.float64).copy()
+        p[2] -= self._alt_bias_m
+        return dataclasses.replace(odom, position_w_m=p)

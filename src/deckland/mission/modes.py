@@ -1,0 +1,310 @@
+"""The mission's mode logic: transitions on the belief (Keipour et al., Sensors 2022, Fig. 6).
+
+States (:class:`MissionState`) and transitions:
+
+* ``GOTO_HOVER`` -> ``WAIT_FOR_VEHICLE``: the hover point (``hover_point_w_m`` at
+  ``hover_height_m``, yaw along ``road_direction_rad``) is reached and the speed has settled.
+* ``WAIT_FOR_VEHICLE`` -> ``CATCH_UP``: the hardened Algorithm 1 fires on any laser, or (if
+  ``camera_trigger``) the deck is detected in ``camera_trigger_detections`` consecutive frames.
+  This instant is :attr:`ModeLogic.first_detection_t_s` (of the first attempt).
+* ``CATCH_UP`` (fly along the road at the vehicle's speed + margin, at hover height) -> ``SERVO``
+  after ``catch_up_time_s`` (``switch_mode = time``) or when the deck is detected in
+  ``vision_switch_detections`` consecutive frames and estimated within
+  ``0.3 m + vision_switch_slope * height above the deck`` horizontally (``vision``);
+  ``vision`` aborts after ``catch_up_timeout_s`` without the switch.
+* ``SERVO`` (IBVS with constant ``L(s*, Z*)`` + the estimated vehicle velocity as feed-forward;
+  the gimbal keeps the deck centre at ``s*``'s row): -> ``TOUCHDOWN`` when the down lidar reads
+  at most ``lidar_landing_height_m`` over the deck in ``lidar_confirm_readings`` consecutive
+  readings; deck lost below ``safe_height_m`` (height above the deck) for
+  ``low_loss_timeout_s`` -> ``BLIND_FINAL``; lost above it for ``loss_timeout_s``, longer than
+  ``servo_timeout_s`` in SERVO, or the vehicle turning by more than ``turn_abort_rad`` while
+  high -> ``ABORT``. While the deck is briefly lost the UAV keeps the vehicle's velocity at
+  constant height.
+* ``BLIND_FINAL`` (keep the vehicle's velocity, descend at ``blind_descent_mps``) -> ``TOUCHDOWN``
+  at the lidar's landing height; -> ``SERVO`` if the deck is detected again; -> ``ABORT`` after
+  ``blind_final_duration_s``, or when the predicted deck centre is still more than
+  ``blind_final_max_offset_m`` away after a short grace.
+* ``TOUCHDOWN`` (keep the vehicle's velocity, descend at ``touchdown_descent_mps``) -> ``LANDED``
+  on contact: the down range at most ``contact_range_m``, or the descent stalled (odometry
+  ``|vz| < contact_vz_mps`` after ``contact_min_s``); -> ``ABORT`` after ``touchdown_timeout_s`` or
+  when the range exceeds ``touchdown_abort_range_m`` (the deck went away).
+* ``LANDED``: terminal, ``motors_off = True`` on every later command.
+* ``ABORT``: climb at ``abort_climb_mps`` to the hover height, then ``GOTO_HOVER`` for a retry;
+  after ``max_retries`` aborts it goes to ``FAILED`` instead.
+* ``FAILED``: terminal; the UAV returns to the hover point and holds there (never retries).
+
+The mode logic reads only the :class:`deckland.mission.belief.Belief` (and the laser trigger's
+and camera trigger's own streaks); what it asks of the belief on entering a state is returned in
+:class:`ModeStep` and applied by the mission.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+from enum import Enum
+
+import numpy as np
+
+from deckland.control.guidance import deck_within
+from deckland.control.mux import CommandSource
+from deckland.frames import wrap_angle
+from deckland.mission.belief import Belief
+from deckland.mission.config import MissionConfig, SwitchMode
+from deckland.mission.trigger import CameraTrigger, LaserDropTrigger, LaserTriggerEvent
+
+__all__ = [
+    "ESTIMATING_STATES",
+    "GIMBAL_TRACKING_STATES",
+    "IDLE_STATES",
+    "OVER_ROAD_STATES",
+    "STATE_SOURCES",
+    "MissionState",
+    "ModeLogic",
+    "ModeStep",
+]
+
+_LOG = logging.getLogger(__name__)
+
+#: Time the blind final's correction gets before a predicted off-deck offset aborts it, s.
+_BLIND_OFFSET_GRACE_S = 0.4
+
+
+class MissionState(Enum):
+    """Mission states (see the module docstring for the transitions)."""
+
+    GOTO_HOVER = "goto_hover"
+    WAIT_FOR_VEHICLE = "wait_for_vehicle"
+    CATCH_UP = "catch_up"
+    SERVO = "servo"
+    BLIND_FINAL = "blind_final"
+    TOUCHDOWN = "touchdown"
+    LANDED = "landed"
+    ABORT = "abort"
+    FAILED = "failed"
+
+    @property
+    def terminal(self) -> bool:
+        """Whether the mission is over (LANDED or FAILED)."""
+        return self in (MissionState.LANDED, MissionState.FAILED)
+
+
+#: States in which the camera is only watched for the vehicle (reduced detection rate).
+IDLE_STATES = frozenset({MissionState.GOTO_HOVER, MissionState.WAIT_FOR_VEHICLE})
+
+#: States in which the UAV is over the road (the down lidar learns the height bias).
+OVER_ROAD_STATES = IDLE_STATES
+
+#: States in which detections feed the deck-velocity estimator.
+ESTIMATING_STATES = frozenset(
+    {
+        MissionState.WAIT_FOR_VEHICLE,
+        MissionState.CATCH_UP,
+        MissionState.SERVO,
+        MissionState.BLIND_FINAL,
+        MissionState.TOUCHDOWN,
+    }
+)
+
+#: States in which the gimbal tracks the deck.
+GIMBAL_TRACKING_STATES = frozenset(
+    {MissionState.CATCH_UP, MissionState.SERVO, MissionState.BLIND_FINAL, MissionState.TOUCHDOWN}
+)
+
+#: Which control law drives the vehicle in each state.
+STATE_SOURCES: dict[MissionState, CommandSource] = {
+    MissionState.GOTO_HOVER: CommandSource.TRACKER,
+    MissionState.WAIT_FOR_VEHICLE: CommandSource.TRACKER,
+    MissionState.CATCH_UP: CommandSource.TRACKER,
+    MissionState.SERVO: CommandSource.IBVS,
+    MissionState.BLIND_FINAL: CommandSource.BLIND,
+    MissionState.TOUCHDOWN: CommandSource.TOUCHDOWN,
+    MissionState.LANDED: CommandSource.MOTORS_OFF,
+    MissionState.ABORT: CommandSource.TRACKER,
+    MissionState.FAILED: CommandSource.TRACKER,
+}
+
+
+@dataclass(frozen=True)
+class ModeStep:
+    """The outcome of one tick of the mode logic.
+
+    Attributes:
+        state: The state after the tick.
+        entered: The state entered this tick (None if no transition).
+        laser_event: The laser trigger that started this attempt (seed the deck from it), or
+            None.
+    """
+
+    state: MissionState
+    entered: MissionState | None = None
+    laser_event: LaserTriggerEvent | None = None
+
+
+class ModeLogic:
+    """The mission's state machine (see the module docstring).
+
+    Args:
+        config: Mission parameters.
+    """
+
+    def __init__(self, config: MissionConfig) -> None:
+        self.config = config
+        self.laser_trigger = LaserDropTrigger(config.laser_trigger_config())
+        self.camera_trigger = CameraTrigger(
+            config.camera_trigger_detections, config.min_detection_confidence
+        )
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to GOTO_HOVER, no attempts, triggers reset."""
+        self.state = MissionState.GOTO_HOVER
+        self.tries = 0
+        self.aborts = 0
+        self.first_detection_t_s: float | None = None
+        self.last_trigger: LaserTriggerEvent | None = None
+        self.entry_clock_s = 0.0
+        self.laser_trigger.reset()
+        self.camera_trigger.reset()
+
+    def enter(self, state: MissionState, clock_s: float) -> None:
+        """Enter ``state`` at mission time ``clock_s`` (counts tries and aborts)."""
+        if state is not self.state:
+            _LOG.info("mission: %s -> %s at clock %.3f s", self.state.name, state.name, clock_s)
+        self.state = state
+        self.entry_clock_s = clock_s
+        if state is MissionState.WAIT_FOR_VEHICLE:
+            self.laser_trigger.reset()
+            self.camera_trigger.reset()
+        elif state is MissionState.CATCH_UP:
+            self.tries += 1
+        elif state is MissionState.ABORT:
+            self.aborts += 1
+
+    def step(self, b: Belief) -> ModeStep:
+        """One tick: the transition (at most one) that the belief calls for."""
+        before = self.state
+        event = self._transition(b)
+        entered = self.state if self.state is not before else None
+        return ModeStep(self.state, entered, event)
+
+    # --- predicates on the belief -----------------------------------------------------------
+
+    def at_hover(self, b: Belief) -> bool:
+        """At the hover point, settled and yawed along the road."""
+        cfg = self.config
+        odom = b.odometry
+        if odom is None:
+            return False
+        p = np.asarray(odom.position_w_m, dtype=np.float64)
+        v = np.asarray(odom.velocity_w_mps, dtype=np.float64)
+        dxy = math.hypot(p[0] - cfg.hover_point_w_m[0], p[1] - cfg.hover_point_w_m[1])
+        return (
+            dxy <= cfg.hover_tolerance_m
+            and abs(p[2] - cfg.hover_height_m) <= cfg.hover_tolerance_m
+            and float(np.linalg.norm(v)) <= cfg.hover_speed_tolerance_mps
+            and abs(wrap_angle(b.yaw_rad - cfg.road_direction_rad)) < math.radians(10)
+        )
+
+    def vehicle_turning(self, b: Belief) -> bool:
+        """The deck's estimated course is more than ``turn_abort_rad`` off the road."""
+        v = b.deck_velocity_w_mps
+        if b.deck_updates < 5 or math.hypot(v[0], v[1]) < 1.0:
+            return False
+        course = math.atan2(v[1], v[0])
+        return abs(wrap_angle(course - self.config.road_direction_rad)) > self.config.turn_abort_rad
+
+    def contact(self, b: Belief, in_state_s: float) -> bool:
+        """Touching (down range at most ``contact_range_m``) or the descent has stalled."""
+        cfg = self.config
+        r = float(b.ranges_m[0])
+        touching = math.isfinite(r) and r <= cfg.contact_range_m
+        odom = b.odometry
+        stalled = (
+            odom is not None
+            and in_state_s >= cfg.contact_min_s
+            and abs(float(odom.velocity_w_mps[2])) < cfg.contact_vz_mps
+        )
+        return touching or stalled
+
+    # --- the transitions --------------------------------------------------------------------
+
+    def _transition(self, b: Belief) -> LaserTriggerEvent | None:
+        cfg = self.config
+        st = self.state
+        clock = b.clock_s
+        in_state_s = clock - self.entry_clock_s
+        landing_height = b.landing_streak >= cfg.lidar_confirm_readings
+        h_deck = b.height_above_deck_m
+        if st is MissionState.GOTO_HOVER:
+            if self.at_hover(b):
+                self.enter(MissionState.WAIT_FOR_VEHICLE, clock)
+        elif st is MissionState.WAIT_FOR_VEHICLE:
+            fired = False
+            event = self.laser_trigger.update(b.ranges_m, b.laser_t_s)
+            if event is not None:
+                self.last_trigger = event
+                fired = True
+                _LOG.info("laser trigger: %s dropped %.2f -> %.2f m",
+                          event.laser_name, event.baseline_m, event.range_m)
+            if b.frame_arrived and cfg.camera_trigger and self.camera_trigger.update(b.detection):
+                fired = True
+            if fired:
+                if self.first_detection_t_s is None and math.isfinite(b.t_s):
+                    self.first_detection_t_s = b.t_s
+                self.enter(MissionState.CATCH_UP, clock)
+                return event
+        elif st is MissionState.CATCH_UP:
+            if cfg.switch_mode is SwitchMode.TIME:
+                if in_state_s >= cfg.catch_up_time_s:
+                    self.enter(MissionState.SERVO, clock)
+            elif (
+                b.detection_streak >= cfg.vision_switch_detections
+                and b.detection is not None
+                and deck_within(b.deck_relative_w_m, h_deck, cfg.vision_switch_slope)
+            ):
+                self.enter(MissionState.SERVO, clock)
+            elif in_state_s >= cfg.catch_up_timeout_s:
+                self.enter(MissionState.ABORT, clock)
+        elif st is MissionState.SERVO:
+            low = math.isfinite(h_deck) and h_deck < cfg.safe_height_m
+            if landing_height:
+                self.enter(MissionState.TOUCHDOWN, clock)
+            elif low and b.lost_s > cfg.low_loss_timeout_s:
+                self.enter(MissionState.BLIND_FINAL, clock)
+            elif not low and b.lost_s > cfg.loss_timeout_s:
+                self.enter(MissionState.ABORT, clock)
+            elif in_state_s > cfg.servo_timeout_s:
+                self.enter(MissionState.ABORT, clock)
+            elif not low and self.vehicle_turning(b):
+                self.enter(MissionState.ABORT, clock)
+        elif st is MissionState.BLIND_FINAL:
+            if landing_height:
+                self.enter(MissionState.TOUCHDOWN, clock)
+            elif b.detection is not None:
+                self.enter(MissionState.SERVO, clock)
+            elif in_state_s > cfg.blind_final_duration_s:
+                self.enter(MissionState.ABORT, clock)
+            elif (
+                in_state_s > _BLIND_OFFSET_GRACE_S
+                and b.deck_offset_m > cfg.blind_final_max_offset_m
+            ):
+                self.enter(MissionState.ABORT, clock)  # still off the deck: do not land blind
+        elif st is MissionState.TOUCHDOWN:
+            if self.contact(b, in_state_s):
+                self.enter(MissionState.LANDED, clock)
+            elif in_state_s > cfg.touchdown_timeout_s:
+                self.enter(MissionState.ABORT, clock)
+            elif b.far_streak >= cfg.lidar_confirm_readings:
+                self.enter(MissionState.ABORT, clock)
+        elif st is MissionState.ABORT:
+            odom = b.odometry
+            if odom is not None and float(odom.position_w_m[2]) >= (
+                cfg.hover_height_m - cfg.hover_tolerance_m
+            ):
+                if self.aborts > cfg.max_retries:
+                    self.enter(MissionState.FAILED, clock)
+                else:
+                    self.enter(MissionState.GOTO_HOVER, clock)
+        return None
