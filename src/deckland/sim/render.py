@@ -337,7 +337,7 @@ class Renderer:
         self._corners_t = np.vstack([b.corners() for b in self.boxes])
         self._bounds = sorted({(k, v) for b in self.boxes for k in range(3)
                                for v in (b.lo_t_m[k], b.hi_t_m[k])})
-        self._order_cache: dict[tuple[bool, ...], list[int]] = {}
+        self._order_cache: dict[tuple[bool | int, ...], list[int]] = {}
         self._faces = _box_faces(self.boxes)
         self._shadow_corners_t = np.vstack([b.corners() for b in self.boxes
                                             if b.name in ("chassis", "cab", "deck")])
@@ -747,7 +747,11 @@ class Renderer:
         not, as rendering every frame would fill it.
         """
         cam_t = truck.to_truck(w_t_c)
-        key = tuple(bool(cam_t[k] > v) for k, v in self._bounds)
+        # the order depends on the distance too (a memo per side only, filled far away, hid the
+        # deck top under lower boxes seen from ahead close in): 0.25 m steps within 12 m
+        dist = float(np.linalg.norm(cam_t))
+        ring = round(4.0 * dist) if dist < 12.0 else 100 + int(4.0 * math.log2(dist))
+        key = (*(bool(cam_t[k] > v) for k, v in self._bounds), ring)
         order = self._order_cache.get(key)
         if order is None:
             order = _paint_order(self.boxes, cam_t)
