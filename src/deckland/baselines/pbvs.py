@@ -112,5 +112,5 @@ class PbvsMissionController(MissionController):
                 v_w[2] = -g.descent_speed_mps
         out = np.zeros(4)
         out[:3] = heading_from_world(v_w, yaw)
-        out[3] = g.yaw_gain_per_s * wrap_angle(self.config.road_direction_rad - yaw)
+        out[3] = g.yaw_gain_per_s * wrap_angle(self.config.yaw_target_rad - yaw)
         return out

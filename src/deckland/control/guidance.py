@@ -31,6 +31,7 @@ import numpy as np
 from deckland._validate import FloatArray
 from deckland.control.estimator import feed_forward_heading
 from deckland.control.ibvs import IbvsController
+from deckland.control.intercept import InterceptLimits, intercept_catch_up_velocity_w
 from deckland.control.tracker import (
     TrackerGains,
     goto_velocity_w,
@@ -129,6 +130,13 @@ class GuidanceParams:
         blind_descent_mps: Blind final's descent speed, m/s.
         touchdown_descent_mps: Touchdown's descent speed, m/s.
         descent_cone_slope: Descent cone: the deck within ``0.3 m + slope * height``.
+        intercept: Limits of the intercept catch-up (:mod:`deckland.control.intercept`); None:
+            the paper's catch-up along the road.
+        lead_s: Feed-forward lead of the intercept catch-up on the deck's turn, seconds.
+        yaw_target_rad: Yaw of the tracker-flown states (None: ``road_direction_rad``; facing
+            the traffic: the road direction + pi).
+        deck_plane_z_w_m: The deck's height (ENU z), metres: the intercept catch-up descends
+            toward it as it closes (None: holds the hover height).
     """
 
     hover_point_w_m: tuple[float, float]
@@ -143,11 +151,20 @@ class GuidanceParams:
     blind_descent_mps: float
     touchdown_descent_mps: float
     descent_cone_slope: float
+    intercept: InterceptLimits | None = None
+    lead_s: float = 0.0
+    yaw_target_rad: float | None = None
+    deck_plane_z_w_m: float | None = None
 
     @property
     def hover_w_m(self) -> FloatArray:
         """(3,) the hover point with its height, ENU metres."""
         return np.array([self.hover_point_w_m[0], self.hover_point_w_m[1], self.hover_height_m])
+
+    @property
+    def yaw_rad(self) -> float:
+        """Yaw target of the tracker-flown states (ENU), radians."""
+        return self.road_direction_rad if self.yaw_target_rad is None else self.yaw_target_rad
 
     @property
     def road_w(self) -> FloatArray:
@@ -156,8 +173,13 @@ class GuidanceParams:
 
 
 def feed_forward(belief: GuidanceBelief) -> FloatArray:
-    """(4,) the deck's estimated velocity in the heading frame ``[vx, vy, 0, 0]``, m/s."""
-    return feed_forward_heading(belief.deck_velocity_w_mps, belief.yaw_rad)
+    """(4,) the deck's estimated velocity in the heading frame ``[vx, vy, 0, 0]``, m/s.
+
+    A belief that estimates the deck's turn may offer ``deck_velocity_ff_w_mps`` (the velocity
+    the deck will have after the vehicle's response lag, through curves); it is used then.
+    """
+    v = getattr(belief, "deck_velocity_ff_w_mps", None)
+    return feed_forward_heading(belief.deck_velocity_w_mps if v is None else v, belief.yaw_rad)
 
 
 def deck_within(rel_w_m: FloatArray | None, height_m: float, slope: float) -> bool:
@@ -182,7 +204,7 @@ def goto_hover_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatA
     if p is None:
         return None
     v_w = goto_velocity_w(p, params.hover_w_m, params.gains)
-    return track_command(v_w, belief.yaw_rad, params.road_direction_rad, params.gains)
+    return track_command(v_w, belief.yaw_rad, params.yaw_rad, params.gains)
 
 
 def abort_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray | None:
@@ -190,7 +212,7 @@ def abort_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray 
     if belief.position_w_m is None:
         return None
     v_w = np.array([0.0, 0.0, params.abort_climb_mps])
-    return track_command(v_w, belief.yaw_rad, params.road_direction_rad, params.gains)
+    return track_command(v_w, belief.yaw_rad, params.yaw_rad, params.gains)
 
 
 def catch_up_velocity_w(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray | None:
@@ -204,6 +226,15 @@ def catch_up_velocity_w(belief: GuidanceBelief, params: GuidanceParams) -> Float
     p = belief.position_w_m
     if p is None:
         return None
+    if params.intercept is not None and belief.deck_relative_w_m is not None:
+        return intercept_catch_up_velocity_w(
+            p, belief.deck_relative_w_m, belief.deck_velocity_w_mps,
+            getattr(belief, "deck_yaw_rate_radps", 0.0), params.intercept,
+            hold_height_m=params.hover_height_m,
+            vertical_gain_per_s=params.gains.vertical_gain_per_s, lead_s=params.lead_s,
+            road_w=params.road_w, deck_plane_z_w_m=params.deck_plane_z_w_m,
+            uav_velocity_w_mps=getattr(belief, "velocity_w_mps", None),
+        )
     v_deck = belief.deck_velocity_w_mps
     speed_cap = float(np.hypot(*v_deck)) + params.catch_up_speed_margin_mps
     rel = belief.deck_relative_w_m
@@ -225,11 +256,19 @@ def catch_up_velocity_w(belief: GuidanceBelief, params: GuidanceParams) -> Float
 
 
 def catch_up_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray | None:
-    """(4,) :func:`catch_up_velocity_w` in H, yaw along the road (None without odometry)."""
+    """(4,) :func:`catch_up_velocity_w` in H, yaw along the road (None without odometry).
+
+    Facing the traffic (``yaw_target_rad`` set), the UAV turns to the road direction once the
+    deck has passed it, so that the camera sees the deck ahead during the chase.
+    """
     v_w = catch_up_velocity_w(belief, params)
     if v_w is None:
         return None
-    return track_command(v_w, belief.yaw_rad, params.road_direction_rad, params.gains)
+    yaw = params.yaw_rad
+    rel = belief.deck_relative_w_m
+    if params.yaw_target_rad is not None and rel is not None and float(rel @ params.road_w) > 0:
+        yaw = params.road_direction_rad
+    return track_command(v_w, belief.yaw_rad, yaw, params.gains)
 
 
 def descent_guard(

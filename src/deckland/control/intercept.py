@@ -31,6 +31,7 @@ __all__ = [
     "InterceptLimits",
     "closing_speed_limit_mps",
     "curve_feed_forward_w",
+    "intercept_catch_up_velocity_w",
     "intercept_feasibility",
     "intercept_time_s",
     "moving_start_gap_m",
@@ -274,3 +275,74 @@ def moving_start_gap_m(target_speed_mps: float, accel_mps2: float) -> float:
         raise ValueError(f"target_speed_mps: must be finite and >= 0, got {target_speed_mps}")
     a = positive_float(accel_mps2, "accel_mps2")
     return v * v / (2.0 * a)
+
+
+def intercept_catch_up_velocity_w(
+    position_w_m: object,
+    rel_w_m: object,
+    deck_velocity_w_mps: object,
+    deck_yaw_rate_radps: float,
+    limits: InterceptLimits,
+    *,
+    hold_height_m: float,
+    vertical_gain_per_s: float,
+    lead_s: float,
+    road_w: object | None = None,
+    deck_plane_z_w_m: float | None = None,
+    uav_velocity_w_mps: object | None = None,
+    approach_above_deck_m: float = 2.0,
+    approach_slope: float = 0.4,
+) -> FloatArray:
+    """(3,) ENU catch-up velocity: the minimum-time rendezvous with the deck, within limits.
+
+    The deck's velocity ``lead_s`` ahead on its turn (:func:`curve_feed_forward_w`) plus the
+    bang-bang closing speed toward it (:func:`rendezvous_velocity_w`); the height is held at
+    ``hold_height_m``. A deck the UAV cannot catch (:func:`intercept_feasibility` not
+    FEASIBLE) is not chased: the UAV holds its position (zero horizontal velocity).
+
+    Args:
+        position_w_m: (3,) UAV position, ENU metres.
+        rel_w_m: (2,) predicted deck centre minus UAV, metres.
+        deck_velocity_w_mps: (2,) deck velocity estimate, m/s.
+        deck_yaw_rate_radps: The deck's turn rate estimate, rad/s (0 if unknown).
+        limits: Vehicle limits.
+        hold_height_m: Height to hold, ENU z, metres.
+        vertical_gain_per_s: Height gain, 1/s.
+        lead_s: Feed-forward lead (the vehicle's velocity response lag), seconds.
+        road_w: (2,) unit road direction: if given, the command never flies backwards along it
+            (a deck still behind is awaited, not flown to).
+        deck_plane_z_w_m: The deck's height, ENU z, metres: if given, once the deck is ahead
+            (along ``road_w``) the height closes in on ``deck + max(approach_above_deck_m,
+            approach_slope * distance)`` (never above ``hold_height_m``), so the descent starts
+            during the chase.
+        uav_velocity_w_mps: (2,) or (3,) UAV velocity: if given, that approach also waits until
+            the UAV flies at least about the deck's speed (no longer falling behind).
+        approach_above_deck_m: Lowest height above the deck of that approach, metres.
+        approach_slope: Height above the deck per metre of horizontal distance.
+    """
+    p = as_float_array(np.asarray(position_w_m, dtype=np.float64).ravel(), "position_w_m", (3,))
+    out = np.zeros(3)
+    height = float(hold_height_m)
+    rel = _vec2(rel_w_m, "rel_w_m")
+    ahead = road_w is None or float(rel @ _vec2(road_w, "road_w")) > 0.0
+    if uav_velocity_w_mps is not None:  # and not falling behind any more
+        dv = _vec2(np.asarray(uav_velocity_w_mps, dtype=np.float64).ravel()[:2], "uav_velocity")
+        ahead = ahead and float(np.hypot(*dv)) >= float(np.hypot(*_vec2(
+            deck_velocity_w_mps, "deck_velocity_w_mps"))) - 0.5
+    if deck_plane_z_w_m is not None and ahead:
+        d = float(np.hypot(*rel))
+        height = min(height, float(deck_plane_z_w_m)
+                     + max(approach_above_deck_m, approach_slope * d))
+    out[2] = float(vertical_gain_per_s) * (height - float(p[2]))
+    if intercept_feasibility(deck_velocity_w_mps, limits) is not Feasibility.FEASIBLE:
+        return out
+    w = float(deck_yaw_rate_radps) if math.isfinite(float(deck_yaw_rate_radps)) else 0.0
+    v_ff = curve_feed_forward_w(deck_velocity_w_mps, w, lead_s)
+    v = rendezvous_velocity_w(rel_w_m, v_ff, limits)
+    if road_w is not None:
+        u = _vec2(road_w, "road_w")
+        back = float(v @ u)
+        if back < 0.0:
+            v = v - back * u
+    out[:2] = v
+    return out

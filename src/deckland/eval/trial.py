@@ -142,6 +142,19 @@ class TrialResult:
         return {k: (math.nan if v is None else v) for k, v in row.items()}
 
 
+#: Mission settings on an endless road (the highway, issue 11): the intercept guidance with a
+#: moving start (facing the traffic, the camera 45 deg down watching the vehicle approach,
+#: the detector on every frame), a longer catch-up.
+ENDLESS_ROAD_MISSION: dict[str, Any] = {
+    "intercept_guidance": True,
+    "face_traffic": True,
+    "wait_gimbal_pitch_rad": math.radians(30.0),
+    "hover_height_m": 7.0,
+    "idle_detection_stride": 1,
+    "catch_up_timeout_s": 10.0,
+}
+
+
 def long_straight_start_s(track: Track) -> float:
     """Arc length where the longest straight of the track begins, metres."""
     best = max(
@@ -171,7 +184,8 @@ def build_setup(
         lead_time_s: Time from take-off until the truck reaches the hover point, seconds.
         speed_prior: Whether the mission is told the vehicle's nominal speed (the paper's
             known-speed assumption); None: told on a closed track (the figure 8), not on an
-            endless road (the highway), where the mission measures it.
+            endless road (the highway), where the mission measures it. On an endless road the
+            mission also flies the intercept guidance (:data:`ENDLESS_ROAD_MISSION`).
 
     Returns:
         The set-up, with the truck's start and the UAV's initial pose written into ``sim``.
@@ -214,12 +228,15 @@ def build_setup(
         truck_speed_prior_mps=sim.truck.speed_mps,
         use_speed_prior=(base.use_speed_prior and track.closed) if speed_prior is None
         else bool(speed_prior),
+
         max_horizontal_speed_mps=know.max_horizontal_speed_mps,
         max_vertical_speed_mps=know.max_vertical_speed_mps,
         max_yaw_rate_radps=know.max_yaw_rate_radps,
         velocity_response_tau_s=know.velocity_response_tau_s,
         velocity_response_gain=know.velocity_response_gain,
     )
+    if not track.closed:
+        mission_cfg = dataclasses.replace(mission_cfg, **ENDLESS_ROAD_MISSION)
     return TrialSetup(sim=sim, mission=mission_cfg, hover_s_m=float(hover_s))
 
 

@@ -46,12 +46,14 @@ from deckland.control.deck_geometry import (
 from deckland.control.estimator import DeckVelocityEstimator
 from deckland.control.guidance import ServoFeatures
 from deckland.control.heading import HeadingBiasConfig, HeadingBiasEstimator
+from deckland.control.intercept import curve_feed_forward_w
 from deckland.control.response import relative_after_lag
 from deckland.frames import body_R_camera
 from deckland.messages import DeckDetection, GimbalAngles, Observation, Odometry
 from deckland.mission.compensation import LatencyCompensator
 from deckland.mission.config import MissionConfig
 from deckland.mission.landing_pose import features_from_ellipse
+from deckland.mission.path import DeckPathEstimator
 from deckland.mission.trigger import LaserTriggerEvent
 
 __all__ = [
@@ -207,6 +209,11 @@ class Belief:
         landing_streak: Consecutive new down-lidar readings at the landing height over the deck.
         far_streak: Consecutive new down-lidar readings beyond ``touchdown_abort_range_m``.
         heading_bias_rad: Estimated compass bias (reported minus true yaw), radians.
+        deck_yaw_rate_radps: The deck's estimated turn rate (:mod:`deckland.mission.path`; 0
+            until its fit is ready or while it diverges), rad/s.
+        deck_velocity_ff_w_mps: (2,) with intercept guidance, the deck's velocity after the
+            vehicle's response lag on its estimated turn (the feed-forward through curves);
+            None otherwise (the feed-forward is then ``deck_velocity_w_mps``).
     """
 
     t_s: float
@@ -234,6 +241,8 @@ class Belief:
     landing_streak: int
     far_streak: int
     heading_bias_rad: float
+    deck_yaw_rate_radps: float = 0.0
+    deck_velocity_ff_w_mps: FloatArray | None = None
 
     @property
     def position_w_m(self) -> FloatArray | None:
@@ -291,6 +300,7 @@ class MissionBelief:
         self.measure_deck: DeckMeasurement = measure_deck or self._plane_deck_position_w
         self.latency = LatencyCompensator(b_t_c_m)
         self.estimator = DeckVelocityEstimator(config.estimator_config())
+        self.path = DeckPathEstimator()  # the deck's turn rate (issue 11's feed-forward)
         self.heading_bias = HeadingBiasEstimator(
             HeadingBiasConfig(response_tau_s=config.velocity_response_tau_s)
         )
@@ -314,6 +324,7 @@ class MissionBelief:
 
     def _clear(self) -> None:
         self.estimator.reset()
+        self.path.reset()
         self.heading_bias.reset()
         self.latency.reset()
         self._clock_s = 0.0
@@ -456,6 +467,8 @@ class MissionBelief:
             landing_streak=self._landing_streak,
             far_streak=self._far_streak,
             heading_bias_rad=self.heading_bias.bias_rad,
+            deck_yaw_rate_radps=self.path.yaw_rate_radps,
+            deck_velocity_ff_w_mps=self._deck_velocity_ff(),
         )
 
     def record_command(self, command_h: FloatArray) -> None:
@@ -467,9 +480,16 @@ class MissionBelief:
 
     # --- requests of the mode logic ---------------------------------------------------------
 
+    def _deck_velocity_ff(self) -> FloatArray | None:
+        if not self.config.intercept_guidance:
+            return None
+        return curve_feed_forward_w(self.estimator.velocity_w_mps, self.path.yaw_rate_radps,
+                                    self.config.velocity_response_tau_s)
+
     def forget_deck(self) -> None:
         """Restart the deck track (a new wait for the vehicle)."""
         self.estimator.reset()
+        self.path.reset()
 
     def restart_detection_streak(self) -> None:
         """Count consecutive detections from zero (a new attempt)."""
@@ -635,6 +655,7 @@ class MissionBelief:
             return
         if deck_w is not None and np.all(np.isfinite(deck_w)):
             self.estimator.update(deck_w[:2], float(det.t_s))
+            self.path.update(deck_w[:2], float(det.t_s))
 
     def _plane_deck_position_w(self, det: DeckDetection, pose: CameraPose) -> FloatArray | None:
         return plane_deck_position_w(self.camera, det, pose, self.config.deck_plane_z_w_m)

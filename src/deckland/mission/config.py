@@ -28,6 +28,7 @@ from deckland._validate import (
 from deckland.control.estimator import EstimatorConfig
 from deckland.control.gimbal import GimbalPitchController
 from deckland.control.guidance import GuidanceParams
+from deckland.control.intercept import InterceptLimits
 from deckland.control.limits import VehicleLimits
 from deckland.control.response import VelocityResponseModel
 from deckland.control.tracker import TrackerGains
@@ -151,6 +152,18 @@ class MissionConfig:
         cross_track_gain_per_s: Tracker Hoffmann cross-track gain, 1/s.
         vertical_gain_per_s: Tracker height gain, 1/s.
         yaw_gain_per_s: Tracker yaw gain, 1/s.
+        intercept_guidance: Catch up by the minimum-time rendezvous within the vehicle's limits
+            (:mod:`deckland.control.intercept`) with a feed-forward that follows the deck's
+            estimated turn, hand over to SERVO only once speed-matched, and do not chase a deck
+            faster than the UAV can fly (issue 11; off: the paper's catch-up).
+        max_tilt_rad: Vehicle tilt limit (M100: 35 deg): acceleration ``g tan(tilt)``.
+        intercept_accel_fraction: Fraction of that acceleration the intercept plans with.
+        intercept_handover_speed_mps: With intercept guidance, CATCH_UP hands over to SERVO only
+            when the UAV's speed relative to the deck is below this, m/s.
+        face_traffic: Wait and catch up yawed against the road direction, the camera (at
+            ``wait_gimbal_pitch_rad``) watching the vehicle approach: the intercept then starts
+            while the vehicle is still behind (a moving start); the yaw target of every
+            tracker-flown state is :attr:`yaw_target_rad`.
     """
 
     # [map]
@@ -246,6 +259,12 @@ class MissionConfig:
     cross_track_gain_per_s: float = 1.0
     vertical_gain_per_s: float = 1.0
     yaw_gain_per_s: float = 1.0
+    # [intercept] (issue 11: beyond the paper's speeds; off on the paper's scenarios)
+    intercept_guidance: bool = False
+    max_tilt_rad: float = math.radians(35.0)
+    intercept_accel_fraction: float = 0.6
+    intercept_handover_speed_mps: float = 1.5
+    face_traffic: bool = False
 
     def __post_init__(self) -> None:
         hp = self.hover_point_w_m
@@ -257,7 +276,7 @@ class MissionConfig:
             raise TypeError(f"switch_mode: expected SwitchMode, got {self.switch_mode!r}")
         for name in (
             "camera_trigger", "use_speed_prior", "servo_virtual_camera", "estimate_heading_bias",
-            "precompensate_response", "compensate_latency",
+            "precompensate_response", "compensate_latency", "intercept_guidance", "face_traffic",
         ):
             if not isinstance(getattr(self, name), bool):
                 raise TypeError(f"{name}: expected a bool, got {getattr(self, name)!r}")
@@ -295,7 +314,8 @@ class MissionConfig:
             "max_vertical_speed_mps", "max_yaw_rate_radps", "odometry_timeout_s", "max_dt_s",
             "cruise_speed_mps", "position_gain_per_s", "cross_track_gain_per_s",
             "vertical_gain_per_s", "yaw_gain_per_s", "velocity_response_tau_s",
-            "guidance_response_tau_s",
+            "guidance_response_tau_s", "max_tilt_rad", "intercept_accel_fraction",
+            "intercept_handover_speed_mps",
         ):
             positive_float(getattr(self, name), name)
         for name in (
@@ -416,6 +436,24 @@ class MissionConfig:
             blind_descent_mps=self.blind_descent_mps,
             touchdown_descent_mps=self.touchdown_descent_mps,
             descent_cone_slope=self.descent_cone_slope,
+            intercept=self.intercept_limits() if self.intercept_guidance else None,
+            lead_s=self.velocity_response_tau_s,
+            yaw_target_rad=self.yaw_target_rad,
+            deck_plane_z_w_m=self.deck_plane_z_w_m if self.intercept_guidance else None,
+        )
+
+    @property
+    def yaw_target_rad(self) -> float:
+        """Yaw held while going to the hover point, waiting and catching up (ENU), radians."""
+        return self.road_direction_rad + (math.pi if self.face_traffic else 0.0)
+
+    def intercept_limits(self) -> InterceptLimits:
+        """What the intercept guidance may ask of the vehicle (speed and tilt limits)."""
+        return InterceptLimits(
+            max_speed_mps=self.max_horizontal_speed_mps,
+            max_tilt_rad=self.max_tilt_rad,
+            accel_fraction=min(self.intercept_accel_fraction, 1.0),
+            speed_margin_mps=0.0,
         )
 
     # --- TOML --------------------------------------------------------------------------------

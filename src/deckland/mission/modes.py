@@ -52,6 +52,7 @@ from deckland.control.mux import CommandSource
 from deckland.frames import wrap_angle
 from deckland.mission.belief import Belief
 from deckland.mission.config import MissionConfig, SwitchMode
+from deckland.mission.path import intercept_attempt_ok, intercept_handover_ok
 from deckland.mission.trigger import CameraTrigger, LaserDropTrigger, LaserTriggerEvent
 
 __all__ = [
@@ -204,7 +205,7 @@ class ModeLogic:
             dxy <= cfg.hover_tolerance_m
             and abs(p[2] - cfg.hover_height_m) <= cfg.hover_tolerance_m
             and float(np.linalg.norm(v)) <= cfg.hover_speed_tolerance_mps
-            and abs(wrap_angle(b.yaw_rad - cfg.road_direction_rad)) < math.radians(10)
+            and abs(wrap_angle(b.yaw_rad - cfg.yaw_target_rad)) < math.radians(10)
         )
 
     def vehicle_turning(self, b: Belief) -> bool:
@@ -259,10 +260,13 @@ class ModeLogic:
             if cfg.switch_mode is SwitchMode.TIME:
                 if in_state_s >= cfg.catch_up_time_s:
                     self.enter(MissionState.SERVO, clock)
+            elif cfg.intercept_guidance and not intercept_attempt_ok(b, cfg):
+                self.enter(MissionState.ABORT, clock)  # logged: the deck is too fast to land on
             elif (
                 b.detection_streak >= cfg.vision_switch_detections
                 and b.detection is not None
                 and deck_within(b.deck_relative_w_m, h_deck, cfg.vision_switch_slope)
+                and (not cfg.intercept_guidance or intercept_handover_ok(b, cfg))
             ):
                 self.enter(MissionState.SERVO, clock)
             elif in_state_s >= cfg.catch_up_timeout_s:

@@ -16,15 +16,36 @@ retry, not to chase. Frames: ENU, metres, seconds.
 
 from __future__ import annotations
 
+import dataclasses
+import logging
 import math
 from collections import deque
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from deckland._validate import FloatArray, as_float_array, finite_float, positive_float
+from deckland.control.intercept import Feasibility, intercept_feasibility
 
-__all__ = ["DeckPath", "DeckPathConfig", "DeckPathEstimator"]
+if TYPE_CHECKING:
+    from deckland.mission.belief import Belief
+    from deckland.mission.config import MissionConfig
+
+__all__ = [
+    "DeckPath",
+    "DeckPathConfig",
+    "DeckPathEstimator",
+    "intercept_attempt_ok",
+    "intercept_handover_ok",
+]
+
+_LOG = logging.getLogger(__name__)
+
+#: Detections fused before the deck's speed is judged (too fast to land on or not).
+FEASIBILITY_MIN_UPDATES = 10
+#: Margin on that judgement for the estimate's noise, m/s (early estimates scatter ~1 m/s).
+FEASIBILITY_NOISE_MPS = 1.0
 
 
 @dataclass(frozen=True)
@@ -122,6 +143,12 @@ class DeckPathEstimator:
         return self._path
 
     @property
+    def yaw_rate_radps(self) -> float:
+        """The turn rate of a consistent fit, rad/s (0 before one or while diverged)."""
+        p = self._path
+        return 0.0 if p is None or self.diverged else p.yaw_rate_radps
+
+    @property
     def diverged(self) -> bool:
         """Whether ``diverge_count`` consecutive measurements (or fits) were inconsistent."""
         return self._misses >= self.config.diverge_count
@@ -199,3 +226,45 @@ class DeckPathEstimator:
         return DeckPath(t_now, np.asarray(pos, dtype=np.float64),
                         np.asarray(vel, dtype=np.float64), speed, course, yaw_rate, along, rms,
                         len(self._buf))
+
+
+def intercept_attempt_ok(belief: Belief, config: MissionConfig) -> bool:
+    """Whether the intercept may go on: False once the deck is measured faster than the UAV.
+
+    After :data:`FEASIBILITY_MIN_UPDATES` detections, a deck whose estimated speed exceeds the
+    vehicle's limit (:func:`deckland.control.intercept.intercept_feasibility`) cannot be caught
+    and matched: the attempt stops (the mission aborts to a safe hover) and the reason is logged.
+    """
+    if belief.deck_updates < FEASIBILITY_MIN_UPDATES:
+        return True
+    limits = config.intercept_limits()
+    judged = dataclasses.replace(limits, max_speed_mps=limits.max_speed_mps + FEASIBILITY_NOISE_MPS)
+    feas = intercept_feasibility(belief.deck_velocity_w_mps, judged)
+    if feas is Feasibility.TARGET_TOO_FAST:
+        _LOG.warning(
+            "not landing: the vehicle is measured at %.1f m/s, faster than the UAV can fly "
+            "(max_horizontal_speed_mps %.1f m/s); holding safely",
+            float(np.hypot(*belief.deck_velocity_w_mps)), limits.max_speed_mps,
+        )
+        return False
+    return True
+
+
+#: Handover cone of the intercept: the deck within ``0.3 m + slope * height above it``.
+HANDOVER_CONE_SLOPE = 0.4
+
+
+def intercept_handover_ok(belief: Belief, config: MissionConfig) -> bool:
+    """Whether the UAV moves with the deck and is over it, ready for the servo.
+
+    The horizontal speed relative to the deck is below ``intercept_handover_speed_mps`` and the
+    deck within ``0.3 m + HANDOVER_CONE_SLOPE * height above it``.
+    """
+    v = belief.velocity_w_mps
+    rel_w = belief.deck_relative_w_m
+    h = belief.height_above_deck_m
+    if v is None or rel_w is None or not math.isfinite(h):
+        return False
+    dv = np.asarray(v, dtype=np.float64)[:2] - belief.deck_velocity_w_mps
+    near = float(np.hypot(*rel_w)) <= 0.3 + HANDOVER_CONE_SLOPE * max(h, 0.0)
+    return bool(near and float(np.hypot(*dv)) < config.intercept_handover_speed_mps)
