@@ -70,6 +70,7 @@ class Rig:
         self.yaw = 0.0
         self.pitch = math.pi / 2
         self.ranges = np.full(3, ROAD_RANGE)
+        self.gps_error = np.zeros(3)  # reported minus true position (GPS wander, glitches)
         self.history: list[tuple[MissionState, Command]] = []
 
     def tick(self, *, frame: bool = True, odom: bool = True, ranges: np.ndarray | None = None,
@@ -81,7 +82,8 @@ class Rig:
                                                    self.p + deck_rel, self.t)
             elif not isinstance(self.tracker.next, Exception):
                 self.tracker.next = None  # no deck in this frame
-            o = Odometry(self.t, self.p.copy(), self.v.copy(), 0.0, 0.0, self.yaw) if odom else None
+            o = (Odometry(self.t, self.p + self.gps_error, self.v.copy(), 0.0, 0.0, self.yaw)
+                 if odom else None)
             fr = CameraFrame(np.zeros((2, 2), np.uint8), self.t,
                              GimbalAngles(0.0, self.pitch, 0.0)) if frame else None
             r = self.ranges if ranges is None else ranges
@@ -470,3 +472,24 @@ def test_height_bias_of_odometry_is_removed_with_the_lidar_over_the_road() -> No
     # A passing vehicle (a sudden 2.6 m shorter range) does not move the estimate.
     rig.tick(ranges=np.array([1.5, 6.0, 6.0]), n=2)
     assert rig.mc.belief.altitude_bias_m == pytest.approx(0.8, abs=1e-6)
+
+
+@pytest.mark.parametrize("jump", [False, True])
+def test_gps_wander_or_jump_does_not_move_the_deck_track(jump: bool) -> None:
+    # The deck is measured relative to the UAV: its track lives in the frame of the integrated
+    # odometry velocity, so a GPS position drifting at 0.3 m/s (or jumping by 3 m) while the
+    # UAV and the deck hold still gives neither a deck velocity nor a relative-position error.
+    rig = Rig(use_speed_prior=False)
+    rel = np.array([0.5, 0.2, -3.5])
+    rig.to_servo(deck_rel=tuple(rel))
+    for k in range(60):
+        if jump:
+            rig.gps_error = np.array([3.0, -2.0, 0.0]) if k >= 30 else np.zeros(3)
+        else:
+            rig.gps_error = np.array([0.3, -0.2, 0.0]) * (k * DT)
+        rig.tick(deck_rel=rel)
+    assert rig.state is MissionState.SERVO
+    assert np.hypot(*rig.mc.estimator.velocity_w_mps) < 0.05
+    b = rig.mc.belief.estimate()
+    assert b.deck_relative_w_m is not None
+    np.testing.assert_allclose(b.deck_relative_w_m, rel[:2], atol=0.03)

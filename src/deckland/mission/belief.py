@@ -9,6 +9,11 @@
 * corrects the odometry: the height bias is learnt from the down lidar over the road
   (:meth:`MissionBelief.altitude_bias_m`), the compass bias from the course flown
   (:class:`deckland.control.heading.HeadingBiasEstimator`);
+* dead-reckons the UAV in a landing frame (the odometry velocity integrated from the position
+  it had when it left the road, see :meth:`MissionBelief._dead_reckon`): the deck is measured
+  relative to the UAV, so keeping its track there removes the GPS wander (metre-level drift,
+  decimetre noise, glitches) from the deck's velocity, from the feed-forward and from the blind
+  final's prediction;
 * runs the deck detector on an arriving frame (at a reduced rate while searching), pairs the
   detection with its own frame's gimbal angles, measures the deck's position from it
   (back-projection onto the deck plane, or an injected measurement) and feeds the deck's
@@ -335,6 +340,9 @@ class MissionBelief:
         # this tick's conditioned inputs
         self._t_s = math.nan
         self._odom: Odometry | None = None
+        self._p_local: FloatArray | None = None
+        self._v_local: FloatArray = np.zeros(3)
+        self._t_local = -math.inf
         self._ranges: FloatArray = np.full(3, np.nan)
         self._laser_t_s = math.nan
         self._down_m = math.nan
@@ -393,8 +401,9 @@ class MissionBelief:
                     self._last_cmd_h[:2], odom.velocity_w_mps, float(odom.yaw_rad), dt_s
                 )
             self._last_yaw_rad = self._yaw(odom)
+            p_local = self._dead_reckon(odom, anchor=over_road)
             self.latency.record_odometry(
-                float(odom.t_s), odom.position_w_m, odom.velocity_w_mps, self._last_yaw_rad
+                float(odom.t_s), p_local, odom.velocity_w_mps, self._last_yaw_rad
             )
         if obs.frame is not None:
             self.latency.record_frame(finite_t(obs.frame.t_s), valid_gimbal(obs.frame.gimbal))
@@ -488,7 +497,7 @@ class MissionBelief:
         if odom is None or self.estimator.n_updates != 0:
             return
         cfg = self.config
-        p = np.asarray(odom.position_w_m, dtype=np.float64)
+        p = self._local_position(odom)
         yaw = self._yaw(odom)
         h = max(float(p[2]) - cfg.deck_plane_z_w_m, 0.0)
         side = (0.0, 1.0, -1.0)[event.laser_index]
@@ -498,6 +507,34 @@ class MissionBelief:
         self.estimator.seed(hit - cfg.front_to_deck_m * d, self._t_s, cfg.trigger_position_sigma_m)
 
     # --- sensing ----------------------------------------------------------------------------
+
+    def _dead_reckon(self, odom: Odometry, anchor: bool) -> FloatArray:
+        """The UAV's position in the landing frame: odometry velocity integrated (trapezoid).
+
+        GPS positions wander (metre-level drift, decimetre noise per message) while the
+        odometry's velocity is smooth; the deck is measured relative to the UAV, so its track
+        is kept in a frame that moves exactly as the UAV's integrated velocity, anchored to the
+        (height-corrected) odometry position while ``anchor`` (over the road, before an
+        attempt). A repeated or older odometry stamp leaves the position unchanged; a gap
+        integrates at most ``odometry_timeout_s``.
+        """
+        t = float(odom.t_s)
+        v = np.asarray(odom.velocity_w_mps, dtype=np.float64)
+        if anchor or self._p_local is None:
+            self._p_local = np.asarray(odom.position_w_m, dtype=np.float64).copy()
+        elif t > self._t_local:
+            dt = min(t - self._t_local, self.config.odometry_timeout_s)
+            self._p_local = self._p_local + 0.5 * (self._v_local + v) * dt
+        else:
+            return self._p_local
+        self._v_local, self._t_local = v, t
+        return self._p_local
+
+    def _local_position(self, odom: Odometry) -> FloatArray:
+        """(3,) the UAV's landing-frame position (the odometry's before any)."""
+        if self._p_local is None:
+            return np.asarray(odom.position_w_m, dtype=np.float64)
+        return self._p_local
 
     def _yaw(self, odom: Odometry) -> float:
         """Reported yaw corrected by the estimated compass bias, radians."""
@@ -619,7 +656,7 @@ class MissionBelief:
         dt = min(max(float(det.t_s) - float(odom.t_s), -0.5), 0.5)
         if not math.isfinite(dt):
             return
-        p = np.asarray(odom.position_w_m, dtype=np.float64)
+        p = self._local_position(odom)
         p_exp = p + np.asarray(odom.velocity_w_mps, dtype=np.float64) * dt
         yaw = self._yaw(odom)
         then = self.latency.pose_at(float(det.t_s)) if self.config.compensate_latency else None
@@ -675,7 +712,7 @@ class MissionBelief:
         deck = self.estimator.position_w_m(self._last_t_s)
         if deck is None or not np.all(np.isfinite(deck)):
             return None
-        rel = np.asarray(deck - np.asarray(odom.position_w_m, dtype=np.float64)[:2])
+        rel = np.asarray(deck - self._local_position(odom)[:2])
         if horizon_s > 0.0:
             rel = relative_after_lag(rel, self.estimator.velocity_w_mps, odom.velocity_w_mps,
                                      self._last_cmd_h, self._yaw(odom), self.response_model,
