@@ -43,8 +43,9 @@ __all__ = [
 _LOG = logging.getLogger(__name__)
 
 #: Detections fused before the deck's speed is judged (too fast to land on or not).
-FEASIBILITY_MIN_UPDATES = 10
-#: Margin on that judgement for the estimate's noise, m/s (early estimates scatter ~1 m/s).
+FEASIBILITY_MIN_UPDATES = 3
+#: Margin on that judgement for the estimate's noise: the larger of this and 20 % of the
+#: estimated speed, m/s (a few early detections scatter the speed by up to ~35 %).
 FEASIBILITY_NOISE_MPS = 1.0
 
 
@@ -232,13 +233,17 @@ def intercept_attempt_ok(belief: Belief, config: MissionConfig) -> bool:
     """Whether the intercept may go on: False once the deck is measured faster than the UAV.
 
     After :data:`FEASIBILITY_MIN_UPDATES` detections, a deck whose estimated speed exceeds the
-    vehicle's limit (:func:`deckland.control.intercept.intercept_feasibility`) cannot be caught
-    and matched: the attempt stops (the mission aborts to a safe hover) and the reason is logged.
+    vehicle's limit (:func:`deckland.control.intercept.intercept_feasibility`) by more than the
+    estimate's noise cannot be caught and matched: the attempt stops (the mission aborts to a
+    safe hover) and the reason is logged. (Between the limit and that margin the intercept
+    guidance itself holds position instead of chasing.)
     """
     if belief.deck_updates < FEASIBILITY_MIN_UPDATES:
         return True
     limits = config.intercept_limits()
-    judged = dataclasses.replace(limits, max_speed_mps=limits.max_speed_mps + FEASIBILITY_NOISE_MPS)
+    speed = float(np.hypot(*belief.deck_velocity_w_mps))
+    margin = max(FEASIBILITY_NOISE_MPS, 0.2 * speed) if math.isfinite(speed) else 0.0
+    judged = dataclasses.replace(limits, max_speed_mps=limits.max_speed_mps + margin)
     feas = intercept_feasibility(belief.deck_velocity_w_mps, judged)
     if feas is Feasibility.TARGET_TOO_FAST:
         _LOG.warning(

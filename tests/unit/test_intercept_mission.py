@@ -1,0 +1,123 @@
+"""Issue 11's guidance in the mission: catch-up law, handover, a deck too fast to land on."""
+
+from __future__ import annotations
+
+import logging
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from deckland.control.intercept import InterceptLimits, intercept_catch_up_velocity_w
+from deckland.mission.config import MissionConfig
+from deckland.mission.path import intercept_attempt_ok, intercept_handover_ok
+from deckland.sim.config import load_sim_config
+from deckland.sim.render import GimbalAngles, Renderer, camera_pose_w
+from deckland.sim.truck import Truck
+from deckland.sim.world import Track
+
+LIM = InterceptLimits()
+KW = {"hold_height_m": 7.0, "vertical_gain_per_s": 1.0, "lead_s": 0.5}
+
+
+def test_catch_up_chases_within_the_speed_limit_and_holds_when_hopeless() -> None:
+    p = np.array([0.0, 0.0, 7.0])
+    v = intercept_catch_up_velocity_w(p, [20.0, 0.0], [13.9, 0.0], 0.0, LIM, **KW)
+    assert v[:2] == pytest.approx([17.0, 0.0])  # full speed toward a deck 20 m ahead
+    assert v[2] == pytest.approx(0.0)
+    # a deck faster than the UAV: no chase, hold position (and height)
+    low = np.array([0.0, 0.0, 6.0])
+    v = intercept_catch_up_velocity_w(low, [5.0, 0.0], [20.0, 0.0], 0.0, LIM, **KW)
+    assert v == pytest.approx([0.0, 0.0, 1.0])
+    # a deck still behind: slower than it, never backwards along the road
+    v = intercept_catch_up_velocity_w(p, [-3.0, 0.0], [13.9, 0.0], 0.0, LIM, road_w=[1.0, 0.0],
+                                      **KW)
+    assert 0.0 <= v[0] < 13.9
+    v = intercept_catch_up_velocity_w(p, [-30.0, 0.0], [5.0, 0.0], 0.0, LIM, road_w=[1.0, 0.0],
+                                      **KW)
+    assert v[0] == pytest.approx(0.0)
+    # the feed-forward turns with the deck: on a left curve it leads to the left
+    v = intercept_catch_up_velocity_w(p, [0.0, 0.0], [13.9, 0.0], 13.9 / 300.0, LIM, **KW)
+    assert v[1] == pytest.approx(13.9 * math.sin(0.5 * 13.9 / 300.0))
+
+
+def test_approach_descends_only_once_ahead_and_matched() -> None:
+    p = np.array([0.0, 0.0, 7.0])
+    common = {"road_w": [1.0, 0.0], "deck_plane_z_w_m": 1.5, **KW}
+    slow = intercept_catch_up_velocity_w(p, [5.0, 0.0], [13.9, 0.0], 0.0, LIM,
+                                         uav_velocity_w_mps=[8.0, 0.0, 0.0], **common)
+    assert slow[2] == pytest.approx(0.0)  # still falling behind: hold the height
+    fast = intercept_catch_up_velocity_w(p, [5.0, 0.0], [13.9, 0.0], 0.0, LIM,
+                                         uav_velocity_w_mps=[14.5, 0.0, 0.0], **common)
+    assert fast[2] == pytest.approx(1.5 + 2.0 - 7.0)  # toward 2 m above the deck
+    far = intercept_catch_up_velocity_w(p, [10.0, 0.0], [13.9, 0.0], 0.0, LIM,
+                                        uav_velocity_w_mps=[14.5, 0.0, 0.0], **common)
+    assert far[2] == pytest.approx(1.5 + 0.4 * 10.0 - 7.0)
+    behind = intercept_catch_up_velocity_w(p, [-2.0, 0.0], [13.9, 0.0], 0.0, LIM,
+                                           uav_velocity_w_mps=[14.5, 0.0, 0.0], **common)
+    assert behind[2] == pytest.approx(0.0)
+
+
+def _belief(v_deck: tuple[float, float], updates: int, v_uav: tuple[float, float] | None,
+            rel: tuple[float, float] = (0.2, 0.1), h: float = 2.0) -> SimpleNamespace:
+    return SimpleNamespace(
+        deck_velocity_w_mps=np.array(v_deck), deck_updates=updates,
+        velocity_w_mps=None if v_uav is None else np.array([*v_uav, 0.0]),
+        deck_relative_w_m=np.array(rel), height_above_deck_m=h,
+    )
+
+
+def test_a_deck_faster_than_the_uav_is_not_attempted(caplog: pytest.LogCaptureFixture) -> None:
+    cfg = MissionConfig(intercept_guidance=True)
+    assert intercept_attempt_ok(_belief((13.9, 0.0), 20, (0.0, 0.0)), cfg)  # type: ignore[arg-type]
+    assert intercept_attempt_ok(_belief((25.0, 0.0), 2, (0.0, 0.0)), cfg)  # type: ignore[arg-type]
+    with caplog.at_level(logging.WARNING):
+        ok = intercept_attempt_ok(_belief((22.2, 0.0), 5, (0.0, 0.0)), cfg)  # type: ignore[arg-type]
+    assert not ok
+    assert "22.2 m/s, faster than the UAV can fly" in caplog.text
+    assert "17.0 m/s" in caplog.text
+
+
+def test_handover_needs_matched_speed_and_the_deck_below() -> None:
+    cfg = MissionConfig(intercept_guidance=True)
+    assert intercept_handover_ok(_belief((13.9, 0.0), 20, (13.0, 0.5)), cfg)  # type: ignore[arg-type]
+    assert not intercept_handover_ok(_belief((13.9, 0.0), 20, (11.0, 0.0)), cfg)  # type: ignore[arg-type]
+    assert not intercept_handover_ok(_belief((13.9, 0.0), 20, None), cfg)  # type: ignore[arg-type]
+    far = _belief((13.9, 0.0), 20, (13.9, 0.0), rel=(1.5, 0.0), h=2.0)  # 1.5 > 0.3 + 0.4 * 2
+    assert not intercept_handover_ok(far, cfg)  # type: ignore[arg-type]
+
+
+def test_intercept_settings_reach_the_guidance_and_are_off_by_default() -> None:
+    base = MissionConfig()
+    assert base.guidance_params().intercept is None
+    assert base.yaw_target_rad == base.road_direction_rad
+    cfg = MissionConfig(intercept_guidance=True, face_traffic=True, road_direction_rad=0.3)
+    g = cfg.guidance_params()
+    assert g.intercept is not None
+    assert g.intercept.max_accel_mps2 == pytest.approx(0.6 * 9.80665 * math.tan(math.radians(35)))
+    assert g.yaw_rad == pytest.approx(0.3 + math.pi)
+    assert g.deck_plane_z_w_m == pytest.approx(cfg.deck_plane_z_w_m)
+    with pytest.raises(TypeError, match="face_traffic"):
+        MissionConfig(face_traffic=1)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="intercept_accel_fraction"):
+        MissionConfig(intercept_accel_fraction=0.0)
+
+
+def test_memoised_paint_order_matches_a_fresh_render_close_in() -> None:
+    # a camera approaching the truck from ahead: the memo filled far away must not hide the
+    # deck top close in (the order depends on the distance)
+    cfg = load_sim_config()
+    tr = Track.from_config(cfg.world)
+    st = Truck(cfg.truck, tr, np.random.default_rng(1)).state
+    b_t_c = np.array(cfg.camera.b_t_c_m)
+    memo = Renderer(cfg, np.random.default_rng(0))
+    for dist in np.linspace(25.0, 2.0, 24):
+        pos = st.to_world(np.array([dist - 0.4, 0.0, 5.0]))
+        pos[2] = 5.0
+        pitch = math.radians(min(max(math.degrees(math.atan2(3.5, dist)), 20.0), 90.0))
+        w_R_c, w_t_c = camera_pose_w(pos, np.eye(3), st.heading_rad + math.pi,
+                                     GimbalAngles(0.0, pitch, 0.0), b_t_c)
+        a = memo.render(w_R_c, w_t_c, st, effects=False)
+        b = Renderer(cfg, np.random.default_rng(0)).render(w_R_c, w_t_c, st, effects=False)
+        np.testing.assert_array_equal(a, b)
