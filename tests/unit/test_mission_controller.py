@@ -270,24 +270,35 @@ def test_loss_high_aborts_after_timeout() -> None:
     rig.to_servo()
     _, v, _ = rig.tick(n=25)  # 0.83 s without the deck
     assert rig.state is MissionState.SERVO
-    # while lost it keeps the vehicle's velocity at constant height
-    assert v.vx_mps == pytest.approx(rig.mc.estimator.velocity_w_mps[0]) and v.vz_mps == 0.0
+    # while lost it keeps the vehicle's velocity at constant height, steering toward the
+    # deck's predicted centre
+    b = rig.mc.belief.estimate()
+    assert b.deck_relative_w_m is not None
+    gain = rig.cfg.blind_position_gain_per_s
+    expected = rig.mc.estimator.velocity_w_mps + gain * b.deck_relative_w_m
+    assert v.vx_mps == pytest.approx(expected[0], abs=0.2) and v.vz_mps == 0.0
     rig.tick(n=8)
     assert MissionState.ABORT in [st for st, _ in rig.history[-8:]]
     assert rig.mc.aborts == 1
 
 
-def test_loss_low_goes_blind_then_lidar_touchdown_then_landed() -> None:
-    rig = Rig(low_loss_timeout_s=0.1, safe_height_m=1.5)
-    rig.to_servo()
+def _to_blind(rig: Rig) -> Command:
+    rig.to_servo(deck_rel=(0.0, 0.0, -3.5))
     rig.p = np.array([rig.p[0], 0.0, 1.5 + 1.0])  # 1 m above the deck
     rig.ranges = np.array([0.9, 1.1, 1.1])
-    rig.tick(deck_rel=np.array([0.0, 0.0, -1.0]))
+    rig.tick(deck_rel=np.array([0.0, 0.0, -1.0]), n=3)
     assert rig.state is MissionState.SERVO
     rig.tick(n=2)
     assert rig.state is MissionState.SERVO
-    _, v, _ = rig.tick(n=2)
+    _, v, g = rig.tick(n=2)
     assert rig.state is MissionState.BLIND_FINAL
+    return Command(v, g)
+
+
+def test_loss_low_goes_blind_then_lidar_touchdown_then_landed() -> None:
+    # the UAV and the deck hold still (no speed prior): the relative velocity is matched
+    rig = Rig(low_loss_timeout_s=0.1, safe_height_m=1.5, use_speed_prior=False)
+    v = _to_blind(rig).velocity
     assert v.vz_mps == pytest.approx(-1.0)
     # Keeps the deck's velocity, plus a correction toward the predicted deck centre.
     predicted = rig.mc.estimator.position_w_m(rig.t - DT)
@@ -296,24 +307,57 @@ def test_loss_low_goes_blind_then_lidar_touchdown_then_landed() -> None:
     gain = rig.mc.config.blind_position_gain_per_s
     assert v.vx_mps == pytest.approx(rig.mc.estimator.velocity_w_mps[0] + gain * rel[0], abs=0.05)
     assert v.vy_mps == pytest.approx(rig.mc.estimator.velocity_w_mps[1] + gain * rel[1], abs=0.05)
-    assert v.vx_mps > 2.0
     rig.ranges = np.array([0.55, 0.6, 0.6])  # lidar landing height over the deck
     rig.p[2] = 1.5 + 0.65
     rig.tick()
     assert rig.state is MissionState.BLIND_FINAL  # one reading is not enough
     _, v, _ = rig.tick()
     assert rig.state is MissionState.TOUCHDOWN
-    assert v.vz_mps == pytest.approx(-2.0) and not v.motors_off
-    rig.v = np.array([TRUCK_MPS, 0.0, -1.5])
+    assert v.vz_mps == pytest.approx(-rig.cfg.touchdown_descent_mps) and not v.motors_off
+    rig.v[2] = -1.5
     rig.tick(n=5)
     assert rig.state is MissionState.TOUCHDOWN  # still descending
-    rig.v = np.array([TRUCK_MPS, 0.0, 0.0])  # on the deck: the descent stalls
+    rig.v[2] = 0.0  # on the deck: the descent stalls
     rig.ranges = np.full(3, np.nan)  # below the lidar's minimum range
     rig.tick(n=5)
     assert rig.state is MissionState.LANDED
     _, v, _ = rig.tick(ranges=np.array([9.0, 9.0, 9.0]), odom=False)
     assert rig.state is MissionState.LANDED and v.motors_off
     assert v.as_array().tolist() == [0.0] * 4
+
+
+def test_blind_final_holds_height_until_the_relative_velocity_is_matched() -> None:
+    # Deck and UAV still (no speed prior), then the UAV slides at 1.5 m/s: the deck centre
+    # predicted at touchdown is over a metre away, so the blind final corrects at constant
+    # height instead of descending ...
+    rig = Rig(low_loss_timeout_s=0.1, safe_height_m=1.5, use_speed_prior=False)
+    assert _to_blind(rig).velocity.vz_mps == pytest.approx(-1.0)
+    rig.v[:2] = 1.5, 0.0
+    _, v, _ = rig.tick()
+    assert rig.state is MissionState.BLIND_FINAL and v.vz_mps == 0.0
+    # ... descends again once the relative velocity is matched ...
+    rig.v[:2] = 0.0
+    _, v, _ = rig.tick()
+    assert rig.state is MissionState.BLIND_FINAL and v.vz_mps == pytest.approx(-1.0)
+    # ... and climbs away if the deck centre drifts out of reach.
+    rig.v[:2] = 1.5, 0.0
+    rig.tick(n=int(0.6 / DT))
+    assert MissionState.ABORT in [st for st, _ in rig.history[-int(0.6 / DT):]]
+    assert rig.history[-1][1].velocity.vz_mps > 0.0
+
+
+def test_touchdown_aborts_when_the_feet_would_miss_the_deck() -> None:
+    rig = Rig()
+    rig.to_servo()
+    rig.p[2] = 1.5 + 0.6
+    rig.v[:2] = rig.mc.estimator.velocity_w_mps
+    rig.tick(deck_rel=np.array([0.0, 0.0, -0.6]), ranges=np.array([0.5, 0.6, 0.6]), n=2)
+    assert rig.state is MissionState.TOUCHDOWN
+    rig.v[:2] = rig.mc.estimator.velocity_w_mps + np.array([0.0, 1.5])  # sliding sideways
+    rig.tick(ranges=np.array([0.5, 0.6, 0.6]), n=2)
+    assert rig.state is MissionState.ABORT
+    _, v, _ = rig.tick(ranges=np.array([0.5, 0.6, 0.6]))
+    assert v.vz_mps == pytest.approx(rig.cfg.abort_climb_mps) and not v.motors_off
 
 
 def test_lidar_landing_height_from_servo_directly() -> None:
@@ -343,26 +387,28 @@ def test_ground_below_is_not_landing_height() -> None:
 
 
 def test_blind_final_aborts_when_the_predicted_deck_runs_away() -> None:
-    # The UAV stays put (the rig does not move it) while the deck keeps its velocity: the
-    # predicted offset grows past blind_final_max_offset_m and the blind final climbs away.
-    rig = Rig(blind_final_duration_s=5.0, blind_final_max_offset_m=0.6)
-    rig.to_servo()
+    # The deck holds still while the UAV slides away at 2 m/s: the predicted offset grows past
+    # blind_final_max_offset_m and the blind final climbs away.
+    rig = Rig(blind_final_duration_s=5.0, blind_final_max_offset_m=0.6, commit_grace_s=5.0,
+              use_speed_prior=False)
+    rig.to_servo(deck_rel=(0.0, 0.0, -3.5))
     rig.p[2] = 1.5 + 1.0
     rig.tracker.next = None
     rig.tick(n=5)
     assert rig.state is MissionState.BLIND_FINAL
+    rig.v[:2] = 2.0, 0.0
     for _ in range(60):
         rig.tick()
         if rig.state is not MissionState.BLIND_FINAL:
             break
     assert rig.state is MissionState.ABORT
-    predicted = rig.mc.estimator.position_w_m(rig.t - DT)
-    assert predicted is not None and np.hypot(*(predicted - rig.p[:2])) > 0.6
+    b = rig.mc.belief.estimate()
+    assert b.deck_relative_w_m is not None and np.hypot(*b.deck_relative_w_m) > 0.6
 
 
 def test_blind_final_timeout_aborts() -> None:
-    rig = Rig(blind_final_duration_s=0.5, blind_final_max_offset_m=100.0)
-    rig.to_servo()
+    rig = Rig(blind_final_duration_s=0.5, blind_final_max_offset_m=100.0, use_speed_prior=False)
+    rig.to_servo(deck_rel=(0.0, 0.0, -3.5))
     rig.p[2] = 1.5 + 1.0
     rig.tracker.next = None
     rig.tick(n=5)

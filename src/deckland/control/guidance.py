@@ -48,11 +48,13 @@ __all__ = [
     "blind_final_command",
     "catch_up_command",
     "deck_within",
+    "depth_scheduled_ibvs",
     "descent_guard",
     "feed_forward",
     "gimbal_pitch_at_deck_rad",
     "goto_hover_command",
     "ibvs_servo_command",
+    "predicted_touchdown_offset_m",
     "touchdown_command",
 ]
 
@@ -102,6 +104,11 @@ class GuidanceBelief(Protocol):
         ...
 
     @property
+    def deck_relative_velocity_w_mps(self) -> FloatArray | None:
+        """(2,) deck velocity minus the UAV's, m/s; None without odometry."""
+        ...
+
+    @property
     def height_above_deck_m(self) -> float:
         """Body height above the deck, metres (NaN if unknown)."""
         ...
@@ -129,6 +136,15 @@ class GuidanceParams:
         blind_descent_mps: Blind final's descent speed, m/s.
         touchdown_descent_mps: Touchdown's descent speed, m/s.
         descent_cone_slope: Descent cone: the deck within ``0.3 m + slope * height``.
+        servo_horizontal_gain_per_s: Metric horizontal gain the IBVS correction is raised to
+            by depth (:func:`depth_scheduled_ibvs`), 1/s; 0 = unscheduled.
+        servo_vertical_gain_per_s: The same for the descent, 1/s; 0 = unscheduled.
+        servo_descent_max_mps: Fastest SERVO descent, m/s.
+        fast_descent_cone_slope: The descent is scheduled up only while the deck is within
+            ``0.3 m + slope * height`` (a tighter cone than ``descent_cone_slope``'s).
+        commit_offset_m: The blind final descends only while the predicted touchdown offset
+            (:func:`predicted_touchdown_offset_m`) is within this, m.
+        touchdown_position_gain_per_s: TOUCHDOWN's gain toward the predicted deck centre, 1/s.
     """
 
     hover_point_w_m: tuple[float, float]
@@ -143,6 +159,12 @@ class GuidanceParams:
     blind_descent_mps: float
     touchdown_descent_mps: float
     descent_cone_slope: float
+    servo_horizontal_gain_per_s: float = 0.0
+    servo_vertical_gain_per_s: float = 0.0
+    servo_descent_max_mps: float = math.inf
+    fast_descent_cone_slope: float = 0.0
+    commit_offset_m: float = math.inf
+    touchdown_position_gain_per_s: float = 0.0
 
     @property
     def hover_w_m(self) -> FloatArray:
@@ -249,13 +271,61 @@ def descent_guard(
     return out
 
 
+#: Largest factor a depth schedule multiplies the IBVS correction by.
+_MAX_SCHEDULE = 10.0
+
+
+def depth_scheduled_ibvs(
+    command_h: FloatArray,
+    ff_h: FloatArray,
+    depth_m: float,
+    ibvs_gain_per_s: float,
+    z_star_m: float,
+    params: GuidanceParams,
+    fast_descent: bool = True,
+) -> FloatArray:
+    """The IBVS correction raised, by depth, to the metric gains of ``params``.
+
+    With ``L(s*, Z*)`` constant, a metre of horizontal (or vertical) error at depth ``Z`` gives
+    about ``gain * Z*/Z`` m/s: the law is slow high above the deck (its descent tends to
+    ``gain * Z*``). Where that falls below ``servo_horizontal_gain_per_s`` (or
+    ``servo_vertical_gain_per_s``) the correction ``command - ff`` is multiplied up to it (at
+    most ``_MAX_SCHEDULE`` times); near the landing pose the law is unchanged. The descent is
+    capped at ``servo_descent_max_mps``.
+
+    Args:
+        command_h: (4,) the IBVS command (feed-forward included), heading frame, m/s, rad/s.
+        ff_h: (4,) the feed-forward it includes.
+        depth_m: Camera depth of the deck (camera height above it), metres (NaN: unscheduled).
+        ibvs_gain_per_s: IBVS gain lambda, 1/s.
+        z_star_m: Depth of the landing pose, metres.
+        params: Guidance parameters.
+        fast_descent: Whether the descent may be scheduled up too (the deck well aligned).
+
+    Returns:
+        (4,) the scheduled command (the yaw rate unchanged).
+    """
+    out = np.array(command_h, dtype=np.float64)
+    if math.isfinite(depth_m) and depth_m > z_star_m:
+        base = ibvs_gain_per_s * z_star_m / depth_m
+        k_h = min(max(params.servo_horizontal_gain_per_s / base, 1.0), _MAX_SCHEDULE)
+        k_v = min(max(params.servo_vertical_gain_per_s / base, 1.0), _MAX_SCHEDULE)
+        if not fast_descent:
+            k_v = 1.0
+        corr = out - ff_h
+        out[:2] = ff_h[:2] + k_h * corr[:2]
+        out[2] = ff_h[2] + k_v * corr[2]
+    out[2] = max(out[2], -params.servo_descent_max_mps)
+    return out
+
+
 def ibvs_servo_command(
     belief: GuidanceBelief, params: GuidanceParams, ibvs: IbvsController, b_t_c_m: FloatArray
 ) -> FloatArray:
     """IBVS on fresh features + the deck's velocity fed forward, within the descent cone.
 
     Without fresh features (or if IBVS rejects them) the UAV keeps the deck's velocity at
-    constant height.
+    constant height, steering toward the deck's predicted centre (as the blind final does).
 
     Args:
         belief: The mission's belief.
@@ -266,13 +336,20 @@ def ibvs_servo_command(
     ff = feed_forward(belief)
     servo = belief.servo_features
     if servo is None:
-        v = ff
+        v = ff + blind_correction_h(belief, params.blind_position_gain_per_s)
     else:
         c_R_b, c_t_b_m = camera_from_body(servo.h_R_c, b_t_c_m)
         try:
             v = ibvs.command(servo.s_now, c_R_b, c_t_b_m, ff)
         except ValueError:
             v = ff
+        else:
+            depth = belief.height_above_deck_m + float(b_t_c_m[2])
+            aligned = deck_within(
+                belief.deck_relative_lagged_w_m, belief.height_above_deck_m,
+                params.fast_descent_cone_slope,
+            )
+            v = depth_scheduled_ibvs(v, ff, depth, ibvs.gain, ibvs.z_star_m, params, aligned)
     return descent_guard(v, belief, params)
 
 
@@ -287,23 +364,44 @@ def blind_correction_h(belief: GuidanceBelief, gain_per_s: float) -> FloatArray:
     return out
 
 
+def predicted_touchdown_offset_m(belief: GuidanceBelief, descent_mps: float) -> float:
+    """Horizontal distance to the deck centre predicted at touchdown, metres (0 if unknown).
+
+    The relative position carried on by the relative velocity over the time to go (the height
+    above the deck at ``descent_mps``, at most 1 s). Unknown counts as 0 so that missing
+    estimates never block a descent by themselves (the states' timeouts still bound it).
+    """
+    rel = belief.deck_relative_w_m
+    if rel is None:
+        return 0.0
+    rv = belief.deck_relative_velocity_w_mps
+    h = belief.height_above_deck_m
+    if rv is not None and math.isfinite(h) and descent_mps > 0.0:
+        rel = rel + rv * min(max(h, 0.0) / descent_mps, 1.0)
+    return float(np.hypot(*rel))
+
+
 def blind_final_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray:
-    """The deck's velocity + a correction toward its predicted centre, descending.
+    """The deck's velocity + a correction toward its predicted centre, descending if committed.
 
     The deck-velocity estimator keeps predicting the deck's position from its last detections
     (constant velocity); steering toward that prediction keeps the blind final over the deck
-    instead of only matching the vehicle's velocity.
+    instead of only matching the vehicle's velocity. It descends only while the predicted
+    touchdown offset is within ``commit_offset_m``; otherwise it holds its height while it
+    corrects (the mode logic aborts if that does not come right).
     """
     out = feed_forward(belief) + blind_correction_h(belief, params.blind_position_gain_per_s)
-    out[2] -= params.blind_descent_mps
+    if predicted_touchdown_offset_m(belief, params.blind_descent_mps) <= params.commit_offset_m:
+        out[2] -= params.blind_descent_mps
     return out
 
 
 def touchdown_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray:
-    """The deck's velocity, descending at ``touchdown_descent_mps``."""
-    out: FloatArray = feed_forward(belief) + np.array(
-        [0.0, 0.0, -params.touchdown_descent_mps, 0.0]
+    """The deck's velocity + a correction toward its centre, descending fast."""
+    out: FloatArray = feed_forward(belief) + blind_correction_h(
+        belief, params.touchdown_position_gain_per_s
     )
+    out[2] -= params.touchdown_descent_mps
     return out
 
 

@@ -9,9 +9,9 @@
 * corrects the odometry: the height bias is learnt from the down lidar over the road
   (:meth:`MissionBelief.altitude_bias_m`), the compass bias from the course flown
   (:class:`deckland.control.heading.HeadingBiasEstimator`);
-* dead-reckons the UAV in a landing frame (the odometry velocity integrated from the position
-  it had when it left the road, see :meth:`MissionBelief._dead_reckon`): the deck is measured
-  relative to the UAV, so keeping its track there removes the GPS wander (metre-level drift,
+* dead-reckons the UAV horizontally in a landing frame (the odometry velocity integrated from
+  the position it had when it left the road, :meth:`MissionBelief._dead_reckon`): the deck is
+  measured relative to the UAV, so keeping its track there removes the GPS wander (drift,
   decimetre noise, glitches) from the deck's velocity, from the feed-forward and from the blind
   final's prediction;
 * runs the deck detector on an arriving frame (at a reduced rate while searching), pairs the
@@ -207,6 +207,8 @@ class Belief:
         deck_relative_w_m: (2,) predicted deck centre minus the UAV, metres (None if unknown).
         deck_relative_lagged_w_m: (2,) the same after the vehicle's extra response lag
             (``velocity_response_tau_s - guidance_response_tau_s``), the last command held.
+        deck_relative_velocity_w_mps: (2,) deck velocity minus the UAV's (odometry), m/s
+            (None without odometry).
         servo: The newest servo features (None before any detection).
         servo_fresh: Whether they are at most ``feature_hold_s`` old.
         landing_streak: Consecutive new down-lidar readings at the landing height over the deck.
@@ -234,6 +236,7 @@ class Belief:
     deck_updates: int
     deck_relative_w_m: FloatArray | None
     deck_relative_lagged_w_m: FloatArray | None
+    deck_relative_velocity_w_mps: FloatArray | None
     servo: ServoFeatures | None
     servo_fresh: bool
     landing_streak: int
@@ -460,6 +463,10 @@ class MissionBelief:
             deck_updates=self.estimator.n_updates,
             deck_relative_w_m=rel,
             deck_relative_lagged_w_m=lagged,
+            deck_relative_velocity_w_mps=None if odom is None else (
+                self.estimator.velocity_w_mps
+                - np.asarray(odom.velocity_w_mps, dtype=np.float64)[:2]
+            ),
             servo=servo,
             servo_fresh=fresh,
             landing_streak=self._landing_streak,
@@ -513,19 +520,23 @@ class MissionBelief:
 
         GPS positions wander (metre-level drift, decimetre noise per message) while the
         odometry's velocity is smooth; the deck is measured relative to the UAV, so its track
-        is kept in a frame that moves exactly as the UAV's integrated velocity, anchored to the
-        (height-corrected) odometry position while ``anchor`` (over the road, before an
-        attempt). A repeated or older odometry stamp leaves the position unchanged; a gap
-        integrates at most ``odometry_timeout_s``.
+        is kept in a frame that moves exactly as the UAV's integrated horizontal velocity,
+        anchored to the odometry position while ``anchor`` (over the road, before an attempt).
+        The height stays the (lidar-corrected) odometry's: the back-projection's scale and the
+        height above the deck need it absolute. A repeated or older odometry stamp leaves the
+        position unchanged; a gap integrates at most ``odometry_timeout_s``.
         """
         t = float(odom.t_s)
+        p = np.asarray(odom.position_w_m, dtype=np.float64)
         v = np.asarray(odom.velocity_w_mps, dtype=np.float64)
         if anchor or self._p_local is None:
-            self._p_local = np.asarray(odom.position_w_m, dtype=np.float64).copy()
+            self._p_local = p.copy()
         elif t > self._t_local:
             dt = min(t - self._t_local, self.config.odometry_timeout_s)
-            self._p_local = self._p_local + 0.5 * (self._v_local + v) * dt
+            xy = self._p_local[:2] + 0.5 * (self._v_local[:2] + v[:2]) * dt
+            self._p_local = np.array([xy[0], xy[1], p[2]])
         else:
+            self._p_local = np.array([self._p_local[0], self._p_local[1], p[2]])
             return self._p_local
         self._v_local, self._t_local = v, t
         return self._p_local

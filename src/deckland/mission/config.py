@@ -108,12 +108,27 @@ class MissionConfig:
             more than this (the vehicle is turning).
         descent_cone_slope: SERVO descends only while the estimated horizontal distance to the
             deck is below ``0.3 m + slope * height above the deck`` (else it holds height).
+        servo_horizontal_gain_per_s: Metric horizontal gain the IBVS correction is raised to
+            where the constant-``L(s*, Z*)`` law is weaker (its gain is ``ibvs_gain * Z*/Z``
+            at depth ``Z``), 1/s; 0 = the paper's law unscheduled.
+        servo_vertical_gain_per_s: The same for the descent, 1/s; 0 = unscheduled.
+        servo_descent_max_mps: Fastest SERVO descent, m/s.
+        fast_descent_cone_slope: The descent is scheduled up only while the deck is estimated
+            within ``0.3 m + slope * height above the deck``.
         blind_final_duration_s: Longest blind final before the lidar must see landing height, s.
         blind_final_max_offset_m: The blind final aborts (climbs) when the predicted horizontal
             distance to the deck centre exceeds this: landing blind off the deck is a crash.
         blind_position_gain_per_s: Gain steering the blind final toward the predicted deck
             centre (added to the vehicle's velocity), 1/s.
         blind_descent_mps: Descent speed during the blind final, m/s.
+        commit_offset_m: The blind final descends only while the deck centre predicted at
+            touchdown (the relative position plus the relative velocity over the time to go)
+            is within this; otherwise it holds its height and corrects, m.
+        commit_grace_s: The blind final aborts when it stays uncommitted this long, s.
+        touchdown_max_offset_m: TOUCHDOWN aborts (climbs) when the predicted touchdown offset
+            exceeds this (the feet would leave the deck), m.
+        touchdown_position_gain_per_s: Gain steering TOUCHDOWN toward the predicted deck
+            centre, 1/s.
         lidar_landing_height_m: Down-lidar range (over the deck) that starts TOUCHDOWN, metres.
         lidar_confirm_readings: Consecutive new down-lidar readings needed for the landing
             height (and for the TOUCHDOWN abort range): rejects single spurious returns.
@@ -206,15 +221,23 @@ class MissionConfig:
     servo_timeout_s: float = 20.0
     turn_abort_rad: float = math.radians(45.0)
     descent_cone_slope: float = 1.2
+    servo_horizontal_gain_per_s: float = 1.0
+    servo_vertical_gain_per_s: float = 1.0
+    servo_descent_max_mps: float = 1.2
+    fast_descent_cone_slope: float = 0.5
     # [blind_final]
     blind_final_duration_s: float = 1.5
     blind_final_max_offset_m: float = 0.6
     blind_position_gain_per_s: float = 1.0
     blind_descent_mps: float = 1.0
+    commit_offset_m: float = 0.3
+    commit_grace_s: float = 0.3
+    touchdown_max_offset_m: float = 0.45
+    touchdown_position_gain_per_s: float = 1.0
     # [touchdown]
     lidar_landing_height_m: float = 0.6
     lidar_confirm_readings: int = 2
-    touchdown_descent_mps: float = 2.0
+    touchdown_descent_mps: float = 1.6
     contact_range_m: float = 0.15
     contact_vz_mps: float = 0.1
     contact_min_s: float = 0.3
@@ -290,17 +313,20 @@ class MissionConfig:
             "safe_height_m", "servo_timeout_s", "turn_abort_rad", "blind_final_duration_s",
             "blind_final_max_offset_m", "blind_position_gain_per_s",
             "blind_descent_mps", "lidar_landing_height_m", "touchdown_descent_mps",
+            "commit_offset_m", "touchdown_max_offset_m", "commit_grace_s",
             "contact_range_m", "contact_vz_mps", "touchdown_timeout_s",
             "touchdown_abort_range_m", "abort_climb_mps", "max_horizontal_speed_mps",
             "max_vertical_speed_mps", "max_yaw_rate_radps", "odometry_timeout_s", "max_dt_s",
             "cruise_speed_mps", "position_gain_per_s", "cross_track_gain_per_s",
             "vertical_gain_per_s", "yaw_gain_per_s", "velocity_response_tau_s",
-            "guidance_response_tau_s",
+            "guidance_response_tau_s", "servo_descent_max_mps",
         ):
             positive_float(getattr(self, name), name)
         for name in (
             "catch_up_speed_margin_mps", "truck_speed_prior_mps", "contact_min_s", "hold_last_s",
-            "catch_up_standoff_m", "front_to_deck_m",
+            "catch_up_standoff_m", "front_to_deck_m", "servo_horizontal_gain_per_s",
+            "servo_vertical_gain_per_s", "touchdown_position_gain_per_s",
+            "fast_descent_cone_slope",
         ):
             non_negative_float(getattr(self, name), name)
         float_in_range(self.min_detection_confidence, "min_detection_confidence", 0.0, 1.0)
@@ -403,6 +429,7 @@ class MissionConfig:
 
     def guidance_params(self) -> GuidanceParams:
         """Parameters of the per-state guidance laws (:mod:`deckland.control.guidance`)."""
+        slow = min(1.0, self.guidance_response_tau_s / self.velocity_response_tau_s)
         return GuidanceParams(
             hover_point_w_m=(float(self.hover_point_w_m[0]), float(self.hover_point_w_m[1])),
             hover_height_m=self.hover_height_m,
@@ -415,7 +442,14 @@ class MissionConfig:
             blind_position_gain_per_s=self.blind_position_gain_per_s,
             blind_descent_mps=self.blind_descent_mps,
             touchdown_descent_mps=self.touchdown_descent_mps,
+            commit_offset_m=self.commit_offset_m,
+            touchdown_position_gain_per_s=self.touchdown_position_gain_per_s,
             descent_cone_slope=self.descent_cone_slope,
+            # a vehicle slower than the guidance's nominal one gets proportionally lower gains
+            servo_horizontal_gain_per_s=self.servo_horizontal_gain_per_s * slow,
+            servo_vertical_gain_per_s=self.servo_vertical_gain_per_s * slow,
+            servo_descent_max_mps=self.servo_descent_max_mps,
+            fast_descent_cone_slope=self.fast_descent_cone_slope,
         )
 
     # --- TOML --------------------------------------------------------------------------------

@@ -16,18 +16,23 @@ States (:class:`MissionState`) and transitions:
   the gimbal keeps the deck centre at ``s*``'s row): -> ``TOUCHDOWN`` when the down lidar reads
   at most ``lidar_landing_height_m`` over the deck in ``lidar_confirm_readings`` consecutive
   readings; deck lost below ``safe_height_m`` (height above the deck) for
-  ``low_loss_timeout_s`` -> ``BLIND_FINAL``; lost above it for ``loss_timeout_s``, longer than
+  ``low_loss_timeout_s`` -> ``BLIND_FINAL`` if committed (the deck centre predicted at
+  touchdown within ``commit_offset_m``; else it holds height, steering toward the predicted
+  deck); lost for ``loss_timeout_s``, longer than
   ``servo_timeout_s`` in SERVO, or the vehicle turning by more than ``turn_abort_rad`` while
   high -> ``ABORT``. While the deck is briefly lost the UAV keeps the vehicle's velocity at
   constant height.
 * ``BLIND_FINAL`` (keep the vehicle's velocity, descend at ``blind_descent_mps``) -> ``TOUCHDOWN``
   at the lidar's landing height; -> ``SERVO`` if the deck is detected again; -> ``ABORT`` after
   ``blind_final_duration_s``, or when the predicted deck centre is still more than
-  ``blind_final_max_offset_m`` away after a short grace.
+  ``blind_final_max_offset_m`` away after a short grace. It descends only while the deck centre
+  predicted at touchdown is within ``commit_offset_m`` (else it holds height and corrects, and
+  aborts when that lasts ``commit_grace_s``).
 * ``TOUCHDOWN`` (keep the vehicle's velocity, descend at ``touchdown_descent_mps``) -> ``LANDED``
   on contact: the down range at most ``contact_range_m``, or the descent stalled (odometry
   ``|vz| < contact_vz_mps`` after ``contact_min_s``); -> ``ABORT`` after ``touchdown_timeout_s`` or
-  when the range exceeds ``touchdown_abort_range_m`` (the deck went away).
+  when the range exceeds ``touchdown_abort_range_m`` (the deck went away), or when the deck
+  centre predicted at touchdown is more than ``touchdown_max_offset_m`` away.
 * ``LANDED``: terminal, ``motors_off = True`` on every later command.
 * ``ABORT``: climb at ``abort_climb_mps`` to the hover height, then ``GOTO_HOVER`` for a retry;
   after ``max_retries`` aborts it goes to ``FAILED`` instead.
@@ -47,7 +52,7 @@ from enum import Enum
 
 import numpy as np
 
-from deckland.control.guidance import deck_within
+from deckland.control.guidance import deck_within, predicted_touchdown_offset_m
 from deckland.control.mux import CommandSource
 from deckland.frames import wrap_angle
 from deckland.mission.belief import Belief
@@ -165,6 +170,7 @@ class ModeLogic:
         self.first_detection_t_s: float | None = None
         self.last_trigger: LaserTriggerEvent | None = None
         self.entry_clock_s = 0.0
+        self._uncommitted_since_s = math.inf
         self.laser_trigger.reset()
         self.camera_trigger.reset()
 
@@ -174,6 +180,7 @@ class ModeLogic:
             _LOG.info("mission: %s -> %s at clock %.3f s", self.state.name, state.name, clock_s)
         self.state = state
         self.entry_clock_s = clock_s
+        self._uncommitted_since_s = math.inf
         if state is MissionState.WAIT_FOR_VEHICLE:
             self.laser_trigger.reset()
             self.camera_trigger.reset()
@@ -214,6 +221,11 @@ class ModeLogic:
             return False
         course = math.atan2(v[1], v[0])
         return abs(wrap_angle(course - self.config.road_direction_rad)) > self.config.turn_abort_rad
+
+    def committed(self, b: Belief) -> bool:
+        """The deck centre predicted at touchdown (blind descent) is within ``commit_offset_m``."""
+        cfg = self.config
+        return predicted_touchdown_offset_m(b, cfg.blind_descent_mps) <= cfg.commit_offset_m
 
     def contact(self, b: Belief, in_state_s: float) -> bool:
         """Touching (down range at most ``contact_range_m``) or the descent has stalled."""
@@ -271,9 +283,9 @@ class ModeLogic:
             low = math.isfinite(h_deck) and h_deck < cfg.safe_height_m
             if landing_height:
                 self.enter(MissionState.TOUCHDOWN, clock)
-            elif low and b.lost_s > cfg.low_loss_timeout_s:
+            elif low and b.lost_s > cfg.low_loss_timeout_s and self.committed(b):
                 self.enter(MissionState.BLIND_FINAL, clock)
-            elif not low and b.lost_s > cfg.loss_timeout_s:
+            elif b.lost_s > cfg.loss_timeout_s:
                 self.enter(MissionState.ABORT, clock)
             elif in_state_s > cfg.servo_timeout_s:
                 self.enter(MissionState.ABORT, clock)
@@ -291,9 +303,19 @@ class ModeLogic:
                 and b.deck_offset_m > cfg.blind_final_max_offset_m
             ):
                 self.enter(MissionState.ABORT, clock)  # still off the deck: do not land blind
+            elif self.committed(b):
+                self._uncommitted_since_s = math.inf
+            elif clock - min(self._uncommitted_since_s, clock) > cfg.commit_grace_s:
+                self.enter(MissionState.ABORT, clock)  # not coming right: climb while high
+            else:
+                self._uncommitted_since_s = min(self._uncommitted_since_s, clock)
         elif st is MissionState.TOUCHDOWN:
             if self.contact(b, in_state_s):
                 self.enter(MissionState.LANDED, clock)
+            elif predicted_touchdown_offset_m(b, cfg.touchdown_descent_mps) > (
+                cfg.touchdown_max_offset_m
+            ):
+                self.enter(MissionState.ABORT, clock)  # the feet would miss the deck: climb
             elif in_state_s > cfg.touchdown_timeout_s:
                 self.enter(MissionState.ABORT, clock)
             elif b.far_streak >= cfg.lidar_confirm_readings:
