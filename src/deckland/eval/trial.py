@@ -96,6 +96,8 @@ class TrialResult:
         touchdown_dy_m: Touchdown point along the deck's left axis from its centre, metres.
         attempt_time_to_land_s: From the start (trigger) of the attempt that landed to
             touchdown, seconds; equals about ``time_to_land_s`` when the first attempt lands.
+        touchdown_vz_mps: Vertical speed relative to the deck at touchdown (positive down), m/s.
+        touchdown_slip_mps: Horizontal speed relative to the deck at touchdown, m/s.
     """
 
     outcome: Outcome
@@ -114,6 +116,8 @@ class TrialResult:
     touchdown_dx_m: float | None = None
     touchdown_dy_m: float | None = None
     attempt_time_to_land_s: float | None = None
+    touchdown_vz_mps: float | None = None
+    touchdown_slip_mps: float | None = None
 
     def summary(self) -> dict[str, Any]:
         """The ``deckland fly --json`` object (keys fixed by issue 5)."""
@@ -138,6 +142,8 @@ class TrialResult:
         row["mission_state"] = self.mission_state
         row["touchdown_dx_m"] = self.touchdown_dx_m
         row["touchdown_dy_m"] = self.touchdown_dy_m
+        row["touchdown_vz_mps"] = self.touchdown_vz_mps
+        row["touchdown_slip_mps"] = self.touchdown_slip_mps
         row["attempt_time_to_land_s"] = self.attempt_time_to_land_s
         return {k: (math.nan if v is None else v) for k, v in row.items()}
 
@@ -428,6 +434,10 @@ def run_trial(
         touchdown_dx_m=dx,
         touchdown_dy_m=dy,
         attempt_time_to_land_s=_finite_or_none(attempt_time),
+        touchdown_vz_mps=_finite_or_none(sim.touchdown_rel_vertical_mps) if landed else None,
+        touchdown_slip_mps=(
+            _finite_or_none(sim.touchdown_rel_horizontal_mps) if landed else None
+        ),
     )
     return TrialRun(result, sim, pilot.records, tracker.detections, setup)
 
