@@ -1,0 +1,131 @@
+"""Per-state guidance laws (deckland.control.guidance) on hand-built beliefs, against algebra."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import pytest
+
+from deckland._validate import FloatArray
+from deckland.control.guidance import (
+    ServoFeatures,
+    abort_command,
+    blind_final_command,
+    catch_up_velocity_w,
+    deck_within,
+    depth_scheduled_ibvs,
+    goto_hover_command,
+    predicted_touchdown_offset_m,
+    touchdown_command,
+)
+from deckland.control.tracker import TrackerGains
+from deckland.mission.config import MissionConfig
+
+
+@dataclass(frozen=True)
+class FakeBelief:
+    position_w_m: FloatArray | None = None
+    yaw_rad: float = 0.0
+    deck_velocity_w_mps: FloatArray = field(default_factory=lambda: np.array([4.0, 0.0]))
+    deck_relative_w_m: FloatArray | None = None
+    deck_relative_lagged_w_m: FloatArray | None = None
+    deck_relative_velocity_w_mps: FloatArray | None = None
+    height_above_deck_m: float = math.nan
+    servo_features: ServoFeatures | None = None
+
+
+PARAMS = MissionConfig().guidance_params()
+
+
+def test_depth_schedule_raises_the_correction_to_the_metric_gain() -> None:
+    # constant-L IBVS gives gain * Z*/Z per metre at depth Z: at Z = 3.8 m with gain 2.5 and
+    # Z* = 0.38 m that is 0.25 /s, so a 1 /s target multiplies the correction by 4.
+    ff = np.array([4.0, 0.0, 0.0, 0.0])
+    cmd = ff + np.array([0.2, -0.1, -0.3, 0.05])
+    p = replace(PARAMS, servo_horizontal_gain_per_s=1.0, servo_vertical_gain_per_s=0.5,
+                servo_descent_max_mps=5.0)
+    out = depth_scheduled_ibvs(cmd, ff, 3.8, 2.5, 0.38, p)
+    np.testing.assert_allclose(out, [4.0 + 0.8, -0.4, -0.6, 0.05], atol=1e-12)
+    # not aligned: the descent keeps the paper's law
+    out = depth_scheduled_ibvs(cmd, ff, 3.8, 2.5, 0.38, p, fast_descent=False)
+    assert out[2] == pytest.approx(-0.3)
+    # near the landing pose (the law is already stronger than the target) nothing changes
+    np.testing.assert_array_equal(depth_scheduled_ibvs(cmd, ff, 0.5, 2.5, 0.38, p), cmd)
+    # unknown depth: unchanged; the descent cap always holds
+    np.testing.assert_array_equal(depth_scheduled_ibvs(cmd, ff, math.nan, 2.5, 0.38, p), cmd)
+    capped = replace(p, servo_descent_max_mps=0.25)
+    assert depth_scheduled_ibvs(cmd, ff, 0.5, 2.5, 0.38, capped)[2] == pytest.approx(-0.25)
+
+
+def test_depth_schedule_is_bounded() -> None:
+    ff = np.zeros(4)
+    cmd = np.array([0.01, 0.0, -0.01, 0.0])
+    p = replace(PARAMS, servo_horizontal_gain_per_s=100.0, servo_vertical_gain_per_s=100.0)
+    out = depth_scheduled_ibvs(cmd, ff, 50.0, 2.5, 0.38, p)
+    np.testing.assert_allclose(out[:3], [0.1, 0.0, -0.1])  # at most 10 times
+
+
+def test_predicted_touchdown_offset_carries_the_relative_velocity() -> None:
+    b = FakeBelief(deck_relative_w_m=np.array([0.1, 0.0]),
+                   deck_relative_velocity_w_mps=np.array([0.0, 0.4]), height_above_deck_m=0.5)
+    # time to go 0.5 m / 1 m/s = 0.5 s: (0.1, 0.2)
+    assert predicted_touchdown_offset_m(b, 1.0) == pytest.approx(math.hypot(0.1, 0.2))
+    # the horizon is at most 1 s
+    high = replace(b, height_above_deck_m=5.0)
+    assert predicted_touchdown_offset_m(high, 1.0) == pytest.approx(math.hypot(0.1, 0.4))
+    assert predicted_touchdown_offset_m(FakeBelief(), 1.0) == 0.0  # unknown counts as 0
+
+
+def test_blind_final_descends_only_when_committed() -> None:
+    p = replace(PARAMS, commit_offset_m=0.3, blind_descent_mps=1.0, blind_position_gain_per_s=1.0)
+    base = FakeBelief(position_w_m=np.array([0.0, 0.0, 2.5]), yaw_rad=math.pi / 2,
+                      deck_relative_w_m=np.array([0.1, 0.2]),
+                      deck_relative_velocity_w_mps=np.zeros(2), height_above_deck_m=1.0)
+    out = blind_final_command(base, p)
+    # heading frame of a UAV yawed to the north: x_H = north, y_H = west
+    np.testing.assert_allclose(out, [0.0 + 0.2, -4.0 - 0.1, -1.0, 0.0], atol=1e-12)
+    sliding = replace(base, deck_relative_velocity_w_mps=np.array([0.0, 0.5]))
+    assert blind_final_command(sliding, p)[2] == 0.0  # (0.1, 0.7) predicted: hold height
+
+
+def test_touchdown_steers_and_descends() -> None:
+    p = replace(PARAMS, touchdown_position_gain_per_s=2.0, touchdown_descent_mps=1.6)
+    b = FakeBelief(position_w_m=np.array([0.0, 0.0, 2.0]),
+                   deck_relative_w_m=np.array([0.05, -0.1]))
+    np.testing.assert_allclose(touchdown_command(b, p), [4.1, -0.2, -1.6, 0.0], atol=1e-12)
+
+
+def test_catch_up_aims_behind_the_deck_and_caps_the_speed() -> None:
+    p = replace(PARAMS, catch_up_standoff_m=1.0, catch_up_gain_per_s=1.0,
+                catch_up_speed_margin_mps=2.0, road_direction_rad=0.0, hover_height_m=5.0)
+    b = FakeBelief(position_w_m=np.array([0.0, 0.0, 5.0]), deck_relative_w_m=np.array([1.5, 0.2]))
+    v = catch_up_velocity_w(b, p)
+    assert v is not None
+    np.testing.assert_allclose(v, [4.0 + 0.5, 0.2, 0.0], atol=1e-12)
+    far = replace(b, deck_relative_w_m=np.array([30.0, 0.0]))
+    v = catch_up_velocity_w(far, p)
+    assert v is not None and v[0] == pytest.approx(6.0)  # deck speed + margin
+
+
+def test_position_laws_need_odometry() -> None:
+    b = FakeBelief()
+    assert goto_hover_command(b, PARAMS) is None
+    assert abort_command(b, PARAMS) is None
+    assert catch_up_velocity_w(b, PARAMS) is None
+
+
+def test_deck_within_treats_unknown_as_inside() -> None:
+    assert deck_within(None, 2.0, 1.0)
+    assert deck_within(np.array([5.0, 0.0]), math.nan, 1.0)
+    assert deck_within(np.array([2.3, 0.0]), 2.0, 1.0)
+    assert not deck_within(np.array([2.31, 0.0]), 2.0, 1.0)
+
+
+def test_slower_vehicles_get_proportionally_lower_servo_gains() -> None:
+    nominal = MissionConfig().guidance_params()
+    slow = MissionConfig(velocity_response_tau_s=0.98).guidance_params()
+    assert slow.servo_horizontal_gain_per_s == pytest.approx(
+        0.5 * nominal.servo_horizontal_gain_per_s)
+    assert isinstance(nominal.gains, TrackerGains)
