@@ -109,10 +109,10 @@ def test_catch_up_aims_behind_the_deck_and_caps_the_speed() -> None:
     assert v is not None and v[0] == pytest.approx(6.0)  # deck speed + margin
 
 
-def test_position_laws_need_odometry() -> None:
+def test_position_laws_need_odometry_but_the_abort_climbs_anyway() -> None:
     b = FakeBelief()
     assert goto_hover_command(b, PARAMS) is None
-    assert abort_command(b, PARAMS) is None
+    np.testing.assert_allclose(abort_command(b, PARAMS), [0.0, 0.0, PARAMS.abort_climb_mps, 0.0])
     assert catch_up_velocity_w(b, PARAMS) is None
 
 

@@ -71,6 +71,8 @@ class Rig:
         self.pitch = math.pi / 2
         self.ranges = np.full(3, ROAD_RANGE)
         self.gps_error = np.zeros(3)  # reported minus true position (GPS wander, glitches)
+        self.frames = 0
+        self.frozen = False  # the camera repeats its last picture (under new stamps)
         self.history: list[tuple[MissionState, Command]] = []
 
     def tick(self, *, frame: bool = True, odom: bool = True, ranges: np.ndarray | None = None,
@@ -84,7 +86,9 @@ class Rig:
                 self.tracker.next = None  # no deck in this frame
             o = (Odometry(self.t, self.p + self.gps_error, self.v.copy(), 0.0, 0.0, self.yaw)
                  if odom else None)
-            fr = CameraFrame(np.zeros((2, 2), np.uint8), self.t,
+            if not self.frozen:
+                self.frames += 1  # a new picture every frame (a real camera's noise)
+            fr = CameraFrame(np.full((2, 2), self.frames % 251, np.uint8), self.t,
                              GimbalAngles(0.0, self.pitch, 0.0)) if frame else None
             r = self.ranges if ranges is None else ranges
             obs = Observation(self.t, o, np.asarray(r, float), self.t, fr,
@@ -539,3 +543,82 @@ def test_gps_wander_or_jump_does_not_move_the_deck_track(jump: bool) -> None:
     b = rig.mc.belief.estimate()
     assert b.deck_relative_w_m is not None
     np.testing.assert_allclose(b.deck_relative_w_m, rel[:2], atol=0.03)
+
+
+def test_a_frozen_camera_is_a_lost_deck_not_a_fresh_detection() -> None:
+    # The camera repeats its last picture under new time stamps (and a detector would find the
+    # same stale deck in it): the mission does not run the detector on it, the deck counts as
+    # lost, and high above the deck the loss ends in an abort.
+    rig = Rig(loss_timeout_s=1.0)
+    rig.to_servo()
+    calls = rig.tracker.calls
+    rig.frozen = True
+    rig.tick(deck_rel=np.array([0.5, 0.0, -3.5]), n=20)
+    assert rig.tracker.calls == calls  # no detector run on a repeated picture
+    assert rig.mc.telemetry is not None and not rig.mc.telemetry.detected
+    assert rig.mc.belief.frozen_frames == 20
+    rig.tick(deck_rel=np.array([0.5, 0.0, -3.5]), n=15)
+    assert MissionState.ABORT in [st for st, _ in rig.history[-15:]]
+    # pictures change again: detections count again
+    rig.frozen = False
+    rig.tick(deck_rel=np.array([0.5, 0.0, -3.5]), n=3)  # (back over the road: every 3rd frame)
+    assert rig.tracker.calls == calls + 1
+
+
+def test_repeated_or_backward_frame_stamps_are_not_new_pictures() -> None:
+    rig = Rig()
+    rig.to_servo()
+    calls = rig.tracker.calls
+    rig.t -= 5 * DT  # the camera's clock (and the observation's) jump back
+    rig.tick(deck_rel=np.array([0.5, 0.0, -3.5]), n=3)
+    assert rig.tracker.calls == calls
+
+
+def test_laser_spikes_high_above_the_deck_do_not_start_touchdown() -> None:
+    # 1.7 m above the deck the down laser reads 0.48 m twice in a row (spikes): the odometry's
+    # height above the deck contradicts them, so TOUCHDOWN does not start ...
+    rig = Rig()
+    rig.to_servo()
+    rig.p[2] = 1.5 + 1.7
+    spike = np.array([0.48, 1.9, 1.9])
+    rig.tick(deck_rel=np.array([0.0, 0.0, -1.7]), ranges=spike, n=4)
+    assert rig.state is MissionState.SERVO
+    # ... while readings that agree with it do
+    rig.p[2] = 1.5 + 0.55
+    rig.tick(deck_rel=np.array([0.0, 0.0, -0.55]), ranges=np.array([0.5, 0.7, 0.7]), n=2)
+    assert rig.state is MissionState.TOUCHDOWN
+
+
+def test_a_laser_stuck_at_contact_range_is_no_contact_while_descending() -> None:
+    rig = Rig()
+    rig.to_servo()
+    rig.p[2] = 1.5 + 0.6
+    rig.v[:2] = rig.mc.estimator.velocity_w_mps
+    rig.tick(deck_rel=np.array([0.0, 0.0, -0.6]), ranges=np.array([0.5, 0.6, 0.6]), n=2)
+    assert rig.state is MissionState.TOUCHDOWN
+    rig.v[2] = -1.5  # still descending fast, the laser stuck at 0.1 m
+    _, v, _ = rig.tick(ranges=np.array([0.1, 0.6, 0.6]), n=3)
+    assert rig.state is MissionState.TOUCHDOWN and not v.motors_off
+    rig.v[2] = 0.0  # now the feet are down
+    _, v, _ = rig.tick(ranges=np.array([0.1, 0.6, 0.6]), n=2)
+    assert rig.state is MissionState.LANDED and v.motors_off
+
+
+def test_no_blind_descent_without_odometry_and_the_abort_still_climbs() -> None:
+    rig = Rig(low_loss_timeout_s=0.1, safe_height_m=1.5, loss_timeout_s=1.0,
+              use_speed_prior=False)
+    rig.to_servo(deck_rel=(0.0, 0.0, -3.5))
+    rig.p[2] = 1.5 + 1.0
+    rig.ranges = np.array([0.9, 1.1, 1.1])
+    rig.tick(deck_rel=np.array([0.0, 0.0, -1.0]), n=3)
+    assert rig.state is MissionState.SERVO
+    # the deck leaves the view and the odometry drops out: no blind final (no prediction) ...
+    _, v, _ = rig.tick(odom=False, n=10)
+    assert rig.state is MissionState.SERVO and v.vz_mps == 0.0
+    # ... the loss ends in an abort, which climbs without odometry, for the climb's time
+    rig.tick(odom=False, n=25)
+    assert MissionState.ABORT in [st for st, _ in rig.history[-25:]]
+    assert rig.history[-1][1].velocity.vz_mps == pytest.approx(rig.cfg.abort_climb_mps)
+    rig.tick(odom=False, n=int(3.5 / rig.cfg.abort_climb_mps / DT))
+    assert rig.state is MissionState.GOTO_HOVER
+    assert rig.history[-1][1].velocity.as_array().tolist() == [0.0] * 4  # hover in place

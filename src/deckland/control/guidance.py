@@ -207,10 +207,8 @@ def goto_hover_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatA
     return track_command(v_w, belief.yaw_rad, params.road_direction_rad, params.gains)
 
 
-def abort_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray | None:
-    """Climb at ``abort_climb_mps`` in place (None without odometry)."""
-    if belief.position_w_m is None:
-        return None
+def abort_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray:
+    """Climb at ``abort_climb_mps`` in place (also without odometry: away from the deck)."""
     v_w = np.array([0.0, 0.0, params.abort_climb_mps])
     return track_command(v_w, belief.yaw_rad, params.road_direction_rad, params.gains)
 
@@ -391,7 +389,9 @@ def blind_final_command(belief: GuidanceBelief, params: GuidanceParams) -> Float
     corrects (the mode logic aborts if that does not come right).
     """
     out = feed_forward(belief) + blind_correction_h(belief, params.blind_position_gain_per_s)
-    if predicted_touchdown_offset_m(belief, params.blind_descent_mps) <= params.commit_offset_m:
+    if belief.position_w_m is not None and (
+        predicted_touchdown_offset_m(belief, params.blind_descent_mps) <= params.commit_offset_m
+    ):
         out[2] -= params.blind_descent_mps
     return out
 

@@ -32,6 +32,7 @@ gives the updated estimate.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import logging
 import math
 from collections.abc import Callable
@@ -79,6 +80,9 @@ _ALT_BIAS_MIN_READINGS = 10
 
 #: A detector result older than this no longer vouches for the deck being in view, s.
 _MAX_RESULT_WAIT_S = 0.5
+
+#: Longest odometry gap bridged by dead reckoning, s (longer: re-anchored to the odometry).
+_MAX_DEAD_RECKONING_GAP_S = 3.0
 
 #: Odometry beyond these magnitudes is treated as corrupted (missing).
 _MAX_POSITION_M = 1e6
@@ -140,6 +144,22 @@ def valid_gimbal(g: GimbalAngles | None) -> GimbalAngles | None:
     except (TypeError, ValueError):
         return None
     return g if all(map(math.isfinite, vals)) else None
+
+
+def image_fingerprint(image: object) -> bytes | None:
+    """A digest of a frame's pixels (every 7th row and column) and shape; None if unreadable.
+
+    A real camera's noise changes nearly every pixel between exposures: two frames with the same
+    fingerprint under different time stamps are the same picture delivered again (a frozen
+    camera or a stuck video pipeline).
+    """
+    try:
+        a = np.asarray(image)
+        sample = np.ascontiguousarray(a[::7, ::7]) if a.ndim >= 2 else np.ascontiguousarray(a)
+        digest = hashlib.blake2b(sample.tobytes(), digest_size=16).digest()
+    except (TypeError, ValueError, IndexError):
+        return None
+    return digest + repr(a.shape).encode("ascii")
 
 
 def sanitized_ranges(obs: Observation) -> FloatArray:
@@ -354,6 +374,9 @@ class MissionBelief:
         self._detection_s: FloatArray | None = None
         self._detection_gimbal: GimbalAngles | None = None
         self._frame_arrived = False
+        self._last_frame_t_s = -math.inf
+        self._last_fingerprint: bytes | None = None
+        self.frozen_frames = 0
 
     # --- read-outs --------------------------------------------------------------------------
 
@@ -524,15 +547,18 @@ class MissionBelief:
         anchored to the odometry position while ``anchor`` (over the road, before an attempt).
         The height stays the (lidar-corrected) odometry's: the back-projection's scale and the
         height above the deck need it absolute. A repeated or older odometry stamp leaves the
-        position unchanged; a gap integrates at most ``odometry_timeout_s``.
+        position unchanged; a gap (an odometry dropout) is bridged with the mean of the velocities
+        on either side, up to ``_MAX_DEAD_RECKONING_GAP_S``, after which the frame is re-anchored.
         """
         t = float(odom.t_s)
         p = np.asarray(odom.position_w_m, dtype=np.float64)
         v = np.asarray(odom.velocity_w_mps, dtype=np.float64)
         if anchor or self._p_local is None:
             self._p_local = p.copy()
+        elif t - self._t_local > _MAX_DEAD_RECKONING_GAP_S:
+            self._p_local = p.copy()
         elif t > self._t_local:
-            dt = min(t - self._t_local, self.config.odometry_timeout_s)
+            dt = t - self._t_local
             xy = self._p_local[:2] + 0.5 * (self._v_local[:2] + v[:2]) * dt
             self._p_local = np.array([xy[0], xy[1], p[2]])
         else:
@@ -596,8 +622,22 @@ class MissionBelief:
                 return
         else:
             self._idle_frames = 0
+        t_frame = finite_t(frame.t_s)
+        if not t_frame > self._last_frame_t_s:
+            return  # a repeated, older or unreadable stamp: no new picture (not a miss)
+        self._last_frame_t_s = t_frame
+        if self.config.reject_frozen_frames:
+            fp = image_fingerprint(frame.image)
+            if fp is not None and fp == self._last_fingerprint:
+                # the same pixels again under a new stamp: a frozen camera. Its (stale) deck
+                # must not be servoed on: the deck counts as lost until pictures change.
+                self.frozen_frames += 1
+                if self.frozen_frames == 1 or self.frozen_frames % 30 == 0:
+                    _LOG.warning("camera frozen: %d identical frames", self.frozen_frames)
+                return
+            self._last_fingerprint = fp
         try:
-            det = self.tracker.update(frame.image, float(frame.t_s))
+            det = self.tracker.update(frame.image, t_frame)
         except Exception:  # a detector fault is a missed frame, never a crash in flight
             _LOG.exception("deck tracker failed on frame %s", getattr(frame, "seq", "?"))
             det = None
@@ -706,7 +746,16 @@ class MissionBelief:
         if not math.isfinite(down_m):
             return
         cfg = self.config
-        if self._lidar_over_deck(odom, down_m) and down_m <= cfg.lidar_landing_height_m:
+        # a reading the odometry's height above the deck contradicts (a spike, a stuck laser)
+        # does not count toward the landing height
+        consistent = odom is None or abs(
+            down_m - (float(odom.position_w_m[2]) - cfg.deck_plane_z_w_m)
+        ) <= cfg.lidar_height_tolerance_m
+        if (
+            self._lidar_over_deck(odom, down_m)
+            and down_m <= cfg.lidar_landing_height_m
+            and consistent
+        ):
             self._landing_streak += 1
         else:
             self._landing_streak = 0

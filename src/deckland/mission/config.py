@@ -69,6 +69,8 @@ class MissionConfig:
             every n-th camera frame only (3: 10 Hz from a 30 Hz camera; the paper's detector
             needed > 10 Hz); 1 runs it on every frame.
         min_detection_confidence: Detections below this confidence are ignored.
+        reject_frozen_frames: A frame with the same pixels as the previous one (a frozen
+            camera) is not run through the detector: the deck counts as lost meanwhile.
         switch_mode: CATCH_UP -> SERVO by time (``t_a``) or by vision.
         catch_up_time_s: ``t_a`` of the time switch, s.
         catch_up_speed_margin_mps: Catch-up speed above the vehicle's, m/s.
@@ -132,6 +134,8 @@ class MissionConfig:
         lidar_landing_height_m: Down-lidar range (over the deck) that starts TOUCHDOWN, metres.
         lidar_confirm_readings: Consecutive new down-lidar readings needed for the landing
             height (and for the TOUCHDOWN abort range): rejects single spurious returns.
+        lidar_height_tolerance_m: A landing-height reading counts only within this of the
+            odometry's height above the deck (rejects spikes and a stuck laser), metres.
         touchdown_descent_mps: Fast descent speed in TOUCHDOWN, m/s.
         contact_range_m: Down-lidar range at contact (lidar height above the skids), metres.
         contact_vz_mps: |vertical speed| below which a stalled descent means contact, m/s.
@@ -186,6 +190,7 @@ class MissionConfig:
     camera_trigger_detections: int = 2
     idle_detection_stride: int = 3
     min_detection_confidence: float = 0.5
+    reject_frozen_frames: bool = True
     # [catch_up]
     switch_mode: SwitchMode = SwitchMode.VISION
     catch_up_time_s: float = 1.5
@@ -237,6 +242,7 @@ class MissionConfig:
     # [touchdown]
     lidar_landing_height_m: float = 0.6
     lidar_confirm_readings: int = 2
+    lidar_height_tolerance_m: float = 0.6
     touchdown_descent_mps: float = 1.6
     contact_range_m: float = 0.15
     contact_vz_mps: float = 0.1
@@ -314,6 +320,7 @@ class MissionConfig:
             "blind_final_max_offset_m", "blind_position_gain_per_s",
             "blind_descent_mps", "lidar_landing_height_m", "touchdown_descent_mps",
             "commit_offset_m", "touchdown_max_offset_m", "commit_grace_s",
+            "lidar_height_tolerance_m",
             "contact_range_m", "contact_vz_mps", "touchdown_timeout_s",
             "touchdown_abort_range_m", "abort_climb_mps", "max_horizontal_speed_mps",
             "max_vertical_speed_mps", "max_yaw_rate_radps", "odometry_timeout_s", "max_dt_s",

@@ -34,7 +34,8 @@ States (:class:`MissionState`) and transitions:
   when the range exceeds ``touchdown_abort_range_m`` (the deck went away), or when the deck
   centre predicted at touchdown is more than ``touchdown_max_offset_m`` away.
 * ``LANDED``: terminal, ``motors_off = True`` on every later command.
-* ``ABORT``: climb at ``abort_climb_mps`` to the hover height, then ``GOTO_HOVER`` for a retry;
+* ``ABORT``: climb at ``abort_climb_mps`` to the hover height (without odometry: for the time
+  that climb takes from the deck), then ``GOTO_HOVER`` for a retry;
   after ``max_retries`` aborts it goes to ``FAILED`` instead.
 * ``FAILED``: terminal; the UAV returns to the hover point and holds there (never retries).
 
@@ -223,16 +224,28 @@ class ModeLogic:
         return abs(wrap_angle(course - self.config.road_direction_rad)) > self.config.turn_abort_rad
 
     def committed(self, b: Belief) -> bool:
-        """The deck centre predicted at touchdown (blind descent) is within ``commit_offset_m``."""
+        """Fit for a blind descent: odometry valid, the predicted touchdown offset small.
+
+        The deck centre predicted at touchdown must be within ``commit_offset_m``.
+        """
         cfg = self.config
+        if b.odometry is None:
+            return False  # no dead reckoning, no prediction of the deck: never descend blind
         return predicted_touchdown_offset_m(b, cfg.blind_descent_mps) <= cfg.commit_offset_m
 
     def contact(self, b: Belief, in_state_s: float) -> bool:
-        """Touching (down range at most ``contact_range_m``) or the descent has stalled."""
+        """Touching, or the descent has stalled.
+
+        Touching: the down range at most ``contact_range_m`` while not still descending fast (a
+        stuck laser is no contact).
+        """
         cfg = self.config
         r = float(b.ranges_m[0])
-        touching = math.isfinite(r) and r <= cfg.contact_range_m
         odom = b.odometry
+        touching = math.isfinite(r) and r <= cfg.contact_range_m and (
+            odom is None
+            or abs(float(odom.velocity_w_mps[2])) < 0.5 * cfg.touchdown_descent_mps
+        )
         stalled = (
             odom is not None
             and in_state_s >= cfg.contact_min_s
@@ -322,9 +335,11 @@ class ModeLogic:
                 self.enter(MissionState.ABORT, clock)
         elif st is MissionState.ABORT:
             odom = b.odometry
-            if odom is not None and float(odom.position_w_m[2]) >= (
+            # without odometry the climb is timed: from the deck to the hover height
+            blind_climb_s = (cfg.hover_height_m - cfg.deck_plane_z_w_m) / cfg.abort_climb_mps
+            if (odom is not None and float(odom.position_w_m[2]) >= (
                 cfg.hover_height_m - cfg.hover_tolerance_m
-            ):
+            )) or (odom is None and in_state_s > blind_climb_s):
                 if self.aborts > cfg.max_retries:
                     self.enter(MissionState.FAILED, clock)
                 else:
