@@ -73,6 +73,7 @@ class Rig:
         self.gps_error = np.zeros(3)  # reported minus true position (GPS wander, glitches)
         self.frames = 0
         self.frozen = False  # the camera repeats its last picture (under new stamps)
+        self.yaw_report_error = 0.0  # reported minus true yaw (a compass step)
         self.history: list[tuple[MissionState, Command]] = []
 
     def tick(self, *, frame: bool = True, odom: bool = True, ranges: np.ndarray | None = None,
@@ -84,8 +85,8 @@ class Rig:
                                                    self.p + deck_rel, self.t)
             elif not isinstance(self.tracker.next, Exception):
                 self.tracker.next = None  # no deck in this frame
-            o = (Odometry(self.t, self.p + self.gps_error, self.v.copy(), 0.0, 0.0, self.yaw)
-                 if odom else None)
+            o = (Odometry(self.t, self.p + self.gps_error, self.v.copy(), 0.0, 0.0,
+                          self.yaw + self.yaw_report_error) if odom else None)
             if not self.frozen:
                 self.frames += 1  # a new picture every frame (a real camera's noise)
             fr = CameraFrame(np.full((2, 2), self.frames % 251, np.uint8), self.t,
@@ -622,3 +623,22 @@ def test_no_blind_descent_without_odometry_and_the_abort_still_climbs() -> None:
     rig.tick(odom=False, n=int(3.5 / rig.cfg.abort_climb_mps / DT))
     assert rig.state is MissionState.GOTO_HOVER
     assert rig.history[-1][1].velocity.as_array().tolist() == [0.0] * 4  # hover in place
+
+
+def test_a_compass_step_is_absorbed_not_flown() -> None:
+    # The reported yaw steps by -12 deg between two odometry messages (no vehicle turns that
+    # fast): the mission keeps its heading continuous, so its commands in H are those of the
+    # same flight without the step.
+    def fly(step_rad: float) -> tuple[list[np.ndarray], float]:
+        rig = Rig()
+        rig.to_servo()
+        rel = np.array([0.5, 0.2, -3.5])
+        rig.tick(deck_rel=rel, n=3)
+        rig.yaw_report_error = step_rad
+        out = [rig.tick(deck_rel=rel)[1].as_array() for _ in range(5)]
+        return out, rig.mc.belief.yaw_step_rad
+
+    plain, _ = fly(0.0)
+    stepped, absorbed = fly(math.radians(-12.0))
+    assert absorbed == pytest.approx(math.radians(-12.0))
+    np.testing.assert_allclose(stepped, plain, atol=1e-9)

@@ -53,7 +53,7 @@ from deckland.control.estimator import DeckVelocityEstimator
 from deckland.control.guidance import ServoFeatures
 from deckland.control.heading import HeadingBiasConfig, HeadingBiasEstimator
 from deckland.control.response import relative_after_lag
-from deckland.frames import body_R_camera
+from deckland.frames import body_R_camera, wrap_angle
 from deckland.messages import DeckDetection, GimbalAngles, Observation, Odometry
 from deckland.mission.compensation import LatencyCompensator
 from deckland.mission.config import MissionConfig
@@ -80,6 +80,9 @@ _ALT_BIAS_MIN_READINGS = 10
 
 #: A detector result older than this no longer vouches for the deck being in view, s.
 _MAX_RESULT_WAIT_S = 0.5
+
+#: Yaw change between two odometry stamps beyond the yaw-rate bound that is a step, radians.
+_YAW_JUMP_MARGIN_RAD = 0.05
 
 #: Longest odometry gap bridged by dead reckoning, s (longer: re-anchored to the odometry).
 _MAX_DEAD_RECKONING_GAP_S = 3.0
@@ -357,6 +360,8 @@ class MissionBelief:
         self._det_streak = 0
         self._last_yaw_rad = self.config.road_direction_rad
         self._lidar_t_s: float | None = None
+        self._yaw_ref: tuple[float, float] | None = None
+        self.yaw_step_rad = 0.0
         self._last_cmd_h: FloatArray = np.zeros(4)
         self._landing_streak = 0
         self._far_streak = 0
@@ -422,6 +427,7 @@ class MissionBelief:
         ranges = sanitized_ranges(obs)
         if odom is not None:
             odom = self._correct_altitude(odom, ranges, over_road)
+            odom = self._absorb_yaw_steps(odom)
             if self.config.estimate_heading_bias:
                 self.heading_bias.update(
                     self._last_cmd_h[:2], odom.velocity_w_mps, float(odom.yaw_rad), dt_s
@@ -566,6 +572,30 @@ class MissionBelief:
             return self._p_local
         self._v_local, self._t_local = v, t
         return self._p_local
+
+    def _absorb_yaw_steps(self, odom: Odometry) -> Odometry:
+        """Odometry with physically impossible yaw jumps (a compass step) taken out.
+
+        Between two odometry stamps the yaw can turn by at most about twice the commanded
+        yaw-rate limit (plus ``_YAW_JUMP_MARGIN_RAD``); a larger jump is a step of the compass
+        (or of the flight controller's heading), not a turn, and is kept in
+        :attr:`yaw_step_rad` and subtracted from every later yaw, so the heading the commands
+        are rotated by stays continuous (the heading-bias estimate then learns what remains).
+        """
+        t, y = float(odom.t_s), float(odom.yaw_rad)
+        if self._yaw_ref is not None:
+            t0, y0 = self._yaw_ref
+            if t > t0:
+                jump = wrap_angle(y - y0)
+                allowed = 2.0 * self.config.max_yaw_rate_radps * (t - t0) + _YAW_JUMP_MARGIN_RAD
+                if abs(jump) > allowed:
+                    self.yaw_step_rad = wrap_angle(self.yaw_step_rad + jump)
+                    _LOG.warning("compass step of %.1f deg absorbed", math.degrees(jump))
+        if self._yaw_ref is None or t > self._yaw_ref[0]:
+            self._yaw_ref = (t, y)
+        if self.yaw_step_rad == 0.0:
+            return odom
+        return dataclasses.replace(odom, yaw_rad=wrap_angle(y - self.yaw_step_rad))
 
     def _local_position(self, odom: Odometry) -> FloatArray:
         """(3,) the UAV's landing-frame position (the odometry's before any)."""
