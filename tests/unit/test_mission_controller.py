@@ -71,6 +71,9 @@ class Rig:
         self.pitch = math.pi / 2
         self.ranges = np.full(3, ROAD_RANGE)
         self.gps_error = np.zeros(3)  # reported minus true position (GPS wander, glitches)
+        self.frames = 0
+        self.frozen = False  # the camera repeats its last picture (under new stamps)
+        self.yaw_report_error = 0.0  # reported minus true yaw (a compass step)
         self.history: list[tuple[MissionState, Command]] = []
 
     def tick(self, *, frame: bool = True, odom: bool = True, ranges: np.ndarray | None = None,
@@ -82,9 +85,11 @@ class Rig:
                                                    self.p + deck_rel, self.t)
             elif not isinstance(self.tracker.next, Exception):
                 self.tracker.next = None  # no deck in this frame
-            o = (Odometry(self.t, self.p + self.gps_error, self.v.copy(), 0.0, 0.0, self.yaw)
-                 if odom else None)
-            fr = CameraFrame(np.zeros((2, 2), np.uint8), self.t,
+            o = (Odometry(self.t, self.p + self.gps_error, self.v.copy(), 0.0, 0.0,
+                          self.yaw + self.yaw_report_error) if odom else None)
+            if not self.frozen:
+                self.frames += 1  # a new picture every frame (a real camera's noise)
+            fr = CameraFrame(np.full((2, 2), self.frames % 251, np.uint8), self.t,
                              GimbalAngles(0.0, self.pitch, 0.0)) if frame else None
             r = self.ranges if ranges is None else ranges
             obs = Observation(self.t, o, np.asarray(r, float), self.t, fr,
@@ -270,24 +275,35 @@ def test_loss_high_aborts_after_timeout() -> None:
     rig.to_servo()
     _, v, _ = rig.tick(n=25)  # 0.83 s without the deck
     assert rig.state is MissionState.SERVO
-    # while lost it keeps the vehicle's velocity at constant height
-    assert v.vx_mps == pytest.approx(rig.mc.estimator.velocity_w_mps[0]) and v.vz_mps == 0.0
+    # while lost it keeps the vehicle's velocity at constant height, steering toward the
+    # deck's predicted centre
+    b = rig.mc.belief.estimate()
+    assert b.deck_relative_w_m is not None
+    gain = rig.cfg.blind_position_gain_per_s
+    expected = rig.mc.estimator.velocity_w_mps + gain * b.deck_relative_w_m
+    assert v.vx_mps == pytest.approx(expected[0], abs=0.2) and v.vz_mps == 0.0
     rig.tick(n=8)
     assert MissionState.ABORT in [st for st, _ in rig.history[-8:]]
     assert rig.mc.aborts == 1
 
 
-def test_loss_low_goes_blind_then_lidar_touchdown_then_landed() -> None:
-    rig = Rig(low_loss_timeout_s=0.1, safe_height_m=1.5)
-    rig.to_servo()
+def _to_blind(rig: Rig) -> Command:
+    rig.to_servo(deck_rel=(0.0, 0.0, -3.5))
     rig.p = np.array([rig.p[0], 0.0, 1.5 + 1.0])  # 1 m above the deck
     rig.ranges = np.array([0.9, 1.1, 1.1])
-    rig.tick(deck_rel=np.array([0.0, 0.0, -1.0]))
+    rig.tick(deck_rel=np.array([0.0, 0.0, -1.0]), n=3)
     assert rig.state is MissionState.SERVO
     rig.tick(n=2)
     assert rig.state is MissionState.SERVO
-    _, v, _ = rig.tick(n=2)
+    _, v, g = rig.tick(n=2)
     assert rig.state is MissionState.BLIND_FINAL
+    return Command(v, g)
+
+
+def test_loss_low_goes_blind_then_lidar_touchdown_then_landed() -> None:
+    # the UAV and the deck hold still (no speed prior): the relative velocity is matched
+    rig = Rig(low_loss_timeout_s=0.1, safe_height_m=1.5, use_speed_prior=False)
+    v = _to_blind(rig).velocity
     assert v.vz_mps == pytest.approx(-1.0)
     # Keeps the deck's velocity, plus a correction toward the predicted deck centre.
     predicted = rig.mc.estimator.position_w_m(rig.t - DT)
@@ -296,24 +312,57 @@ def test_loss_low_goes_blind_then_lidar_touchdown_then_landed() -> None:
     gain = rig.mc.config.blind_position_gain_per_s
     assert v.vx_mps == pytest.approx(rig.mc.estimator.velocity_w_mps[0] + gain * rel[0], abs=0.05)
     assert v.vy_mps == pytest.approx(rig.mc.estimator.velocity_w_mps[1] + gain * rel[1], abs=0.05)
-    assert v.vx_mps > 2.0
     rig.ranges = np.array([0.55, 0.6, 0.6])  # lidar landing height over the deck
     rig.p[2] = 1.5 + 0.65
     rig.tick()
     assert rig.state is MissionState.BLIND_FINAL  # one reading is not enough
     _, v, _ = rig.tick()
     assert rig.state is MissionState.TOUCHDOWN
-    assert v.vz_mps == pytest.approx(-2.0) and not v.motors_off
-    rig.v = np.array([TRUCK_MPS, 0.0, -1.5])
+    assert v.vz_mps == pytest.approx(-rig.cfg.touchdown_descent_mps) and not v.motors_off
+    rig.v[2] = -1.5
     rig.tick(n=5)
     assert rig.state is MissionState.TOUCHDOWN  # still descending
-    rig.v = np.array([TRUCK_MPS, 0.0, 0.0])  # on the deck: the descent stalls
+    rig.v[2] = 0.0  # on the deck: the descent stalls
     rig.ranges = np.full(3, np.nan)  # below the lidar's minimum range
     rig.tick(n=5)
     assert rig.state is MissionState.LANDED
     _, v, _ = rig.tick(ranges=np.array([9.0, 9.0, 9.0]), odom=False)
     assert rig.state is MissionState.LANDED and v.motors_off
     assert v.as_array().tolist() == [0.0] * 4
+
+
+def test_blind_final_holds_height_until_the_relative_velocity_is_matched() -> None:
+    # Deck and UAV still (no speed prior), then the UAV slides at 1.5 m/s: the deck centre
+    # predicted at touchdown is over a metre away, so the blind final corrects at constant
+    # height instead of descending ...
+    rig = Rig(low_loss_timeout_s=0.1, safe_height_m=1.5, use_speed_prior=False)
+    assert _to_blind(rig).velocity.vz_mps == pytest.approx(-1.0)
+    rig.v[:2] = 1.5, 0.0
+    _, v, _ = rig.tick()
+    assert rig.state is MissionState.BLIND_FINAL and v.vz_mps == 0.0
+    # ... descends again once the relative velocity is matched ...
+    rig.v[:2] = 0.0
+    _, v, _ = rig.tick()
+    assert rig.state is MissionState.BLIND_FINAL and v.vz_mps == pytest.approx(-1.0)
+    # ... and climbs away if the deck centre drifts out of reach.
+    rig.v[:2] = 1.5, 0.0
+    rig.tick(n=int(0.6 / DT))
+    assert MissionState.ABORT in [st for st, _ in rig.history[-int(0.6 / DT):]]
+    assert rig.history[-1][1].velocity.vz_mps > 0.0
+
+
+def test_touchdown_aborts_when_the_feet_would_miss_the_deck() -> None:
+    rig = Rig()
+    rig.to_servo()
+    rig.p[2] = 1.5 + 0.6
+    rig.v[:2] = rig.mc.estimator.velocity_w_mps
+    rig.tick(deck_rel=np.array([0.0, 0.0, -0.6]), ranges=np.array([0.5, 0.6, 0.6]), n=2)
+    assert rig.state is MissionState.TOUCHDOWN
+    rig.v[:2] = rig.mc.estimator.velocity_w_mps + np.array([0.0, 1.5])  # sliding sideways
+    rig.tick(ranges=np.array([0.5, 0.6, 0.6]), n=2)
+    assert rig.state is MissionState.ABORT
+    _, v, _ = rig.tick(ranges=np.array([0.5, 0.6, 0.6]))
+    assert v.vz_mps == pytest.approx(rig.cfg.abort_climb_mps) and not v.motors_off
 
 
 def test_lidar_landing_height_from_servo_directly() -> None:
@@ -343,26 +392,28 @@ def test_ground_below_is_not_landing_height() -> None:
 
 
 def test_blind_final_aborts_when_the_predicted_deck_runs_away() -> None:
-    # The UAV stays put (the rig does not move it) while the deck keeps its velocity: the
-    # predicted offset grows past blind_final_max_offset_m and the blind final climbs away.
-    rig = Rig(blind_final_duration_s=5.0, blind_final_max_offset_m=0.6)
-    rig.to_servo()
+    # The deck holds still while the UAV slides away at 2 m/s: the predicted offset grows past
+    # blind_final_max_offset_m and the blind final climbs away.
+    rig = Rig(blind_final_duration_s=5.0, blind_final_max_offset_m=0.6, commit_grace_s=5.0,
+              use_speed_prior=False)
+    rig.to_servo(deck_rel=(0.0, 0.0, -3.5))
     rig.p[2] = 1.5 + 1.0
     rig.tracker.next = None
     rig.tick(n=5)
     assert rig.state is MissionState.BLIND_FINAL
+    rig.v[:2] = 2.0, 0.0
     for _ in range(60):
         rig.tick()
         if rig.state is not MissionState.BLIND_FINAL:
             break
     assert rig.state is MissionState.ABORT
-    predicted = rig.mc.estimator.position_w_m(rig.t - DT)
-    assert predicted is not None and np.hypot(*(predicted - rig.p[:2])) > 0.6
+    b = rig.mc.belief.estimate()
+    assert b.deck_relative_w_m is not None and np.hypot(*b.deck_relative_w_m) > 0.6
 
 
 def test_blind_final_timeout_aborts() -> None:
-    rig = Rig(blind_final_duration_s=0.5, blind_final_max_offset_m=100.0)
-    rig.to_servo()
+    rig = Rig(blind_final_duration_s=0.5, blind_final_max_offset_m=100.0, use_speed_prior=False)
+    rig.to_servo(deck_rel=(0.0, 0.0, -3.5))
     rig.p[2] = 1.5 + 1.0
     rig.tracker.next = None
     rig.tick(n=5)
@@ -493,3 +544,101 @@ def test_gps_wander_or_jump_does_not_move_the_deck_track(jump: bool) -> None:
     b = rig.mc.belief.estimate()
     assert b.deck_relative_w_m is not None
     np.testing.assert_allclose(b.deck_relative_w_m, rel[:2], atol=0.03)
+
+
+def test_a_frozen_camera_is_a_lost_deck_not_a_fresh_detection() -> None:
+    # The camera repeats its last picture under new time stamps (and a detector would find the
+    # same stale deck in it): the mission does not run the detector on it, the deck counts as
+    # lost, and high above the deck the loss ends in an abort.
+    rig = Rig(loss_timeout_s=1.0)
+    rig.to_servo()
+    calls = rig.tracker.calls
+    rig.frozen = True
+    rig.tick(deck_rel=np.array([0.5, 0.0, -3.5]), n=20)
+    assert rig.tracker.calls == calls  # no detector run on a repeated picture
+    assert rig.mc.telemetry is not None and not rig.mc.telemetry.detected
+    assert rig.mc.belief.frozen_frames == 20
+    rig.tick(deck_rel=np.array([0.5, 0.0, -3.5]), n=15)
+    assert MissionState.ABORT in [st for st, _ in rig.history[-15:]]
+    # pictures change again: detections count again
+    rig.frozen = False
+    rig.tick(deck_rel=np.array([0.5, 0.0, -3.5]), n=3)  # (back over the road: every 3rd frame)
+    assert rig.tracker.calls == calls + 1
+
+
+def test_repeated_or_backward_frame_stamps_are_not_new_pictures() -> None:
+    rig = Rig()
+    rig.to_servo()
+    calls = rig.tracker.calls
+    rig.t -= 5 * DT  # the camera's clock (and the observation's) jump back
+    rig.tick(deck_rel=np.array([0.5, 0.0, -3.5]), n=3)
+    assert rig.tracker.calls == calls
+
+
+def test_laser_spikes_high_above_the_deck_do_not_start_touchdown() -> None:
+    # 1.7 m above the deck the down laser reads 0.48 m twice in a row (spikes): the odometry's
+    # height above the deck contradicts them, so TOUCHDOWN does not start ...
+    rig = Rig()
+    rig.to_servo()
+    rig.p[2] = 1.5 + 1.7
+    spike = np.array([0.48, 1.9, 1.9])
+    rig.tick(deck_rel=np.array([0.0, 0.0, -1.7]), ranges=spike, n=4)
+    assert rig.state is MissionState.SERVO
+    # ... while readings that agree with it do
+    rig.p[2] = 1.5 + 0.55
+    rig.tick(deck_rel=np.array([0.0, 0.0, -0.55]), ranges=np.array([0.5, 0.7, 0.7]), n=2)
+    assert rig.state is MissionState.TOUCHDOWN
+
+
+def test_a_laser_stuck_at_contact_range_is_no_contact_while_descending() -> None:
+    rig = Rig()
+    rig.to_servo()
+    rig.p[2] = 1.5 + 0.6
+    rig.v[:2] = rig.mc.estimator.velocity_w_mps
+    rig.tick(deck_rel=np.array([0.0, 0.0, -0.6]), ranges=np.array([0.5, 0.6, 0.6]), n=2)
+    assert rig.state is MissionState.TOUCHDOWN
+    rig.v[2] = -1.5  # still descending fast, the laser stuck at 0.1 m
+    _, v, _ = rig.tick(ranges=np.array([0.1, 0.6, 0.6]), n=3)
+    assert rig.state is MissionState.TOUCHDOWN and not v.motors_off
+    rig.v[2] = 0.0  # now the feet are down
+    _, v, _ = rig.tick(ranges=np.array([0.1, 0.6, 0.6]), n=2)
+    assert rig.state is MissionState.LANDED and v.motors_off
+
+
+def test_no_blind_descent_without_odometry_and_the_abort_still_climbs() -> None:
+    rig = Rig(low_loss_timeout_s=0.1, safe_height_m=1.5, loss_timeout_s=1.0,
+              use_speed_prior=False)
+    rig.to_servo(deck_rel=(0.0, 0.0, -3.5))
+    rig.p[2] = 1.5 + 1.0
+    rig.ranges = np.array([0.9, 1.1, 1.1])
+    rig.tick(deck_rel=np.array([0.0, 0.0, -1.0]), n=3)
+    assert rig.state is MissionState.SERVO
+    # the deck leaves the view and the odometry drops out: no blind final (no prediction) ...
+    _, v, _ = rig.tick(odom=False, n=10)
+    assert rig.state is MissionState.SERVO and v.vz_mps == 0.0
+    # ... the loss ends in an abort, which climbs without odometry, for the climb's time
+    rig.tick(odom=False, n=25)
+    assert MissionState.ABORT in [st for st, _ in rig.history[-25:]]
+    assert rig.history[-1][1].velocity.vz_mps == pytest.approx(rig.cfg.abort_climb_mps)
+    rig.tick(odom=False, n=int(3.5 / rig.cfg.abort_climb_mps / DT))
+    assert rig.state is MissionState.GOTO_HOVER
+    assert rig.history[-1][1].velocity.as_array().tolist() == [0.0] * 4  # hover in place
+
+
+def test_a_compass_step_is_absorbed_not_flown() -> None:
+    # The reported yaw steps by -12 deg between two odometry messages (no vehicle turns that
+    # fast): the mission keeps its heading continuous, so its commands in H are those of the
+    # same flight without the step.
+    def fly(step_rad: float) -> tuple[list[np.ndarray], float]:
+        rig = Rig()
+        rig.to_servo()
+        rel = np.array([0.5, 0.2, -3.5])
+        rig.tick(deck_rel=rel, n=3)
+        rig.yaw_report_error = step_rad
+        out = [rig.tick(deck_rel=rel)[1].as_array() for _ in range(5)]
+        return out, rig.mc.belief.yaw_step_rad
+
+    plain, _ = fly(0.0)
+    stepped, absorbed = fly(math.radians(-12.0))
+    assert absorbed == pytest.approx(math.radians(-12.0))
+    np.testing.assert_allclose(stepped, plain, atol=1e-9)

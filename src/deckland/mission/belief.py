@@ -9,9 +9,9 @@
 * corrects the odometry: the height bias is learnt from the down lidar over the road
   (:meth:`MissionBelief.altitude_bias_m`), the compass bias from the course flown
   (:class:`deckland.control.heading.HeadingBiasEstimator`);
-* dead-reckons the UAV in a landing frame (the odometry velocity integrated from the position
-  it had when it left the road, see :meth:`MissionBelief._dead_reckon`): the deck is measured
-  relative to the UAV, so keeping its track there removes the GPS wander (metre-level drift,
+* dead-reckons the UAV horizontally in a landing frame (the odometry velocity integrated from
+  the position it had when it left the road, :meth:`MissionBelief._dead_reckon`): the deck is
+  measured relative to the UAV, so keeping its track there removes the GPS wander (drift,
   decimetre noise, glitches) from the deck's velocity, from the feed-forward and from the blind
   final's prediction;
 * runs the deck detector on an arriving frame (at a reduced rate while searching), pairs the
@@ -32,6 +32,7 @@ gives the updated estimate.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import logging
 import math
 from collections.abc import Callable
@@ -53,7 +54,7 @@ from deckland.control.guidance import ServoFeatures
 from deckland.control.heading import HeadingBiasConfig, HeadingBiasEstimator
 from deckland.control.intercept import curve_feed_forward_w
 from deckland.control.response import relative_after_lag
-from deckland.frames import body_R_camera
+from deckland.frames import body_R_camera, wrap_angle
 from deckland.messages import DeckDetection, GimbalAngles, Observation, Odometry
 from deckland.mission.compensation import LatencyCompensator
 from deckland.mission.config import MissionConfig
@@ -81,6 +82,12 @@ _ALT_BIAS_MIN_READINGS = 10
 
 #: A detector result older than this no longer vouches for the deck being in view, s.
 _MAX_RESULT_WAIT_S = 0.5
+
+#: Yaw change between two odometry stamps beyond the yaw-rate bound that is a step, radians.
+_YAW_JUMP_MARGIN_RAD = 0.05
+
+#: Longest odometry gap bridged by dead reckoning, s (longer: re-anchored to the odometry).
+_MAX_DEAD_RECKONING_GAP_S = 3.0
 
 #: Odometry beyond these magnitudes is treated as corrupted (missing).
 _MAX_POSITION_M = 1e6
@@ -142,6 +149,22 @@ def valid_gimbal(g: GimbalAngles | None) -> GimbalAngles | None:
     except (TypeError, ValueError):
         return None
     return g if all(map(math.isfinite, vals)) else None
+
+
+def image_fingerprint(image: object) -> bytes | None:
+    """A digest of a frame's pixels (every 7th row and column) and shape; None if unreadable.
+
+    A real camera's noise changes nearly every pixel between exposures: two frames with the same
+    fingerprint under different time stamps are the same picture delivered again (a frozen
+    camera or a stuck video pipeline).
+    """
+    try:
+        a = np.asarray(image)
+        sample = np.ascontiguousarray(a[::7, ::7]) if a.ndim >= 2 else np.ascontiguousarray(a)
+        digest = hashlib.blake2b(sample.tobytes(), digest_size=16).digest()
+    except (TypeError, ValueError, IndexError):
+        return None
+    return digest + repr(a.shape).encode("ascii")
 
 
 def sanitized_ranges(obs: Observation) -> FloatArray:
@@ -209,6 +232,8 @@ class Belief:
         deck_relative_w_m: (2,) predicted deck centre minus the UAV, metres (None if unknown).
         deck_relative_lagged_w_m: (2,) the same after the vehicle's extra response lag
             (``velocity_response_tau_s - guidance_response_tau_s``), the last command held.
+        deck_relative_velocity_w_mps: (2,) deck velocity minus the UAV's (odometry), m/s
+            (None without odometry).
         servo: The newest servo features (None before any detection).
         servo_fresh: Whether they are at most ``feature_hold_s`` old.
         landing_streak: Consecutive new down-lidar readings at the landing height over the deck.
@@ -241,6 +266,7 @@ class Belief:
     deck_updates: int
     deck_relative_w_m: FloatArray | None
     deck_relative_lagged_w_m: FloatArray | None
+    deck_relative_velocity_w_mps: FloatArray | None
     servo: ServoFeatures | None
     servo_fresh: bool
     landing_streak: int
@@ -345,6 +371,8 @@ class MissionBelief:
         self._det_streak = 0
         self._last_yaw_rad = self.config.road_direction_rad
         self._lidar_t_s: float | None = None
+        self._yaw_ref: tuple[float, float] | None = None
+        self.yaw_step_rad = 0.0
         self._last_cmd_h: FloatArray = np.zeros(4)
         self._landing_streak = 0
         self._far_streak = 0
@@ -362,6 +390,9 @@ class MissionBelief:
         self._detection_s: FloatArray | None = None
         self._detection_gimbal: GimbalAngles | None = None
         self._frame_arrived = False
+        self._last_frame_t_s = -math.inf
+        self._last_fingerprint: bytes | None = None
+        self.frozen_frames = 0
 
     # --- read-outs --------------------------------------------------------------------------
 
@@ -407,6 +438,7 @@ class MissionBelief:
         ranges = sanitized_ranges(obs)
         if odom is not None:
             odom = self._correct_altitude(odom, ranges, over_road)
+            odom = self._absorb_yaw_steps(odom)
             if self.config.estimate_heading_bias:
                 self.heading_bias.update(
                     self._last_cmd_h[:2], odom.velocity_w_mps, float(odom.yaw_rad), dt_s
@@ -471,6 +503,10 @@ class MissionBelief:
             deck_updates=self.estimator.n_updates,
             deck_relative_w_m=rel,
             deck_relative_lagged_w_m=lagged,
+            deck_relative_velocity_w_mps=None if odom is None else (
+                self.estimator.velocity_w_mps
+                - np.asarray(odom.velocity_w_mps, dtype=np.float64)[:2]
+            ),
             servo=servo,
             servo_fresh=fresh,
             landing_streak=self._landing_streak,
@@ -533,22 +569,53 @@ class MissionBelief:
 
         GPS positions wander (metre-level drift, decimetre noise per message) while the
         odometry's velocity is smooth; the deck is measured relative to the UAV, so its track
-        is kept in a frame that moves exactly as the UAV's integrated velocity, anchored to the
-        (height-corrected) odometry position while ``anchor`` (over the road, before an
-        attempt). A repeated or older odometry stamp leaves the position unchanged; a gap
-        integrates at most ``odometry_timeout_s``.
+        is kept in a frame that moves exactly as the UAV's integrated horizontal velocity,
+        anchored to the odometry position while ``anchor`` (over the road, before an attempt).
+        The height stays the (lidar-corrected) odometry's: the back-projection's scale and the
+        height above the deck need it absolute. A repeated or older odometry stamp leaves the
+        position unchanged; a gap (an odometry dropout) is bridged with the mean of the velocities
+        on either side, up to ``_MAX_DEAD_RECKONING_GAP_S``, after which the frame is re-anchored.
         """
         t = float(odom.t_s)
+        p = np.asarray(odom.position_w_m, dtype=np.float64)
         v = np.asarray(odom.velocity_w_mps, dtype=np.float64)
         if anchor or self._p_local is None:
-            self._p_local = np.asarray(odom.position_w_m, dtype=np.float64).copy()
+            self._p_local = p.copy()
+        elif t - self._t_local > _MAX_DEAD_RECKONING_GAP_S:
+            self._p_local = p.copy()
         elif t > self._t_local:
-            dt = min(t - self._t_local, self.config.odometry_timeout_s)
-            self._p_local = self._p_local + 0.5 * (self._v_local + v) * dt
+            dt = t - self._t_local
+            xy = self._p_local[:2] + 0.5 * (self._v_local[:2] + v[:2]) * dt
+            self._p_local = np.array([xy[0], xy[1], p[2]])
         else:
+            self._p_local = np.array([self._p_local[0], self._p_local[1], p[2]])
             return self._p_local
         self._v_local, self._t_local = v, t
         return self._p_local
+
+    def _absorb_yaw_steps(self, odom: Odometry) -> Odometry:
+        """Odometry with physically impossible yaw jumps (a compass step) taken out.
+
+        Between two odometry stamps the yaw can turn by at most about twice the commanded
+        yaw-rate limit (plus ``_YAW_JUMP_MARGIN_RAD``); a larger jump is a step of the compass
+        (or of the flight controller's heading), not a turn, and is kept in
+        :attr:`yaw_step_rad` and subtracted from every later yaw, so the heading the commands
+        are rotated by stays continuous (the heading-bias estimate then learns what remains).
+        """
+        t, y = float(odom.t_s), float(odom.yaw_rad)
+        if self._yaw_ref is not None:
+            t0, y0 = self._yaw_ref
+            if t > t0:
+                jump = wrap_angle(y - y0)
+                allowed = 2.0 * self.config.max_yaw_rate_radps * (t - t0) + _YAW_JUMP_MARGIN_RAD
+                if abs(jump) > allowed:
+                    self.yaw_step_rad = wrap_angle(self.yaw_step_rad + jump)
+                    _LOG.warning("compass step of %.1f deg absorbed", math.degrees(jump))
+        if self._yaw_ref is None or t > self._yaw_ref[0]:
+            self._yaw_ref = (t, y)
+        if self.yaw_step_rad == 0.0:
+            return odom
+        return dataclasses.replace(odom, yaw_rad=wrap_angle(y - self.yaw_step_rad))
 
     def _local_position(self, odom: Odometry) -> FloatArray:
         """(3,) the UAV's landing-frame position (the odometry's before any)."""
@@ -605,8 +672,22 @@ class MissionBelief:
                 return
         else:
             self._idle_frames = 0
+        t_frame = finite_t(frame.t_s)
+        if not t_frame > self._last_frame_t_s:
+            return  # a repeated, older or unreadable stamp: no new picture (not a miss)
+        self._last_frame_t_s = t_frame
+        if self.config.reject_frozen_frames:
+            fp = image_fingerprint(frame.image)
+            if fp is not None and fp == self._last_fingerprint:
+                # the same pixels again under a new stamp: a frozen camera. Its (stale) deck
+                # must not be servoed on: the deck counts as lost until pictures change.
+                self.frozen_frames += 1
+                if self.frozen_frames == 1 or self.frozen_frames % 30 == 0:
+                    _LOG.warning("camera frozen: %d identical frames", self.frozen_frames)
+                return
+            self._last_fingerprint = fp
         try:
-            det = self.tracker.update(frame.image, float(frame.t_s))
+            det = self.tracker.update(frame.image, t_frame)
         except Exception:  # a detector fault is a missed frame, never a crash in flight
             _LOG.exception("deck tracker failed on frame %s", getattr(frame, "seq", "?"))
             det = None
@@ -716,7 +797,16 @@ class MissionBelief:
         if not math.isfinite(down_m):
             return
         cfg = self.config
-        if self._lidar_over_deck(odom, down_m) and down_m <= cfg.lidar_landing_height_m:
+        # a reading the odometry's height above the deck contradicts (a spike, a stuck laser)
+        # does not count toward the landing height
+        consistent = odom is None or abs(
+            down_m - (float(odom.position_w_m[2]) - cfg.deck_plane_z_w_m)
+        ) <= cfg.lidar_height_tolerance_m
+        if (
+            self._lidar_over_deck(odom, down_m)
+            and down_m <= cfg.lidar_landing_height_m
+            and consistent
+        ):
             self._landing_streak += 1
         else:
             self._landing_streak = 0
