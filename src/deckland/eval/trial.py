@@ -134,6 +134,8 @@ class TrialResult:
         touchdown_dy_m: Touchdown point along the deck's left axis from its centre, metres.
         attempt_time_to_land_s: From the start (trigger) of the attempt that landed to
             touchdown, seconds; equals about ``time_to_land_s`` when the first attempt lands.
+        touchdown_vz_mps: Vertical speed relative to the deck at touchdown (positive down), m/s.
+        touchdown_slip_mps: Horizontal speed relative to the deck at touchdown, m/s.
     """
 
     outcome: Outcome
@@ -152,6 +154,8 @@ class TrialResult:
     touchdown_dx_m: float | None = None
     touchdown_dy_m: float | None = None
     attempt_time_to_land_s: float | None = None
+    touchdown_vz_mps: float | None = None
+    touchdown_slip_mps: float | None = None
     fault: FaultRecord | None = None
 
     def summary(self) -> dict[str, Any]:
@@ -183,10 +187,25 @@ class TrialResult:
         row["mission_state"] = self.mission_state
         row["touchdown_dx_m"] = self.touchdown_dx_m
         row["touchdown_dy_m"] = self.touchdown_dy_m
+        row["touchdown_vz_mps"] = self.touchdown_vz_mps
+        row["touchdown_slip_mps"] = self.touchdown_slip_mps
         row["attempt_time_to_land_s"] = self.attempt_time_to_land_s
         if self.fault is not None:
             row.update(self.fault.as_row())
         return {k: (math.nan if v is None else v) for k, v in row.items()}
+
+
+#: Mission settings on an endless road (the highway, issue 11): the intercept guidance with a
+#: moving start (facing the traffic, the camera 45 deg down watching the vehicle approach,
+#: the detector on every frame), a longer catch-up.
+ENDLESS_ROAD_MISSION: dict[str, Any] = {
+    "intercept_guidance": True,
+    "face_traffic": True,
+    "wait_gimbal_pitch_rad": math.radians(30.0),
+    "hover_height_m": 7.0,
+    "idle_detection_stride": 1,
+    "catch_up_timeout_s": 10.0,
+}
 
 
 def long_straight_start_s(track: Track) -> float:
@@ -205,6 +224,7 @@ def build_setup(
     hover_after_straight_start_m: float = 2.0,
     start_offset_m: tuple[float, float] = (-3.0, 2.0),
     lead_time_s: float = 9.0,
+    speed_prior: bool | None = None,
 ) -> TrialSetup:
     """Compose a trial from a simulator config and base mission parameters.
 
@@ -215,6 +235,10 @@ def build_setup(
         hover_after_straight_start_m: Hover point distance into the long straight, metres.
         start_offset_m: UAV start relative to the hover point (along, left of the road), metres.
         lead_time_s: Time from take-off until the truck reaches the hover point, seconds.
+        speed_prior: Whether the mission is told the vehicle's nominal speed (the paper's
+            known-speed assumption); None: told on a closed track (the figure 8), not on an
+            endless road (the highway), where the mission measures it. On an endless road the
+            mission also flies the intercept guidance (:data:`ENDLESS_ROAD_MISSION`).
 
     Returns:
         The set-up, with the truck's start and the UAV's initial pose written into ``sim``.
@@ -224,11 +248,17 @@ def build_setup(
     know = static_knowledge(sim)
     track = know.track
     hover_s = (long_straight_start_s(track) + hover_after_straight_start_m) % track.length_m
+    truck_start = hover_s - sim.truck.speed_mps * lead_time_s
+    if track.closed:
+        truck_start %= track.length_m
+    else:  # an endless road: hover as many periods down the road as the truck needs
+        periods = max(0, math.ceil(-truck_start / track.length_m))
+        hover_s += periods * track.length_m
+        truck_start += periods * track.length_m
     hover_xy, heading = track.point_at(hover_s)
     d = np.array([math.cos(heading), math.sin(heading)])
     n = np.array([-d[1], d[0]])
     start_xy = hover_xy + start_offset_m[0] * d + start_offset_m[1] * n
-    truck_start = (hover_s - sim.truck.speed_mps * lead_time_s) % track.length_m
     sim = dataclasses.replace(
         sim,
         truck=dataclasses.replace(sim.truck, start_s_m=float(truck_start)),
@@ -249,12 +279,17 @@ def build_setup(
         laser_tilt_rad=know.laser_tilt_rad,
         laser_mount_z_m=float(know.b_t_l_m[2]),
         truck_speed_prior_mps=sim.truck.speed_mps,
+        use_speed_prior=(base.use_speed_prior and track.closed) if speed_prior is None
+        else bool(speed_prior),
+
         max_horizontal_speed_mps=know.max_horizontal_speed_mps,
         max_vertical_speed_mps=know.max_vertical_speed_mps,
         max_yaw_rate_radps=know.max_yaw_rate_radps,
         velocity_response_tau_s=know.velocity_response_tau_s,
         velocity_response_gain=know.velocity_response_gain,
     )
+    if not track.closed:
+        mission_cfg = dataclasses.replace(mission_cfg, **ENDLESS_ROAD_MISSION)
     return TrialSetup(sim=sim, mission=mission_cfg, hover_s_m=float(hover_s))
 
 
@@ -500,6 +535,10 @@ def run_trial(
         touchdown_dx_m=dx,
         touchdown_dy_m=dy,
         attempt_time_to_land_s=_finite_or_none(attempt_time),
+        touchdown_vz_mps=_finite_or_none(sim.touchdown_rel_vertical_mps) if landed else None,
+        touchdown_slip_mps=(
+            _finite_or_none(sim.touchdown_rel_horizontal_mps) if landed else None
+        ),
         fault=_fault_record(sim, pilot.records),
     )
     return TrialRun(result, sim, pilot.records, tracker.detections, setup)
@@ -521,14 +560,28 @@ class ScenarioTrial:
     compute_slowdown: float | None = None
     compensate_latency: bool = True
     fault: str | None = None
+    speeds_kmh: tuple[float, ...] = ()
 
     def __call__(self, trial: int, seed: int) -> dict[str, Any]:
-        """Run one trial of the campaign."""
-        from deckland.eval.scenarios import sample_fault_for, sample_scenario
+        """Run one trial of the campaign.
+
+        With ``speeds_kmh`` the vehicle's nominal speed is fixed (no traffic profile): trial
+        ``i`` drives at ``speeds_kmh[i % len(speeds_kmh)]``; the row's ``fixed_speed_kmh``
+        records it (NaN when the family's sampled speed is flown).
+        """
+        from deckland.eval.scenarios import (
+            fixed_speed_overrides,
+            sample_fault_for,
+            sample_scenario,
+        )
 
         scenario = sample_scenario(self.family, seed)
         fault = sample_fault_for(self.family, seed, trial=trial, fault=self.fault)
         overrides = scenario.sim_overrides()
+        fixed = math.nan
+        if self.speeds_kmh:
+            fixed = float(self.speeds_kmh[trial % len(self.speeds_kmh)])
+            overrides.update(fixed_speed_overrides(fixed))
         if self.velocity_response != "m100":
             overrides["multirotor__velocity_response"] = self.velocity_response
         setup = with_onboard_options(
@@ -538,4 +591,15 @@ class ScenarioTrial:
         if fault is not None:
             setup = dataclasses.replace(setup, fault=fault)
         run = run_trial(setup, seed, Method(self.method), duration_s=self.duration_s)
-        return {"method": self.method, **scenario.as_row(), **run.result.as_row()}
+        first = run.result.first_detection_t_s
+        return {"method": self.method, **scenario.as_row(), **run.result.as_row(),
+                "fixed_speed_kmh": fixed, "speed_prior": bool(setup.mission.use_speed_prior),
+                "truck_speed_at_detection_mps": truck_speed_at(run.sim, first)}
+
+
+def truck_speed_at(sim: SimResult, t_s: float | None) -> float:
+    """The vehicle's true speed at the control tick nearest ``t_s``, m/s (NaN without one)."""
+    if t_s is None or not sim.ticks or not math.isfinite(t_s):
+        return math.nan
+    times = np.array([tk.t_s for tk in sim.ticks])
+    return float(sim.ticks[int(np.argmin(np.abs(times - t_s)))].truck_speed_mps)

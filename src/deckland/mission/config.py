@@ -27,6 +27,8 @@ from deckland._validate import (
 )
 from deckland.control.estimator import EstimatorConfig
 from deckland.control.gimbal import GimbalPitchController
+from deckland.control.guidance import GuidanceParams
+from deckland.control.intercept import InterceptLimits
 from deckland.control.limits import VehicleLimits
 from deckland.control.response import VelocityResponseModel
 from deckland.control.tracker import TrackerGains
@@ -68,6 +70,8 @@ class MissionConfig:
             every n-th camera frame only (3: 10 Hz from a 30 Hz camera; the paper's detector
             needed > 10 Hz); 1 runs it on every frame.
         min_detection_confidence: Detections below this confidence are ignored.
+        reject_frozen_frames: A frame with the same pixels as the previous one (a frozen
+            camera) is not run through the detector: the deck counts as lost meanwhile.
         switch_mode: CATCH_UP -> SERVO by time (``t_a``) or by vision.
         catch_up_time_s: ``t_a`` of the time switch, s.
         catch_up_speed_margin_mps: Catch-up speed above the vehicle's, m/s.
@@ -107,15 +111,32 @@ class MissionConfig:
             more than this (the vehicle is turning).
         descent_cone_slope: SERVO descends only while the estimated horizontal distance to the
             deck is below ``0.3 m + slope * height above the deck`` (else it holds height).
+        servo_horizontal_gain_per_s: Metric horizontal gain the IBVS correction is raised to
+            where the constant-``L(s*, Z*)`` law is weaker (its gain is ``ibvs_gain * Z*/Z``
+            at depth ``Z``), 1/s; 0 = the paper's law unscheduled.
+        servo_vertical_gain_per_s: The same for the descent, 1/s; 0 = unscheduled.
+        servo_descent_max_mps: Fastest SERVO descent, m/s.
+        fast_descent_cone_slope: The descent is scheduled up only while the deck is estimated
+            within ``0.3 m + slope * height above the deck``.
         blind_final_duration_s: Longest blind final before the lidar must see landing height, s.
         blind_final_max_offset_m: The blind final aborts (climbs) when the predicted horizontal
             distance to the deck centre exceeds this: landing blind off the deck is a crash.
         blind_position_gain_per_s: Gain steering the blind final toward the predicted deck
             centre (added to the vehicle's velocity), 1/s.
         blind_descent_mps: Descent speed during the blind final, m/s.
+        commit_offset_m: The blind final descends only while the deck centre predicted at
+            touchdown (the relative position plus the relative velocity over the time to go)
+            is within this; otherwise it holds its height and corrects, m.
+        commit_grace_s: The blind final aborts when it stays uncommitted this long, s.
+        touchdown_max_offset_m: TOUCHDOWN aborts (climbs) when the predicted touchdown offset
+            exceeds this (the feet would leave the deck), m.
+        touchdown_position_gain_per_s: Gain steering TOUCHDOWN toward the predicted deck
+            centre, 1/s.
         lidar_landing_height_m: Down-lidar range (over the deck) that starts TOUCHDOWN, metres.
         lidar_confirm_readings: Consecutive new down-lidar readings needed for the landing
             height (and for the TOUCHDOWN abort range): rejects single spurious returns.
+        lidar_height_tolerance_m: A landing-height reading counts only within this of the
+            odometry's height above the deck (rejects spikes and a stuck laser), metres.
         touchdown_descent_mps: Fast descent speed in TOUCHDOWN, m/s.
         contact_range_m: Down-lidar range at contact (lidar height above the skids), metres.
         contact_vz_mps: |vertical speed| below which a stalled descent means contact, m/s.
@@ -150,6 +171,18 @@ class MissionConfig:
         cross_track_gain_per_s: Tracker Hoffmann cross-track gain, 1/s.
         vertical_gain_per_s: Tracker height gain, 1/s.
         yaw_gain_per_s: Tracker yaw gain, 1/s.
+        intercept_guidance: Catch up by the minimum-time rendezvous within the vehicle's limits
+            (:mod:`deckland.control.intercept`) with a feed-forward that follows the deck's
+            estimated turn, hand over to SERVO only once speed-matched, and do not chase a deck
+            faster than the UAV can fly (issue 11; off: the paper's catch-up).
+        max_tilt_rad: Vehicle tilt limit (M100: 35 deg): acceleration ``g tan(tilt)``.
+        intercept_accel_fraction: Fraction of that acceleration the intercept plans with.
+        intercept_handover_speed_mps: With intercept guidance, CATCH_UP hands over to SERVO only
+            when the UAV's speed relative to the deck is below this, m/s.
+        face_traffic: Wait and catch up yawed against the road direction, the camera (at
+            ``wait_gimbal_pitch_rad``) watching the vehicle approach: the intercept then starts
+            while the vehicle is still behind (a moving start); the yaw target of every
+            tracker-flown state is :attr:`yaw_target_rad`.
     """
 
     # [map]
@@ -170,6 +203,7 @@ class MissionConfig:
     camera_trigger_detections: int = 2
     idle_detection_stride: int = 3
     min_detection_confidence: float = 0.5
+    reject_frozen_frames: bool = True
     # [catch_up]
     switch_mode: SwitchMode = SwitchMode.VISION
     catch_up_time_s: float = 1.5
@@ -205,15 +239,24 @@ class MissionConfig:
     servo_timeout_s: float = 20.0
     turn_abort_rad: float = math.radians(45.0)
     descent_cone_slope: float = 1.2
+    servo_horizontal_gain_per_s: float = 1.0
+    servo_vertical_gain_per_s: float = 1.0
+    servo_descent_max_mps: float = 1.2
+    fast_descent_cone_slope: float = 0.5
     # [blind_final]
     blind_final_duration_s: float = 1.5
     blind_final_max_offset_m: float = 0.6
     blind_position_gain_per_s: float = 1.0
     blind_descent_mps: float = 1.0
+    commit_offset_m: float = 0.3
+    commit_grace_s: float = 0.3
+    touchdown_max_offset_m: float = 0.45
+    touchdown_position_gain_per_s: float = 1.0
     # [touchdown]
     lidar_landing_height_m: float = 0.6
     lidar_confirm_readings: int = 2
-    touchdown_descent_mps: float = 2.0
+    lidar_height_tolerance_m: float = 0.6
+    touchdown_descent_mps: float = 1.6
     contact_range_m: float = 0.15
     contact_vz_mps: float = 0.1
     contact_min_s: float = 0.3
@@ -245,6 +288,12 @@ class MissionConfig:
     cross_track_gain_per_s: float = 1.0
     vertical_gain_per_s: float = 1.0
     yaw_gain_per_s: float = 1.0
+    # [intercept] (issue 11: beyond the paper's speeds; off on the paper's scenarios)
+    intercept_guidance: bool = False
+    max_tilt_rad: float = math.radians(35.0)
+    intercept_accel_fraction: float = 0.6
+    intercept_handover_speed_mps: float = 1.5
+    face_traffic: bool = False
 
     def __post_init__(self) -> None:
         hp = self.hover_point_w_m
@@ -256,7 +305,7 @@ class MissionConfig:
             raise TypeError(f"switch_mode: expected SwitchMode, got {self.switch_mode!r}")
         for name in (
             "camera_trigger", "use_speed_prior", "servo_virtual_camera", "estimate_heading_bias",
-            "precompensate_response", "compensate_latency",
+            "precompensate_response", "compensate_latency", "intercept_guidance", "face_traffic",
         ):
             if not isinstance(getattr(self, name), bool):
                 raise TypeError(f"{name}: expected a bool, got {getattr(self, name)!r}")
@@ -289,17 +338,22 @@ class MissionConfig:
             "safe_height_m", "servo_timeout_s", "turn_abort_rad", "blind_final_duration_s",
             "blind_final_max_offset_m", "blind_position_gain_per_s",
             "blind_descent_mps", "lidar_landing_height_m", "touchdown_descent_mps",
+            "commit_offset_m", "touchdown_max_offset_m", "commit_grace_s",
+            "lidar_height_tolerance_m",
             "contact_range_m", "contact_vz_mps", "touchdown_timeout_s",
             "touchdown_abort_range_m", "abort_climb_mps", "max_horizontal_speed_mps",
             "max_vertical_speed_mps", "max_yaw_rate_radps", "odometry_timeout_s", "max_dt_s",
             "cruise_speed_mps", "position_gain_per_s", "cross_track_gain_per_s",
             "vertical_gain_per_s", "yaw_gain_per_s", "velocity_response_tau_s",
-            "guidance_response_tau_s",
+            "guidance_response_tau_s", "servo_descent_max_mps", "max_tilt_rad",
+            "intercept_accel_fraction", "intercept_handover_speed_mps",
         ):
             positive_float(getattr(self, name), name)
         for name in (
             "catch_up_speed_margin_mps", "truck_speed_prior_mps", "contact_min_s", "hold_last_s",
-            "catch_up_standoff_m", "front_to_deck_m",
+            "catch_up_standoff_m", "front_to_deck_m", "servo_horizontal_gain_per_s",
+            "servo_vertical_gain_per_s", "touchdown_position_gain_per_s",
+            "fast_descent_cone_slope",
         ):
             non_negative_float(getattr(self, name), name)
         float_in_range(self.min_detection_confidence, "min_detection_confidence", 0.0, 1.0)
@@ -398,6 +452,49 @@ class MissionConfig:
             cross_track_gain_per_s=self.cross_track_gain_per_s,
             vertical_gain_per_s=self.vertical_gain_per_s,
             yaw_gain_per_s=self.yaw_gain_per_s,
+        )
+
+    def guidance_params(self) -> GuidanceParams:
+        """Parameters of the per-state guidance laws (:mod:`deckland.control.guidance`)."""
+        slow = min(1.0, self.guidance_response_tau_s / self.velocity_response_tau_s)
+        return GuidanceParams(
+            hover_point_w_m=(float(self.hover_point_w_m[0]), float(self.hover_point_w_m[1])),
+            hover_height_m=self.hover_height_m,
+            road_direction_rad=self.road_direction_rad,
+            gains=self.tracker_gains(),
+            catch_up_speed_margin_mps=self.catch_up_speed_margin_mps,
+            catch_up_gain_per_s=self.catch_up_gain_per_s,
+            catch_up_standoff_m=self.catch_up_standoff_m,
+            abort_climb_mps=self.abort_climb_mps,
+            blind_position_gain_per_s=self.blind_position_gain_per_s,
+            blind_descent_mps=self.blind_descent_mps,
+            touchdown_descent_mps=self.touchdown_descent_mps,
+            commit_offset_m=self.commit_offset_m,
+            touchdown_position_gain_per_s=self.touchdown_position_gain_per_s,
+            descent_cone_slope=self.descent_cone_slope,
+            # a vehicle slower than the guidance's nominal one gets proportionally lower gains
+            servo_horizontal_gain_per_s=self.servo_horizontal_gain_per_s * slow,
+            servo_vertical_gain_per_s=self.servo_vertical_gain_per_s * slow,
+            servo_descent_max_mps=self.servo_descent_max_mps,
+            fast_descent_cone_slope=self.fast_descent_cone_slope,
+            intercept=self.intercept_limits() if self.intercept_guidance else None,
+            lead_s=self.velocity_response_tau_s,
+            yaw_target_rad=self.yaw_target_rad,
+            deck_plane_z_w_m=self.deck_plane_z_w_m if self.intercept_guidance else None,
+        )
+
+    @property
+    def yaw_target_rad(self) -> float:
+        """Yaw held while going to the hover point, waiting and catching up (ENU), radians."""
+        return self.road_direction_rad + (math.pi if self.face_traffic else 0.0)
+
+    def intercept_limits(self) -> InterceptLimits:
+        """What the intercept guidance may ask of the vehicle (speed and tilt limits)."""
+        return InterceptLimits(
+            max_speed_mps=self.max_horizontal_speed_mps,
+            max_tilt_rad=self.max_tilt_rad,
+            accel_fraction=min(self.intercept_accel_fraction, 1.0),
+            speed_margin_mps=0.0,
         )
 
     # --- TOML --------------------------------------------------------------------------------

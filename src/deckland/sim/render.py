@@ -384,7 +384,7 @@ class Renderer:
         self._corners_t = np.vstack([b.corners() for b in self.boxes])
         self._bounds = sorted({(k, v) for b in self.boxes for k in range(3)
                                for v in (b.lo_t_m[k], b.hi_t_m[k])})
-        self._order_cache: dict[tuple[bool, ...], list[int]] = {}
+        self._order_cache: dict[tuple[bool | int, ...], list[int]] = {}
         self._faces = _box_faces(self.boxes)
         self._deck_index = next(i for i, b in enumerate(self.boxes) if b.name == "deck")
         self._shadow_corners_t = np.vstack([b.corners() for b in self.boxes
@@ -711,13 +711,13 @@ class Renderer:
         """
         w, h = self.width_px, self.height_px
         img, alb, mean = self.ground.image, self._albedo, self.ground.mean_value
+        border = cv2.BORDER_WRAP if self.ground.wrap else cv2.BORDER_CONSTANT  # endless roads
         pieces = _uncovered_pieces(cover, w, h) if cover is not None else [(0, 0, w, h)]
         for x0, y0, x1, y1 in pieces:
             Mp = M if x0 == 0 and y0 == 0 else np.array(
                 [[1.0, 0.0, -x0], [0.0, 1.0, -y0], [0.0, 0.0, 1.0]]) @ M
             cv2.warpPerspective(img, Mp, (x1 - x0, y1 - y0), dst=alb[y0:y1, x0:x1],
-                                flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
-                                borderValue=mean)
+                                flags=cv2.INTER_LINEAR, borderMode=border, borderValue=mean)
 
     def _fill_sky(self, w_R_c: FloatArray, w_t_c: FloatArray) -> None:
         # d_z(u, v) = row 2 of (w_R_c @ K^-1) . (u, v, 1), with u = i + 0.5
@@ -922,7 +922,11 @@ class Renderer:
         not, as rendering every frame would fill it.
         """
         cam_t = truck.to_truck(w_t_c)
-        key = tuple(bool(cam_t[k] > v) for k, v in self._bounds)
+        # the order depends on the distance too (a memo per side only, filled far away, hid the
+        # deck top under lower boxes seen from ahead close in): 0.25 m steps within 12 m
+        dist = float(np.linalg.norm(cam_t))
+        ring = round(4.0 * dist) if dist < 12.0 else 100 + int(4.0 * math.log2(dist))
+        key = (*(bool(cam_t[k] > v) for k, v in self._bounds), ring)
         order = self._order_cache.get(key)
         if order is None:
             order = _paint_order(self.boxes, cam_t)

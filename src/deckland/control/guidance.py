@@ -1,0 +1,461 @@
+"""Guidance per mission state: the belief in, a raw command candidate out (pure functions).
+
+Each law reads what the mission believes (:class:`GuidanceBelief`: the UAV's corrected
+odometry, the deck's predicted position and velocity, the servo features propagated to the
+tick) and returns a raw ``[vx, vy, vz, yaw_rate]`` command in the heading frame H (m/s, rad/s),
+not yet shaped or saturated (the mission passes it through the response precompensation and
+:class:`deckland.control.limits.CommandLimiter`). ``control`` does not know the mission's
+states: the mission picks the law of its state.
+
+Laws (Keipour et al., Sensors 2022, Sections 3.2-3.5):
+
+* :func:`goto_hover_command`: fly to the hover point, yaw along the road (also holding there
+  while waiting, and after FAILED).
+* :func:`catch_up_command`: along the road toward a point behind the predicted deck.
+* :func:`abort_command`: climb in place.
+* :func:`ibvs_servo_command` with :func:`descent_guard`: IBVS + the deck's velocity fed forward.
+* :func:`blind_final_command`: the deck's velocity, steering toward its predicted centre,
+  descending.
+* :func:`touchdown_command`: the deck's velocity, descending fast.
+* :func:`gimbal_pitch_at_deck_rad`: the gimbal pitch that looks at the predicted deck.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from deckland._validate import FloatArray
+from deckland.control.estimator import feed_forward_heading
+from deckland.control.ibvs import IbvsController
+from deckland.control.intercept import InterceptLimits, intercept_catch_up_velocity_w
+from deckland.control.tracker import (
+    TrackerGains,
+    goto_velocity_w,
+    heading_from_world,
+    line_velocity_w,
+    track_command,
+)
+from deckland.frames import camera_from_body
+
+__all__ = [
+    "GuidanceBelief",
+    "GuidanceParams",
+    "ServoFeatures",
+    "abort_command",
+    "blind_final_command",
+    "catch_up_command",
+    "deck_within",
+    "depth_scheduled_ibvs",
+    "descent_guard",
+    "feed_forward",
+    "gimbal_pitch_at_deck_rad",
+    "goto_hover_command",
+    "ibvs_servo_command",
+    "predicted_touchdown_offset_m",
+    "touchdown_command",
+]
+
+
+@dataclass(frozen=True)
+class ServoFeatures:
+    """The newest detection's servo features, in the camera they are expressed in.
+
+    Attributes:
+        s: (5, 2) normalized features of the detection's frame (ellipse centre + 4 corners).
+        h_R_c: (3, 3) orientation of their camera in the heading frame H.
+        s_now: (5, 2) ``s`` propagated from the frame's exposure to the tick's time, or ``s``
+            itself without latency compensation.
+    """
+
+    s: FloatArray
+    h_R_c: FloatArray
+    s_now: FloatArray
+
+
+class GuidanceBelief(Protocol):
+    """What the guidance laws read of the mission's belief (all in ENU unless named H)."""
+
+    @property
+    def position_w_m(self) -> FloatArray | None:
+        """(3,) UAV position (height corrected by the lidar), metres; None without odometry."""
+        ...
+
+    @property
+    def yaw_rad(self) -> float:
+        """UAV yaw corrected by the compass bias (the last known one), radians."""
+        ...
+
+    @property
+    def deck_velocity_w_mps(self) -> FloatArray:
+        """(2,) estimated deck velocity, m/s (the prior before any detection)."""
+        ...
+
+    @property
+    def deck_relative_w_m(self) -> FloatArray | None:
+        """(2,) predicted deck centre minus the UAV's position, metres; None if unknown."""
+        ...
+
+    @property
+    def deck_relative_lagged_w_m(self) -> FloatArray | None:
+        """(2,) the same predicted after the vehicle's extra response lag; None if unknown."""
+        ...
+
+    @property
+    def deck_relative_velocity_w_mps(self) -> FloatArray | None:
+        """(2,) deck velocity minus the UAV's, m/s; None without odometry."""
+        ...
+
+    @property
+    def height_above_deck_m(self) -> float:
+        """Body height above the deck, metres (NaN if unknown)."""
+        ...
+
+    @property
+    def servo_features(self) -> ServoFeatures | None:
+        """Fresh servo features (None if none, or older than the hold time)."""
+        ...
+
+
+@dataclass(frozen=True)
+class GuidanceParams:
+    """Static parameters of the guidance laws (built by ``MissionConfig.guidance_params``).
+
+    Attributes:
+        hover_point_w_m: (2,) ENU point of the road to hover over, metres.
+        hover_height_m: Hover height, ENU z, metres.
+        road_direction_rad: The vehicle's direction of travel (ENU yaw), radians.
+        gains: Path-tracker gains.
+        catch_up_speed_margin_mps: Catch-up speed above the deck's, m/s.
+        catch_up_gain_per_s: Catch-up gain on the position error, 1/s.
+        catch_up_standoff_m: Catch-up aim point behind the deck, metres.
+        abort_climb_mps: Climb speed of an abort, m/s.
+        blind_position_gain_per_s: Blind final's gain toward the predicted deck, 1/s.
+        blind_descent_mps: Blind final's descent speed, m/s.
+        touchdown_descent_mps: Touchdown's descent speed, m/s.
+        descent_cone_slope: Descent cone: the deck within ``0.3 m + slope * height``.
+        servo_horizontal_gain_per_s: Metric horizontal gain the IBVS correction is raised to
+            by depth (:func:`depth_scheduled_ibvs`), 1/s; 0 = unscheduled.
+        servo_vertical_gain_per_s: The same for the descent, 1/s; 0 = unscheduled.
+        servo_descent_max_mps: Fastest SERVO descent, m/s.
+        fast_descent_cone_slope: The descent is scheduled up only while the deck is within
+            ``0.3 m + slope * height`` (a tighter cone than ``descent_cone_slope``'s).
+        commit_offset_m: The blind final descends only while the predicted touchdown offset
+            (:func:`predicted_touchdown_offset_m`) is within this, m.
+        touchdown_position_gain_per_s: TOUCHDOWN's gain toward the predicted deck centre, 1/s.
+        intercept: Limits of the intercept catch-up (:mod:`deckland.control.intercept`); None:
+            the paper's catch-up along the road.
+        lead_s: Feed-forward lead of the intercept catch-up on the deck's turn, seconds.
+        yaw_target_rad: Yaw of the tracker-flown states (None: ``road_direction_rad``; facing
+            the traffic: the road direction + pi).
+        deck_plane_z_w_m: The deck's height (ENU z), metres: the intercept catch-up descends
+            toward it as it closes (None: holds the hover height).
+    """
+
+    hover_point_w_m: tuple[float, float]
+    hover_height_m: float
+    road_direction_rad: float
+    gains: TrackerGains
+    catch_up_speed_margin_mps: float
+    catch_up_gain_per_s: float
+    catch_up_standoff_m: float
+    abort_climb_mps: float
+    blind_position_gain_per_s: float
+    blind_descent_mps: float
+    touchdown_descent_mps: float
+    descent_cone_slope: float
+    servo_horizontal_gain_per_s: float = 0.0
+    servo_vertical_gain_per_s: float = 0.0
+    servo_descent_max_mps: float = math.inf
+    fast_descent_cone_slope: float = 0.0
+    commit_offset_m: float = math.inf
+    touchdown_position_gain_per_s: float = 0.0
+    intercept: InterceptLimits | None = None
+    lead_s: float = 0.0
+    yaw_target_rad: float | None = None
+    deck_plane_z_w_m: float | None = None
+
+    @property
+    def hover_w_m(self) -> FloatArray:
+        """(3,) the hover point with its height, ENU metres."""
+        return np.array([self.hover_point_w_m[0], self.hover_point_w_m[1], self.hover_height_m])
+
+    @property
+    def yaw_rad(self) -> float:
+        """Yaw target of the tracker-flown states (ENU), radians."""
+        return self.road_direction_rad if self.yaw_target_rad is None else self.yaw_target_rad
+
+    @property
+    def road_w(self) -> FloatArray:
+        """(2,) unit vector of the road direction, ENU."""
+        return np.array([math.cos(self.road_direction_rad), math.sin(self.road_direction_rad)])
+
+
+def feed_forward(belief: GuidanceBelief) -> FloatArray:
+    """(4,) the deck's estimated velocity in the heading frame ``[vx, vy, 0, 0]``, m/s.
+
+    A belief that estimates the deck's turn may offer ``deck_velocity_ff_w_mps`` (the velocity
+    the deck will have after the vehicle's response lag, through curves); it is used then.
+    """
+    v = getattr(belief, "deck_velocity_ff_w_mps", None)
+    return feed_forward_heading(belief.deck_velocity_w_mps if v is None else v, belief.yaw_rad)
+
+
+def deck_within(rel_w_m: FloatArray | None, height_m: float, slope: float) -> bool:
+    """Whether the deck is within ``0.3 m + slope * height`` horizontally.
+
+    Args:
+        rel_w_m: (2,) deck minus UAV, ENU metres, or None if unknown.
+        height_m: Height above the deck, metres (NaN if unknown).
+        slope: Growth of the radius per metre of height.
+
+    Returns:
+        True when the distance or the height is unknown (the check only ever delays).
+    """
+    if rel_w_m is None or not math.isfinite(height_m):
+        return True
+    return float(np.hypot(*rel_w_m)) <= 0.3 + slope * max(height_m, 0.0)
+
+
+def goto_hover_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray | None:
+    """Fly to the hover point, yaw along the road (None without odometry: the mux hovers)."""
+    p = belief.position_w_m
+    if p is None:
+        return None
+    v_w = goto_velocity_w(p, params.hover_w_m, params.gains)
+    return track_command(v_w, belief.yaw_rad, params.yaw_rad, params.gains)
+
+
+def abort_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray:
+    """Climb at ``abort_climb_mps`` in place (also without odometry: away from the deck)."""
+    v_w = np.array([0.0, 0.0, params.abort_climb_mps])
+    return track_command(v_w, belief.yaw_rad, params.yaw_rad, params.gains)
+
+
+def catch_up_velocity_w(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray | None:
+    """(3,) ENU velocity toward a point ``catch_up_standoff_m`` behind the predicted deck.
+
+    The velocity is the deck's plus a proportional correction; the along-road speed is capped
+    at the deck's speed + ``catch_up_speed_margin_mps`` (and never backwards), the height held
+    at the hover height. Without any deck position: straight along the road at the capped
+    speed (Hoffmann line through the hover point). None without odometry.
+    """
+    p = belief.position_w_m
+    if p is None:
+        return None
+    if params.intercept is not None and belief.deck_relative_w_m is not None:
+        return intercept_catch_up_velocity_w(
+            p, belief.deck_relative_w_m, belief.deck_velocity_w_mps,
+            getattr(belief, "deck_yaw_rate_radps", 0.0), params.intercept,
+            hold_height_m=params.hover_height_m,
+            vertical_gain_per_s=params.gains.vertical_gain_per_s, lead_s=params.lead_s,
+            road_w=params.road_w, deck_plane_z_w_m=params.deck_plane_z_w_m,
+            uav_velocity_w_mps=getattr(belief, "velocity_w_mps", None),
+        )
+    v_deck = belief.deck_velocity_w_mps
+    speed_cap = float(np.hypot(*v_deck)) + params.catch_up_speed_margin_mps
+    rel = belief.deck_relative_w_m
+    if rel is None:
+        return line_velocity_w(
+            p, params.hover_w_m, params.road_direction_rad, speed_cap, params.hover_height_m,
+            params.gains,
+        )
+    d = params.road_w
+    n = np.array([-d[1], d[0]])
+    aim = rel - params.catch_up_standoff_m * d
+    v = v_deck + params.catch_up_gain_per_s * aim
+    along = min(max(float(v @ d), 0.0), speed_cap)
+    across = float(np.clip(v @ n, -speed_cap, speed_cap))
+    out = np.zeros(3)
+    out[:2] = along * d + across * n
+    out[2] = params.gains.vertical_gain_per_s * (params.hover_height_m - float(p[2]))
+    return out
+
+
+def catch_up_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray | None:
+    """(4,) :func:`catch_up_velocity_w` in H, yaw along the road (None without odometry).
+
+    Facing the traffic (``yaw_target_rad`` set), the UAV turns to the road direction once the
+    deck has passed it, so that the camera sees the deck ahead during the chase.
+    """
+    v_w = catch_up_velocity_w(belief, params)
+    if v_w is None:
+        return None
+    yaw = params.yaw_rad
+    rel = belief.deck_relative_w_m
+    if params.yaw_target_rad is not None and rel is not None and float(rel @ params.road_w) > 0:
+        yaw = params.road_direction_rad
+    return track_command(v_w, belief.yaw_rad, yaw, params.gains)
+
+
+def descent_guard(
+    command_h: FloatArray, belief: GuidanceBelief, params: GuidanceParams
+) -> FloatArray:
+    """No descent while the deck is estimated outside the descent cone.
+
+    The cone is judged on the relative position predicted after the vehicle's extra response
+    lag (:attr:`GuidanceBelief.deck_relative_lagged_w_m`).
+    """
+    if command_h[2] >= 0.0 or deck_within(
+        belief.deck_relative_lagged_w_m, belief.height_above_deck_m, params.descent_cone_slope
+    ):
+        return command_h
+    out = command_h.copy()
+    out[2] = 0.0
+    return out
+
+
+#: Largest factor a depth schedule multiplies the IBVS correction by.
+_MAX_SCHEDULE = 10.0
+
+
+def depth_scheduled_ibvs(
+    command_h: FloatArray,
+    ff_h: FloatArray,
+    depth_m: float,
+    ibvs_gain_per_s: float,
+    z_star_m: float,
+    params: GuidanceParams,
+    fast_descent: bool = True,
+) -> FloatArray:
+    """The IBVS correction raised, by depth, to the metric gains of ``params``.
+
+    With ``L(s*, Z*)`` constant, a metre of horizontal (or vertical) error at depth ``Z`` gives
+    about ``gain * Z*/Z`` m/s: the law is slow high above the deck (its descent tends to
+    ``gain * Z*``). Where that falls below ``servo_horizontal_gain_per_s`` (or
+    ``servo_vertical_gain_per_s``) the correction ``command - ff`` is multiplied up to it (at
+    most ``_MAX_SCHEDULE`` times); near the landing pose the law is unchanged. The descent is
+    capped at ``servo_descent_max_mps``.
+
+    Args:
+        command_h: (4,) the IBVS command (feed-forward included), heading frame, m/s, rad/s.
+        ff_h: (4,) the feed-forward it includes.
+        depth_m: Camera depth of the deck (camera height above it), metres (NaN: unscheduled).
+        ibvs_gain_per_s: IBVS gain lambda, 1/s.
+        z_star_m: Depth of the landing pose, metres.
+        params: Guidance parameters.
+        fast_descent: Whether the descent may be scheduled up too (the deck well aligned).
+
+    Returns:
+        (4,) the scheduled command (the yaw rate unchanged).
+    """
+    out = np.array(command_h, dtype=np.float64)
+    if math.isfinite(depth_m) and depth_m > z_star_m:
+        base = ibvs_gain_per_s * z_star_m / depth_m
+        k_h = min(max(params.servo_horizontal_gain_per_s / base, 1.0), _MAX_SCHEDULE)
+        k_v = min(max(params.servo_vertical_gain_per_s / base, 1.0), _MAX_SCHEDULE)
+        if not fast_descent:
+            k_v = 1.0
+        corr = out - ff_h
+        out[:2] = ff_h[:2] + k_h * corr[:2]
+        out[2] = ff_h[2] + k_v * corr[2]
+    out[2] = max(out[2], -params.servo_descent_max_mps)
+    return out
+
+
+def ibvs_servo_command(
+    belief: GuidanceBelief, params: GuidanceParams, ibvs: IbvsController, b_t_c_m: FloatArray
+) -> FloatArray:
+    """IBVS on fresh features + the deck's velocity fed forward, within the descent cone.
+
+    Without fresh features (or if IBVS rejects them) the UAV keeps the deck's velocity at
+    constant height, steering toward the deck's predicted centre (as the blind final does).
+
+    Args:
+        belief: The mission's belief.
+        params: Guidance parameters.
+        ibvs: The IBVS law (constant ``L(s*, Z*)``).
+        b_t_c_m: (3,) camera optical centre in the body frame FLU, metres.
+    """
+    ff = feed_forward(belief)
+    servo = belief.servo_features
+    if servo is None:
+        v = ff + blind_correction_h(belief, params.blind_position_gain_per_s)
+    else:
+        c_R_b, c_t_b_m = camera_from_body(servo.h_R_c, b_t_c_m)
+        try:
+            v = ibvs.command(servo.s_now, c_R_b, c_t_b_m, ff)
+        except ValueError:
+            v = ff
+        else:
+            depth = belief.height_above_deck_m + float(b_t_c_m[2])
+            aligned = deck_within(
+                belief.deck_relative_lagged_w_m, belief.height_above_deck_m,
+                params.fast_descent_cone_slope,
+            )
+            v = depth_scheduled_ibvs(v, ff, depth, ibvs.gain, ibvs.z_star_m, params, aligned)
+    return descent_guard(v, belief, params)
+
+
+def blind_correction_h(belief: GuidanceBelief, gain_per_s: float) -> FloatArray:
+    """(4,) horizontal correction toward the predicted deck centre, heading frame, m/s."""
+    out = np.zeros(4)
+    rel = belief.deck_relative_w_m
+    if belief.position_w_m is None or rel is None:
+        return out
+    corr_w = np.array([*(gain_per_s * rel), 0.0])
+    out[:3] = heading_from_world(corr_w, belief.yaw_rad)
+    return out
+
+
+def predicted_touchdown_offset_m(belief: GuidanceBelief, descent_mps: float) -> float:
+    """Horizontal distance to the deck centre predicted at touchdown, metres (0 if unknown).
+
+    The relative position carried on by the relative velocity over the time to go (the height
+    above the deck at ``descent_mps``, at most 1 s). Unknown counts as 0 so that missing
+    estimates never block a descent by themselves (the states' timeouts still bound it).
+    """
+    rel = belief.deck_relative_w_m
+    if rel is None:
+        return 0.0
+    rv = belief.deck_relative_velocity_w_mps
+    h = belief.height_above_deck_m
+    if rv is not None and math.isfinite(h) and descent_mps > 0.0:
+        rel = rel + rv * min(max(h, 0.0) / descent_mps, 1.0)
+    return float(np.hypot(*rel))
+
+
+def blind_final_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray:
+    """The deck's velocity + a correction toward its predicted centre, descending if committed.
+
+    The deck-velocity estimator keeps predicting the deck's position from its last detections
+    (constant velocity); steering toward that prediction keeps the blind final over the deck
+    instead of only matching the vehicle's velocity. It descends only while the predicted
+    touchdown offset is within ``commit_offset_m``; otherwise it holds its height while it
+    corrects (the mode logic aborts if that does not come right).
+    """
+    out = feed_forward(belief) + blind_correction_h(belief, params.blind_position_gain_per_s)
+    if belief.position_w_m is not None and (
+        predicted_touchdown_offset_m(belief, params.blind_descent_mps) <= params.commit_offset_m
+    ):
+        out[2] -= params.blind_descent_mps
+    return out
+
+
+def touchdown_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray:
+    """The deck's velocity + a correction toward its centre, descending fast."""
+    out: FloatArray = feed_forward(belief) + blind_correction_h(
+        belief, params.touchdown_position_gain_per_s
+    )
+    out[2] -= params.touchdown_descent_mps
+    return out
+
+
+def gimbal_pitch_at_deck_rad(
+    belief: GuidanceBelief, b_t_c_m: FloatArray, deck_plane_z_w_m: float
+) -> float | None:
+    """Gimbal pitch (optical axis below the horizon) that looks at the predicted deck, radians.
+
+    In the heading frame's x-z plane; None when the deck or the UAV's position is unknown.
+    """
+    rel = belief.deck_relative_w_m
+    p = belief.position_w_m
+    if rel is None or p is None:
+        return None
+    yaw = belief.yaw_rad
+    ahead = math.cos(yaw) * rel[0] + math.sin(yaw) * rel[1]
+    cam_z = float(p[2]) + float(b_t_c_m[2]) - deck_plane_z_w_m
+    return math.atan2(max(cam_z, 0.1), ahead - float(b_t_c_m[0]))
