@@ -32,13 +32,15 @@ from deckland.mission.controller import MissionController, MissionState
 def main() -> None:
     cv2.setNumThreads(1)
     per_state: dict[MissionState, list[float]] = defaultdict(list)
-    image = np.zeros((2, 2), np.uint8)
+    k = 0
     for seed in range(5):
         world = NoisyWorld(seed=seed)
         mc = MissionController(MissionConfig(), CAM, B_T_C_M, GeometricTracker(world))
         while world.t_s < 40.0:
             odom, ranges = world.observe()
             t_exp, pitch = world.exposure()
+            k += 1  # a new picture every frame (an identical one is a frozen camera)
+            image = np.full((2, 2), k % 251, np.uint8)
             obs = Observation(world.t_s, odom, ranges, world.t_s,
                               CameraFrame(image, t_exp, GimbalAngles(0.0, pitch, 0.0)),
                               GimbalAngles(0.0, world.gimbal_pitch_rad, 0.0))
