@@ -427,7 +427,7 @@ class MissionBelief:
         ranges = sanitized_ranges(obs)
         if odom is not None:
             odom = self._correct_altitude(odom, ranges, over_road)
-            odom = self._absorb_yaw_steps(odom)
+            odom = self._absorb_yaw_steps(odom, during_attempt=not over_road)
             if self.config.estimate_heading_bias:
                 self.heading_bias.update(
                     self._last_cmd_h[:2], odom.velocity_w_mps, float(odom.yaw_rad), dt_s
@@ -573,7 +573,7 @@ class MissionBelief:
         self._v_local, self._t_local = v, t
         return self._p_local
 
-    def _absorb_yaw_steps(self, odom: Odometry) -> Odometry:
+    def _absorb_yaw_steps(self, odom: Odometry, during_attempt: bool) -> Odometry:
         """Odometry with physically impossible yaw jumps (a compass step) taken out.
 
         Between two odometry stamps the yaw can turn by at most about twice the commanded
@@ -581,9 +581,14 @@ class MissionBelief:
         (or of the flight controller's heading), not a turn, and is kept in
         :attr:`yaw_step_rad` and subtracted from every later yaw, so the heading the commands
         are rotated by stays continuous (the heading-bias estimate then learns what remains).
+        Only during a landing attempt: over the road (hovering, waiting) a heading jump (an
+        estimator's yaw reset, the compass settling after take-off) is taken as it comes, and
+        any absorbed step is given up there.
         """
         t, y = float(odom.t_s), float(odom.yaw_rad)
-        if self._yaw_ref is not None:
+        if not during_attempt:
+            self.yaw_step_rad = 0.0
+        elif self._yaw_ref is not None:
             t0, y0 = self._yaw_ref
             if t > t0:
                 jump = wrap_angle(y - y0)
