@@ -255,11 +255,12 @@ def record_mission(name: str, stride: int = 3, t_max_s: float = 150.0) -> Record
     mc = MissionController(CONFIG, CAM, B_T_C_M, _Recorder())
     if isinstance(tracker, _BlindInServo):
         tracker.mc = mc
-    image = np.zeros((2, 2), np.uint8)
     observations: list[Observation] = []
     states: list[MissionState] = []
     prev = mc.state
     while world.t_s < t_max_s:
+        # A new picture every frame: a repeated one is a frozen camera to the mission.
+        image = np.full((2, 2), len(observations) % 251, np.uint8)
         clock[0] = world.t_s
         odom, ranges = world.observe()
         t_exp, pitch = (world.exposure() if isinstance(world, kin.NoisyWorld)
