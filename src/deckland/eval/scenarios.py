@@ -141,30 +141,21 @@ FAMILIES: dict[str, FamilySpec] = {
         command_latency_s=(0.05, 0.15),
         distractor_count=(40, 80),
     ),
-    "highway": FamilySpec(
-        description="endless highway (300 m curves), 30-60 km/h in traffic (+-0.5 m/s^2), "
-        "outdoor light and wind, no speed prior",
-        truck_speed_kmh=(30.0, 60.0),
-        speed_variation_frac=(0.0, 0.02),
-        wind_speed_mps=(0.0, 4.0),
-        gust_sigma_mps=(0.0, 1.0),
-        sun_elevation_deg=(20.0, 80.0),
-        ambient_fraction=(0.4, 0.7),
-        exposure=(0.8, 1.2),
-        glare_probability=0.2,
-        glare_strength=(80.0, 200.0),
-        image_noise_sigma=(1.5, 3.0),
-        laser_noise_sigma_m=(0.03, 0.06),
-        laser_dropout_probability=(0.01, 0.04),
-        command_latency_s=(0.02, 0.08),
-        distractor_count=(40, 95),
-        track_kind="highway",
-        traffic_accel_mps2=0.5,
-        traffic_speed_kmh=(30.0, 60.0),
-    ),
 }
 
 
+# The highway: outdoor's light, wind, noise and latency; its own road, speeds and markings.
+FAMILIES["highway"] = dataclasses.replace(
+    FAMILIES["outdoor"],
+    description="endless highway (300 m curves), 30-60 km/h in traffic (+-0.5 m/s^2), "
+    "outdoor light and wind, no speed prior",
+    truck_speed_kmh=(30.0, 60.0),
+    speed_variation_frac=(0.0, 0.02),
+    distractor_count=(40, 95),
+    track_kind="highway",
+    traffic_accel_mps2=0.5,
+    traffic_speed_kmh=(30.0, 60.0),
+)
 FAMILIES[FAULT_FAMILY] = dataclasses.replace(
     FAMILIES["outdoor"],
     description="outdoor plus one injected sensor/actuator fault per trial (round-robin)",
