@@ -104,6 +104,9 @@ class MissionConfig:
         gimbal_mount_pitch_offset_rad: Optical-axis pitch minus reported gimbal pitch.
         feature_hold_s: Features older than this are not servoed on, s.
         loss_timeout_s: Deck lost above the safe height longer than this aborts, s.
+        gimbal_reacquire_s: Deck lost longer than this in CATCH_UP or SERVO: the gimbal turns
+            from the last detection's row to the deck's predicted position, to find it again
+            before ``loss_timeout_s`` aborts, s.
         low_loss_timeout_s: Deck lost below the safe height longer than this -> BLIND_FINAL, s.
         safe_height_m: Height above the deck separating "high" from "low" losses, metres.
         servo_timeout_s: SERVO longer than this aborts, s.
@@ -234,6 +237,7 @@ class MissionConfig:
     gimbal_mount_pitch_offset_rad: float = 0.0
     feature_hold_s: float = 0.25
     loss_timeout_s: float = 1.0
+    gimbal_reacquire_s: float = 0.4
     low_loss_timeout_s: float = 0.1
     safe_height_m: float = 1.5
     servo_timeout_s: float = 20.0
@@ -334,7 +338,8 @@ class MissionConfig:
             "laser_tilt_rad", "trigger_position_sigma_m", "descent_cone_slope",
             "vision_switch_slope",
             "estimator_accel_sigma_mps2", "estimator_position_sigma_m", "ibvs_gain",
-            "landing_height_m", "feature_hold_s", "loss_timeout_s", "low_loss_timeout_s",
+            "landing_height_m", "feature_hold_s", "loss_timeout_s", "gimbal_reacquire_s",
+            "low_loss_timeout_s",
             "safe_height_m", "servo_timeout_s", "turn_abort_rad", "blind_final_duration_s",
             "blind_final_max_offset_m", "blind_position_gain_per_s",
             "blind_descent_mps", "lidar_landing_height_m", "touchdown_descent_mps",

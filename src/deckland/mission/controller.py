@@ -368,9 +368,9 @@ class MissionController:
             return self._gimbal_setpoint_rad
         if st not in GIMBAL_TRACKING_STATES:
             return cfg.wait_gimbal_pitch_rad
-        if b.since_detection_s <= cfg.loss_timeout_s:
-            return self._gimbal_track_rad
         if st is not MissionState.CATCH_UP and st is not MissionState.SERVO:
+            return self._gimbal_track_rad
+        if b.since_detection_s <= cfg.gimbal_reacquire_s:
             return self._gimbal_track_rad
         pitch = guidance.gimbal_pitch_at_deck_rad(b, self.b_t_c_m, cfg.deck_plane_z_w_m)
         if pitch is None:
