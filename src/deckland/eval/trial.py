@@ -18,10 +18,9 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 
 from deckland.messages import Command, DeckDetection, Observation
 from deckland.mission.config import MissionConfig
@@ -41,6 +40,9 @@ from deckland.sim.runner import SimResult, run_simulation
 from deckland.sim.stages import Stage, StageTimer
 from deckland.sim.world import SegmentKind, Track
 from deckland.vision import DeckTracker
+
+if TYPE_CHECKING:  # imported where a log is made: a trial alone does not need pandas
+    import pandas as pd
 
 
 class Method(Enum):
@@ -372,6 +374,8 @@ class TrialRun:
 
         With an injected fault, ``fault_active`` marks the ticks inside its window.
         """
+        import pandas as pd
+
         df = self.sim.to_dataframe()
         if self.mission_log and len(self.mission_log) == len(df):
             df = pd.concat([df, pd.DataFrame(self.mission_log)], axis=1)

@@ -26,10 +26,9 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
-import pandas as pd
 
 from deckland.messages import (
     CameraFrame,
@@ -45,6 +44,9 @@ from deckland.sim.plant import SimWorld, TruthSample
 from deckland.sim.render import DeferredFrame, FrameJob, Renderer
 from deckland.sim.stages import Stage, StageTimer
 from deckland.sim.truck import deck_center_w
+
+if TYPE_CHECKING:  # pandas costs ~0.3 s to import; a trial without logs never needs it
+    import pandas as pd
 
 log = logging.getLogger(__name__)
 
@@ -162,6 +164,8 @@ class SimResult:
 
     def to_dataframe(self) -> pd.DataFrame:
         """One row per control tick, flat columns with units in their names."""
+        import pandas as pd
+
         rows = [tuple(getattr(r, c) for c in _COLUMNS) for r in self.ticks]
         return pd.DataFrame.from_records(rows, columns=list(_COLUMNS))
 
