@@ -376,6 +376,11 @@ class Renderer:
         self.deck_texture = deck_texture(geo, DECK_PX_PER_M, white=250, black=30)
         self._A_deck = texture_px_to_deck_m(geo, DECK_PX_PER_M)
         self._deck_ones = np.full_like(self.deck_texture, 255)
+        # the deck square inset by one texel (3, 4) homogeneous: inside it, every bilinear
+        # sample of the texture falls on it (texel centres run from -h + s/2 to h - s/2)
+        hin = 0.5 * geo.side_m - geo.side_m / self.deck_texture.shape[1]
+        self._deck_inner_h = np.array([[hin, -hin, -hin, hin], [hin, hin, -hin, -hin],
+                                       [1.0, 1.0, 1.0, 1.0]])
         g = np.arange(-48, 49, dtype=np.float32) / 16.0  # +-3 sigma in 97 samples
         gauss = np.exp(-0.5 * (g[:, None] ** 2 + g[None, :] ** 2))
         self._glare_template = np.clip(
@@ -384,8 +389,11 @@ class Renderer:
         self._corners_t = np.vstack([b.corners() for b in self.boxes])
         self._bounds = sorted({(k, v) for b in self.boxes for k in range(3)
                                for v in (b.lo_t_m[k], b.hi_t_m[k])})
-        self._order_cache: dict[tuple[bool | int, ...], list[int]] = {}
+        self._bound_axes = np.array([k for k, _ in self._bounds], dtype=np.intp)
+        self._bound_values = np.array([v for _, v in self._bounds])
+        self._order_cache: dict[tuple[bytes, int], list[int]] = {}
         self._faces = _box_faces(self.boxes)
+        self._face_rows = np.array([f[3] for faces in self._faces for f in faces])  # (6 N, 4)
         self._deck_index = next(i for i, b in enumerate(self.boxes) if b.name == "deck")
         self._shadow_corners_t = np.vstack([b.corners() for b in self.boxes
                                             if b.name in ("chassis", "cab", "deck")])
@@ -404,6 +412,8 @@ class Renderer:
         self._albedo = np.empty((h, w), np.uint8)
         self._light = np.empty((h, w), np.uint8)
         self._out = np.empty((h, w), np.uint8)
+        self._mask = np.zeros((h, w), np.uint8)  # the deck's coverage (see _deck_mask)
+        self._deck_mask_box: tuple[int, int, int, int] | None = None
         yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
         r2 = ((xx + 0.5 - cam.cx_px) ** 2 + (yy + 0.5 - cam.cy_px) ** 2) / (
             cam.cx_px**2 + cam.cy_px**2
@@ -640,6 +650,7 @@ class Renderer:
             truck = None
         # the deck's top, where it hides everything below it (None: it hides nothing)
         cover = None if truck is None else self._deck_cover_px(truck, c_R_w, t)
+        self._deck_mask_box = None  # the deck's anti-aliased mask, drawn when first needed
         H = self._T_half @ self._plane_homography(c_R_w, t, np.eye(3), np.zeros(3))
         self._warp_ground(H @ self._A_ground, cover)
         light.fill(self._ground_light)
@@ -787,6 +798,27 @@ class Renderer:
         return self.config.truck.deck.contains_d(qt[0] - self.config.truck.deck_center_x_m,
                                                  qt[1], -0.3)
 
+    def _deck_mask(self, cover: FloatArray) -> tuple[np.ndarray, int, int, int, int]:
+        """The deck top's anti-aliased coverage (255 inside) over its bounding box, once a frame.
+
+        Returns:
+            ``(mask, x0, y0, x1, y1)``: ``mask`` is the (H, W) buffer, valid (and zero outside
+            the deck) on ``[y0:y1, x0:x1]``, an empty box if the deck is not in the image.
+        """
+        box = self._deck_mask_box
+        if box is None:
+            w, h = self.width_px, self.height_px
+            lo, hi = cover.min(axis=0), cover.max(axis=0)
+            x0, y0 = max(0, math.floor(lo[0]) - 2), max(0, math.floor(lo[1]) - 2)
+            x1, y1 = min(w, math.ceil(hi[0]) + 3), min(h, math.ceil(hi[1]) + 3)
+            x1, y1 = max(x0, x1), max(y0, y1)
+            roi = self._mask[y0:y1, x0:x1]
+            roi.fill(0)
+            if x1 > x0 and y1 > y0:
+                _fill(roi, [cover - np.array([x0, y0])], 255)
+            box = self._deck_mask_box = (x0, y0, x1, y1)
+        return (self._mask, *box)
+
     def _uav_shadow_masked(self, uv: FloatArray, cover: FloatArray, shade: int,
                            on_deck: bool) -> bool:
         """The UAV's shadow on the deck from its parts' pixel vertices, clipped by image masks.
@@ -926,7 +958,7 @@ class Renderer:
         # deck top under lower boxes seen from ahead close in): 0.25 m steps within 12 m
         dist = float(np.linalg.norm(cam_t))
         ring = round(4.0 * dist) if dist < 12.0 else 100 + int(4.0 * math.log2(dist))
-        key = (*(bool(cam_t[k] > v) for k, v in self._bounds), ring)
+        key = ((cam_t[self._bound_axes] > self._bound_values).tobytes(), ring)
         order = self._order_cache.get(key)
         if order is None:
             order = _paint_order(self.boxes, cam_t)
@@ -955,27 +987,29 @@ class Renderer:
         pc = (truck.to_world(self._corners_t) - w_t_c) @ c_R_w.T
         front = pc[:, 2] >= _NEAR_M
         uvw = pc @ self.K.T
-        with np.errstate(divide="ignore", invalid="ignore"):
-            uv = uvw[:, :2] / uvw[:, 2:3] - 0.5
         w, h = self.width_px, self.height_px
         nb = len(self.boxes)
         fr = front.reshape(nb, 8)
-        all_fr = [bool(x) for x in np.asarray(fr.all(axis=1))]
-        any_fr = [bool(x) for x in np.asarray(fr.any(axis=1))]
-        uvb = uv.reshape(nb, 8, 2)
-        with np.errstate(invalid="ignore"):
-            lo = uvb.min(axis=1)
-            hi = uvb.max(axis=1)
-            out_view = [bool(x) for x in ((hi[:, 0] < -1) | (lo[:, 0] > w + 1)
-                                          | (hi[:, 1] < -1) | (lo[:, 1] > h + 1))]
+        all_fr = fr.all(axis=1).tolist()
+        any_fr = fr.any(axis=1).tolist()
         hidden_corner: np.ndarray | None = None
         hidden_box = [False] * nb
-        if cover is not None:  # corners the deck's top hides (it is drawn after them)
-            with np.errstate(invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            uv = uvw[:, :2] / uvw[:, 2:3] - 0.5
+            uvb = uv.reshape(nb, 8, 2)
+            lo = uvb.min(axis=1)
+            hi = uvb.max(axis=1)
+            out_view = ((hi[:, 0] < -1) | (lo[:, 0] > w + 1)
+                        | (hi[:, 1] < -1) | (lo[:, 1] > h + 1)).tolist()
+            if cover is not None:  # corners the deck's top hides (it is drawn after them)
                 hidden_corner = _inside_convex(cover, uv, _COVER_MARGIN_PX) & front
-            hidden_box = [bool(x) and i != self._deck_index for i, x in
-                          enumerate(np.asarray(hidden_corner.reshape(nb, 8).all(axis=1)))]
+                hidden_box = hidden_corner.reshape(nb, 8).all(axis=1).tolist()
+                hidden_box[self._deck_index] = False
         deck_poly: FloatArray | None = None
+        cam = cam_t.tolist()
+        hidden_face: list[bool] | None = None
+        if hidden_corner is not None:  # per face (box-major, as self._faces), all at once
+            hidden_face = hidden_corner[self._face_rows].all(axis=1).tolist()
         # visible faces in painter's order: (polygon, albedo, light, is the deck top)
         faces: list[tuple[FloatArray, int, int, bool]] = []
         for i in order:
@@ -986,11 +1020,11 @@ class Renderer:
                     continue  # outside the view, or under the deck
             elif not any_fr[i]:
                 continue
-            for axis, side, bound, rows, deck_top in self._faces[i]:
-                if (cam_t[axis] > bound) != side:
+            for f, (axis, side, bound, rows, deck_top) in enumerate(self._faces[i]):
+                if (cam[axis] > bound) != side:
                     continue  # back face
-                if (hidden_corner is not None and all_front and not deck_top
-                        and bool(hidden_corner[rows].all())):
+                if (hidden_face is not None and all_front and not deck_top
+                        and hidden_face[6 * i + f]):
                     continue  # under the deck
                 if all_front:
                     poly: FloatArray | None = uv[rows]
@@ -1056,8 +1090,32 @@ class Renderer:
             # OpenCV's bilinear sampling takes the destination's own pixel for the samples that
             # fall off the texture, i.e. ``dst * (1 - coverage) + texture``, the premultiplied
             # compositing with the deck edge's coverage at 50 % exactly on the edge
-            cv2.warpPerspective(self.deck_texture, M, (roi_w, roi_h), dst=roi,
-                                flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_TRANSPARENT)
+            # where every bilinear sample falls on the texture the border mode changes nothing,
+            # and OpenCV's non-transparent path is ~1.5x faster: the pixels well inside the
+            # deck's image are warped with BORDER_REPLICATE, the rest with the transparent one
+            inner = (H @ self._deck_inner_h).T
+            if not bool(np.all(inner[:, 2] > 0.0)):
+                cv2.warpPerspective(self.deck_texture, M, (roi_w, roi_h), dst=roi,
+                                    flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_TRANSPARENT)
+                return True
+            inner_px = inner[:, :2] / inner[:, 2:3]
+            tex = self.deck_texture
+            for ya, yb, xa, xb in _inner_bands(inner_px, x0, y0, x1, y1, _DECK_BAND_PX, 1.0,
+                                               _MIN_PIECE_PX, _DECK_MERGE_WASTE_PX):
+                for pa, pb, border in ((x0, xa, cv2.BORDER_TRANSPARENT),
+                                       (xa, xb, cv2.BORDER_REPLICATE),
+                                       (xb, x1, cv2.BORDER_TRANSPARENT)):
+                    if xa == xb:
+                        if border != cv2.BORDER_REPLICATE:
+                            continue
+                        pa, pb, border = x0, x1, cv2.BORDER_TRANSPARENT
+                    if pb <= pa:
+                        continue
+                    Mp = M if pa == x0 and ya == y0 else np.array(
+                        [[1.0, 0.0, x0 - pa], [0.0, 1.0, y0 - ya], [0.0, 0.0, 1.0]]) @ M
+                    cv2.warpPerspective(tex, Mp, (pb - pa, yb - ya),
+                                        dst=self._albedo[ya:yb, pa:pb], flags=cv2.INTER_LINEAR,
+                                        borderMode=border)
             return True
         # clipped by the near plane: the texture and its coverage warped with a zero border,
         # the mirrored samples behind the camera dropped by the polygon's mask
@@ -1110,20 +1168,31 @@ class Renderer:
                 self._glare_spots.pop(next(iter(self._glare_spots)))
             self._glare_spots[size] = spot
         sx0, sy0 = x0 - (int(u) - r), y0 - (int(v) - r)
+        if cover is not None:
+            box = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=np.float64) - 0.5
+            if bool(np.all(_inside_convex(cover, box, _COVER_MARGIN_PX))):
+                roi = out[y0:y1, x0:x1]  # the spot's square lies on the deck: no mask needed
+                cv2.add(roi, spot[sy0:sy0 + (y1 - y0), sx0:sx0 + (x1 - x0)], dst=roi)
+                return
+            poly: FloatArray | None = cover
+        else:
+            wall = cfg.deck.corners_d_m() + np.array([cfg.deck_center_x_m, 0.0, hgt])
+            poly = self._poly_px(truck.to_world(wall), c_R_w, w_t_c)
+            if poly is None:
+                return
+            self._deck_mask_box = None  # (a polygon clipped by the near plane: not cached)
+        # only on the deck: its coverage as a mask (zero outside its bounding box)
+        mask, mx0, my0, mx1, my1 = self._deck_mask(poly)
+        if cover is None:
+            self._deck_mask_box = None
+        ox0, oy0 = x0, y0
+        x0, y0, x1, y1 = max(x0, mx0), max(y0, my0), min(x1, mx1), min(y1, my1)
+        if x1 <= x0 or y1 <= y0:
+            return
+        sx0, sy0 = sx0 + x0 - ox0, sy0 + y0 - oy0
         blob = spot[sy0:sy0 + (y1 - y0), sx0:sx0 + (x1 - x0)]
-        # only on the deck: its polygon as a mask
-        wall = cfg.deck.corners_d_m() + np.array([cfg.deck_center_x_m, 0.0, hgt])
-        poly = self._poly_px(truck.to_world(wall), c_R_w, w_t_c)
-        if poly is None:
-            return
         roi = out[y0:y1, x0:x1]
-        box = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=np.float64) - 0.5
-        if cover is not None and bool(np.all(_inside_convex(cover, box, _COVER_MARGIN_PX))):
-            cv2.add(roi, blob, dst=roi)  # the spot's square lies on the deck: no mask needed
-            return
-        mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
-        _fill(mask, [poly - np.array([x0, y0])], 255)
-        add = cv2.multiply(blob, mask, scale=1.0 / 255.0)
+        add = cv2.multiply(blob, mask[y0:y1, x0:x1], scale=1.0 / 255.0)
         cv2.add(roi, add, dst=roi)
 
     def _blur(self, img: np.ndarray, blur_px: tuple[float, float]) -> np.ndarray:
@@ -1148,9 +1217,16 @@ class Renderer:
 #: over about one pixel), pixels.
 _COVER_MARGIN_PX = 2.0
 #: Height of the row bands the ground is warped in around the deck, pixels.
-_BAND_PX = 40
+_BAND_PX = 20
 #: Narrower uncovered pieces are widened to the band (fewer, larger warps), pixels.
 _MIN_PIECE_PX = 24
+#: Bands are merged while a merge warps at most this many more pixels (a warp call costs about
+#: as much as warping 3000 pixels; a merge saves two), pixels.
+_MERGE_WASTE_PX = 6000
+#: The same for the deck's warp: rows per band, and pixels warped by the slower transparent path
+#: instead of the faster one a merge may cost.
+_DECK_BAND_PX = 30
+_DECK_MERGE_WASTE_PX = 8000
 
 
 def _inside_convex(poly: FloatArray, pts: FloatArray, margin: float) -> np.ndarray:
@@ -1170,18 +1246,85 @@ def _inside_convex(poly: FloatArray, pts: FloatArray, margin: float) -> np.ndarr
     return out
 
 
-def _row_span(poly: FloatArray, y: float) -> tuple[float, float]:
+def _row_span(poly: FloatArray | list[list[float]], y: float) -> tuple[float, float]:
     """``(x_min, x_max)`` of a convex polygon (N, 2) on the row ``y`` (empty: min > max)."""
     lo, hi = math.inf, -math.inf
-    n = poly.shape[0]
-    pts = poly.tolist()
-    for i in range(n):
-        xa, ya = pts[i]
-        xb, yb = pts[(i + 1) % n]
-        if (ya - y) * (yb - y) > 0.0 or ya == yb:
-            continue
+    pts = poly.tolist() if isinstance(poly, np.ndarray) else poly
+    xb, yb = pts[-1]
+    for xa, ya in pts:  # edges (previous vertex, this vertex)
+        if (ya - y) * (yb - y) <= 0.0 and ya != yb:
+            x = xa + (y - ya) * (xb - xa) / (yb - ya)
+            if x < lo:
+                lo = x
+            if x > hi:
+                hi = x
+        xb, yb = xa, ya
+    return lo, hi
+
+
+def _inner_bands(quad: FloatArray, x0: int, y0: int, x1: int, y1: int, band_px: int,
+                 margin_px: float, min_width_px: int, max_waste_px: int
+                 ) -> list[tuple[int, int, int, int]]:
+    """Row bands of the rectangle ``[x0, x1) x [y0, y1)`` with their columns inside ``quad``.
+
+    ``quad`` is convex, in dst index coordinates (pixel ``(i, j)``'s centre at ``(i, j)``). The
+    rows are cut into bands of ``band_px``; in each, the columns ``[xa, xb)`` whose pixel
+    centres lie at least ``margin_px`` inside ``quad`` on every row of the band (a convex
+    polygon's row span over a band is the intersection of its spans on the band's first and
+    last rows; taken ``margin_px`` beyond them and shrunk by it, the square of half-side
+    ``margin_px`` around each such centre lies inside). Spans narrower than ``min_width_px`` are
+    none (``xa == xb``). Consecutive bands are merged while the merged band's span (the
+    intersection of theirs) leaves out at most ``max_waste_px`` more pixels per merge (fewer,
+    larger pieces for the callers' warps); bands without a span merge with each other.
+
+    Returns:
+        ``(ya, yb, xa, xb)`` per merged band, top to bottom; ``xa == xb`` where none.
+    """
+    m = margin_px
+    starts = np.arange(y0, y1, band_px)
+    ends = np.minimum(starts + band_px, y1)
+    lo2, hi2 = _row_spans(quad, np.concatenate([starts - m, ends - 1 + m]))
+    k = starts.shape[0]
+    lo = np.maximum(lo2[:k], lo2[k:]) + m
+    hi = np.minimum(hi2[:k], hi2[k:]) - m
+    ok = hi - lo >= min_width_px
+    with np.errstate(invalid="ignore"):
+        xa_f = np.maximum(np.ceil(np.where(ok, lo, 0.0)), x0)
+        xb_f = np.minimum(np.floor(np.where(ok, hi, 0.0)) + 1, x1)
+    ok &= xb_f - xa_f >= min_width_px
+    out: list[tuple[int, int, int, int]] = []
+    for ya, yb, xa, xb, good in zip(starts.tolist(), ends.tolist(), xa_f.astype(int).tolist(),
+                                    xb_f.astype(int).tolist(), ok.tolist(), strict=True):
+        if not good:
+            xa = xb = 0
+        if out:
+            pa, pb, pxa, pxb = out[-1]
+            if xa == xb and pxa == pxb:
+                out[-1] = (pa, yb, 0, 0)
+                continue
+            if xa != xb and pxa != pxb:
+                gxa, gxb = max(pxa, xa), min(pxb, xb)
+                if gxb - gxa >= min_width_px:
+                    waste = ((gxa - pxa + pxb - gxb) * (pb - pa)
+                             + (gxa - xa + xb - gxb) * (yb - ya))
+                    if waste <= max_waste_px:
+                        out[-1] = (pa, yb, gxa, gxb)
+                        continue
+        out.append((ya, yb, xa, xb))
+    return out
+
+
+def _row_spans(poly: FloatArray, ys: np.ndarray) -> tuple[FloatArray, FloatArray]:
+    """:func:`_row_span` on many rows ``ys`` (R,) at once: ``(x_min, x_max)``, each (R,)."""
+    xa, ya = poly[:, 0], poly[:, 1]
+    nxt = _cyclic(poly.shape[0])[0]
+    xb, yb = xa[nxt], ya[nxt]
+    y = np.asarray(ys, dtype=np.float64)[:, None]
+    cross = ((ya - y) * (yb - y) <= 0.0) & (ya != yb)
+    with np.errstate(divide="ignore", invalid="ignore"):
         x = xa + (y - ya) * (xb - xa) / (yb - ya)
-        lo, hi = min(lo, x), max(hi, x)
+    lo: FloatArray = np.where(cross, x, np.inf).min(axis=1)
+    hi: FloatArray = np.where(cross, x, -np.inf).max(axis=1)
     return lo, hi
 
 
@@ -1190,31 +1333,19 @@ def _uncovered_pieces(cover: FloatArray, w: int, h: int) -> list[tuple[int, int,
 
     ``cover`` is in dst index coordinates (pixel ``(i, j)``'s centre at ``(i, j)``). A pixel is
     left out only if the points :data:`_COVER_MARGIN_PX` around its centre lie inside ``cover``
-    on every row of its band (a convex polygon's row
-    span over a band is the intersection of its spans on the band's first and last rows).
-    Consecutive fully uncovered bands are merged.
+    (see :func:`_inner_bands`, with the bands :data:`_BAND_PX` high, merged while that saves
+    warps). The rectangles do not overlap.
     """
-    m = _COVER_MARGIN_PX
     out: list[tuple[int, int, int, int]] = []
-    for y0 in range(0, h, _BAND_PX):
-        y1 = min(h, y0 + _BAND_PX)
-        a0, b0 = _row_span(cover, y0 - m)
-        a1, b1 = _row_span(cover, y1 - 1 + m)
-        lo, hi = max(a0, a1) + m, min(b0, b1) - m
-        xa = xb = 0
-        if hi - lo >= _MIN_PIECE_PX:
-            xa = max(math.ceil(lo), 0)  # first skipped column
-            xb = min(math.floor(hi) + 1, w)  # one past the last
-        if xb - xa < _MIN_PIECE_PX:
-            if out and out[-1][0] == 0 and out[-1][2] == w and out[-1][3] == y0:
-                out[-1] = (0, out[-1][1], w, y1)
-            else:
-                out.append((0, y0, w, y1))
+    for ya, yb, xa, xb in _inner_bands(cover, 0, 0, w, h, _BAND_PX, _COVER_MARGIN_PX,
+                                       _MIN_PIECE_PX, _MERGE_WASTE_PX):
+        if xa == xb:
+            out.append((0, ya, w, yb))
             continue
         if xa > 0:
-            out.append((0, y0, xa, y1))
+            out.append((0, ya, xa, yb))
         if xb < w:
-            out.append((xb, y0, w, y1))
+            out.append((xb, ya, w, yb))
     return out
 
 
