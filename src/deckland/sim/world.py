@@ -281,12 +281,18 @@ class GroundMap:
 
 
 def _value_noise(rng: np.random.Generator, shape: tuple[int, int], cell_px: float,
-                 amplitude: float) -> np.ndarray:
-    """Smooth random field (bilinear upsampling of a coarse grid), float32."""
+                 amplitude: float, dst: np.ndarray | None = None) -> np.ndarray:
+    """Smooth random field (bicubic upsampling of a coarse grid), float32.
+
+    ``dst``: an (H, W) float32 buffer to write it into (no new image allocated).
+    """
     gh = max(2, int(shape[0] / cell_px) + 2)
     gw = max(2, int(shape[1] / cell_px) + 2)
     coarse = rng.normal(0.0, amplitude, size=(gh, gw)).astype(np.float32)
-    return cv2.resize(coarse, (shape[1], shape[0]), interpolation=cv2.INTER_CUBIC)
+    if dst is None:
+        return cv2.resize(coarse, (shape[1], shape[0]), interpolation=cv2.INTER_CUBIC)
+    cv2.resize(coarse, (shape[1], shape[0]), dst=dst, interpolation=cv2.INTER_CUBIC)
+    return dst
 
 
 def _tiled_grain(rng: np.random.Generator, shape: tuple[int, int], sigma: float) -> np.ndarray:
@@ -294,6 +300,19 @@ def _tiled_grain(rng: np.random.Generator, shape: tuple[int, int], sigma: float)
     tile = rng.normal(0.0, sigma, size=(1024, 1024)).astype(np.float32)
     reps = (shape[0] // 1024 + 1, shape[1] // 1024 + 1)
     return np.tile(tile, reps)[: shape[0], : shape[1]]
+
+
+def _add_tiled_grain(rng: np.random.Generator, field_: np.ndarray, sigma: float) -> None:
+    """``field_ += _tiled_grain(rng, field_.shape, sigma)``, in place and tile by tile.
+
+    The same draws and sums, without the full-size tiled copy.
+    """
+    tile = rng.normal(0.0, sigma, size=(1024, 1024)).astype(np.float32)
+    rows, cols = field_.shape
+    for r in range(0, rows, 1024):
+        for c in range(0, cols, 1024):
+            blk = field_[r:r + 1024, c:c + 1024]
+            blk += tile[: blk.shape[0], : blk.shape[1]]
 
 
 def _draw_polyline(img: np.ndarray, pts_px: FloatArray, value: int, width_px: float,
@@ -342,22 +361,29 @@ def _base_ground_image(world: WorldConfig) -> np.ndarray:
     gm = GroundMap(np.zeros((1, 1), np.uint8), ppm, -0.5 * w_m, 0.5 * h_m, 0)
     # grass/dirt: levels and pixel-scale texture matched to the real frames (mean ~135-160,
     # high-pass std ~10-15 grey levels after the camera's sampling)
-    field_ = np.full((rows, cols), 142.0, np.float32)
+    # 142 + n1 + n2 + n3 + n4 + grain, summed in this order in float32 (in place: the image
+    # is large, ~17 Mpx)
+    shape = (rows, cols)
+    tmp = np.empty(shape, np.float32)
+    field_ = np.full(shape, 142.0, np.float32)
     for cell_m, amp in ((12.0, 10.0), (3.0, 8.0), (0.6, 8.0), (0.12, 10.0)):
-        field_ += _value_noise(rng, (rows, cols), cell_m * ppm, amp)
-    field_ += _tiled_grain(rng, (rows, cols), 16.0)
-    img = np.clip(field_, 0, 255).astype(np.uint8)
+        field_ += _value_noise(rng, shape, cell_m * ppm, amp, dst=tmp)
+    _add_tiled_grain(rng, field_, 16.0)
+    img = np.clip(field_, 0, 255, out=field_).astype(np.uint8)
+    del field_
     # road
     line = track.sample(0.2)
     pts = gm.world_to_px(line[:, :2])
     road = np.zeros_like(img)
     _draw_polyline(road, pts, 255, world.road_width_m * ppm, closed=True)
-    asphalt = np.clip(
-        112.0 + _value_noise(rng, (rows, cols), 1.0 * ppm, 6.0)
-        + _tiled_grain(rng, (rows, cols), 9.0), 0, 255
-    ).astype(np.uint8)
-    alpha = road.astype(np.float32) / 255.0
-    img = (img * (1.0 - alpha) + asphalt * alpha).astype(np.uint8)
+    asphalt_f = _value_noise(rng, shape, 1.0 * ppm, 6.0, dst=tmp)
+    asphalt_f += 112.0  # (112 + noise) + grain, as summed before
+    _add_tiled_grain(rng, asphalt_f, 9.0)
+    # blended where the road's coverage is not zero (elsewhere img * 1 + asphalt * 0 = img)
+    on_road = np.nonzero(road)
+    alpha = road[on_road].astype(np.float32) / 255.0
+    asphalt = np.clip(asphalt_f[on_road], 0, 255).astype(np.uint8)
+    img[on_road] = (img[on_road] * (1.0 - alpha) + asphalt * alpha).astype(np.uint8)
     if world.lane_lines:
         half = 0.5 * world.road_width_m - 0.15
         for side in (-1.0, 1.0):
