@@ -32,6 +32,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import cast
 
 import cv2
 import numpy as np
@@ -990,26 +991,26 @@ class Renderer:
         w, h = self.width_px, self.height_px
         nb = len(self.boxes)
         fr = front.reshape(nb, 8)
-        all_fr = fr.all(axis=1).tolist()
-        any_fr = fr.any(axis=1).tolist()
+        all_fr = _bool_list(fr.all(axis=1))
+        any_fr = _bool_list(fr.any(axis=1))
         hidden_corner: np.ndarray | None = None
-        hidden_box = [False] * nb
+        hidden_box: list[bool] = [False] * nb
         with np.errstate(divide="ignore", invalid="ignore"):
             uv = uvw[:, :2] / uvw[:, 2:3] - 0.5
             uvb = uv.reshape(nb, 8, 2)
             lo = uvb.min(axis=1)
             hi = uvb.max(axis=1)
-            out_view = ((hi[:, 0] < -1) | (lo[:, 0] > w + 1)
-                        | (hi[:, 1] < -1) | (lo[:, 1] > h + 1)).tolist()
+            out_view = _bool_list((hi[:, 0] < -1) | (lo[:, 0] > w + 1)
+                                  | (hi[:, 1] < -1) | (lo[:, 1] > h + 1))
             if cover is not None:  # corners the deck's top hides (it is drawn after them)
                 hidden_corner = _inside_convex(cover, uv, _COVER_MARGIN_PX) & front
-                hidden_box = hidden_corner.reshape(nb, 8).all(axis=1).tolist()
+                hidden_box = _bool_list(hidden_corner.reshape(nb, 8).all(axis=1))
                 hidden_box[self._deck_index] = False
         deck_poly: FloatArray | None = None
         cam = cam_t.tolist()
         hidden_face: list[bool] | None = None
         if hidden_corner is not None:  # per face (box-major, as self._faces), all at once
-            hidden_face = hidden_corner[self._face_rows].all(axis=1).tolist()
+            hidden_face = _bool_list(hidden_corner[self._face_rows].all(axis=1))
         # visible faces in painter's order: (polygon, albedo, light, is the deck top)
         faces: list[tuple[FloatArray, int, int, bool]] = []
         for i in order:
@@ -1174,12 +1175,13 @@ class Renderer:
                 roi = out[y0:y1, x0:x1]  # the spot's square lies on the deck: no mask needed
                 cv2.add(roi, spot[sy0:sy0 + (y1 - y0), sx0:sx0 + (x1 - x0)], dst=roi)
                 return
-            poly: FloatArray | None = cover
+            poly = cover
         else:
             wall = cfg.deck.corners_d_m() + np.array([cfg.deck_center_x_m, 0.0, hgt])
-            poly = self._poly_px(truck.to_world(wall), c_R_w, w_t_c)
-            if poly is None:
+            clipped = self._poly_px(truck.to_world(wall), c_R_w, w_t_c)
+            if clipped is None:
                 return
+            poly = clipped
             self._deck_mask_box = None  # (a polygon clipped by the near plane: not cached)
         # only on the deck: its coverage as a mask (zero outside its bounding box)
         mask, mx0, my0, mx1, my1 = self._deck_mask(poly)
@@ -1227,6 +1229,11 @@ _MERGE_WASTE_PX = 6000
 #: instead of the faster one a merge may cost.
 _DECK_BAND_PX = 30
 _DECK_MERGE_WASTE_PX = 8000
+
+
+def _bool_list(a: np.ndarray) -> list[bool]:
+    """A 1-D bool array as a list of Python bools (``tolist``, typed)."""
+    return cast(list[bool], a.tolist())
 
 
 def _inside_convex(poly: FloatArray, pts: FloatArray, margin: float) -> np.ndarray:
