@@ -1231,9 +1231,9 @@ _DECK_BAND_PX = 30
 _DECK_MERGE_WASTE_PX = 8000
 
 
-def _bool_list(a: np.ndarray) -> list[bool]:
+def _bool_list(a: np.ndarray | np.bool_) -> list[bool]:
     """A 1-D bool array as a list of Python bools (``tolist``, typed)."""
-    return cast(list[bool], a.tolist())
+    return cast(list[bool], np.asarray(a).tolist())
 
 
 def _inside_convex(poly: FloatArray, pts: FloatArray, margin: float) -> np.ndarray:
