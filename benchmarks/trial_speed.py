@@ -59,6 +59,7 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=3)
     args = ap.parse_args()
     env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
+    canny_before = canny_ms()  # the yardstick before and after the children, averaged
     py = sys.executable
     with tempfile.TemporaryDirectory() as tmp:
         cold_env = dict(env, DECKLAND_CACHE_DIR=str(Path(tmp) / "cache"))
@@ -77,8 +78,10 @@ def main() -> None:
         _, out = _child([py, "-c", _REPORT.format(seed=0, path=str(Path(tmp) / "r.png"))],
                         cold_env)
         report_cpu = json.loads(out.strip().splitlines()[-1])["report_cpu_s"]
-    canny = canny_ms()
-    print(f"cv2.Canny reference frame here: {canny:.2f} ms (reference core: 1.0 ms)")
+    canny_after = canny_ms()
+    canny = 0.5 * (canny_before + canny_after)
+    print(f"cv2.Canny reference frame here: {canny:.2f} ms (before {canny_before:.2f}, after "
+          f"{canny_after:.2f}; reference core: 1.0 ms)")
     c_cpu, c_sim = cold
     print(f"cold cache (world built): {c_cpu:.2f} s CPU for {c_sim:.1f} s simulated -> "
           f"{c_sim / c_cpu:.1f}x real time here, {c_sim * canny / c_cpu:.1f}x on the "
