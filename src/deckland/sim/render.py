@@ -134,7 +134,7 @@ _AA_BLOAT_PX = 0.65
 
 def _shrink_convex(poly: FloatArray, d: float = _AA_BLOAT_PX) -> list[tuple[float, float]] | None:
     """Offset a convex polygon (N, 2) inward by ``d``; None if it vanishes (plain Python: tiny)."""
-    pts = [(float(x), float(y)) for x, y in poly]
+    pts = np.asarray(poly, dtype=np.float64).tolist()  # Python floats, the same values
     clean = [pts[0]]
     for q in pts[1:]:
         if abs(q[0] - clean[-1][0]) + abs(q[1] - clean[-1][1]) > 1e-6:
