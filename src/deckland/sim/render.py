@@ -613,8 +613,8 @@ class Renderer:
         """
         R = np.array(w_R_c, dtype=np.float64)
         t = np.array(w_t_c_m, dtype=np.float64)
-        if R.shape != (3, 3) or t.shape != (3,) or not (np.isfinite(R).all()
-                                                       and np.isfinite(t).all()):
+        if R.shape != (3, 3) or t.shape != (3,) or not math.isfinite(
+                float(R.sum()) + float(t.sum())):  # (a NaN or inf anywhere makes the sum so)
             as_float_array(R, "w_R_c", (3, 3))  # raises with the precise message
             as_float_array(t, "w_t_c_m", (3,))
         im = self.config.imaging
@@ -771,13 +771,24 @@ class Renderer:
         cw = truck.to_world(self._shadow_corners_t)
         ground = (cw[:, :2] - (cw[:, 2:3] / s[2]) * s[np.newaxis, :2]).astype(np.float32)
         hidden = [False] * (ground.shape[0] // 8)
-        if cover is not None:  # a box's shadow wholly under the deck's image is not drawn
-            g3 = np.column_stack([ground.astype(np.float64), np.zeros(ground.shape[0])])
-            pc = (g3 - w_t_c) @ c_R_w.T
-            if bool(np.all(pc[:, 2] >= _NEAR_M)):
-                uvw = pc @ self.K.T
-                ins = _inside_convex(cover, uvw[:, :2] / uvw[:, 2:3] - 0.5, _COVER_MARGIN_PX)
-                hidden = [bool(x) for x in np.asarray(ins.reshape(-1, 8).all(axis=1))]
+        g3 = np.column_stack([ground.astype(np.float64), np.zeros(ground.shape[0])])
+        pc = (g3 - w_t_c) @ c_R_w.T
+        if bool(np.all(pc[:, 2] >= _NEAR_M)):
+            # every corner's shadow in front of the camera: project them all once; the hull of
+            # a box's shadow in the image is the image of its hull on the ground
+            uvw = pc @ self.K.T
+            uv = uvw[:, :2] / uvw[:, 2:3] - 0.5
+            if cover is not None:  # a box's shadow wholly under the deck's image is not drawn
+                hidden = _bool_list(_inside_convex(cover, uv, _COVER_MARGIN_PX
+                                                   ).reshape(-1, 8).all(axis=1))
+            uv32 = uv.astype(np.float32)
+            np.clip(uv, -1e5, 1e5, out=uv)
+            for k, hid in enumerate(hidden):
+                if not hid:
+                    idx = cv2.convexHull(uv32[8 * k:8 * k + 8], returnPoints=False).ravel()
+                    polys.append(uv[8 * k + idx])
+            _fill(self._light, polys, shade)
+            return
         for i in range(0, ground.shape[0], 8):
             if hidden[i // 8]:
                 continue
