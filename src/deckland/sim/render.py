@@ -865,7 +865,7 @@ class Renderer:
         cov = cv2.multiply(m_shadow, m_deck, scale=1.0 / 255.0)
         roi = self._light[y0:y1, x0:x1]
         # light -> light - (light - shade) * coverage (no brightening where already darker)
-        dark = cv2.multiply(cv2.subtract(roi, float(shade)), cov, scale=1.0 / 255.0)
+        dark = cv2.multiply(cv2.subtract(roi, np.full_like(roi, shade)), cov, scale=1.0 / 255.0)
         cv2.subtract(roi, dark, dst=roi)
         return True
 
