@@ -1102,32 +1102,7 @@ class Renderer:
             # OpenCV's bilinear sampling takes the destination's own pixel for the samples that
             # fall off the texture, i.e. ``dst * (1 - coverage) + texture``, the premultiplied
             # compositing with the deck edge's coverage at 50 % exactly on the edge
-            # where every bilinear sample falls on the texture the border mode changes nothing,
-            # and OpenCV's non-transparent path is ~1.5x faster: the pixels well inside the
-            # deck's image are warped with BORDER_REPLICATE, the rest with the transparent one
-            inner = (H @ self._deck_inner_h).T
-            if not bool(np.all(inner[:, 2] > 0.0)):
-                cv2.warpPerspective(self.deck_texture, M, (roi_w, roi_h), dst=roi,
-                                    flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_TRANSPARENT)
-                return True
-            inner_px = inner[:, :2] / inner[:, 2:3]
-            tex = self.deck_texture
-            for ya, yb, xa, xb in _inner_bands(inner_px, x0, y0, x1, y1, _DECK_BAND_PX, 1.0,
-                                               _MIN_PIECE_PX, _DECK_MERGE_WASTE_PX):
-                for pa, pb, border in ((x0, xa, cv2.BORDER_TRANSPARENT),
-                                       (xa, xb, cv2.BORDER_REPLICATE),
-                                       (xb, x1, cv2.BORDER_TRANSPARENT)):
-                    if xa == xb:
-                        if border != cv2.BORDER_REPLICATE:
-                            continue
-                        pa, pb, border = x0, x1, cv2.BORDER_TRANSPARENT
-                    if pb <= pa:
-                        continue
-                    Mp = M if pa == x0 and ya == y0 else np.array(
-                        [[1.0, 0.0, x0 - pa], [0.0, 1.0, y0 - ya], [0.0, 0.0, 1.0]]) @ M
-                    cv2.warpPerspective(tex, Mp, (pb - pa, yb - ya),
-                                        dst=self._albedo[ya:yb, pa:pb], flags=cv2.INTER_LINEAR,
-                                        borderMode=border)
+            self._warp_deck_pieces(H, M, x0, y0, x1, y1)
             return True
         # clipped by the near plane: the texture and its coverage warped with a zero border,
         # the mirrored samples behind the camera dropped by the polygon's mask
@@ -1141,6 +1116,46 @@ class Renderer:
         cv2.multiply(roi, cv2.bitwise_not(alpha), dst=roi, scale=1.0 / 255.0)
         cv2.add(roi, tex, dst=roi)
         return True
+
+    def _warp_deck_pieces(self, H: FloatArray, M: FloatArray, x0: int, y0: int, x1: int,
+                          y1: int) -> None:
+        """The deck texture's transparent-border warp into ``albedo[y0:y1, x0:x1]``, in pieces.
+
+        Where every bilinear sample falls on the texture the border mode changes nothing, and
+        OpenCV's non-transparent path is about 1.5x faster: in each band of rows the pixels
+        well inside the deck's image (the square :attr:`_deck_inner_h`, inset by a texel) are
+        warped with ``BORDER_REPLICATE``, the rest with the transparent border. Each piece
+        warps with the homography translated to its origin (the same up to the last bits).
+
+        Args:
+            H: (3, 3) deck plane ``(x, y, 1)`` -> dst index coordinates.
+            M: (3, 3) texture index -> ROI index coordinates (the ROI's origin at ``(x0, y0)``).
+            x0: The ROI's first column, dst index coordinates.
+            y0: Its first row.
+            x1: One past its last column.
+            y1: One past its last row.
+        """
+        tex, alb = self.deck_texture, self._albedo
+        inner = (H @ self._deck_inner_h).T
+        if not bool(np.all(inner[:, 2] > 0.0)):
+            cv2.warpPerspective(tex, M, (x1 - x0, y1 - y0), dst=alb[y0:y1, x0:x1],
+                                flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_TRANSPARENT)
+            return
+        inner_px = inner[:, :2] / inner[:, 2:3]
+        transparent, replicate = cv2.BORDER_TRANSPARENT, cv2.BORDER_REPLICATE
+        for ya, yb, xa, xb in _inner_bands(inner_px, x0, y0, x1, y1, _DECK_BAND_PX, 1.0,
+                                           _MIN_PIECE_PX, _DECK_MERGE_WASTE_PX):
+            if xa == xb:
+                pieces: tuple[tuple[int, int, int], ...] = ((x0, x1, transparent),)
+            else:
+                pieces = ((x0, xa, transparent), (xa, xb, replicate), (xb, x1, transparent))
+            for pa, pb, border in pieces:
+                if pb <= pa:
+                    continue
+                Mp = M if pa == x0 and ya == y0 else np.array(
+                    [[1.0, 0.0, x0 - pa], [0.0, 1.0, y0 - ya], [0.0, 0.0, 1.0]]) @ M
+                cv2.warpPerspective(tex, Mp, (pb - pa, yb - ya), dst=alb[ya:yb, pa:pb],
+                                    flags=cv2.INTER_LINEAR, borderMode=border)
 
     def _glare(self, truck: TruckState, c_R_w: FloatArray, w_t_c: FloatArray,
                out: np.ndarray, cover: FloatArray | None = None) -> None:
