@@ -1122,7 +1122,8 @@ class Renderer:
         """The deck texture's transparent-border warp into ``albedo[y0:y1, x0:x1]``, in pieces.
 
         Where every bilinear sample falls on the texture the border mode changes nothing, and
-        OpenCV's non-transparent path is about 1.5x faster: in each band of rows the pixels
+        OpenCV's non-transparent path is about 1.5x faster: for a large deck image (at least
+        :data:`_DECK_SPLIT_MIN_PX`, else one warp), in each band of rows the pixels
         well inside the deck's image (the square :attr:`_deck_inner_h`, inset by a texel) are
         warped with ``BORDER_REPLICATE``, the rest with the transparent border. Each piece
         warps with the homography translated to its origin (the same up to the last bits).
@@ -1137,7 +1138,7 @@ class Renderer:
         """
         tex, alb = self.deck_texture, self._albedo
         inner = (H @ self._deck_inner_h).T
-        if not bool(np.all(inner[:, 2] > 0.0)):
+        if (x1 - x0) * (y1 - y0) < _DECK_SPLIT_MIN_PX or not bool(np.all(inner[:, 2] > 0.0)):
             cv2.warpPerspective(tex, M, (x1 - x0, y1 - y0), dst=alb[y0:y1, x0:x1],
                                 flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_TRANSPARENT)
             return
@@ -1254,6 +1255,9 @@ _MERGE_WASTE_PX = 6000
 #: The same for the deck's warp: rows per band, and pixels warped by the slower transparent path
 #: instead of the faster one a merge may cost.
 _DECK_BAND_PX = 30
+#: Smaller deck images are warped whole with the transparent border (the pieces' overhead
+#: outweighs the faster path's gain below about this many pixels, measured), pixels.
+_DECK_SPLIT_MIN_PX = 150_000
 _DECK_MERGE_WASTE_PX = 8000
 
 
