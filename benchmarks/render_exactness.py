@@ -128,7 +128,8 @@ def main() -> int:
                         f"{int(same.sum())} identical, max shift {shift:.3f} px")
         n_frames += len(frames)
         print(f"{name:18s}: max |diff| {int(d.max()):3d}, mean {d.mean():.4f}, "
-              f"{100.0 * np.count_nonzero(d) / d.size:.2f} % px changed; " + "; ".join(text))
+              f"{np.count_nonzero(d)} px changed ({100.0 * np.count_nonzero(d) / d.size:.4f} %); "
+              + "; ".join(text))
     print(f"all views, {n_frames} frames: identical detection " + ", ".join(
         f"{k} {v}/{n_frames}" for k, v in n_same.items()))
     return 0
