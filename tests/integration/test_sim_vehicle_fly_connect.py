@@ -28,9 +28,6 @@ from _sim_vehicle_procs import DECKLAND, free_port, sim_vehicle, wait_http
 
 
 @pytest.mark.parametrize("dialect", ["external-ardupilot"])
-@pytest.mark.xfail(strict=False, reason=(
-    "known regression (issue 11/12 mission, 2026-12-15): through the --external-autopilot relay "
-    "the mission lands 3 of 4 real-time flights; the 4th touched the deck's edge after retries"))
 def test_fly_connect_lands_on_sim_vehicle(dialect: str, tmp_path: Path) -> None:
     port, cam, ap_port = free_port(), free_port(), free_port()
     cam_url = f"http://127.0.0.1:{cam}/camera.mjpg"

@@ -14,7 +14,11 @@ Facts (deckland issue 9, measured against ArduPilot copter SITL and PX4 SITL SIH
 * ArduPilot streams only HEARTBEAT until asked and refuses ODOMETRY; PX4 streams its defaults;
 * take-off: PX4 ``NAV_TAKEOFF`` with NaN arguments climbs to ``MIS_TAKEOFF_ALT`` (2.5 m) and then
   holds in AUTO LOITER; ArduPilot takes off only in GUIDED and armed, to param7 metres, and stays
-  in GUIDED.
+  in GUIDED;
+* the simulator's true state (what ``--external-autopilot`` places the world at): ArduPilot's
+  SITL streams SIM_STATE (108: true attitude, position, NED velocity), PX4's SITL
+  HIL_STATE_QUATERNION (115, from its ground-truth topics); LOCAL_POSITION_NED is the
+  estimator's output, not the truth.
 """
 
 from __future__ import annotations
@@ -45,10 +49,12 @@ from deckland.adapters.mavlink.ids import (
     MSG_GIMBAL_DEVICE_ATTITUDE_STATUS,
     MSG_GLOBAL_POSITION_INT,
     MSG_HEARTBEAT,
+    MSG_HIL_STATE_QUATERNION,
     MSG_HOME_POSITION,
     MSG_LOCAL_POSITION_NED,
     MSG_MOUNT_STATUS,
     MSG_ODOMETRY,
+    MSG_SIM_STATE,
     MSG_SYS_STATUS,
     MSG_SYSTEM_TIME,
 )
@@ -63,10 +69,12 @@ __all__ = [
     "MSG_GIMBAL_DEVICE_ATTITUDE_STATUS",
     "MSG_GLOBAL_POSITION_INT",
     "MSG_HEARTBEAT",
+    "MSG_HIL_STATE_QUATERNION",
     "MSG_HOME_POSITION",
     "MSG_LOCAL_POSITION_NED",
     "MSG_MOUNT_STATUS",
     "MSG_ODOMETRY",
+    "MSG_SIM_STATE",
     "MSG_SYSTEM_TIME",
     "MSG_SYS_STATUS",
     "PX4",
@@ -148,6 +156,8 @@ class DialectSpec:
         disarm_after_land_s: Further time before the automatic disarm, seconds.
         preflight_disarm_s: Armed on the ground without taking off this long: disarm, seconds.
         velocity_response: The simulator's ``multirotor.velocity_response`` preset name.
+        truth_message: The message carrying the simulator's true state (SIM_STATE or
+            HIL_STATE_QUATERNION), streamed only when asked.
     """
 
     dialect: Dialect
@@ -166,6 +176,7 @@ class DialectSpec:
     disarm_after_land_s: float = 1.0
     preflight_disarm_s: float = 10.0
     velocity_response: str = "m100"
+    truth_message: int = MSG_SIM_STATE
 
     def decode_mode(self, main_mode: int, sub_mode: int) -> FlightMode | None:
         """The flight mode a custom mode request names, or None if not supported.
@@ -234,6 +245,7 @@ PX4 = DialectSpec(
     disarm_after_land_s=2.0,  # COM_DISARM_LAND
     preflight_disarm_s=10.0,  # COM_DISARM_PRFLT
     velocity_response="px4",
+    truth_message=MSG_HIL_STATE_QUATERNION,
 )
 
 ARDUPILOT = DialectSpec(
@@ -253,6 +265,7 @@ ARDUPILOT = DialectSpec(
     disarm_after_land_s=0.0,  # LAND mode disarms once landed
     preflight_disarm_s=10.0,  # DISARM_DELAY
     velocity_response="ardupilot",
+    truth_message=MSG_SIM_STATE,
 )
 
 

@@ -4,8 +4,12 @@ A PX4 or ArduPilot software-in-the-loop autopilot flies its own physics; this pr
 it and the companion. It
 
 * locks onto the autopilot's first HEARTBEAT (system, component, PX4 or ArduPilot), asks it for
-  LOCAL_POSITION_NED and ATTITUDE at 50 Hz and writes that pose into the world (truck, deck,
-  camera, lasers, gimbal; no UAV physics of its own);
+  LOCAL_POSITION_NED, ATTITUDE and its SITL's true state (ArduPilot SIM_STATE, PX4
+  HIL_STATE_QUATERNION) at 50 Hz and writes the true pose into the world (truck, deck, camera,
+  lasers, gimbal; no UAV physics of its own), tied to the autopilot's local frame by
+  :class:`~.truth.TruthAnchor`; the estimate (LOCAL_POSITION_NED + ATTITUDE) places the UAV only
+  until then, or if the autopilot sends no truth (the picture then carries the estimator's
+  noise);
 * forwards every message both ways, except what the world itself provides: gimbal
   commands (DO_GIMBAL_MANAGER_PITCHYAW, DO_MOUNT_CONTROL, ...) and SET_MESSAGE_INTERVAL /
   REQUEST_MESSAGE for DISTANCE_SENSOR, GIMBAL_DEVICE_ATTITUDE_STATUS and MOUNT_STATUS are
@@ -16,6 +20,8 @@ it and the companion. It
 * re-packs the autopilot's own messages (same ids and fields) so that they and the injected
   ones form one sequence-number stream, signed when ``--signing-key`` is given; the
   companion's messages reach the autopilot as they came;
+* from the touchdown on the deck on, reports the vehicle riding on the deck in its pose
+  messages (the SITL's physics knows no deck; see :meth:`ExternalAutopilotProxy._riding_deck`);
 * starts the truck when the autopilot first reports OFFBOARD (PX4) / GUIDED (ArduPilot), armed
   and airborne, not climbing (the take-off's climb does not count).
 """
@@ -30,6 +36,8 @@ from collections import Counter
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
+
 from deckland.adapters.sim_vehicle import dialect as d
 from deckland.adapters.sim_vehicle.autopilot import CommandResult
 from deckland.adapters.sim_vehicle.handler import (
@@ -39,9 +47,21 @@ from deckland.adapters.sim_vehicle.handler import (
     gimbal_command,
 )
 from deckland.adapters.sim_vehicle.link import MavlinkLink, StreamScheduler
-from deckland.adapters.sim_vehicle.server import LINGER_S, ClockOptions, vehicle_view
-from deckland.adapters.sim_vehicle.telemetry import VehicleView, build_messages
+from deckland.adapters.sim_vehicle.server import (
+    LINGER_S,
+    ClockOptions,
+    truth_state,
+    vehicle_view,
+)
+from deckland.adapters.sim_vehicle.telemetry import (
+    TruthState,
+    VehicleView,
+    build_messages,
+    quaternion_from_matrix,
+)
+from deckland.adapters.sim_vehicle.truth import TruthAnchor, decode_truth
 from deckland.adapters.sim_vehicle.world import EndReason, VehicleWorld
+from deckland.frames import rot_x, rot_y, rot_z
 
 log = logging.getLogger(__name__)
 
@@ -52,9 +72,44 @@ POSE_RATE_HZ = 50.0
 #: Messages the world provides (consumed, never forwarded to the autopilot).
 WORLD_STREAMS = frozenset({d.MSG_DISTANCE_SENSOR, d.MSG_GIMBAL_DEVICE_ATTITUDE_STATUS,
                            d.MSG_MOUNT_STATUS})
+#: The SITLs' true-state messages (consumed here: the truth stays in the world).
+TRUTH_MESSAGES = frozenset({d.MSG_SIM_STATE, d.MSG_HIL_STATE_QUATERNION})
+#: How many times the truth stream is asked for before flying on the estimate alone.
+TRUTH_REQUESTS = 5
 _MAV_TYPE_GCS = 6
 _MAV_TYPE_ONBOARD = 18
 _MAV_AUTOPILOT_INVALID = 8
+
+
+def write_pose(msg: Any, state: TruthState) -> bool:
+    """Overwrite the pose fields of a LOCAL_POSITION_NED, ATTITUDE or ODOMETRY message.
+
+    Args:
+        msg: A pymavlink message (changed in place; its time stamp is kept).
+        state: The pose to report (local NED, FRD body; ODOMETRY's velocity in body FRD).
+
+    Returns:
+        Whether ``msg`` is one of those three types.
+    """
+    kind = msg.get_type()
+    n, e, dn = state.position_ned_m
+    vn, ve, vd = state.velocity_ned_mps
+    r, p, y = state.rpy_ned_rad
+    if kind == "LOCAL_POSITION_NED":
+        msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz = n, e, dn, vn, ve, vd
+    elif kind == "ATTITUDE":
+        msg.roll, msg.pitch, msg.yaw = r, p, y
+        msg.rollspeed = msg.pitchspeed = 0.0
+        msg.yawspeed = state.yaw_rate_ned_radps
+    elif kind == "ODOMETRY":
+        R = rot_z(y) @ rot_y(p) @ rot_x(r)
+        v_b = R.T @ np.array([vn, ve, vd])
+        msg.x, msg.y, msg.z = n, e, dn
+        msg.q = list(quaternion_from_matrix(R))
+        msg.vx, msg.vy, msg.vz = (float(v) for v in v_b)
+    else:
+        return False
+    return True
 
 
 class ExternalAutopilotProxy:
@@ -81,6 +136,8 @@ class ExternalAutopilotProxy:
         self._pos: Any = None
         self._att: Any = None
         self._requested_t = -math.inf
+        self._truth_requests = 0
+        self.anchor = TruthAnchor()
         self._ap_boot: tuple[float, float] | None = None  # (boot s, wall s) last seen
         self.wall_time_s = 0.0
 
@@ -120,11 +177,21 @@ class ExternalAutopilotProxy:
                  self.spec.dialect.value)
 
     def _request_pose(self, t_wall: float) -> None:
-        if self.ap_ids is None or t_wall - self._requested_t < 2.0 or (
-                self._pos is not None and self._att is not None):
+        if self.ap_ids is None or self.spec is None or t_wall - self._requested_t < 2.0:
+            return
+        want = [m for m, seen in ((d.MSG_LOCAL_POSITION_NED, self._pos),
+                                  (d.MSG_ATTITUDE, self._att)) if seen is None]
+        truth_seen = self.counters["truth_messages"] > 0
+        if not truth_seen and self._truth_requests < TRUTH_REQUESTS:
+            want.append(self.spec.truth_message)
+            self._truth_requests += 1
+            if self._truth_requests == TRUTH_REQUESTS:
+                log.warning("the external autopilot sends no SIM_STATE/HIL_STATE_QUATERNION: "
+                            "the world follows its estimate (LOCAL_POSITION_NED, ATTITUDE)")
+        if not want:
             return
         self._requested_t = t_wall
-        for msg_id in (d.MSG_LOCAL_POSITION_NED, d.MSG_ATTITUDE):
+        for msg_id in want:
             self.autopilot.send(self.autopilot.mav.command_long_encode(
                 self.ap_ids[0], self.ap_ids[1], CMD_SET_MESSAGE_INTERVAL, 0, msg_id,
                 1e6 / POSE_RATE_HZ, 0, 0, 0, 0, 0))
@@ -139,11 +206,14 @@ class ExternalAutopilotProxy:
         kind = msg.get_type()
         if hasattr(msg, "time_boot_ms"):
             self._ap_boot = (float(msg.time_boot_ms) / 1000.0, time.monotonic())
+        if msg.get_msgId() in TRUTH_MESSAGES:
+            self._truth(msg)
+            return  # the truth stays in the world
         if kind == "LOCAL_POSITION_NED":
             self._pos = msg
         elif kind == "ATTITUDE":
             self._att = msg
-            if self._pos is not None:
+            if self._pos is not None and not self.anchor.ready:
                 p, a = self._pos, self._att
                 self.world.set_external_pose((p.x, p.y, p.z), (p.vx, p.vy, p.vz), a.roll,
                                              a.pitch, a.yaw)
@@ -152,9 +222,43 @@ class ExternalAutopilotProxy:
         elif kind == "COMMAND_ACK" and (
                 getattr(msg, "target_component", 0) == PROXY_COMPONENT_ID):
             return  # the answer to our own stream request
+        if self.world.sim.attached is not None:
+            self._riding_deck(msg)
         # re-packed under the autopilot's ids: one sequence-number stream (and signature) with
         # the injected sensor messages, as if the autopilot had sent them all
         self.companion.send(msg)
+
+    def _riding_deck(self, msg: Any) -> None:
+        """After touchdown on the world's deck, report the vehicle riding on the deck.
+
+        The SITL's physics knows no truck: its vehicle would sink through the deck towards its
+        ground (1.5 m lower, reached at about 4 m/s, which it takes for a crash and disarms), so
+        the companion would never see the descent stop on the deck (its contact cue) and the
+        flight would end in a race between that crash and the companion's motors-off. From the
+        contact on, the pose messages carry the world's state of the vehicle (on the deck, moving
+        with it), as the autopilot's estimator would report it had its physics known the deck.
+        """
+        if write_pose(msg, truth_state(self.world)):
+            self.counters["deck_pose_messages"] += 1
+
+    def _truth(self, msg: Any) -> None:
+        """Place the world's UAV at the SITL's true state (once anchored to the local frame)."""
+        fix = decode_truth(msg)
+        if fix is None or not fix.is_finite():
+            self.counters["truth_bad_values"] += 1
+            return
+        self.counters["truth_messages"] += 1
+        if not self.anchor.ready:
+            p = self._pos
+            if p is None:
+                return
+            if not self.anchor.add(fix, (float(p.x), float(p.y), float(p.z)),
+                                   math.hypot(float(p.vx), float(p.vy), float(p.vz))):
+                return
+            log.info("world placed at the autopilot's true state (%s), local offset %s m",
+                     msg.get_type(), tuple(round(x, 3) for x in self.anchor.offset_ned_m or ()))
+        self.world.set_external_pose(self.anchor.local_ned_m(fix), fix.velocity_ned_mps,
+                                     *fix.rpy_ned_rad)
 
     def _maybe_start_truck(self, hb: Any) -> None:
         if self.spec is None or self._pos is None:

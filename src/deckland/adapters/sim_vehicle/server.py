@@ -22,7 +22,12 @@ from deckland.adapters.sim_vehicle import dialect as d
 from deckland.adapters.sim_vehicle.autopilot import Autopilot
 from deckland.adapters.sim_vehicle.handler import MessageHandler
 from deckland.adapters.sim_vehicle.link import MavlinkLink, StreamScheduler
-from deckland.adapters.sim_vehicle.telemetry import BUILDABLE, VehicleView, build_messages
+from deckland.adapters.sim_vehicle.telemetry import (
+    BUILDABLE,
+    TruthState,
+    VehicleView,
+    build_messages,
+)
 from deckland.adapters.sim_vehicle.world import EndReason, VehicleWorld
 from deckland.frames import enu_flu_to_ned_frd, rotation_from_rpy, rpy_from_rotation
 
@@ -51,8 +56,22 @@ class ClockOptions:
     duration_s: float | None = None
 
 
+def truth_state(world: VehicleWorld) -> TruthState:
+    """The simulator's true state of the world's vehicle in local NED (SIM_STATE's content)."""
+    uav = world.sim.uav
+    rpy = rpy_from_rotation(enu_flu_to_ned_frd(uav.w_R_b()))
+    return TruthState((float(uav.p[1]), float(uav.p[0]), float(-uav.p[2])),
+                      (float(uav.v[1]), float(uav.v[0]), float(-uav.v[2])),
+                      (float(rpy[0]), float(rpy[1]), float(rpy[2])), float(-uav.yaw_rate))
+
+
 def vehicle_view(world: VehicleWorld, autopilot: Autopilot | None) -> VehicleView:
-    """The telemetry view of the world's vehicle (its odometry estimate, lasers, gimbal)."""
+    """The telemetry view of the world's vehicle (its odometry estimate, lasers, gimbal).
+
+    The simulator's truth rides along for SIM_STATE / HIL_STATE_QUATERNION (the SITL messages
+    an ``--external-autopilot`` world is placed by); the estimate is what every other message
+    reports.
+    """
     st = world.estimated_state()
     o = world.odometry
     assert o is not None
@@ -68,7 +87,7 @@ def vehicle_view(world: VehicleWorld, autopilot: Autopilot | None) -> VehicleVie
     return VehicleView(
         world.t_s, ap_id, armed, custom, landed, st.position_ned_m, st.velocity_ned_mps,
         rpy, -world.sim.uav.yaw_rate, world.lasers_m.copy(), lc.min_range_m, lc.max_range_m,
-        lc.tilt_rad, world.gimbal_pitch_up_rad(), world.mount.yaw_rad)
+        lc.tilt_rad, world.gimbal_pitch_up_rad(), world.mount.yaw_rad, truth_state(world))
 
 
 def wait_readable(link: MavlinkLink, timeout_s: float) -> None:
@@ -106,6 +125,9 @@ class SimVehicleServer:
         avail = set(BUILDABLE) - {148}
         if not autopilot.spec.supports_odometry:
             avail.discard(d.MSG_ODOMETRY)
+        # each SITL streams its own truth message (ArduPilot SIM_STATE, PX4
+        # HIL_STATE_QUATERNION), and only when asked
+        avail -= {d.MSG_SIM_STATE, d.MSG_HIL_STATE_QUATERNION} - {autopilot.spec.truth_message}
         self.streams = StreamScheduler(autopilot.spec.default_streams_hz, avail)
         self.handler = MessageHandler(autopilot, self.streams, link.mav, self.view)
         self._stop = False

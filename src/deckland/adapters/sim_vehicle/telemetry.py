@@ -42,7 +42,7 @@ CAPABILITIES = 2 | 8 | 128 | 8192
 HOME_LAT_DEG = 47.397742
 HOME_LON_DEG = 8.545594
 HOME_AMSL_M = 488.0
-_EARTH_RADIUS_M = 6378137.0
+EARTH_RADIUS_M = 6378137.0
 
 
 def quaternion_from_matrix(R: FloatArray) -> tuple[float, float, float, float]:
@@ -83,6 +83,23 @@ def gimbal_quaternion(pitch_up_rad: float, yaw_rad: float) -> tuple[float, float
 
 
 @dataclass(frozen=True)
+class TruthState:
+    """The simulator's true state of the vehicle (not its estimate), local NED.
+
+    Attributes:
+        position_ned_m: (north, east, down) position from the local origin (home), metres.
+        velocity_ned_mps: (north, east, down) velocity, m/s.
+        rpy_ned_rad: FRD roll, pitch and NED yaw, radians.
+        yaw_rate_ned_radps: Yaw rate, rad/s (clockwise positive).
+    """
+
+    position_ned_m: tuple[float, float, float]
+    velocity_ned_mps: tuple[float, float, float]
+    rpy_ned_rad: tuple[float, float, float]
+    yaw_rate_ned_radps: float = 0.0
+
+
+@dataclass(frozen=True)
 class VehicleView:
     """What the vehicle reports at one instant (its estimate, not the truth).
 
@@ -102,6 +119,7 @@ class VehicleView:
         laser_tilt_rad: Tilt of the side lasers, radians.
         gimbal_pitch_up_rad: Gimbal pitch (positive up), radians.
         gimbal_yaw_rad: Gimbal yaw relative to the heading, radians.
+        truth: The simulator's true state (SIM_STATE / HIL_STATE_QUATERNION), or None.
     """
 
     t_boot_s: float
@@ -119,6 +137,7 @@ class VehicleView:
     laser_tilt_rad: float
     gimbal_pitch_up_rad: float
     gimbal_yaw_rad: float
+    truth: TruthState | None = None
 
     @property
     def boot_ms(self) -> int:
@@ -135,12 +154,43 @@ def heartbeat(mav: Any, view: VehicleView) -> Any:
                                 status)
 
 
-def _global(view: VehicleView) -> tuple[int, int, int, int]:
-    n, e, dn = view.position_ned_m
-    lat = HOME_LAT_DEG + math.degrees(n / _EARTH_RADIUS_M)
-    lon = HOME_LON_DEG + math.degrees(e / (_EARTH_RADIUS_M * math.cos(math.radians(
+def geodetic_from_ned(position_ned_m: tuple[float, float, float]) -> tuple[float, float, float]:
+    """``(lat_deg, lon_deg, alt_amsl_m)`` of a local NED position (flat earth at home)."""
+    n, e, dn = position_ned_m
+    lat = HOME_LAT_DEG + math.degrees(n / EARTH_RADIUS_M)
+    lon = HOME_LON_DEG + math.degrees(e / (EARTH_RADIUS_M * math.cos(math.radians(
         HOME_LAT_DEG))))
-    return int(lat * 1e7), int(lon * 1e7), int((HOME_AMSL_M - dn) * 1000), int(-dn * 1000)
+    return lat, lon, HOME_AMSL_M - dn
+
+
+def _global(view: VehicleView) -> tuple[int, int, int, int]:
+    lat, lon, alt = geodetic_from_ned(view.position_ned_m)
+    dn = view.position_ned_m[2]
+    return int(lat * 1e7), int(lon * 1e7), int(alt * 1000), int(-dn * 1000)
+
+
+def truth_message(mav: Any, msg_id: int, view: VehicleView) -> list[Any]:
+    """SIM_STATE (ArduPilot SITL) or HIL_STATE_QUATERNION (PX4 SITL) of the true state.
+
+    Accelerations are not simulated (zero); the yaw rate is the only angular rate reported.
+    """
+    t = view.truth
+    if t is None:
+        return []
+    r, p, y = t.rpy_ned_rad
+    q = quaternion_from_matrix(rot_z(y) @ rot_y(p) @ rot_x(r))
+    lat, lon, alt = geodetic_from_ned(t.position_ned_m)
+    vn, ve, vd = t.velocity_ned_mps
+    if msg_id == d.MSG_SIM_STATE:
+        return [mav.sim_state_encode(*q, r, p, y, 0.0, 0.0, 0.0, 0.0, 0.0,
+                                     t.yaw_rate_ned_radps, lat, lon, alt, 0.0, 0.0, vn, ve, vd,
+                                     round(lat * 1e7), round(lon * 1e7))]
+    if msg_id == d.MSG_HIL_STATE_QUATERNION:
+        return [mav.hil_state_quaternion_encode(
+            int(view.t_boot_s * 1e6), q, 0.0, 0.0, t.yaw_rate_ned_radps, round(lat * 1e7),
+            round(lon * 1e7), round(alt * 1000.0), round(vn * 100.0), round(ve * 100.0),
+            round(vd * 100.0), 0, 0, 0, 0, 0)]
+    return []
 
 
 def distance_sensors(mav: Any, view: VehicleView) -> list[Any]:
@@ -227,6 +277,8 @@ def build_messages(mav: Any, msg_id: int, view: VehicleView) -> list[Any]:
         return [mav.home_position_encode(int(HOME_LAT_DEG * 1e7), int(HOME_LON_DEG * 1e7),
                                          int(HOME_AMSL_M * 1000), 0.0, 0.0, 0.0,
                                          (1.0, 0.0, 0.0, 0.0), 0.0, 0.0, 0.0, 0)]
+    if msg_id in (d.MSG_SIM_STATE, d.MSG_HIL_STATE_QUATERNION):
+        return truth_message(mav, msg_id, view)
     if msg_id == 148:  # AUTOPILOT_VERSION
         return [mav.autopilot_version_encode(CAPABILITIES, 0x010E0000, 0, 0, 0,
                                              [0] * 8, [0] * 8, [0] * 8, 0, 0, 1)]
@@ -237,4 +289,5 @@ def build_messages(mav: Any, msg_id: int, view: VehicleView) -> list[Any]:
 BUILDABLE = {d.MSG_HEARTBEAT, d.MSG_ATTITUDE, d.MSG_LOCAL_POSITION_NED, d.MSG_ODOMETRY,
              d.MSG_DISTANCE_SENSOR, d.MSG_GIMBAL_DEVICE_ATTITUDE_STATUS, d.MSG_MOUNT_STATUS,
              d.MSG_EXTENDED_SYS_STATE, d.MSG_SYSTEM_TIME, d.MSG_SYS_STATUS,
-             d.MSG_GLOBAL_POSITION_INT, d.MSG_HOME_POSITION, 148}
+             d.MSG_GLOBAL_POSITION_INT, d.MSG_HOME_POSITION, d.MSG_SIM_STATE,
+             d.MSG_HIL_STATE_QUATERNION, 148}

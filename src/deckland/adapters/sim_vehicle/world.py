@@ -271,6 +271,12 @@ class VehicleWorld:
         while self._commands and self._commands[0][0] <= k:
             self._active = self._commands.popleft()[1]
         contact_on = self.been_airborne
+        if self.external and sim.attached is None and not sim.frozen:
+            # between two reported poses (50 Hz) the UAV flies on at its reported velocity
+            # rather than standing still: the camera and the contact check see it move smoothly
+            uav = sim.uav
+            for i in range(3):
+                uav.p[i] += uav.v[i] * self.dt_s
         ev = sim.advance(self.dt_s, self._active, (k + 1) * self.dt_s,
                          truck_moving=self.truck_started, check_contact=contact_on,
                          step_uav=not self.external)
