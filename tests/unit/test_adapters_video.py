@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import threading
 import time
 from pathlib import Path
 
@@ -145,3 +146,44 @@ def test_mission_gets_the_ideal_camera_and_undistorting_tracker() -> None:
     assert not pilot.mission.camera.has_distortion
     assert pilot.mission.camera.K.tolist() == DISTORTED.K.tolist()
     assert isinstance(rec.inner, UndistortingTracker)
+
+
+class _BlockingCapture:
+    """A capture whose read blocks until released by the test (a silent network stream)."""
+
+    def __init__(self) -> None:
+        self.unblock = threading.Event()
+        self.in_read = threading.Event()
+        self.released_during_read = False
+        self.released = False
+
+    def grab(self) -> bool:
+        self.in_read.set()
+        self.unblock.wait(10.0)
+        self.in_read.clear()
+        return False
+
+    def retrieve(self) -> tuple[bool, None]:
+        return False, None
+
+    def release(self) -> None:
+        self.released_during_read = self.in_read.is_set()
+        self.released = True
+
+    def isOpened(self) -> bool:
+        return True
+
+
+def test_close_never_releases_the_capture_under_a_blocked_read(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    cap = _BlockingCapture()
+    monkeypatch.setattr(VideoSource, "_open", lambda self, timeout_s: cap)
+    src = VideoSource("http://127.0.0.1:9/camera.mjpg", reopen_after_s=1e9)
+    assert cap.in_read.wait(5.0)
+    t0 = time.monotonic()
+    src.close()  # gives up after 2 s: the read is still blocked
+    assert 1.5 < time.monotonic() - t0 < 5.0
+    assert not cap.released  # not under the read (FFmpeg crashes then)
+    cap.unblock.set()  # the read returns: the grabber releases the capture itself
+    src._thread.join(5.0)
+    assert cap.released and not cap.released_during_read

@@ -90,7 +90,7 @@ def test_anchor_is_the_mean_offset_to_the_estimate_while_slow() -> None:
     assert ready == [False] * 19 + [True]
     # a truth position 30 m north lands 30 m north of the anchored start, plus the mean offset
     got = a.local_ned_m(_fix(true[0] + 30.0, true[1], true[2] - 3.0))
-    want = np.array(true) + (30.0, 0.0, -3.0) + drift + noise.mean(axis=0)
+    want = np.array(true) + np.array([30.0, 0.0, -3.0]) + drift + noise.mean(axis=0)
     np.testing.assert_allclose(got, want, atol=2e-3)
     # later samples do not move it
     off = a.offset_ned_m

@@ -120,6 +120,9 @@ class VideoSource:
         self._newest: CapturedFrame | None = None
         self._handed_seq = 0
         self._stop = threading.Event()
+        self._release_lock = threading.Lock()
+        self._release_by_thread = False
+        self._grab_done = False
         self._cap = self._open(open_timeout_s)
         self._thread = threading.Thread(target=self._run, name="deckland-video", daemon=True)
         self._thread.start()
@@ -136,6 +139,15 @@ class VideoSource:
         return cap
 
     def _run(self) -> None:
+        try:
+            self._grab_loop()
+        finally:
+            with self._release_lock:
+                self._grab_done = True
+                if self._release_by_thread:  # close() gave up waiting for a blocked read
+                    self._cap.release()
+
+    def _grab_loop(self) -> None:
         period = 0.0
         if self.is_file and self.pace_files:
             fps = float(self._cap.get(cv2.CAP_PROP_FPS) or 0.0)
@@ -193,9 +205,21 @@ class VideoSource:
         return self._thread.is_alive()
 
     def close(self) -> None:
-        """Stop the thread and release the source."""
+        """Stop the thread and release the source.
+
+        A grabber still blocked in a read after 2 s (a network stream that went silent: FFmpeg
+        waits for its own timeout) keeps the capture and releases it when the read returns:
+        releasing it under the read crashes the process (SIGSEGV in FFmpeg, seen when a
+        starved machine stalled the camera stream).
+        """
         self._stop.set()
         self._thread.join(timeout=2.0)
+        with self._release_lock:
+            if not self._grab_done:
+                _LOG.warning("camera source %r: a read is still blocked; the source is released "
+                             "when it returns", self.source)
+                self._release_by_thread = True
+                return
         self._cap.release()
 
     def __enter__(self) -> VideoSource:
