@@ -4,8 +4,10 @@ SITL autopilot.
 
 Over loopback MAVLink (TCP) and the MJPEG camera, on the default 15 km/h scenario: a truck-less
 `sim-vehicle --dialect ardupilot` stands in for ArduPilot's SITL (its physics flies the UAV; the
-proxy's world has the truck and the deck); the proxy's truth says landed on the deck (offset
-< 0.5 m, relative speed within the contact limits), and the companion reports landed too. The
+proxy's world has the truck and the deck, placed by the stand-in's SIM_STATE as by a real
+SITL's); the proxy's truth says landed on the deck (offset < 0.5 m, relative speed within the
+contact limits), and the companion reports landed too (it sees the descent stop on the deck:
+the proxy reports the vehicle riding on it, which the truck-less SITL physics cannot). The
 direct dialects are flown over five seeds each by `test_e2e_mavlink.py`.
 """
 

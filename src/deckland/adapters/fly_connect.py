@@ -129,12 +129,9 @@ def with_dialect_response(mission_cfg: MissionConfig, dialect: Dialect) -> Missi
 
     The figures are those the simulated vehicle's presets reproduce (issue 9: PX4 SIH and
     ArduPilot copter SITL answering a 2 m/s step from hover), used by the mission to
-    pre-compensate its commands (:mod:`deckland.control.response`).
-
-    The servo's depth schedule (``servo_*_gain_per_s``) is turned off: it is tuned on the
-    simulated M100 response, and through an autopilot's lag and a MAVLink relay (the
-    ``--external-autopilot`` stand-in) it made the servo oscillate by +-2 m/s and land on the
-    deck's edge in 2 of 3 flights; the unscheduled IBVS law lands them.
+    pre-compensate its commands (:mod:`deckland.control.response`); the servo's depth-scheduled
+    gains are scaled down by the mission for the slower response (``guidance_params``), as in
+    simulated trials with the same preset.
     """
     preset = VelocityResponse.PX4 if dialect.is_px4 else VelocityResponse.ARDUPILOT
     fig = RESPONSE_FIGURES[preset]
@@ -142,8 +139,6 @@ def with_dialect_response(mission_cfg: MissionConfig, dialect: Dialect) -> Missi
         mission_cfg,
         velocity_response_tau_s=fig.rise_time_s,
         velocity_response_gain=fig.steady_gain,
-        servo_horizontal_gain_per_s=0.0,
-        servo_vertical_gain_per_s=0.0,
     )
 
 
