@@ -4,8 +4,10 @@ SITL autopilot.
 
 Over loopback MAVLink (TCP) and the MJPEG camera, on the default 15 km/h scenario: a truck-less
 `sim-vehicle --dialect ardupilot` stands in for ArduPilot's SITL (its physics flies the UAV; the
-proxy's world has the truck and the deck); the proxy's truth says landed on the deck (offset
-< 0.5 m, relative speed within the contact limits), and the companion reports landed too. The
+proxy's world has the truck and the deck, placed by the stand-in's SIM_STATE as by a real
+SITL's); the proxy's truth says landed on the deck (offset < 0.5 m, relative speed within the
+contact limits), and the companion reports landed too (it sees the descent stop on the deck:
+the proxy reports the vehicle riding on it, which the truck-less SITL physics cannot). The
 direct dialects are flown over five seeds each by `test_e2e_mavlink.py`.
 """
 
@@ -28,9 +30,6 @@ from _sim_vehicle_procs import DECKLAND, free_port, sim_vehicle, wait_http
 
 
 @pytest.mark.parametrize("dialect", ["external-ardupilot"])
-@pytest.mark.xfail(strict=False, reason=(
-    "known regression (issue 11/12 mission, 2026-12-15): through the --external-autopilot relay "
-    "the mission lands 3 of 4 real-time flights; the 4th touched the deck's edge after retries"))
 def test_fly_connect_lands_on_sim_vehicle(dialect: str, tmp_path: Path) -> None:
     port, cam, ap_port = free_port(), free_port(), free_port()
     cam_url = f"http://127.0.0.1:{cam}/camera.mjpg"
