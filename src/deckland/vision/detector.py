@@ -441,9 +441,17 @@ def shrink_dark_preserving(gray: GrayImage, factor: int) -> GrayImage:
         return gray
     hgt, wid = gray.shape
     hh, ww = hgt // factor, wid // factor
-    eroded = cv2.erode(gray, np.ones((factor, factor), np.uint8), anchor=(0, 0))
-    out: GrayImage = np.ascontiguousarray(eroded[: hh * factor : factor, : ww * factor : factor])
-    return out
+    if hh == 0 or ww == 0:
+        return np.zeros((hh, ww), np.uint8)
+    # The minimum over the block's rows (row-strided views), then over its columns: the same
+    # values as an erosion sampled at the blocks' corners, without eroding the whole frame.
+    rows: GrayImage = gray[0 : hh * factor : factor, : ww * factor]
+    for i in range(1, factor):
+        rows = np.asarray(cv2.min(rows, gray[i : hh * factor : factor, : ww * factor]))
+    out: GrayImage = rows[:, 0::factor]
+    for j in range(1, factor):
+        out = np.minimum(out, rows[:, j::factor])
+    return np.ascontiguousarray(out)
 
 
 def drop_small_blobs(mask: GrayImage, min_side_px: int) -> GrayImage:
@@ -470,10 +478,11 @@ def drop_small_blobs(mask: GrayImage, min_side_px: int) -> GrayImage:
     if keep[1:].all():
         return mask
     lut = np.where(keep, 255, 0).astype(np.uint8)
+    # Every label indexes ``lut`` (mode "clip" only skips the bounds check's cost).
     if ltype == cv2.CV_16U:
-        out: GrayImage = np.take(lut, np.asarray(labels, dtype=np.uint16))
+        out: GrayImage = np.take(lut, np.asarray(labels, dtype=np.uint16), mode="clip")
     else:
-        out = np.take(lut, np.asarray(labels, dtype=np.int32))
+        out = np.take(lut, np.asarray(labels, dtype=np.int32), mode="clip")
     return out
 
 
@@ -624,22 +633,25 @@ class ContourCandidates:
         self._contours = contours
         self._parents = np.asarray(hier[:, 3], dtype=np.int64)
         self._holes = np.flatnonzero((hier[:, 3] != -1) & (n_pts >= 8))
-        for i in np.flatnonzero((hier[:, 3] == -1) & (n_pts >= params.min_contour_points)):
-            cnt = np.asarray(contours[int(i)], dtype=np.int32)
+        top = np.flatnonzero((hier[:, 3] == -1) & (n_pts >= params.min_contour_points))
+        has_hole = (hier[top, 2] != -1).tolist()
+        min_broken_pts = 3 * params.min_contour_points
+        for i, holed in zip(top.tolist(), has_hole, strict=True):
+            cnt = np.asarray(contours[i], dtype=np.int32)
             bx, by, bw, bh = cv2.boundingRect(cnt)
             if max(bw, bh) < self.min_axis or min(bw, bh) > max_bbox:
                 continue
             if bx > 0 and by > 0 and bx + bw < self.width and by + bh < self.height:
-                self._small.append((hier[i][2] != -1, bw * bh, (bx, by, bw, bh)))
+                self._small.append((holed, bw * bh, (bx, by, bw, bh)))
+                closable = holed or not params.closed_needs_hole
+                if not closable and cnt.shape[0] < min_broken_pts:
+                    continue  # neither a closed nor a broken-ring candidate, whatever its shape
                 area = cv2.contourArea(cnt)
                 solidity = area / max(1.0, cv2.contourArea(cv2.convexHull(cnt)))
                 if solidity >= params.min_solidity:
-                    if hier[i][2] != -1 or not params.closed_needs_hole:
+                    if closable:
                         self._closed.append((cnt, area))
-                elif (
-                    solidity >= params.min_broken_solidity
-                    and cnt.shape[0] >= 3 * params.min_contour_points
-                ):
+                elif solidity >= params.min_broken_solidity and cnt.shape[0] >= min_broken_pts:
                     self._broken.append(cnt)
             else:
                 self._border.append(cnt)
@@ -867,32 +879,40 @@ def refine_outer_edge(
         r = 1.0 + steps[None, :] * (half_win_px / length)[:, None]
         mx = (cx + r * dx[:, None]).astype(np.float32)
         my = (cy + r * dy[:, None]).astype(np.float32)
-        inside = (mx >= 0) & (mx <= wid - 1) & (my >= 0) & (my <= hgt - 1)
+        # The samples of a ray are monotonic along it (r grows, the rounding is monotonic),
+        # so a ray is inside the image when its two ends are.
+        ends_x, ends_y = mx[:, ::n_s - 1], my[:, ::n_s - 1]
+        ok_rows = (
+            ((ends_x >= 0) & (ends_x <= wid - 1)) & ((ends_y >= 0) & (ends_y <= hgt - 1))
+        ).all(axis=1)
+        if not ok_rows.any():
+            return None
         window = 0.12
         prof = cv2.remap(gray, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         prof = prof.astype(np.float32)
         deriv = prof[:, 2:] - prof[:, :-2]
-        ok_rows = inside.all(axis=1)
-        k = np.argmax(deriv, axis=1)
+        k = deriv.argmax(axis=1)
         peak = deriv[rows, k]
-        if not ok_rows.any():
-            return None
         strong = ok_rows & (peak > max(6.0, 0.35 * _median(peak[ok_rows])))
-        # Parabolic sub-sample peak.
-        km = np.clip(k, 1, n_s - 4)
-        y0 = deriv[rows, km - 1]
-        y1 = deriv[rows, km]
-        y2 = deriv[rows, km + 1]
+        if np.count_nonzero(strong) < 12:
+            return None
+        # Parabolic sub-sample peak (on the strong rays only: the others are dropped).
+        d_s = deriv[strong]
+        r_s = rows[: d_s.shape[0]]
+        km = np.minimum(np.maximum(k[strong], 1), n_s - 4)
+        y0 = d_s[r_s, km - 1]
+        y1 = d_s[r_s, km]
+        y2 = d_s[r_s, km + 1]
         den = y0 - 2.0 * y1 + y2
         frac = np.where(np.abs(den) > 1e-6, 0.5 * (y0 - y2) / np.where(den == 0, 1, den), 0.0)
-        frac = np.clip(frac, -1.0, 1.0)
+        frac = np.minimum(np.maximum(frac, -1.0), 1.0)
         pos = km + 1 + frac  # derivative index i is centred on sample i + 1
         t = -1.0 + 2.0 * pos / (n_s - 1)
-        rr = 1.0 + t * half_win_px / length
-        pts = np.stack((cx + rr * dx, cy + rr * dy), axis=1)[strong]
-        if pts.shape[0] < 12:
-            return None
-        res = robust_fit(pts.astype(np.float64), 0.04, 0.75)
+        rr = 1.0 + t * half_win_px[strong] / length[strong]
+        pts = np.empty((rr.shape[0], 2))
+        pts[:, 0] = cx + rr * dx[strong]
+        pts[:, 1] = cy + rr * dy[strong]
+        res = robust_fit(pts, 0.04, 0.75)
         if res is None:
             return None
         new_rect, inl = res

@@ -164,13 +164,17 @@ def _arm_count(prof: np.ndarray, disk_level: float, black_level: float) -> int:
     ang = prof[:, _B_ARM_COUNT].mean(axis=1)
     # The white level around each angle (a shadow greys part of the disk): the brightest
     # within +-45 deg, which always holds disk between two arms 90 deg apart.
-    half = _N_THETA // 8
-    idx = (np.arange(_N_THETA)[:, None] + np.arange(-half, half + 1)[None, :]) % _N_THETA
-    white = np.minimum(ang[idx].max(axis=1), disk_level)
+    white = np.minimum(ang[_ARM_WINDOW].max(axis=1), disk_level)
     dark = ang < 0.5 * (white + black_level)
     if dark.all():
         return 0
     return int(np.count_nonzero(dark & ~np.roll(dark, 1)))
+
+
+#: Angle indices within +-45 deg of each angle (rows), for :func:`_arm_count`.
+_ARM_WINDOW = (
+    np.arange(_N_THETA)[:, None] + np.arange(-(_N_THETA // 8), _N_THETA // 8 + 1)[None, :]
+) % _N_THETA
 
 
 def _band(lo: float, hi: float) -> slice:
@@ -232,8 +236,19 @@ def visible_parts(
 
 def _parts(inside: NDArray[np.bool_], semi_minor: float, params: DetectorParams) -> VisibleParts:
     """:func:`visible_parts` from the polar grid's inside-the-image mask."""
-    square_in = float(np.mean(inside[:, _B_OUT].all(axis=1) & inside[:, _B_RING].all(axis=1)))
-    cross_in = float(np.mean(inside[:, : _B_DISK.stop].all(axis=1)))
+    vis = inside[:, _B_OUT].all(axis=1) & inside[:, _B_RING].all(axis=1)
+    return _parts_of(vis, inside, semi_minor, params)
+
+
+def _parts_of(
+    vis: NDArray[np.bool_],
+    inside: NDArray[np.bool_],
+    semi_minor: float,
+    params: DetectorParams,
+) -> VisibleParts:
+    """:func:`_parts` given the rays whose ring and outer band are inside (``vis``)."""
+    square_in = np.count_nonzero(vis) / vis.shape[0]
+    cross_in = np.count_nonzero(inside[:, : _B_DISK.stop].all(axis=1)) / inside.shape[0]
     return VisibleParts(
         square=square_in >= params.verify_min_visible,
         ring_width=semi_minor >= params.verify_ring_min_px
@@ -275,6 +290,11 @@ def _shifted_cross(gray: GrayImage, rect: RotatedRect, contrast: float) -> float
     return best
 
 
+def _clip01(x: float) -> float:
+    """``float(np.clip(x, 0, 1))`` of a finite number (same value, less overhead)."""
+    return float(min(max(float(x), 0.0), 1.0))
+
+
 def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) -> PatternScore:
     """Check the deck pattern around ``rect`` on a polar resampling of ``gray``.
 
@@ -297,7 +317,7 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
     my = (cy + a * u * s + b * v * c).astype(np.float32)
     inside = (mx >= 0) & (mx <= wid - 1) & (my >= 0) & (my <= hgt - 1)
     vis = inside[:, _B_OUT].all(axis=1) & inside[:, _B_RING].all(axis=1)
-    visible = float(np.mean(vis))
+    visible = np.count_nonzero(vis) / _N_THETA
     if visible < params.min_visible_fraction:
         return PatternScore(visible, check=PatternCheck.NOT_VISIBLE)
     prof = cv2.remap(gray, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).astype(
@@ -310,7 +330,8 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
     contrast = white_out - black_ring
     if contrast < params.min_contrast:
         return PatternScore(visible, white_out, black_ring, check=PatternCheck.LOW_CONTRAST)
-    ring_rays = float(np.mean((out_ray - ring_ray)[vis] > 0.5 * contrast))
+    n_vis = int(np.count_nonzero(vis))
+    ring_rays = np.count_nonzero((out_ray - ring_ray)[vis] > 0.5 * contrast) / n_vis
     # The disk may be cut by the border: use its samples inside the image, on the rays that
     # keep at least a quarter of their disk stretch.
     disk_in = inside[:, _B_DISK]
@@ -339,9 +360,11 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
     )
     cross_vis = inside[:, _B_CROSS].all(axis=1)
     cross = 0.0
-    if np.mean(cross_vis) >= 0.75:
+    n_cross_vis = int(np.count_nonzero(cross_vis))
+    if n_cross_vis >= 0.75 * _N_THETA:
         ang = prof[:, _B_CROSS].mean(axis=1)
-        ang = np.where(cross_vis, ang, float(np.mean(ang[cross_vis])))
+        if n_cross_vis < _N_THETA:
+            ang = np.where(cross_vis, ang, float(np.mean(ang[cross_vis])))
         cross = float(2.0 * np.abs(np.mean(ang * _HARMONIC4)) / contrast)
     # An occluder (a foot, a leg) hides part of the ring: accept fewer ring rays when the
     # cross and its dark centre are plainly there.
@@ -367,8 +390,9 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
         # Required: the cross plainly seen, unless the deck is cut by the image border (the
         # cross's harmonic is then not measurable, the ring and disk checks still hold).
         lvl = params.shadow_level * contrast
-        shadow_ring_rays = float(
-            np.mean(((out_ray - ring_ray) > lvl)[vis] & (ring_ray[vis] < black_ring + lvl))
+        shadow_ring_rays = (
+            np.count_nonzero(((out_ray - ring_ray) > lvl)[vis] & (ring_ray[vis] < black_ring + lvl))
+            / n_vis
         )
         shadowed = (
             shadow_ring_rays >= params.min_ring_rays
@@ -384,7 +408,7 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
             cross, check=failed,
         )
     # ---- verification of the parts that can be seen
-    parts = _parts(inside, min(a, b), params)
+    parts = _parts_of(vis, inside, min(a, b), params)
     disk_level = _median(disk_max)
     span = max(disk_level - black_ring, 0.25 * contrast)
     ring_width = math.nan
@@ -406,7 +430,7 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
         # Per ray, against that ray's own disk and ring (a shadow darkens them together).
         ray_disk = np.where(disk_in, prof[:, _B_DISK], -1.0).max(axis=1)[vis]
         ray_span = np.maximum(ray_disk - ring_ray[vis], 0.25 * contrast)
-        square_rays = float(np.mean(out_ray[vis] >= ring_ray[vis] + k * ray_span))
+        square_rays = np.count_nonzero(out_ray[vis] >= ring_ray[vis] + k * ray_span) / n_vis
         if square_rays < params.verify_min_square_rays:
             check = PatternCheck.NO_SQUARE
     if check is PatternCheck.VERIFIED and parts.cross:
@@ -432,7 +456,7 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
         # hold a part of at least one arm (a ray from near the centre meets it), and 180 deg
         # two arms: with two seen, the visible part of the pattern is verified.
         arms_in = inside[:, _B_ARMS].all(axis=1)
-        if np.mean(arms_in) >= 150.0 / 360.0:
+        if np.count_nonzero(arms_in) / _N_THETA >= 150.0 / 360.0:
             mid = ring_ray + 0.5 * (out_ray - ring_ray)
             arm_lvl = np.where(vis, mid, black_ring + 0.5 * contrast)
             is_arm = np.zeros(_N_THETA, dtype=bool)
@@ -446,20 +470,16 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
         check = PatternCheck.UNVERIFIED
     t_ring = (ring_score - params.min_ring_rays) / max(1e-6, 1.0 - params.min_ring_rays)
     t_white = 1.0 - abs(disk_white - 1.0) / params.max_white_mismatch
-    t_centre = float(np.clip(centre_dark, 0.0, 1.0))
-    t_cross = float(np.clip(cross / 0.3, 0.0, 1.0))
-    t_contrast = float(np.clip(contrast / (3.0 * params.min_contrast), 0.0, 1.0))
-    base_conf = float(
-        np.clip(
-            (0.5 + 0.5 * t_ring)
-            * (0.5 + 0.5 * t_white)
-            * (0.6 + 0.4 * t_contrast)
-            * (0.55 + 0.25 * t_cross + 0.2 * t_centre)
-            * (0.7 + 0.3 * visible)  # a deck cut by the border is fitted on an arc only
-            * (0.8 if shadowed else 1.0),  # the shadow path's checks are looser
-            0.0,
-            1.0,
-        )
+    t_centre = _clip01(centre_dark)
+    t_cross = _clip01(cross / 0.3)
+    t_contrast = _clip01(contrast / (3.0 * params.min_contrast))
+    base_conf = _clip01(
+        (0.5 + 0.5 * t_ring)
+        * (0.5 + 0.5 * t_white)
+        * (0.6 + 0.4 * t_contrast)
+        * (0.55 + 0.25 * t_cross + 0.2 * t_centre)
+        * (0.7 + 0.3 * visible)  # a deck cut by the border is fitted on an arc only
+        * (0.8 if shadowed else 1.0)  # the shadow path's checks are looser
     )
     conf = 0.0
     if check is PatternCheck.VERIFIED:
