@@ -265,7 +265,9 @@ def test_tracker_drops_a_lock_that_fails_the_pattern() -> None:
     assert out[1] is not None and not out[1].verified
     assert out[2:] == [None, None, None]
     assert DeckDetector().detect(fake.image) is None  # the full-frame search rejects it
-    assert tracker.update(deck, t) is not None  # and the real deck is found again
+    # The real deck is found again by the first pass, which runs every other frame.
+    again = [tracker.update(deck, t), tracker.update(deck, t + 1 / 30)]
+    assert any(d is not None and d.verified for d in again)
     with pytest.raises(ValueError, match="max_failed_frames"):
         DeckTracker(max_failed_frames=0)
 

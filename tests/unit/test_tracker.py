@@ -66,9 +66,11 @@ def test_lost_after_timeout_and_full_frame_search() -> None:
     assert not tracker.is_lost
     assert tracker.update(empty, 0.3) is None
     assert tracker.is_lost
-    # Found again anywhere in the frame once lost.
+    # Found again anywhere in the frame once lost: the first pass runs every other frame (it ran
+    # at 0.3 s on the empty frame), so by the second frame.
     moved = render(5.0, 20.0, 0.0, (500.0, 120.0))
-    det = tracker.update(moved.image, 0.4)
+    assert tracker.update(moved.image, 0.4) is None
+    det = tracker.update(moved.image, 0.5)
     assert det is not None and not tracker.is_lost
     assert det.center_px[0] == pytest.approx(moved.outer[0][0], abs=1.0)
 

@@ -13,7 +13,7 @@ from deckland.vision import DeckDetector, DeckTracker, SearchMode
 from deckland.vision._ellipse_math import median_1d as _median
 from deckland.vision._ellipse_math import row_median as _row_median
 from deckland.vision.detector import MAX_IMAGE_SIDES_PX, as_gray_image, drop_small_blobs
-from deckland.vision.tracker import ACQUISITION_BANDS, acquisition_steps
+from deckland.vision.tracker import ACQUISITION_BANDS, AcquisitionStep, acquisition_steps
 
 
 def _same(a, b) -> None:
@@ -132,11 +132,20 @@ def test_stages_in_turn_cover_the_full_search() -> None:
     n = det.n_stages()
     assert n == 3 * len(det.params.threshold_offsets) + det.params.max_seeds
     steps = acquisition_steps(det)
-    covered = {0, 1, 2}.union(*(set(st.extra_stages) | set(st.band_stages) for st in steps))
+    covered = set().union(*(set(st.stages) for st in steps))
     assert covered == set(range(n))
-    bands = [st.band_roi(640, 360) for st in steps if st.band_stages]
-    assert bands[0][1] == 0 and bands[-1][3] == 360
-    assert all(a[3] > b[1] for a, b in itertools.pairwise(bands))  # overlapping
+    # Every other step is the first pass on the whole frame.
+    assert all(st == AcquisitionStep((0, 1, 2)) for st in steps[::2])
+    assert all(st.stages != (0, 1, 2) for st in steps[1::2])
+    # Each later pass: every stage of it in every band, the bands covering the frame.
+    for k in range(1, len(det.params.threshold_offsets)):
+        for stage in (3 * k, 3 * k + 1, 3 * k + 2):
+            bands = sorted(
+                roi for st in steps if stage in st.stages and (roi := st.roi(640, 360))
+            )
+            assert len(bands) == ACQUISITION_BANDS
+            assert bands[0][1] == 0 and bands[-1][3] == 360
+            assert all(a[3] > b[1] for a, b in itertools.pairwise(bands))  # overlapping
     first = next(
         d for k in range(n) if (d := det.detect_in_roi(frame.image, None, stages=(k,))) is not None
     )
@@ -157,12 +166,9 @@ def test_tracker_runs_one_stage_per_frame_until_found() -> None:
     tracker = DeckTracker(det)
     empty = np.full((360, 640), 100, np.uint8)
     steps = acquisition_steps(det)
-    assert len(steps) == 2 + ACQUISITION_BANDS  # windows in pairs, then the second pass in bands
+    # The first pass, alternating with: the windows in pairs, then the second pass in bands
+    # (two steps a band).
+    assert len(steps) == 2 * (2 + 2 * ACQUISITION_BANDS)
     for i in range(len(steps) + 1):
         assert tracker.update(empty, 0.1 * i) is None
-    expect = []
-    for step in [*steps, steps[0]]:
-        expect.append((0, 1, 2, *step.extra_stages))
-        if step.band_stages:
-            expect.append(step.band_stages)
-    assert calls == expect
+    assert calls == [step.stages for step in [*steps, steps[0]]]

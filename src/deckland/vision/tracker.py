@@ -9,13 +9,13 @@ resolution). The deck is *lost* when no detection has been made for ``lost_timeo
 going backwards (a replayed log, a restarted clock) resets the tracker instead of failing.
 
 Bounded cost per frame: the full-frame search (the detector's costliest case, an empty view)
-is split into steps (:func:`acquisition_steps`): while the deck is not tracked, every frame
-runs the first threshold pass on the whole frame (it finds most decks) and, in turn, two of
-the small-deck windows or a later pass in one horizontal band (from the first step again when
-the deck is lost); a frame whose window search failed
-runs one too, unless the window already covered a large part of the frame. A deck that only a
-later step finds is thus found a few frames later instead of every frame costing the whole
-search.
+is split into steps (:func:`acquisition_steps`), one per frame: while the deck is not tracked,
+every other frame runs the first threshold pass on the whole frame (it finds most decks) and
+the frames between run, in turn, two of the small-deck windows or a part of a later pass in one
+horizontal band (from the first step again when the deck is lost); a frame whose window search
+failed runs the next step too, unless the window already covered a large part of the frame. A
+deck that only a later step finds is thus found a few frames later instead of every frame
+costing the whole search; on a textured empty view no frame costs more than about one pass.
 
 A wrong lock does not last: in its window search the tracker also takes a candidate that shows
 every part of the deck pattern but fails its verification (a shadow across the cross, or a
@@ -32,6 +32,7 @@ the deck is lost).
 from __future__ import annotations
 
 import enum
+import functools
 import math
 from dataclasses import dataclass, replace
 
@@ -65,30 +66,26 @@ def search_scale(minor_px: float, downscale: int, coarse: bool = False) -> int:
 
 
 #: Horizontal bands (with overlap) in which a later threshold pass searches, one per frame.
-ACQUISITION_BANDS = 3
+ACQUISITION_BANDS = 4
 
 
 @dataclass(frozen=True)
 class AcquisitionStep:
     """One frame's share of the full-frame search while the deck is not tracked.
 
-    Every frame runs the detector's first threshold pass (stages 0-2, the one that finds most
-    decks) on the whole frame, plus ``extra_stages`` of the same search (small-deck windows,
-    which reuse that pass), or a later pass (``band_stages``) in one horizontal band.
-
     Attributes:
-        extra_stages: Further :meth:`DeckDetector.detect_in_roi` stages on the whole frame.
-        band_stages: Stages run in the band ``band`` (empty: none).
-        band: (index, count) of the horizontal band of the frame, rows overlapping by a
-            quarter of a band on each side.
+        stages: The :meth:`DeckDetector.detect_in_roi` stages run on this frame.
+        band: (index, count) of the horizontal band of the frame searched (rows overlapping
+            by a quarter of a band on each side), or None for the whole frame.
     """
 
-    extra_stages: tuple[int, ...] = ()
-    band_stages: tuple[int, ...] = ()
-    band: tuple[int, int] = (0, 1)
+    stages: tuple[int, ...]
+    band: tuple[int, int] | None = None
 
-    def band_roi(self, width: int, height: int) -> tuple[int, int, int, int]:
-        """The band's window (x0, y0, x1, y1), pixels."""
+    def roi(self, width: int, height: int) -> tuple[int, int, int, int] | None:
+        """The band's window (x0, y0, x1, y1), pixels, or None for the whole frame."""
+        if self.band is None:
+            return None
         i, n = self.band
         rows = height / n
         margin = 0.25 * rows
@@ -100,17 +97,30 @@ class AcquisitionStep:
 def acquisition_steps(detector: DeckDetector) -> list[AcquisitionStep]:
     """The full-frame search split into steps of bounded cost, one per frame, in this order.
 
-    The small-deck windows two at a time, then each later threshold pass in
-    :data:`ACQUISITION_BANDS` bands; together (each with the first pass) they make the whole
-    search of :meth:`DeckDetector.detect`.
+    Every other step is the first threshold pass on the whole frame (stages 0-2, the one that
+    finds most decks); the steps between are the small-deck windows two at a time (they reuse
+    the first pass's blobs), then each later threshold pass in :data:`ACQUISITION_BANDS`
+    bands, its closed blobs and inner edges in one step and its border arcs and broken rings
+    (the costliest part on a textured view) in the next. Together they make the whole search
+    of :meth:`DeckDetector.detect`, in a different order.
     """
-    n_pass = len(detector.params.threshold_offsets)
-    small = list(range(3 * n_pass, detector.n_stages()))
-    steps = [AcquisitionStep(tuple(small[i : i + 2])) for i in range(0, len(small), 2)]
+    return list(_acquisition_steps(len(detector.params.threshold_offsets), detector.n_stages()))
+
+
+@functools.lru_cache(maxsize=8)
+def _acquisition_steps(n_pass: int, n_stages: int) -> tuple[AcquisitionStep, ...]:
+    first = AcquisitionStep((0, 1, 2))
+    small = list(range(3 * n_pass, n_stages))
+    others = [AcquisitionStep(tuple(small[i : i + 2])) for i in range(0, len(small), 2)]
     for k in range(1, n_pass):
-        stages = (3 * k, 3 * k + 1, 3 * k + 2)
-        steps += [AcquisitionStep((), stages, (b, ACQUISITION_BANDS)) for b in range(3)]
-    return steps or [AcquisitionStep()]
+        for b in range(ACQUISITION_BANDS):
+            band = (b, ACQUISITION_BANDS)
+            others.append(AcquisitionStep((3 * k, 3 * k + 2), band))
+            others.append(AcquisitionStep((3 * k + 1,), band))
+    steps = [first]
+    for step in others:
+        steps += [step, first]
+    return tuple(steps[:-1] if others else steps)
 
 
 class SearchMode(enum.Enum):
@@ -312,10 +322,7 @@ class DeckTracker:
         if det is None and (roi is None or not large_roi):
             steps = acquisition_steps(self.detector)
             step = steps[self._stage % len(steps)]
-            det = self.detector.detect_in_roi(gray, None, t, stages=(0, 1, 2, *step.extra_stages))
-            if det is None and step.band_stages:
-                band = step.band_roi(wid, hgt)
-                det = self.detector.detect_in_roi(gray, band, t, stages=step.band_stages)
+            det = self.detector.detect_in_roi(gray, step.roi(wid, hgt), t, stages=step.stages)
             self._stage = 0 if det is not None else self._stage % len(steps) + 1
             self.last_mode = SearchMode.FULL
         if det is None:
