@@ -61,8 +61,9 @@ def test_lost_after_timeout_and_full_frame_search() -> None:
     assert not tracker.is_lost
     assert tracker.update(empty, 0.1) is None
     assert not tracker.is_lost  # 0.1 s < 0.25 s
-    assert tracker.last_mode is SearchMode.FULL  # the ROI failed, then the full frame
+    assert tracker.last_mode is SearchMode.ROI  # the ROI failed: the next frame searches it all
     assert tracker.update(empty, 0.2) is None
+    assert tracker.last_mode is SearchMode.FULL
     assert not tracker.is_lost
     assert tracker.update(empty, 0.3) is None
     assert tracker.is_lost

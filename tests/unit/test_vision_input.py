@@ -130,7 +130,8 @@ def test_stages_in_turn_cover_the_full_search() -> None:
     full = det.detect(frame.image)
     assert full is not None
     n = det.n_stages()
-    assert n == 3 * len(det.params.threshold_offsets) + det.params.max_seeds
+    n_off = len(det.params.threshold_offsets)
+    assert n == 3 * n_off + det.params.max_seeds * n_off
     steps = acquisition_steps(det)
     covered = set().union(*(set(st.stages) for st in steps))
     assert covered == set(range(n))
@@ -166,9 +167,10 @@ def test_tracker_runs_one_stage_per_frame_until_found() -> None:
     tracker = DeckTracker(det)
     empty = np.full((360, 640), 100, np.uint8)
     steps = acquisition_steps(det)
-    # The first pass, alternating with: the windows in pairs, then the second pass in bands
-    # (two steps a band).
-    assert len(steps) == 2 * (2 + 2 * ACQUISITION_BANDS)
+    # The first pass, alternating with: each window at each offset, then the second pass in
+    # bands (two steps a band).
+    n_windows = det.params.max_seeds * len(det.params.threshold_offsets)
+    assert len(steps) == 2 * (n_windows + 2 * ACQUISITION_BANDS)
     for i in range(len(steps) + 1):
         assert tracker.update(empty, 0.1 * i) is None
     assert calls == [step.stages for step in [*steps, steps[0]]]

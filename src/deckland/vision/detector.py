@@ -971,10 +971,11 @@ class DeckDetector:
         The search runs in stages, in order, until one finds the deck: stages ``3 k``, ``3 k +
         1`` and ``3 k + 2`` are the convex blobs, the border arcs and broken rings, and the
         inner edges of the pass at threshold offset ``k`` on the shrunk image; the last
-        :attr:`DetectorParams.max_seeds` stages (only when the search scale is above 1 and
-        :attr:`DetectorParams.full_resolution_fallback` is set) search the full-resolution
-        windows around the first pass's small closed blobs, one window each. See
-        :meth:`n_stages`.
+        :attr:`DetectorParams.max_seeds` times ``len(threshold_offsets)`` stages (only when
+        the search scale is above 1 and :attr:`DetectorParams.full_resolution_fallback` is set)
+        search the full-resolution windows around the first pass's small closed blobs, one
+        window at one threshold offset each (window by window, each at every offset in turn).
+        See :meth:`n_stages`.
 
         Args:
             gray: (H, W) uint8 full frame (validated by the caller).
@@ -1001,8 +1002,9 @@ class DeckDetector:
         crop = gray[y0:y1, x0:x1]
         small = shrink_dark_preserving(crop, f)
         best: tuple[float, RotatedRect, bool] | None = None
-        seeds: list[tuple[int, int, int, int]] = []
-        n_pass_stages = _PARTS * len(p.threshold_offsets)
+        first_pass: ContourCandidates | None = None
+        n_off = len(p.threshold_offsets)
+        n_pass_stages = _PARTS * n_off
         wanted = set(range(self.n_stages(f))) if stages is None else set(stages)
         small_stage = (
             f > 1 and p.full_resolution_fallback and max(wanted, default=-1) >= n_pass_stages
@@ -1012,8 +1014,8 @@ class DeckDetector:
             if not parts and not (k == 0 and small_stage):
                 continue
             cc = ContourCandidates(small, p, offset, f, block_px=block_px)
-            if k == 0 and small_stage:
-                seeds = cc.small_blob_windows(p.full_resolution_max_axis_px, p.max_seeds)
+            if k == 0:
+                first_pass = cc
             if 0 in parts:
                 best = self._best(gray, cc.closed(), f, x0, y0, keep_failed=keep_failed)
             if best is None and 1 in parts:
@@ -1034,10 +1036,14 @@ class DeckDetector:
                 break
         # Small decks (minor axis below ~20 px): the shrunk image merges their ring with the
         # square's dark edge, so look again at full resolution around the small dark blobs.
-        windows = [w for j, w in enumerate(seeds) if n_pass_stages + j in wanted]
-        for sx0, sy0, sx1, sy1 in windows if best is None else []:
+        seeds: list[tuple[int, int, int, int]] = []
+        if best is None and small_stage and first_pass is not None:
+            seeds = first_pass.small_blob_windows(p.full_resolution_max_axis_px, p.max_seeds)
+        for j, (sx0, sy0, sx1, sy1) in enumerate(seeds):
             sub = crop[sy0:sy1, sx0:sx1]
-            for offset in p.threshold_offsets:
+            for k, offset in enumerate(p.threshold_offsets):
+                if n_pass_stages + j * n_off + k not in wanted:
+                    continue
                 cc = ContourCandidates(
                     sub, p, offset, 1, p.full_resolution_max_axis_px, p.small_block_px
                 )
@@ -1067,8 +1073,9 @@ class DeckDetector:
         """Number of search stages of :meth:`detect_in_roi` at this search scale."""
         p = self.params
         f = p.downscale if downscale is None else downscale
-        small = p.max_seeds if f > 1 and p.full_resolution_fallback else 0
-        return _PARTS * len(p.threshold_offsets) + small
+        n_off = len(p.threshold_offsets)
+        small = p.max_seeds * n_off if f > 1 and p.full_resolution_fallback else 0
+        return _PARTS * n_off + small
 
     def _best(
         self,

@@ -11,11 +11,13 @@ going backwards (a replayed log, a restarted clock) resets the tracker instead o
 Bounded cost per frame: the full-frame search (the detector's costliest case, an empty view)
 is split into steps (:func:`acquisition_steps`), one per frame: while the deck is not tracked,
 every other frame runs the first threshold pass on the whole frame (it finds most decks) and
-the frames between run, in turn, two of the small-deck windows or a part of a later pass in one
-horizontal band (from the first step again when the deck is lost); a frame whose window search
-failed runs the next step too, unless the window already covered a large part of the frame. A
-deck that only a later step finds is thus found a few frames later instead of every frame
-costing the whole search; on a textured empty view no frame costs more than about one pass.
+the frames between run, in turn, one of the small-deck windows or a part of a later pass in one
+horizontal band (from the first step again when the deck is lost); after a window search
+that failed, the next frame runs the next step instead of the window search, unless the window
+already covered a large part of the frame. Each frame thus runs one search of bounded cost
+(a window or one step), never a window and a step: a deck that only a later step finds is
+found a few frames later instead of every frame costing the whole search, and one that the
+first pass finds at most one frame later than with the whole search on every frame.
 
 A wrong lock does not last: in its window search the tracker also takes a candidate that shows
 every part of the deck pattern but fails its verification (a shadow across the cross, or a
@@ -98,8 +100,9 @@ def acquisition_steps(detector: DeckDetector) -> list[AcquisitionStep]:
     """The full-frame search split into steps of bounded cost, one per frame, in this order.
 
     Every other step is the first threshold pass on the whole frame (stages 0-2, the one that
-    finds most decks); the steps between are the small-deck windows two at a time (they reuse
-    the first pass's blobs), then each later threshold pass in :data:`ACQUISITION_BANDS`
+    finds most decks); the steps between are the small-deck windows, one window at one
+    threshold offset each (they reuse the first pass's blobs), then each later threshold pass
+    in :data:`ACQUISITION_BANDS`
     bands, its closed blobs and inner edges in one step and its border arcs and broken rings
     (the costliest part on a textured view) in the next. Together they make the whole search
     of :meth:`DeckDetector.detect`, in a different order.
@@ -110,8 +113,7 @@ def acquisition_steps(detector: DeckDetector) -> list[AcquisitionStep]:
 @functools.lru_cache(maxsize=8)
 def _acquisition_steps(n_pass: int, n_stages: int) -> tuple[AcquisitionStep, ...]:
     first = AcquisitionStep((0, 1, 2))
-    small = list(range(3 * n_pass, n_stages))
-    others = [AcquisitionStep(tuple(small[i : i + 2])) for i in range(0, len(small), 2)]
+    others = [AcquisitionStep((k,)) for k in range(3 * n_pass, n_stages)]
     for k in range(1, n_pass):
         for b in range(ACQUISITION_BANDS):
             band = (b, ACQUISITION_BANDS)
@@ -148,8 +150,9 @@ class DeckTracker:
             of its semi-major axis (plus the predicted motion's uncertainty).
         max_prediction_s: Constant-velocity prediction is used over at most this gap; older
             velocities are not trusted (the window is centred on the last detection).
-        large_roi_fraction: A window covering at least this share of the frame is not followed
-            by a full-frame stage in the same update when it finds nothing.
+        large_roi_fraction: A window covering at least this share of the frame is searched
+            again in the next update when it finds nothing (a smaller one is followed by one
+            full-frame step in the next update).
         coarse_large_decks: Search windows of decks with a minor axis above 160 px at twice the
             detector's shrink factor (cheaper at close range, but the ellipse found there may
             differ from the finer search's; on by default).
@@ -181,6 +184,7 @@ class DeckTracker:
         self.max_prediction_s = positive_float(max_prediction_s, "max_prediction_s")
         self.large_roi_fraction = float_in_range(large_roi_fraction, "large_roi_fraction", 0.0, 1.0)
         self._stage = 0
+        self._full_next = False
         self.coarse_large_decks = bool(coarse_large_decks)
         self.frame_shape_px: tuple[int, int] | None = None
         if frame_shape_px is not None:
@@ -200,6 +204,7 @@ class DeckTracker:
         self._orderer.reset()
         self._stage = 0
         self._failed_frames = 0
+        self._full_next = False
         self.last_mode = SearchMode.NONE
         self.last_roi = None
 
@@ -291,9 +296,12 @@ class DeckTracker:
         self._last_t_s = t
         hgt, wid = gray.shape
         det = None
-        roi = self._roi(t, wid, hgt)
+        # After a failed window search, this frame searches the whole frame instead (one
+        # search per frame); the next one tries the window again.
+        roi = None if self._full_next else self._roi(t, wid, hgt)
+        self._full_next = False
         self.last_roi = None
-        large_roi = False
+        searched_window = roi is not None
         if roi is not None:
             window, minor = roi
             self.last_roi = window
@@ -308,7 +316,7 @@ class DeckTracker:
                 self._failed_frames += 1
                 if self._failed_frames >= self.max_failed_frames:
                     # A wrong lock (or a deck that keeps failing): drop the track; the
-                    # full-frame search below accepts only candidates that pass.
+                    # full-frame search of the next frames accepts only candidates that pass.
                     self._history.clear()
                     self._orderer.reset()
                     self._stage = 0
@@ -318,8 +326,9 @@ class DeckTracker:
             elif det is not None:
                 self._failed_frames = 0
             area = (window[2] - window[0]) * (window[3] - window[1])
-            large_roi = area >= self.large_roi_fraction * wid * hgt
-        if det is None and (roi is None or not large_roi):
+            # A window covering much of the frame is searched again rather than the frame.
+            self._full_next = det is None and area < self.large_roi_fraction * wid * hgt
+        if det is None and not searched_window:
             steps = acquisition_steps(self.detector)
             step = steps[self._stage % len(steps)]
             det = self.detector.detect_in_roi(gray, step.roi(wid, hgt), t, stages=step.stages)
