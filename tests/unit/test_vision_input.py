@@ -157,13 +157,13 @@ def test_stages_in_turn_cover_the_full_search() -> None:
 def test_tracker_runs_one_stage_per_frame_until_found() -> None:
     det = DeckDetector()
     calls: list[object] = []
-    inner = det.detect_in_roi
+    inner = det.find_in_roi
 
     def spy(*args, **kwargs):
         calls.append(kwargs.get("stages"))
         return inner(*args, **kwargs)
 
-    det.detect_in_roi = spy  # type: ignore[method-assign]
+    det.find_in_roi = spy  # type: ignore[method-assign]
     tracker = DeckTracker(det)
     empty = np.full((360, 640), 100, np.uint8)
     steps = acquisition_steps(det)

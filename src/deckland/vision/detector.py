@@ -925,6 +925,35 @@ def refine_outer_edge(
 # --------------------------------------------------------------------------------------------
 # the detector
 
+#: A search's result: (confidence in [0, 1], the ring's outer ellipse as a full-resolution
+#: RotatedRect, whether the whole pattern was verified).
+Found = tuple[float, RotatedRect, bool]
+
+
+def make_detection(
+    found: Found, t_s: float, features_px: np.ndarray | None = None
+) -> DeckDetection:
+    """The :class:`~deckland.messages.DeckDetection` of a search result.
+
+    Args:
+        found: (confidence, RotatedRect, verified) from :meth:`DeckDetector.find_in_roi`.
+        t_s: Exposure time stamp, seconds.
+        features_px: (5, 2) features, pixels; default the memoryless
+            :func:`~deckland.vision.features.ellipse_features_px`.
+    """
+    conf, rect, verified = found
+    ell = Ellipse.from_rotated_rect(rect)
+    return DeckDetection(
+        t_s=float(t_s),
+        center_px=np.array(ell.center_px),
+        axes_px=np.array(ell.axes_px),
+        angle_deg=ell.angle_deg,
+        confidence=min(max(float(conf), 0.0), 1.0),
+        features_px=ellipse_features_px(ell) if features_px is None else features_px,
+        verified=verified,
+    )
+
+
 #: Search stages per threshold pass: convex blobs, border arcs and broken rings, inner edges.
 _PARTS = 3
 
@@ -956,17 +985,16 @@ class DeckDetector:
         gray = as_gray_image(image)
         return self.detect_in_roi(gray, None, t_s)
 
-    def detect_in_roi(
+    def find_in_roi(
         self,
         gray: GrayImage,
         roi: tuple[int, int, int, int] | None,
-        t_s: float = 0.0,
         downscale: int | None = None,
         block_px: int | None = None,
         stages: Collection[int] | None = None,
         keep_failed: bool = False,
-    ) -> DeckDetection | None:
-        """Detect with the candidate search limited to ``roi``.
+    ) -> Found | None:
+        """The best candidate with the candidate search limited to ``roi`` (see :class:`Found`).
 
         The search runs in stages, in order, until one finds the deck: stages ``3 k``, ``3 k +
         1`` and ``3 k + 2`` are the convex blobs, the border arcs and broken rings, and the
@@ -981,7 +1009,6 @@ class DeckDetector:
             gray: (H, W) uint8 full frame (validated by the caller).
             roi: (x0, y0, x1, y1) search window in pixels (clipped), or None for the full frame.
                 Refinement and the pattern check still see the full frame.
-            t_s: Time stamp, seconds.
             downscale: Search-scale factor overriding ``params.downscale``.
             block_px: Threshold window at the search scale overriding the default (the tracker
                 sizes it from the predicted deck).
@@ -1001,7 +1028,7 @@ class DeckDetector:
         f = p.downscale if downscale is None else downscale
         crop = gray[y0:y1, x0:x1]
         small = shrink_dark_preserving(crop, f)
-        best: tuple[float, RotatedRect, bool] | None = None
+        best: Found | None = None
         first_pass: ContourCandidates | None = None
         n_off = len(p.threshold_offsets)
         n_pass_stages = _PARTS * n_off
@@ -1055,19 +1082,25 @@ class DeckDetector:
                     break
             if best is not None:
                 break
-        if best is None:
-            return None
-        conf, rect, verified = best
-        ell = Ellipse.from_rotated_rect(rect)
-        return DeckDetection(
-            t_s=float(t_s),
-            center_px=np.array(ell.center_px),
-            axes_px=np.array(ell.axes_px),
-            angle_deg=ell.angle_deg,
-            confidence=float(np.clip(conf, 0.0, 1.0)),
-            features_px=ellipse_features_px(ell),
-            verified=verified,
-        )
+        return best
+
+    def detect_in_roi(
+        self,
+        gray: GrayImage,
+        roi: tuple[int, int, int, int] | None,
+        t_s: float = 0.0,
+        downscale: int | None = None,
+        block_px: int | None = None,
+        stages: Collection[int] | None = None,
+        keep_failed: bool = False,
+    ) -> DeckDetection | None:
+        """Detect with the candidate search limited to ``roi``: :meth:`find_in_roi` as a detection.
+
+        The arguments are those of :meth:`find_in_roi`; ``t_s`` (seconds) is copied into the
+        detection, whose features are :func:`~deckland.vision.features.ellipse_features_px`.
+        """
+        best = self.find_in_roi(gray, roi, downscale, block_px, stages, keep_failed)
+        return None if best is None else make_detection(best, t_s)
 
     def n_stages(self, downscale: int | None = None) -> int:
         """Number of search stages of :meth:`detect_in_roi` at this search scale."""
@@ -1086,7 +1119,7 @@ class DeckDetector:
         oy: int,
         inner: bool = False,
         keep_failed: bool = False,
-    ) -> tuple[float, RotatedRect, bool] | None:
+    ) -> Found | None:
         """Refine and check candidates (search-scale, offset by ``(ox, oy)``); the best one.
 
         With ``inner`` the candidates are the ring's inner edge: the outer edge is searched
@@ -1095,8 +1128,8 @@ class DeckDetector:
         none passes (see :meth:`detect_in_roi`).
         """
         p = self.params
-        best: tuple[float, RotatedRect, bool] | None = None
-        failed: tuple[float, RotatedRect, bool] | None = None
+        best: Found | None = None
+        failed: Found | None = None
         grow, window = (1.16, 0.15) if inner else (1.0, 0.12)
         for rect in cands[: p.max_candidates]:
             full = scale_rect(rect, float(scale)) if scale > 1 else rect

@@ -57,6 +57,21 @@ class Ellipse:
     angle_deg: float
 
     def __post_init__(self) -> None:
+        c, ax = self.center_px, self.axes_px
+        if (
+            type(c) is tuple
+            and type(ax) is tuple
+            and len(c) == 2
+            and len(ax) == 2
+            and all(type(v) is float for v in (*c, *ax))
+            and math.isfinite(c[0] + c[1])
+            and math.isfinite(ax[0] + ax[1])
+            and ax[0] > 0.0
+            and ax[1] > 0.0
+            and type(self.angle_deg) is float
+            and math.isfinite(self.angle_deg)
+        ):
+            return  # plain finite floats (the detector's own ellipses): nothing to convert
         as_float_array(self.center_px, "center_px", (2,))
         axes = as_float_array(self.axes_px, "axes_px", (2,))
         if np.any(axes <= 0.0):
@@ -108,15 +123,25 @@ def rectangle_corners_px(ellipse: Ellipse, phi_rad: float) -> FloatArray:
     Order: top-left, top-right, bottom-right, bottom-left of the rectangle's own frame
     (u along ``phi``, v along ``phi + 90 deg``; image y points down).
     """
-    cx, cy = ellipse.center_px
-    w, h = ellipse.axes_px
-    along, across = _support_half_widths(w / 2.0, h / 2.0, math.radians(ellipse.angle_deg), phi_rad)
-    u = np.array([math.cos(phi_rad), math.sin(phi_rad)])
-    v = np.array([-math.sin(phi_rad), math.cos(phi_rad)])
-    signs = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
-    centre = np.array([cx, cy])
-    corners: FloatArray = centre + signs[:, :1] * along * u + signs[:, 1:] * across * v
+    corners: FloatArray = np.array(_corners(ellipse, phi_rad))
     return corners
+
+
+_SIGNS = ((-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0))
+
+
+def _corners(ellipse: Ellipse, phi_rad: float) -> list[list[float]]:
+    """:func:`rectangle_corners_px` as nested lists (the same arithmetic, in Python floats)."""
+    cx, cy = (float(v) for v in ellipse.center_px)
+    w, h = (float(v) for v in ellipse.axes_px)
+    along, across = _support_half_widths(w / 2.0, h / 2.0, math.radians(ellipse.angle_deg), phi_rad)
+    ux, uy = math.cos(phi_rad), math.sin(phi_rad)
+    vx, vy = -math.sin(phi_rad), math.cos(phi_rad)
+    out = []
+    for s_u, s_v in _SIGNS:
+        a, b = s_u * along, s_v * across
+        out.append([cx + a * ux + b * vx, cy + a * uy + b * vy])
+    return out
 
 
 def ellipse_features_px(ellipse: Ellipse, phi_rad: float | None = None) -> FloatArray:
@@ -127,8 +152,9 @@ def ellipse_features_px(ellipse: Ellipse, phi_rad: float | None = None) -> Float
         phi_rad: Corner-frame angle; default the memoryless rule :func:`corner_frame_angle`.
     """
     phi = corner_frame_angle(ellipse) if phi_rad is None else finite_float(phi_rad, "phi_rad")
-    corners = rectangle_corners_px(ellipse, phi)
-    return np.vstack([np.asarray(ellipse.center_px, dtype=np.float64), corners])
+    cx, cy = (float(v) for v in ellipse.center_px)
+    out: FloatArray = np.array([[cx, cy], *_corners(ellipse, phi)])
+    return out
 
 
 def ellipse_features_normalized(

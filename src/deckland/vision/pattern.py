@@ -236,7 +236,7 @@ def visible_parts(
 
 def _parts(inside: NDArray[np.bool_], semi_minor: float, params: DetectorParams) -> VisibleParts:
     """:func:`visible_parts` from the polar grid's inside-the-image mask."""
-    vis = inside[:, _B_OUT].all(axis=1) & inside[:, _B_RING].all(axis=1)
+    vis = np.asarray(inside[:, _B_OUT].all(axis=1) & inside[:, _B_RING].all(axis=1))
     return _parts_of(vis, inside, semi_minor, params)
 
 
@@ -317,7 +317,7 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
     my = (cy + a * u * s + b * v * c).astype(np.float32)
     inside = (mx >= 0) & (mx <= wid - 1) & (my >= 0) & (my <= hgt - 1)
     vis = inside[:, _B_OUT].all(axis=1) & inside[:, _B_RING].all(axis=1)
-    visible = np.count_nonzero(vis) / _N_THETA
+    visible = int(np.count_nonzero(vis)) / _N_THETA
     if visible < params.min_visible_fraction:
         return PatternScore(visible, check=PatternCheck.NOT_VISIBLE)
     prof = cv2.remap(gray, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).astype(
@@ -331,7 +331,7 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
     if contrast < params.min_contrast:
         return PatternScore(visible, white_out, black_ring, check=PatternCheck.LOW_CONTRAST)
     n_vis = int(np.count_nonzero(vis))
-    ring_rays = np.count_nonzero((out_ray - ring_ray)[vis] > 0.5 * contrast) / n_vis
+    ring_rays = int(np.count_nonzero((out_ray - ring_ray)[vis] > 0.5 * contrast)) / n_vis
     # The disk may be cut by the border: use its samples inside the image, on the rays that
     # keep at least a quarter of their disk stretch.
     disk_in = inside[:, _B_DISK]
@@ -390,10 +390,8 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
         # Required: the cross plainly seen, unless the deck is cut by the image border (the
         # cross's harmonic is then not measurable, the ring and disk checks still hold).
         lvl = params.shadow_level * contrast
-        shadow_ring_rays = (
-            np.count_nonzero(((out_ray - ring_ray) > lvl)[vis] & (ring_ray[vis] < black_ring + lvl))
-            / n_vis
-        )
+        shadow = ((out_ray - ring_ray) > lvl)[vis] & (ring_ray[vis] < black_ring + lvl)
+        shadow_ring_rays = int(np.count_nonzero(shadow)) / n_vis
         shadowed = (
             shadow_ring_rays >= params.min_ring_rays
             and lit_fraction >= params.min_disk_fraction
@@ -430,7 +428,7 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
         # Per ray, against that ray's own disk and ring (a shadow darkens them together).
         ray_disk = np.where(disk_in, prof[:, _B_DISK], -1.0).max(axis=1)[vis]
         ray_span = np.maximum(ray_disk - ring_ray[vis], 0.25 * contrast)
-        square_rays = np.count_nonzero(out_ray[vis] >= ring_ray[vis] + k * ray_span) / n_vis
+        square_rays = int(np.count_nonzero(out_ray[vis] >= ring_ray[vis] + k * ray_span)) / n_vis
         if square_rays < params.verify_min_square_rays:
             check = PatternCheck.NO_SQUARE
     if check is PatternCheck.VERIFIED and parts.cross:

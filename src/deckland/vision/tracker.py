@@ -36,7 +36,7 @@ from __future__ import annotations
 import enum
 import functools
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -48,7 +48,7 @@ from deckland._validate import (
     positive_int,
 )
 from deckland.messages import DeckDetection
-from deckland.vision.detector import DeckDetector, as_gray_image
+from deckland.vision.detector import DeckDetector, RotatedRect, as_gray_image, make_detection
 from deckland.vision.features import Ellipse, FeatureOrderer
 from deckland.vision.pattern import visible_parts
 
@@ -76,7 +76,7 @@ class AcquisitionStep:
     """One frame's share of the full-frame search while the deck is not tracked.
 
     Attributes:
-        stages: The :meth:`DeckDetector.detect_in_roi` stages run on this frame.
+        stages: The :meth:`DeckDetector.find_in_roi` stages run on this frame.
         band: (index, count) of the horizontal band of the frame searched (rows overlapping
             by a quarter of a band on each side), or None for the whole frame.
     """
@@ -250,12 +250,7 @@ class DeckTracker:
             return None
         return (x0, y0, x1, y1), pred[1][0]
 
-    def _shows_every_part(self, det: DeckDetection, shape_px: tuple[int, int]) -> bool:
-        rect = (
-            (float(det.center_px[0]), float(det.center_px[1])),
-            (float(det.axes_px[0]), float(det.axes_px[1])),
-            float(det.angle_deg),
-        )
+    def _shows_every_part(self, rect: RotatedRect, shape_px: tuple[int, int]) -> bool:
         parts = visible_parts(rect, shape_px, self.detector.params)
         return parts.square and parts.cross
 
@@ -308,11 +303,11 @@ class DeckTracker:
             scale = search_scale(minor, self.detector.params.downscale, self.coarse_large_decks)
             # Threshold window about half the deck's minor axis (at the search scale).
             block = int(np.clip(0.5 * minor / scale, 11, 31))
-            det = self.detector.detect_in_roi(
-                gray, window, t, downscale=scale, block_px=block, keep_failed=True
+            det = self.detector.find_in_roi(
+                gray, window, downscale=scale, block_px=block, keep_failed=True
             )
             self.last_mode = SearchMode.ROI
-            if det is not None and not det.verified and self._shows_every_part(det, (hgt, wid)):
+            if det is not None and not det[2] and self._shows_every_part(det[1], (hgt, wid)):
                 self._failed_frames += 1
                 if self._failed_frames >= self.max_failed_frames:
                     # A wrong lock (or a deck that keeps failing): drop the track; the
@@ -331,15 +326,13 @@ class DeckTracker:
         if det is None and not searched_window:
             steps = acquisition_steps(self.detector)
             step = steps[self._stage % len(steps)]
-            det = self.detector.detect_in_roi(gray, step.roi(wid, hgt), t, stages=step.stages)
+            det = self.detector.find_in_roi(gray, step.roi(wid, hgt), stages=step.stages)
             self._stage = 0 if det is not None else self._stage % len(steps) + 1
             self.last_mode = SearchMode.FULL
         if det is None:
             return None
-        w, h = float(det.axes_px[0]), float(det.axes_px[1])
-        self._history.append(
-            _Track(t, (float(det.center_px[0]), float(det.center_px[1])), (min(w, h), max(w, h)))
-        )
+        ell = Ellipse.from_rotated_rect(det[1])
+        (cx, cy), (w, h) = ell.center_px, ell.axes_px
+        self._history.append(_Track(t, (cx, cy), (min(w, h), max(w, h))))
         del self._history[:-2]
-        ell = Ellipse((float(det.center_px[0]), float(det.center_px[1])), (w, h), det.angle_deg)
-        return replace(det, features_px=self._orderer.features_px(ell))
+        return make_detection(det, t, self._orderer.features_px(ell))
