@@ -359,7 +359,10 @@ def _fit32(pts: NDArray[np.float32]) -> RotatedRect | None:
         (cx, cy), (w, h), a = cv2.fitEllipse(pts)
     except cv2.error:
         return None
-    if not all(math.isfinite(v) for v in (cx, cy, w, h, a)) or min(w, h) <= 0.0:
+    isfinite = math.isfinite
+    if not (isfinite(cx) and isfinite(cy) and isfinite(w) and isfinite(h) and isfinite(a)):
+        return None
+    if w <= 0.0 or h <= 0.0:
         return None
     return (float(cx), float(cy)), (float(w), float(h)), float(a)
 
@@ -398,21 +401,23 @@ def robust_fit(
     if rect is None:
         return None
     n_pts = pts.shape[0]
-    x, y = pts[:, 0], pts[:, 1]
-    inl = np.ones(n_pts, dtype=bool)
+    x, y = np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1])
+    inl: NDArray[np.bool_] | None = None  # None: all points (the first fit's)
     for it in range(iterations + 1):
         tol = max(min_tol_px, tolerance * min(rect[1]) / 2.0)
         new_inl = _distance_xy(rect, x, y) < tol
         n_in = int(np.count_nonzero(new_inl))
         if it == 0 and n_in < min_first_inliers * n_pts:
             return None
-        if n_in == n_pts or n_in < 6 or it == iterations or np.array_equal(new_inl, inl):
+        if n_in == n_pts or n_in < 6 or it == iterations:
+            return rect, new_inl
+        if inl is not None and bool((new_inl == inl).all()):
             return rect, new_inl
         refit = _fit32(pts32[new_inl])
         if refit is None:
             return rect, new_inl
         rect, inl = refit, new_inl
-    return rect, inl
+    return rect, np.ones(n_pts, dtype=bool) if inl is None else inl
 
 
 def scale_rect(rect: RotatedRect, factor: float) -> RotatedRect:

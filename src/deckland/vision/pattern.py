@@ -168,9 +168,11 @@ def _arm_count(prof: np.ndarray, disk_level: float, black_level: float) -> int:
     dark = ang < 0.5 * (white + black_level)
     if dark.all():
         return 0
-    return int(np.count_nonzero(dark & ~np.roll(dark, 1)))
+    return int(np.count_nonzero(dark & ~dark[_PREV_THETA]))
 
 
+#: Index of the previous angle of each angle (``np.roll(x, 1) == x[_PREV_THETA]``).
+_PREV_THETA = (np.arange(_N_THETA) - 1) % _N_THETA
 #: Angle indices within +-45 deg of each angle (rows), for :func:`_arm_count`.
 _ARM_WINDOW = (
     np.arange(_N_THETA)[:, None] + np.arange(-(_N_THETA // 8), _N_THETA // 8 + 1)[None, :]
@@ -462,7 +464,7 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
             if not is_arm.any():
                 check = PatternCheck.NO_CROSS
             else:
-                runs = int(np.count_nonzero(is_arm & ~np.roll(is_arm, 1)))
+                runs = int(np.count_nonzero(is_arm & ~is_arm[_PREV_THETA]))
                 cross_seen = runs >= 2
     if check is PatternCheck.VERIFIED and not (parts.square and cross_seen):
         check = PatternCheck.UNVERIFIED
