@@ -7,7 +7,8 @@ frame, and ``DeckTracker.update`` over each sequence in order (30 Hz time stamps
 ``--repeats`` times; a frame's time is its median over the repeats. Printed: p50/p99/max per frame
 and frames/s (1000 / median ms, and frames over total CPU time), on this machine and scaled to the
 reference core (``cv2.Canny(gray, 50, 150)`` of a 640x360 frame = 1.0 ms, see ``_reference.py``),
-plus bad-input frames (empty, all black, all white, 4K, BGR, non-contiguous).
+plus bad-input frames (empty, all black, all white, 4K, BGR, non-contiguous; and the tracker fed a
+stream of all-black, all-white and noise frames).
 
     .venv/bin/python benchmarks/detector.py [--repeats 3] [--dataset PATH]
 """
@@ -77,6 +78,17 @@ def time_bad_inputs(repeats: int) -> list[tuple[str, float, str]]:
                 outcome = f"{type(exc).__name__}: {exc}"
             times.append(1e3 * (time.thread_time() - c0))
         out.append((name, float(np.median(times)), outcome))
+    # The tracker fed a stream of such frames (acquisition steps in turn): median per frame.
+    for name in ("all black 640x360", "all white 640x360", "uniform noise 640x360"):
+        tracker = DeckTracker(det)
+        times = []
+        found = 0
+        for i in range(10 * max(4, repeats)):
+            c0 = time.thread_time()
+            found += tracker.update(cases[name], i / 30.0) is not None
+            times.append(1e3 * (time.thread_time() - c0))
+        outcome = f"{found} decks; max {max(times):.2f} ms"
+        out.append((f"tracker stream, {name}", float(np.median(times)), outcome))
     return out
 
 
