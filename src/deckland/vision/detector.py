@@ -369,8 +369,11 @@ def _fit32(pts: NDArray[np.float32]) -> RotatedRect | None:
 
 def arc_coverage_deg(rect: RotatedRect, pts: NDArray[np.float64], bins: int = 36) -> float:
     """Share of the ellipse's normalised angle covered by ``pts``, degrees (bins of 10 deg)."""
-    uv = normalized_coords(rect, pts)
-    ang = np.arctan2(uv[:, 1], uv[:, 0])
+    cx, cy, a, b, c, s = _frame(rect)
+    dx = pts[:, 0] - cx
+    dy = pts[:, 1] - cy
+    # normalized_coords(rect, pts), without stacking its two columns.
+    ang = np.arctan2((-dx * s + dy * c) / b, (dx * c + dy * s) / a)
     idx = ((ang + math.pi) * (bins / (2.0 * math.pi))).astype(np.int64) % bins
     return float(np.count_nonzero(np.bincount(idx, minlength=bins))) * 360.0 / bins
 
@@ -634,7 +637,7 @@ class ContourCandidates:
         if len(contours) == 0:
             return
         hier = np.asarray(hierarchy).reshape(-1, 4)
-        n_pts = np.fromiter((c.shape[0] for c in contours), dtype=np.int64, count=len(contours))
+        n_pts = np.fromiter(map(len, contours), dtype=np.int64, count=len(contours))
         self._contours = contours
         self._parents = np.asarray(hier[:, 3], dtype=np.int64)
         self._holes = np.flatnonzero((hier[:, 3] != -1) & (n_pts >= 8))
