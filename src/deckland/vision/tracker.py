@@ -12,12 +12,13 @@ Bounded cost per frame: the full-frame search (the detector's costliest case, an
 is split into steps (:func:`acquisition_steps`), one per frame: while the deck is not tracked,
 every other frame runs the first threshold pass on the whole frame (it finds most decks) and
 the frames between run, in turn, one of the small-deck windows or a part of a later pass in one
-horizontal band (from the first step again when the deck is lost); after a window search
-that failed, the next frame runs the next step instead of the window search, unless the window
-already covered a large part of the frame. Each frame thus runs one search of bounded cost
-(a window or one step), never a window and a step: a deck that only a later step finds is
+horizontal band (from the first step again when the deck is lost). While the deck is still
+tracked, a frame whose window search failed is followed by one running the first pass on the
+whole frame instead of the window search (unless the window already covered a large part of
+the frame), then by the window search again. Each frame thus runs one search of bounded cost
+(a window, or one step), never a window and a step: a deck that only a later step finds is
 found a few frames later instead of every frame costing the whole search, and one that the
-first pass finds at most one frame later than with the whole search on every frame.
+first pass finds is found at most one frame later than by the whole search on every frame.
 
 A wrong lock does not last: in its window search the tracker also takes a candidate that shows
 every part of the deck pattern but fails its verification (a shadow across the cross, or a
@@ -102,10 +103,9 @@ def acquisition_steps(detector: DeckDetector) -> list[AcquisitionStep]:
     Every other step is the first threshold pass on the whole frame (stages 0-2, the one that
     finds most decks); the steps between are the small-deck windows, one window at one
     threshold offset each (they reuse the first pass's blobs), then each later threshold pass
-    in :data:`ACQUISITION_BANDS`
-    bands, its closed blobs and inner edges in one step and its border arcs and broken rings
-    (the costliest part on a textured view) in the next. Together they make the whole search
-    of :meth:`DeckDetector.detect`, in a different order.
+    in :data:`ACQUISITION_BANDS` bands, its closed blobs and inner edges in one step and its
+    border arcs and broken rings (the costliest part on a textured view) in the next. Together
+    they make the whole search of :meth:`DeckDetector.detect`, in a different order.
     """
     return list(_acquisition_steps(len(detector.params.threshold_offsets), detector.n_stages()))
 
@@ -325,9 +325,15 @@ class DeckTracker:
             self._full_next = det is None and area < self.large_roi_fraction * wid * hgt
         if det is None and not searched_window:
             steps = acquisition_steps(self.detector)
-            step = steps[self._stage % len(steps)]
-            det = self.detector.find_in_roi(gray, step.roi(wid, hgt), stages=step.stages)
-            self._stage = 0 if det is not None else self._stage % len(steps) + 1
+            if self._history:
+                # Still tracked (the window failed or was too small): the first pass, which
+                # finds most decks; the other steps wait until the deck is lost.
+                step = steps[0]
+                det = self.detector.find_in_roi(gray, step.roi(wid, hgt), stages=step.stages)
+            else:
+                step = steps[self._stage % len(steps)]
+                det = self.detector.find_in_roi(gray, step.roi(wid, hgt), stages=step.stages)
+                self._stage = 0 if det is not None else self._stage % len(steps) + 1
             self.last_mode = SearchMode.FULL
         if det is None:
             return None
