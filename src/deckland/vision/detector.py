@@ -359,15 +359,21 @@ def _fit32(pts: NDArray[np.float32]) -> RotatedRect | None:
         (cx, cy), (w, h), a = cv2.fitEllipse(pts)
     except cv2.error:
         return None
-    if not all(math.isfinite(v) for v in (cx, cy, w, h, a)) or min(w, h) <= 0.0:
+    isfinite = math.isfinite
+    if not (isfinite(cx) and isfinite(cy) and isfinite(w) and isfinite(h) and isfinite(a)):
+        return None
+    if w <= 0.0 or h <= 0.0:
         return None
     return (float(cx), float(cy)), (float(w), float(h)), float(a)
 
 
 def arc_coverage_deg(rect: RotatedRect, pts: NDArray[np.float64], bins: int = 36) -> float:
     """Share of the ellipse's normalised angle covered by ``pts``, degrees (bins of 10 deg)."""
-    uv = normalized_coords(rect, pts)
-    ang = np.arctan2(uv[:, 1], uv[:, 0])
+    cx, cy, a, b, c, s = _frame(rect)
+    dx = pts[:, 0] - cx
+    dy = pts[:, 1] - cy
+    # normalized_coords(rect, pts), without stacking its two columns.
+    ang = np.arctan2((-dx * s + dy * c) / b, (dx * c + dy * s) / a)
     idx = ((ang + math.pi) * (bins / (2.0 * math.pi))).astype(np.int64) % bins
     return float(np.count_nonzero(np.bincount(idx, minlength=bins))) * 360.0 / bins
 
@@ -398,21 +404,23 @@ def robust_fit(
     if rect is None:
         return None
     n_pts = pts.shape[0]
-    x, y = pts[:, 0], pts[:, 1]
-    inl = np.ones(n_pts, dtype=bool)
+    x, y = np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1])
+    inl: NDArray[np.bool_] | None = None  # None: all points (the first fit's)
     for it in range(iterations + 1):
         tol = max(min_tol_px, tolerance * min(rect[1]) / 2.0)
         new_inl = _distance_xy(rect, x, y) < tol
         n_in = int(np.count_nonzero(new_inl))
         if it == 0 and n_in < min_first_inliers * n_pts:
             return None
-        if n_in == n_pts or n_in < 6 or it == iterations or np.array_equal(new_inl, inl):
+        if n_in == n_pts or n_in < 6 or it == iterations:
+            return rect, new_inl
+        if inl is not None and bool((new_inl == inl).all()):
             return rect, new_inl
         refit = _fit32(pts32[new_inl])
         if refit is None:
             return rect, new_inl
         rect, inl = refit, new_inl
-    return rect, inl
+    return rect, np.ones(n_pts, dtype=bool) if inl is None else inl
 
 
 def scale_rect(rect: RotatedRect, factor: float) -> RotatedRect:
@@ -441,9 +449,17 @@ def shrink_dark_preserving(gray: GrayImage, factor: int) -> GrayImage:
         return gray
     hgt, wid = gray.shape
     hh, ww = hgt // factor, wid // factor
-    eroded = cv2.erode(gray, np.ones((factor, factor), np.uint8), anchor=(0, 0))
-    out: GrayImage = np.ascontiguousarray(eroded[: hh * factor : factor, : ww * factor : factor])
-    return out
+    if hh == 0 or ww == 0:
+        return np.zeros((hh, ww), np.uint8)
+    # The minimum over the block's rows (row-strided views), then over its columns: the same
+    # values as an erosion sampled at the blocks' corners, without eroding the whole frame.
+    rows: GrayImage = gray[0 : hh * factor : factor, : ww * factor]
+    for i in range(1, factor):
+        rows = np.asarray(cv2.min(rows, gray[i : hh * factor : factor, : ww * factor]))
+    out: GrayImage = rows[:, 0::factor]
+    for j in range(1, factor):
+        out = np.minimum(out, rows[:, j::factor])
+    return np.ascontiguousarray(out)
 
 
 def drop_small_blobs(mask: GrayImage, min_side_px: int) -> GrayImage:
@@ -470,10 +486,11 @@ def drop_small_blobs(mask: GrayImage, min_side_px: int) -> GrayImage:
     if keep[1:].all():
         return mask
     lut = np.where(keep, 255, 0).astype(np.uint8)
+    # Every label indexes ``lut`` (mode "clip" only skips the bounds check's cost).
     if ltype == cv2.CV_16U:
-        out: GrayImage = np.take(lut, np.asarray(labels, dtype=np.uint16))
+        out: GrayImage = np.take(lut, np.asarray(labels, dtype=np.uint16), mode="clip")
     else:
-        out = np.take(lut, np.asarray(labels, dtype=np.int32))
+        out = np.take(lut, np.asarray(labels, dtype=np.int32), mode="clip")
     return out
 
 
@@ -620,26 +637,29 @@ class ContourCandidates:
         if len(contours) == 0:
             return
         hier = np.asarray(hierarchy).reshape(-1, 4)
-        n_pts = np.fromiter((c.shape[0] for c in contours), dtype=np.int64, count=len(contours))
+        n_pts = np.fromiter(map(len, contours), dtype=np.int64, count=len(contours))
         self._contours = contours
         self._parents = np.asarray(hier[:, 3], dtype=np.int64)
         self._holes = np.flatnonzero((hier[:, 3] != -1) & (n_pts >= 8))
-        for i in np.flatnonzero((hier[:, 3] == -1) & (n_pts >= params.min_contour_points)):
-            cnt = np.asarray(contours[int(i)], dtype=np.int32)
+        top = np.flatnonzero((hier[:, 3] == -1) & (n_pts >= params.min_contour_points))
+        has_hole = (hier[top, 2] != -1).tolist()
+        min_broken_pts = 3 * params.min_contour_points
+        for i, holed in zip(top.tolist(), has_hole, strict=True):
+            cnt = np.asarray(contours[i], dtype=np.int32)
             bx, by, bw, bh = cv2.boundingRect(cnt)
             if max(bw, bh) < self.min_axis or min(bw, bh) > max_bbox:
                 continue
             if bx > 0 and by > 0 and bx + bw < self.width and by + bh < self.height:
-                self._small.append((hier[i][2] != -1, bw * bh, (bx, by, bw, bh)))
+                self._small.append((holed, bw * bh, (bx, by, bw, bh)))
+                closable = holed or not params.closed_needs_hole
+                if not closable and cnt.shape[0] < min_broken_pts:
+                    continue  # neither a closed nor a broken-ring candidate, whatever its shape
                 area = cv2.contourArea(cnt)
                 solidity = area / max(1.0, cv2.contourArea(cv2.convexHull(cnt)))
                 if solidity >= params.min_solidity:
-                    if hier[i][2] != -1 or not params.closed_needs_hole:
+                    if closable:
                         self._closed.append((cnt, area))
-                elif (
-                    solidity >= params.min_broken_solidity
-                    and cnt.shape[0] >= 3 * params.min_contour_points
-                ):
+                elif solidity >= params.min_broken_solidity and cnt.shape[0] >= min_broken_pts:
                     self._broken.append(cnt)
             else:
                 self._border.append(cnt)
@@ -867,32 +887,40 @@ def refine_outer_edge(
         r = 1.0 + steps[None, :] * (half_win_px / length)[:, None]
         mx = (cx + r * dx[:, None]).astype(np.float32)
         my = (cy + r * dy[:, None]).astype(np.float32)
-        inside = (mx >= 0) & (mx <= wid - 1) & (my >= 0) & (my <= hgt - 1)
+        # The samples of a ray are monotonic along it (r grows, the rounding is monotonic),
+        # so a ray is inside the image when its two ends are.
+        ends_x, ends_y = mx[:, ::n_s - 1], my[:, ::n_s - 1]
+        ok_rows = (
+            ((ends_x >= 0) & (ends_x <= wid - 1)) & ((ends_y >= 0) & (ends_y <= hgt - 1))
+        ).all(axis=1)
+        if not ok_rows.any():
+            return None
         window = 0.12
         prof = cv2.remap(gray, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         prof = prof.astype(np.float32)
         deriv = prof[:, 2:] - prof[:, :-2]
-        ok_rows = inside.all(axis=1)
-        k = np.argmax(deriv, axis=1)
+        k = deriv.argmax(axis=1)
         peak = deriv[rows, k]
-        if not ok_rows.any():
-            return None
         strong = ok_rows & (peak > max(6.0, 0.35 * _median(peak[ok_rows])))
-        # Parabolic sub-sample peak.
-        km = np.clip(k, 1, n_s - 4)
-        y0 = deriv[rows, km - 1]
-        y1 = deriv[rows, km]
-        y2 = deriv[rows, km + 1]
+        if np.count_nonzero(strong) < 12:
+            return None
+        # Parabolic sub-sample peak (on the strong rays only: the others are dropped).
+        d_s = deriv[strong]
+        r_s = rows[: d_s.shape[0]]
+        km = np.minimum(np.maximum(k[strong], 1), n_s - 4)
+        y0 = d_s[r_s, km - 1]
+        y1 = d_s[r_s, km]
+        y2 = d_s[r_s, km + 1]
         den = y0 - 2.0 * y1 + y2
         frac = np.where(np.abs(den) > 1e-6, 0.5 * (y0 - y2) / np.where(den == 0, 1, den), 0.0)
-        frac = np.clip(frac, -1.0, 1.0)
+        frac = np.minimum(np.maximum(frac, -1.0), 1.0)
         pos = km + 1 + frac  # derivative index i is centred on sample i + 1
         t = -1.0 + 2.0 * pos / (n_s - 1)
-        rr = 1.0 + t * half_win_px / length
-        pts = np.stack((cx + rr * dx, cy + rr * dy), axis=1)[strong]
-        if pts.shape[0] < 12:
-            return None
-        res = robust_fit(pts.astype(np.float64), 0.04, 0.75)
+        rr = 1.0 + t * half_win_px[strong] / length[strong]
+        pts = np.empty((rr.shape[0], 2))
+        pts[:, 0] = cx + rr * dx[strong]
+        pts[:, 1] = cy + rr * dy[strong]
+        res = robust_fit(pts, 0.04, 0.75)
         if res is None:
             return None
         new_rect, inl = res
@@ -904,6 +932,35 @@ def refine_outer_edge(
 
 # --------------------------------------------------------------------------------------------
 # the detector
+
+#: A search's result: (confidence in [0, 1], the ring's outer ellipse as a full-resolution
+#: RotatedRect, whether the whole pattern was verified).
+Found = tuple[float, RotatedRect, bool]
+
+
+def make_detection(
+    found: Found, t_s: float, features_px: np.ndarray | None = None
+) -> DeckDetection:
+    """The :class:`~deckland.messages.DeckDetection` of a search result.
+
+    Args:
+        found: (confidence, RotatedRect, verified) from :meth:`DeckDetector.find_in_roi`.
+        t_s: Exposure time stamp, seconds.
+        features_px: (5, 2) features, pixels; default the memoryless
+            :func:`~deckland.vision.features.ellipse_features_px`.
+    """
+    conf, rect, verified = found
+    ell = Ellipse.from_rotated_rect(rect)
+    return DeckDetection(
+        t_s=float(t_s),
+        center_px=np.array(ell.center_px),
+        axes_px=np.array(ell.axes_px),
+        angle_deg=ell.angle_deg,
+        confidence=min(max(float(conf), 0.0), 1.0),
+        features_px=ellipse_features_px(ell) if features_px is None else features_px,
+        verified=verified,
+    )
+
 
 #: Search stages per threshold pass: convex blobs, border arcs and broken rings, inner edges.
 _PARTS = 3
@@ -936,31 +993,30 @@ class DeckDetector:
         gray = as_gray_image(image)
         return self.detect_in_roi(gray, None, t_s)
 
-    def detect_in_roi(
+    def find_in_roi(
         self,
         gray: GrayImage,
         roi: tuple[int, int, int, int] | None,
-        t_s: float = 0.0,
         downscale: int | None = None,
         block_px: int | None = None,
         stages: Collection[int] | None = None,
         keep_failed: bool = False,
-    ) -> DeckDetection | None:
-        """Detect with the candidate search limited to ``roi``.
+    ) -> Found | None:
+        """The best candidate with the candidate search limited to ``roi`` (see :class:`Found`).
 
         The search runs in stages, in order, until one finds the deck: stages ``3 k``, ``3 k +
         1`` and ``3 k + 2`` are the convex blobs, the border arcs and broken rings, and the
         inner edges of the pass at threshold offset ``k`` on the shrunk image; the last
-        :attr:`DetectorParams.max_seeds` stages (only when the search scale is above 1 and
-        :attr:`DetectorParams.full_resolution_fallback` is set) search the full-resolution
-        windows around the first pass's small closed blobs, one window each. See
-        :meth:`n_stages`.
+        :attr:`DetectorParams.max_seeds` times ``len(threshold_offsets)`` stages (only when
+        the search scale is above 1 and :attr:`DetectorParams.full_resolution_fallback` is set)
+        search the full-resolution windows around the first pass's small closed blobs, one
+        window at one threshold offset each (window by window, each at every offset in turn).
+        See :meth:`n_stages`.
 
         Args:
             gray: (H, W) uint8 full frame (validated by the caller).
             roi: (x0, y0, x1, y1) search window in pixels (clipped), or None for the full frame.
                 Refinement and the pattern check still see the full frame.
-            t_s: Time stamp, seconds.
             downscale: Search-scale factor overriding ``params.downscale``.
             block_px: Threshold window at the search scale overriding the default (the tracker
                 sizes it from the predicted deck).
@@ -980,9 +1036,10 @@ class DeckDetector:
         f = p.downscale if downscale is None else downscale
         crop = gray[y0:y1, x0:x1]
         small = shrink_dark_preserving(crop, f)
-        best: tuple[float, RotatedRect, bool] | None = None
-        seeds: list[tuple[int, int, int, int]] = []
-        n_pass_stages = _PARTS * len(p.threshold_offsets)
+        best: Found | None = None
+        first_pass: ContourCandidates | None = None
+        n_off = len(p.threshold_offsets)
+        n_pass_stages = _PARTS * n_off
         wanted = set(range(self.n_stages(f))) if stages is None else set(stages)
         small_stage = (
             f > 1 and p.full_resolution_fallback and max(wanted, default=-1) >= n_pass_stages
@@ -992,8 +1049,8 @@ class DeckDetector:
             if not parts and not (k == 0 and small_stage):
                 continue
             cc = ContourCandidates(small, p, offset, f, block_px=block_px)
-            if k == 0 and small_stage:
-                seeds = cc.small_blob_windows(p.full_resolution_max_axis_px, p.max_seeds)
+            if k == 0:
+                first_pass = cc
             if 0 in parts:
                 best = self._best(gray, cc.closed(), f, x0, y0, keep_failed=keep_failed)
             if best is None and 1 in parts:
@@ -1014,10 +1071,14 @@ class DeckDetector:
                 break
         # Small decks (minor axis below ~20 px): the shrunk image merges their ring with the
         # square's dark edge, so look again at full resolution around the small dark blobs.
-        windows = [w for j, w in enumerate(seeds) if n_pass_stages + j in wanted]
-        for sx0, sy0, sx1, sy1 in windows if best is None else []:
+        seeds: list[tuple[int, int, int, int]] = []
+        if best is None and small_stage and first_pass is not None:
+            seeds = first_pass.small_blob_windows(p.full_resolution_max_axis_px, p.max_seeds)
+        for j, (sx0, sy0, sx1, sy1) in enumerate(seeds):
             sub = crop[sy0:sy1, sx0:sx1]
-            for offset in p.threshold_offsets:
+            for k, offset in enumerate(p.threshold_offsets):
+                if n_pass_stages + j * n_off + k not in wanted:
+                    continue
                 cc = ContourCandidates(
                     sub, p, offset, 1, p.full_resolution_max_axis_px, p.small_block_px
                 )
@@ -1029,26 +1090,33 @@ class DeckDetector:
                     break
             if best is not None:
                 break
-        if best is None:
-            return None
-        conf, rect, verified = best
-        ell = Ellipse.from_rotated_rect(rect)
-        return DeckDetection(
-            t_s=float(t_s),
-            center_px=np.array(ell.center_px),
-            axes_px=np.array(ell.axes_px),
-            angle_deg=ell.angle_deg,
-            confidence=float(np.clip(conf, 0.0, 1.0)),
-            features_px=ellipse_features_px(ell),
-            verified=verified,
-        )
+        return best
+
+    def detect_in_roi(
+        self,
+        gray: GrayImage,
+        roi: tuple[int, int, int, int] | None,
+        t_s: float = 0.0,
+        downscale: int | None = None,
+        block_px: int | None = None,
+        stages: Collection[int] | None = None,
+        keep_failed: bool = False,
+    ) -> DeckDetection | None:
+        """Detect with the candidate search limited to ``roi``: :meth:`find_in_roi` as a detection.
+
+        The arguments are those of :meth:`find_in_roi`; ``t_s`` (seconds) is copied into the
+        detection, whose features are :func:`~deckland.vision.features.ellipse_features_px`.
+        """
+        best = self.find_in_roi(gray, roi, downscale, block_px, stages, keep_failed)
+        return None if best is None else make_detection(best, t_s)
 
     def n_stages(self, downscale: int | None = None) -> int:
         """Number of search stages of :meth:`detect_in_roi` at this search scale."""
         p = self.params
         f = p.downscale if downscale is None else downscale
-        small = p.max_seeds if f > 1 and p.full_resolution_fallback else 0
-        return _PARTS * len(p.threshold_offsets) + small
+        n_off = len(p.threshold_offsets)
+        small = p.max_seeds * n_off if f > 1 and p.full_resolution_fallback else 0
+        return _PARTS * n_off + small
 
     def _best(
         self,
@@ -1059,7 +1127,7 @@ class DeckDetector:
         oy: int,
         inner: bool = False,
         keep_failed: bool = False,
-    ) -> tuple[float, RotatedRect, bool] | None:
+    ) -> Found | None:
         """Refine and check candidates (search-scale, offset by ``(ox, oy)``); the best one.
 
         With ``inner`` the candidates are the ring's inner edge: the outer edge is searched
@@ -1068,8 +1136,8 @@ class DeckDetector:
         none passes (see :meth:`detect_in_roi`).
         """
         p = self.params
-        best: tuple[float, RotatedRect, bool] | None = None
-        failed: tuple[float, RotatedRect, bool] | None = None
+        best: Found | None = None
+        failed: Found | None = None
         grow, window = (1.16, 0.15) if inner else (1.0, 0.12)
         for rect in cands[: p.max_candidates]:
             full = scale_rect(rect, float(scale)) if scale > 1 else rect

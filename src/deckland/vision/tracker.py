@@ -9,13 +9,16 @@ resolution). The deck is *lost* when no detection has been made for ``lost_timeo
 going backwards (a replayed log, a restarted clock) resets the tracker instead of failing.
 
 Bounded cost per frame: the full-frame search (the detector's costliest case, an empty view)
-is split into steps (:func:`acquisition_steps`): while the deck is not tracked, every frame
-runs the first threshold pass on the whole frame (it finds most decks) and, in turn, two of
-the small-deck windows or a later pass in one horizontal band (from the first step again when
-the deck is lost); a frame whose window search failed
-runs one too, unless the window already covered a large part of the frame. A deck that only a
-later step finds is thus found a few frames later instead of every frame costing the whole
-search.
+is split into steps (:func:`acquisition_steps`), one per frame: while the deck is not tracked,
+every other frame runs the first threshold pass on the whole frame (it finds most decks) and
+the frames between run, in turn, one of the small-deck windows or a part of a later pass in one
+horizontal band (from the first step again when the deck is lost). While the deck is still
+tracked, a frame whose window search failed is followed by one running the first pass on the
+whole frame instead of the window search (unless the window already covered a large part of
+the frame), then by the window search again. Each frame thus runs one search of bounded cost
+(a window, or one step), never a window and a step: a deck that only a later step finds is
+found a few frames later instead of every frame costing the whole search, and one that the
+first pass finds is found at most one frame later than by the whole search on every frame.
 
 A wrong lock does not last: in its window search the tracker also takes a candidate that shows
 every part of the deck pattern but fails its verification (a shadow across the cross, or a
@@ -32,8 +35,9 @@ the deck is lost).
 from __future__ import annotations
 
 import enum
+import functools
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -45,7 +49,7 @@ from deckland._validate import (
     positive_int,
 )
 from deckland.messages import DeckDetection
-from deckland.vision.detector import DeckDetector, as_gray_image
+from deckland.vision.detector import DeckDetector, RotatedRect, as_gray_image, make_detection
 from deckland.vision.features import Ellipse, FeatureOrderer
 from deckland.vision.pattern import visible_parts
 
@@ -65,30 +69,26 @@ def search_scale(minor_px: float, downscale: int, coarse: bool = False) -> int:
 
 
 #: Horizontal bands (with overlap) in which a later threshold pass searches, one per frame.
-ACQUISITION_BANDS = 3
+ACQUISITION_BANDS = 4
 
 
 @dataclass(frozen=True)
 class AcquisitionStep:
     """One frame's share of the full-frame search while the deck is not tracked.
 
-    Every frame runs the detector's first threshold pass (stages 0-2, the one that finds most
-    decks) on the whole frame, plus ``extra_stages`` of the same search (small-deck windows,
-    which reuse that pass), or a later pass (``band_stages``) in one horizontal band.
-
     Attributes:
-        extra_stages: Further :meth:`DeckDetector.detect_in_roi` stages on the whole frame.
-        band_stages: Stages run in the band ``band`` (empty: none).
-        band: (index, count) of the horizontal band of the frame, rows overlapping by a
-            quarter of a band on each side.
+        stages: The :meth:`DeckDetector.find_in_roi` stages run on this frame.
+        band: (index, count) of the horizontal band of the frame searched (rows overlapping
+            by a quarter of a band on each side), or None for the whole frame.
     """
 
-    extra_stages: tuple[int, ...] = ()
-    band_stages: tuple[int, ...] = ()
-    band: tuple[int, int] = (0, 1)
+    stages: tuple[int, ...]
+    band: tuple[int, int] | None = None
 
-    def band_roi(self, width: int, height: int) -> tuple[int, int, int, int]:
-        """The band's window (x0, y0, x1, y1), pixels."""
+    def roi(self, width: int, height: int) -> tuple[int, int, int, int] | None:
+        """The band's window (x0, y0, x1, y1), pixels, or None for the whole frame."""
+        if self.band is None:
+            return None
         i, n = self.band
         rows = height / n
         margin = 0.25 * rows
@@ -100,17 +100,29 @@ class AcquisitionStep:
 def acquisition_steps(detector: DeckDetector) -> list[AcquisitionStep]:
     """The full-frame search split into steps of bounded cost, one per frame, in this order.
 
-    The small-deck windows two at a time, then each later threshold pass in
-    :data:`ACQUISITION_BANDS` bands; together (each with the first pass) they make the whole
-    search of :meth:`DeckDetector.detect`.
+    Every other step is the first threshold pass on the whole frame (stages 0-2, the one that
+    finds most decks); the steps between are the small-deck windows, one window at one
+    threshold offset each (they reuse the first pass's blobs), then each later threshold pass
+    in :data:`ACQUISITION_BANDS` bands, its closed blobs and inner edges in one step and its
+    border arcs and broken rings (the costliest part on a textured view) in the next. Together
+    they make the whole search of :meth:`DeckDetector.detect`, in a different order.
     """
-    n_pass = len(detector.params.threshold_offsets)
-    small = list(range(3 * n_pass, detector.n_stages()))
-    steps = [AcquisitionStep(tuple(small[i : i + 2])) for i in range(0, len(small), 2)]
+    return list(_acquisition_steps(len(detector.params.threshold_offsets), detector.n_stages()))
+
+
+@functools.lru_cache(maxsize=8)
+def _acquisition_steps(n_pass: int, n_stages: int) -> tuple[AcquisitionStep, ...]:
+    first = AcquisitionStep((0, 1, 2))
+    others = [AcquisitionStep((k,)) for k in range(3 * n_pass, n_stages)]
     for k in range(1, n_pass):
-        stages = (3 * k, 3 * k + 1, 3 * k + 2)
-        steps += [AcquisitionStep((), stages, (b, ACQUISITION_BANDS)) for b in range(3)]
-    return steps or [AcquisitionStep()]
+        for b in range(ACQUISITION_BANDS):
+            band = (b, ACQUISITION_BANDS)
+            others.append(AcquisitionStep((3 * k, 3 * k + 2), band))
+            others.append(AcquisitionStep((3 * k + 1,), band))
+    steps = [first]
+    for step in others:
+        steps += [step, first]
+    return tuple(steps[:-1] if others else steps)
 
 
 class SearchMode(enum.Enum):
@@ -138,8 +150,9 @@ class DeckTracker:
             of its semi-major axis (plus the predicted motion's uncertainty).
         max_prediction_s: Constant-velocity prediction is used over at most this gap; older
             velocities are not trusted (the window is centred on the last detection).
-        large_roi_fraction: A window covering at least this share of the frame is not followed
-            by a full-frame stage in the same update when it finds nothing.
+        large_roi_fraction: A window covering at least this share of the frame is searched
+            again in the next update when it finds nothing (a smaller one is followed by one
+            full-frame step in the next update).
         coarse_large_decks: Search windows of decks with a minor axis above 160 px at twice the
             detector's shrink factor (cheaper at close range, but the ellipse found there may
             differ from the finer search's; on by default).
@@ -171,6 +184,7 @@ class DeckTracker:
         self.max_prediction_s = positive_float(max_prediction_s, "max_prediction_s")
         self.large_roi_fraction = float_in_range(large_roi_fraction, "large_roi_fraction", 0.0, 1.0)
         self._stage = 0
+        self._full_next = False
         self.coarse_large_decks = bool(coarse_large_decks)
         self.frame_shape_px: tuple[int, int] | None = None
         if frame_shape_px is not None:
@@ -190,6 +204,7 @@ class DeckTracker:
         self._orderer.reset()
         self._stage = 0
         self._failed_frames = 0
+        self._full_next = False
         self.last_mode = SearchMode.NONE
         self.last_roi = None
 
@@ -235,12 +250,7 @@ class DeckTracker:
             return None
         return (x0, y0, x1, y1), pred[1][0]
 
-    def _shows_every_part(self, det: DeckDetection, shape_px: tuple[int, int]) -> bool:
-        rect = (
-            (float(det.center_px[0]), float(det.center_px[1])),
-            (float(det.axes_px[0]), float(det.axes_px[1])),
-            float(det.angle_deg),
-        )
+    def _shows_every_part(self, rect: RotatedRect, shape_px: tuple[int, int]) -> bool:
         parts = visible_parts(rect, shape_px, self.detector.params)
         return parts.square and parts.cross
 
@@ -281,24 +291,27 @@ class DeckTracker:
         self._last_t_s = t
         hgt, wid = gray.shape
         det = None
-        roi = self._roi(t, wid, hgt)
+        # After a failed window search, this frame searches the whole frame instead (one
+        # search per frame); the next one tries the window again.
+        roi = None if self._full_next else self._roi(t, wid, hgt)
+        self._full_next = False
         self.last_roi = None
-        large_roi = False
+        searched_window = roi is not None
         if roi is not None:
             window, minor = roi
             self.last_roi = window
             scale = search_scale(minor, self.detector.params.downscale, self.coarse_large_decks)
             # Threshold window about half the deck's minor axis (at the search scale).
             block = int(np.clip(0.5 * minor / scale, 11, 31))
-            det = self.detector.detect_in_roi(
-                gray, window, t, downscale=scale, block_px=block, keep_failed=True
+            det = self.detector.find_in_roi(
+                gray, window, downscale=scale, block_px=block, keep_failed=True
             )
             self.last_mode = SearchMode.ROI
-            if det is not None and not det.verified and self._shows_every_part(det, (hgt, wid)):
+            if det is not None and not det[2] and self._shows_every_part(det[1], (hgt, wid)):
                 self._failed_frames += 1
                 if self._failed_frames >= self.max_failed_frames:
                     # A wrong lock (or a deck that keeps failing): drop the track; the
-                    # full-frame search below accepts only candidates that pass.
+                    # full-frame search of the next frames accepts only candidates that pass.
                     self._history.clear()
                     self._orderer.reset()
                     self._stage = 0
@@ -308,22 +321,24 @@ class DeckTracker:
             elif det is not None:
                 self._failed_frames = 0
             area = (window[2] - window[0]) * (window[3] - window[1])
-            large_roi = area >= self.large_roi_fraction * wid * hgt
-        if det is None and (roi is None or not large_roi):
+            # A window covering much of the frame is searched again rather than the frame.
+            self._full_next = det is None and area < self.large_roi_fraction * wid * hgt
+        if det is None and not searched_window:
             steps = acquisition_steps(self.detector)
-            step = steps[self._stage % len(steps)]
-            det = self.detector.detect_in_roi(gray, None, t, stages=(0, 1, 2, *step.extra_stages))
-            if det is None and step.band_stages:
-                band = step.band_roi(wid, hgt)
-                det = self.detector.detect_in_roi(gray, band, t, stages=step.band_stages)
-            self._stage = 0 if det is not None else self._stage % len(steps) + 1
+            if self._history:
+                # Still tracked (the window failed or was too small): the first pass, which
+                # finds most decks; the other steps wait until the deck is lost.
+                step = steps[0]
+                det = self.detector.find_in_roi(gray, step.roi(wid, hgt), stages=step.stages)
+            else:
+                step = steps[self._stage % len(steps)]
+                det = self.detector.find_in_roi(gray, step.roi(wid, hgt), stages=step.stages)
+                self._stage = 0 if det is not None else self._stage % len(steps) + 1
             self.last_mode = SearchMode.FULL
         if det is None:
             return None
-        w, h = float(det.axes_px[0]), float(det.axes_px[1])
-        self._history.append(
-            _Track(t, (float(det.center_px[0]), float(det.center_px[1])), (min(w, h), max(w, h)))
-        )
+        ell = Ellipse.from_rotated_rect(det[1])
+        (cx, cy), (w, h) = ell.center_px, ell.axes_px
+        self._history.append(_Track(t, (cx, cy), (min(w, h), max(w, h))))
         del self._history[:-2]
-        ell = Ellipse((float(det.center_px[0]), float(det.center_px[1])), (w, h), det.angle_deg)
-        return replace(det, features_px=self._orderer.features_px(ell))
+        return make_detection(det, t, self._orderer.features_px(ell))
