@@ -244,6 +244,11 @@ class Belief:
         deck_velocity_ff_w_mps: (2,) with intercept guidance, the deck's velocity after the
             vehicle's response lag on its estimated turn (the feed-forward through curves);
             None otherwise (the feed-forward is then ``deck_velocity_w_mps``).
+        detection_row_now: With latency compensation, ``(y_norm, gimbal_pitch_rad)``: the
+            newest detection's deck-centre row in its own (real) camera propagated from its
+            frame's exposure to the tick, and the gimbal pitch of that frame (what the gimbal
+            controller points by, every tick); None without compensation, without a
+            detection in the last ``loss_timeout_s``, or if it cannot be propagated.
     """
 
     t_s: float
@@ -274,6 +279,7 @@ class Belief:
     heading_bias_rad: float
     deck_yaw_rate_radps: float = 0.0
     deck_velocity_ff_w_mps: FloatArray | None = None
+    detection_row_now: tuple[float, float] | None = None
 
     @property
     def position_w_m(self) -> FloatArray | None:
@@ -389,6 +395,9 @@ class MissionBelief:
         self._detection: DeckDetection | None = None
         self._detection_s: FloatArray | None = None
         self._detection_gimbal: GimbalAngles | None = None
+        # the newest detection's centre feature in its real camera: (s (1, 2), h_R_c, exposure
+        # time, gimbal angles of its frame), for the gimbal's propagated pointing
+        self._gimbal_ref: tuple[FloatArray, FloatArray, float, GimbalAngles] | None = None
         self._frame_arrived = False
         self._last_frame_t_s = -math.inf
         self._last_fingerprint: bytes | None = None
@@ -514,7 +523,26 @@ class MissionBelief:
             heading_bias_rad=self.heading_bias.bias_rad,
             deck_yaw_rate_radps=self.path.yaw_rate_radps,
             deck_velocity_ff_w_mps=self._deck_velocity_ff(),
+            detection_row_now=self._detection_row_now(since),
         )
+
+    def _detection_row_now(self, since_detection_s: float) -> tuple[float, float] | None:
+        """The newest detection's centre row propagated to the tick, and its frame's pitch.
+
+        The propagation keeps the camera's orientation in H (that of the detection's frame),
+        so the gimbal command ``frame pitch + gain * row error`` stays what it is for a fresh
+        frame; evaluated every tick, the gimbal follows the deck between (late) detections.
+        """
+        ref = self._gimbal_ref
+        now = self._last_t_s
+        if (ref is None or now is None or not self.config.compensate_latency
+                or not since_detection_s <= self.config.loss_timeout_s):
+            return None
+        s, h_R_c, t_cap, gimbal = ref
+        s_now = self.latency.propagate(s, h_R_c, t_cap, now, self.estimator.velocity_w_mps,
+                                       self._h_deck)
+        y = float(s_now[0, 1])
+        return (y, float(gimbal.pitch_rad)) if math.isfinite(y) else None
 
     def record_command(self, command_h: FloatArray) -> None:
         """The (limited) command sent this tick, ``[vx, vy, vz, yaw_rate]`` in H.
@@ -724,6 +752,9 @@ class MissionBelief:
         self._result_detected = True
         self._last_detection = det
         self._servo = self._servo_features(det, s, gimbal)
+        cg = self._camera_gimbal(gimbal)
+        self._gimbal_ref = (s[:1].copy(), body_R_camera(cg.roll_rad, cg.pitch_rad, cg.yaw_rad),
+                            finite_t(det.t_s), gimbal)
         self._last_det_clock_s = clock
         self._detection = det
         self._detection_s = s

@@ -272,7 +272,9 @@ class MissionController:
             searching=st in IDLE_STATES,
             tracking_deck=st in ESTIMATING_STATES,
         )
-        if b.detection_s is not None and b.detection_gimbal is not None:
+        if b.detection_row_now is not None:  # compensated: the newest centre, propagated
+            self._gimbal_track_rad = self.gimbal_controller.command(*b.detection_row_now)
+        elif b.detection_s is not None and b.detection_gimbal is not None:
             self._gimbal_track_rad = self.gimbal_controller.command(
                 float(b.detection_s[0, 1]), b.detection_gimbal.pitch_rad
             )
