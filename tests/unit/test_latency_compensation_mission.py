@@ -9,8 +9,6 @@ orientation: what a fresh frame would show if the gimbal had not moved.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 
