@@ -7,6 +7,15 @@ with the deck's estimated velocity and the UAV's own displacement since the expo
 (:func:`deckland.control.prediction.propagate_plane_features`), as ArduPilot's ``PLND_LAG``
 and PX4's landing-target estimator propagate the target.
 
+The same propagation points the gimbal: every tick, the newest detection's centre, in its own
+(real) camera, is propagated to the tick and the gimbal set-point is that frame's pitch plus the
+gain times the propagated row error (:attr:`deckland.mission.belief.Belief.detection_row_now`).
+Without it, a detection 0.27 s old (0.2 s onboard compute + the camera's transport) points the
+camera where the deck was; while the UAV closes on the deck from behind, the deck then runs off
+the bottom of the frame at 2-3 m above it, the servo loses it high and the attempt aborts or
+lands off-centre (outdoor family, 0.2 s: 93/100 landed and 19 retries without compensation,
+100/100 and no retry with it).
+
 The UAV's displacement over the lag is the integral of the odometry's *velocity*
 (:meth:`LatencyCompensator.displacement_w`), not the difference of two position fixes: GPS
 position noise is white at the sample rate (0.1 m per fix in the simulator), so a difference
