@@ -24,8 +24,9 @@
 and returns a frozen :class:`Belief`: the deck's predicted position, velocity and relative
 position (also after the vehicle's response lag), the height above the deck, the servo
 features propagated to the tick (:class:`deckland.mission.compensation.LatencyCompensator`),
-the newest detection's centre row propagated to the tick (the gimbal points by it), and how long the deck has been lost. The mode logic may ask it to forget the deck track, to seed
-it from a laser trigger, or to restart the detection streak; :meth:`MissionBelief.estimate` then
+the newest detection's centre row propagated to the tick (the gimbal points by it), and how
+long the deck has been lost. The mode logic may ask it to forget the deck track, to seed it
+from a laser trigger, or to restart the detection streak; :meth:`MissionBelief.estimate` then
 gives the updated estimate.
 """
 
