@@ -13,8 +13,9 @@ gain times the propagated row error (:attr:`deckland.mission.belief.Belief.detec
 Without it, a detection 0.27 s old (0.2 s onboard compute + the camera's transport) points the
 camera where the deck was; while the UAV closes on the deck from behind, the deck then runs off
 the bottom of the frame at 2-3 m above it, the servo loses it high and the attempt aborts or
-lands off-centre (outdoor family, 0.2 s: 93/100 landed and 19 retries without compensation,
-100/100 and no retry with it).
+lands off-centre (outdoor family, 0.2 s, 100 trials: without compensation 93 landed, 19 of them
+after a retry; with the servo features propagated alone 99 and 12; with the gimbal's pointing
+propagated too 100, none after a retry).
 
 The UAV's displacement over the lag is the integral of the odometry's *velocity*
 (:meth:`LatencyCompensator.displacement_w`), not the difference of two position fixes: GPS
