@@ -645,21 +645,23 @@ def test_a_compass_step_is_absorbed_not_flown() -> None:
 
 
 def test_gimbal_turns_to_the_predicted_deck_when_lost_before_the_abort() -> None:
-    """Lost in SERVO: the last row's pitch is held ``gimbal_reacquire_s``, then the gimbal
-    looks where the deck is predicted (ahead: it drives on while the UAV stands), before the
+    """Lost in SERVO: for ``gimbal_reacquire_s`` the gimbal keeps tracking the last centre (its
+    row held, or propagated to each tick by the latency compensator), then it looks where the
+    deck is predicted (ahead: it drives on while the UAV stands), before the
     ``loss_timeout_s`` abort."""
-    held = []
-    for reacquire_s in (0.4, 1.0):
-        rig = Rig(gimbal_reacquire_s=reacquire_s)
+    # the deck predicted 0.5 + 4.2 m/s x 0.8 s ahead and 3.4 m below the camera: 42 deg down
+    expected = math.atan2(3.5 + B_T_C_M[2], 0.5 + TRUCK_MPS * 0.8 - B_T_C_M[0])
+    for reacquire_s, compensate in ((0.4, False), (0.4, True), (1.0, False)):
+        rig = Rig(gimbal_reacquire_s=reacquire_s, compensate_latency=compensate)
         rig.to_servo(deck_rel=(0.5, 0.0, -3.5))
         _, _, g_track = rig.tick(deck_rel=np.array([0.5, 0.0, -3.5]))
         lost = [rig.tick()[2].pitch_rad for _ in range(int(0.8 / DT))]
         assert rig.state is MissionState.SERVO
-        n_hold = int(reacquire_s / DT) - 1
-        assert lost[:min(n_hold, len(lost))] == [g_track.pitch_rad] * min(n_hold, len(lost))
-        held.append(lost[-1])
-    # the deck predicted 0.5 + 4.2 m/s x 0.8 s ahead and 3.4 m below the camera: 42 deg down
-    expected = math.atan2(3.5 + B_T_C_M[2], 0.5 + TRUCK_MPS * 0.8 - B_T_C_M[0])
-    assert held[0] < g_track.pitch_rad - 0.2
-    assert held[0] == pytest.approx(expected, abs=math.radians(3.0))
-    assert held[1] == g_track.pitch_rad  # reacquire after the abort: the old behaviour
+        n_hold = min(int(reacquire_s / DT) - 1, len(lost))
+        if not compensate:
+            assert lost[:n_hold] == [g_track.pitch_rad] * n_hold
+        if reacquire_s < 0.8:
+            assert lost[-1] < g_track.pitch_rad - 0.2
+            assert lost[-1] == pytest.approx(expected, abs=math.radians(3.0))
+        else:  # reacquiring only after the abort: the row is held until then
+            assert lost[-1] == g_track.pitch_rad
