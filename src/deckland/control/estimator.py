@@ -19,12 +19,20 @@ import numpy as np
 
 from deckland._validate import FloatArray, non_negative_float, positive_float, positive_int
 
-__all__ = ["DeckVelocityEstimator", "EstimatorConfig", "feed_forward_heading"]
+__all__ = [
+    "INNOVATION_GATE_D2",
+    "DeckVelocityEstimator",
+    "EstimatorConfig",
+    "feed_forward_heading",
+]
 
 _LOG = logging.getLogger(__name__)
 
 #: 99.9 % quantile of the chi-square distribution with 2 degrees of freedom (innovation gate).
 _CHI2_2DOF_999 = 13.82
+
+#: The innovation gate of :meth:`DeckVelocityEstimator.update` (squared Mahalanobis distance).
+INNOVATION_GATE_D2 = _CHI2_2DOF_999
 
 
 @dataclass(frozen=True)
@@ -159,6 +167,34 @@ class DeckVelocityEstimator:
         self._P[:, :2] = 0.0
         self._P[0, 0] = self._P[1, 1] = r2
         self._t_s = t_s
+
+    def innovation_d2(self, deck_position_w_m: object, t_s: float) -> float:
+        """Squared Mahalanobis distance of a measurement from the track's prediction.
+
+        The same statistic :meth:`update` gates with (chi-square, 2 degrees of freedom; the
+        gate is :data:`INNOVATION_GATE_D2`), without changing the filter. NaN when there is no
+        track to compare with (before the first detection, after only a seed, for an out-of-order
+        or non-finite measurement).
+
+        Args:
+            deck_position_w_m: (2,) or (3,) deck centre in ENU, metres (x, y used).
+            t_s: Exposure time of the image, seconds.
+        """
+        z = np.asarray(deck_position_w_m, dtype=np.float64).reshape(-1)[:2]
+        if (z.shape != (2,) or not np.all(np.isfinite(z)) or not math.isfinite(t_s)
+                or self._t_s is None or self.n_updates == 0):
+            return math.nan
+        dt = t_s - self._t_s
+        if not 0.0 < dt <= self.config.max_gap_s:
+            return math.nan
+        F = np.eye(4)
+        F[0, 2] = F[1, 3] = dt
+        q = self.config.accel_sigma_mps2**2
+        G = np.array([[0.5 * dt * dt, 0.0], [0.0, 0.5 * dt * dt], [dt, 0.0], [0.0, dt]])
+        P_pred = F @ self._P @ F.T + q * (G @ G.T)
+        S = P_pred[:2, :2] + np.eye(2) * self.config.position_sigma_m**2
+        innov = z - (F @ self._x)[:2]
+        return float(innov @ np.linalg.solve(S, innov))
 
     def update(self, deck_position_w_m: object, t_s: float) -> bool:
         """Fuse one back-projected deck position.

@@ -49,7 +49,7 @@ from deckland.control.deck_geometry import (
     camera_pose_world,
     rotate_ellipse,
 )
-from deckland.control.estimator import DeckVelocityEstimator
+from deckland.control.estimator import INNOVATION_GATE_D2, DeckVelocityEstimator
 from deckland.control.guidance import ServoFeatures
 from deckland.control.heading import HeadingBiasConfig, HeadingBiasEstimator
 from deckland.control.intercept import curve_feed_forward_w
@@ -88,6 +88,18 @@ _YAW_JUMP_MARGIN_RAD = 0.05
 
 #: Longest odometry gap bridged by dead reckoning, s (longer: re-anchored to the odometry).
 _MAX_DEAD_RECKONING_GAP_S = 3.0
+
+#: An odometry gap longer than this leaves the landing frame's position uncertain (the UAV's
+#: acceleration through the gap is unknown): the deck's track re-anchors its position on the
+#: next detection (its velocity is kept), s.
+_DECK_REANCHOR_GAP_S = 0.15
+
+#: A detection exposed more than this after the newest odometry stamp is not fused into the
+#: deck's track: the UAV's pose at its exposure would be extrapolated from stale odometry, s.
+_MAX_FUSE_ODOMETRY_AGE_S = 0.1
+
+#: Detections a deck track needs before a contradicting one is rejected as another object.
+_MIN_TRACK_UPDATES = 5
 
 #: Odometry beyond these magnitudes is treated as corrupted (missing).
 _MAX_POSITION_M = 1e6
@@ -130,6 +142,17 @@ def valid_odometry(odom: Odometry | None, t_s: float, timeout_s: float) -> Odome
     if not math.isfinite(ot) or (math.isfinite(t_s) and t_s - ot > timeout_s):
         return None
     return odom
+
+
+def fusable_detection(det_t_s: float, odom_t_s: float) -> bool:
+    """Whether a detection exposed at ``det_t_s`` may be fused with odometry of ``odom_t_s``.
+
+    The UAV's pose at the exposure comes from the odometry; a detection exposed more than
+    :data:`_MAX_FUSE_ODOMETRY_AGE_S` after the newest odometry stamp (an odometry dropout)
+    would be placed with a pose extrapolated from stale odometry. Non-finite stamps: False.
+    """
+    age = det_t_s - odom_t_s
+    return math.isfinite(age) and age <= _MAX_FUSE_ODOMETRY_AGE_S
 
 
 def finite_t(t: object) -> float:
@@ -382,6 +405,7 @@ class MissionBelief:
         self._p_local: FloatArray | None = None
         self._v_local: FloatArray = np.zeros(3)
         self._t_local = -math.inf
+        self._deck_reanchor = False
         self._ranges: FloatArray = np.full(3, np.nan)
         self._laser_t_s = math.nan
         self._down_m = math.nan
@@ -393,6 +417,7 @@ class MissionBelief:
         self._last_frame_t_s = -math.inf
         self._last_fingerprint: bytes | None = None
         self.frozen_frames = 0
+        self.inconsistent_detections = 0
 
     # --- read-outs --------------------------------------------------------------------------
 
@@ -585,6 +610,8 @@ class MissionBelief:
             self._p_local = p.copy()
         elif t > self._t_local:
             dt = t - self._t_local
+            if dt > _DECK_REANCHOR_GAP_S:
+                self._deck_reanchor = True
             xy = self._p_local[:2] + 0.5 * (self._v_local[:2] + v[:2]) * dt
             self._p_local = np.array([xy[0], xy[1], p[2]])
         else:
@@ -720,6 +747,15 @@ class MissionBelief:
         if not np.all(np.isfinite(s)):
             self._det_streak = 0
             return
+        deck_w = None
+        if odom is not None and tracking_deck:
+            deck_w = self._measure_deck_w(det, gimbal, odom)
+            if deck_w is not None and self._inconsistent(deck_w, float(det.t_s)):
+                # low over the deck, a detection far from the deck's track is another object
+                # (a deck-like marking, a reflection): neither servoed on nor fused
+                self.inconsistent_detections += 1
+                self._det_streak = 0
+                return
         self._det_streak += 1
         self._result_detected = True
         self._last_detection = det
@@ -728,8 +764,24 @@ class MissionBelief:
         self._detection = det
         self._detection_s = s
         self._detection_gimbal = gimbal
-        if odom is not None and tracking_deck:
-            self._update_estimator(det, gimbal, odom)
+        if deck_w is not None:
+            self._fuse_deck(deck_w, float(det.t_s))
+
+    def _inconsistent(self, deck_w: FloatArray, det_t_s: float) -> bool:
+        """Whether a measured deck position contradicts an established track while low.
+
+        Below ``safe_height_m`` over the deck, with a track of at least
+        :data:`_MIN_TRACK_UPDATES` detections (and no re-anchoring pending), a measurement
+        outside the estimator's innovation gate is not the deck being tracked. Higher up it is
+        left to the estimator (which restarts its track after repeated outliers).
+        """
+        h = self._h_deck
+        if not (math.isfinite(h) and h < self.config.safe_height_m):
+            return False
+        if self._deck_reanchor or self.estimator.n_updates < _MIN_TRACK_UPDATES:
+            return False
+        d2 = self.estimator.innovation_d2(deck_w[:2], det_t_s)
+        return math.isfinite(d2) and d2 > INNOVATION_GATE_D2
 
     def _servo_features(
         self, det: DeckDetection, s: FloatArray, gimbal: GimbalAngles
@@ -757,11 +809,18 @@ class MissionBelief:
                 pass
         return s, h_R_c
 
-    def _update_estimator(self, det: DeckDetection, gimbal: GimbalAngles, odom: Odometry) -> None:
-        """Feed the deck's position measured in this detection to the velocity estimator."""
+    def _measure_deck_w(
+        self, det: DeckDetection, gimbal: GimbalAngles, odom: Odometry
+    ) -> FloatArray | None:
+        """The deck's ENU position measured in this detection (None: not measurable).
+
+        None while the odometry is stale (:func:`fusable_detection`): the UAV's pose at the
+        exposure would be extrapolated from an old velocity, and the deck's apparent motion would
+        corrupt its velocity.
+        """
+        if not fusable_detection(float(det.t_s), float(odom.t_s)):
+            return None
         dt = min(max(float(det.t_s) - float(odom.t_s), -0.5), 0.5)
-        if not math.isfinite(dt):
-            return
         p = self._local_position(odom)
         p_exp = p + np.asarray(odom.velocity_w_mps, dtype=np.float64) * dt
         yaw = self._yaw(odom)
@@ -775,10 +834,25 @@ class MissionBelief:
             )
             deck_w = self.measure_deck(det, pose)
         except ValueError:
-            return
-        if deck_w is not None and np.all(np.isfinite(deck_w)):
-            self.estimator.update(deck_w[:2], float(det.t_s))
-            self.path.update(deck_w[:2], float(det.t_s))
+            return None
+        if deck_w is None or not np.all(np.isfinite(deck_w)):
+            return None
+        return np.asarray(deck_w, dtype=np.float64)
+
+    def _fuse_deck(self, deck_w: FloatArray, det_t_s: float) -> None:
+        """Feed a measured deck position to the velocity estimator (and the path fit).
+
+        After a long odometry gap (:data:`_DECK_REANCHOR_GAP_S`) the landing frame has shifted
+        by an unknown amount: the first detection re-anchors the deck's position (its velocity
+        is kept).
+        """
+        if self._deck_reanchor and self.estimator.n_updates > 0:
+            self.estimator.seed(deck_w[:2], det_t_s, self.estimator.config.position_sigma_m)
+            self.path.reset()
+        else:
+            self.estimator.update(deck_w[:2], det_t_s)
+        self._deck_reanchor = False
+        self.path.update(deck_w[:2], det_t_s)
 
     def _plane_deck_position_w(self, det: DeckDetection, pose: CameraPose) -> FloatArray | None:
         return plane_deck_position_w(self.camera, det, pose, self.config.deck_plane_z_w_m)
