@@ -168,6 +168,24 @@ class DeckVelocityEstimator:
         self._P[0, 0] = self._P[1, 1] = r2
         self._t_s = t_s
 
+    def shift_velocity(self, delta_w_mps: object) -> bool:
+        """Add ``delta_w_mps`` to the velocity state (the frame it is measured in changed speed).
+
+        A step of the odometry's velocity bias changes the speed of the frame the deck is
+        tracked in by the same step; the deck's velocity in that frame changes with it.
+
+        Args:
+            delta_w_mps: (2,) or (3,) velocity change, ENU m/s (x, y used).
+
+        Returns:
+            False (and nothing changes) if it is not finite.
+        """
+        d = np.asarray(delta_w_mps, dtype=np.float64).reshape(-1)[:2]
+        if d.shape != (2,) or not np.all(np.isfinite(d)):
+            return False
+        self._x[2:] += d
+        return True
+
     def innovation_d2(self, deck_position_w_m: object, t_s: float) -> float:
         """Squared Mahalanobis distance of a measurement from the track's prediction.
 

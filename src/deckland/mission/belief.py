@@ -98,6 +98,10 @@ _DECK_REANCHOR_GAP_S = 0.15
 #: deck's track: the UAV's pose at its exposure would be extrapolated from stale odometry, s.
 _MAX_FUSE_ODOMETRY_AGE_S = 0.1
 
+#: Odometry velocity change beyond the physical acceleration bound that counts as a bias step
+#: (about 5 sigma of the difference of two velocity estimates), m/s.
+_VELOCITY_STEP_MARGIN_MPS = 0.3
+
 #: Detections a deck track needs before a contradicting one is rejected as another object.
 _MIN_TRACK_UPDATES = 5
 
@@ -142,6 +146,24 @@ def valid_odometry(odom: Odometry | None, t_s: float, timeout_s: float) -> Odome
     if not math.isfinite(ot) or (math.isfinite(t_s) and t_s - ot > timeout_s):
         return None
     return odom
+
+
+def odometry_velocity_step_w(
+    v_prev_w_mps: FloatArray, v_w_mps: FloatArray, dt_s: float, max_accel_mps2: float
+) -> FloatArray:
+    """(2,) the horizontal odometry velocity change no physical acceleration explains, m/s.
+
+    Between two odometry stamps ``dt_s`` apart the vehicle's velocity changes by at most
+    ``max_accel_mps2 * dt_s`` (plus :data:`_VELOCITY_STEP_MARGIN_MPS` for the estimate's
+    noise); a larger change is a step of the estimate's velocity bias (a fault, or its end),
+    returned whole. Zeros otherwise (and for a non-positive or non-finite ``dt_s``).
+    """
+    dv = np.asarray(v_w_mps, dtype=np.float64)[:2] - np.asarray(v_prev_w_mps, dtype=np.float64)[:2]
+    if not (math.isfinite(dt_s) and dt_s > 0.0) or not np.all(np.isfinite(dv)):
+        return np.zeros(2)
+    if float(np.hypot(*dv)) > max_accel_mps2 * dt_s + _VELOCITY_STEP_MARGIN_MPS:
+        return dv
+    return np.zeros(2)
 
 
 def fusable_detection(det_t_s: float, odom_t_s: float) -> bool:
@@ -363,6 +385,7 @@ class MissionBelief:
         self._h_R_virtual = body_R_camera(
             0.0, config.landing_gimbal_pitch_rad + config.gimbal_mount_pitch_offset_rad, 0.0
         )
+        self._max_accel_mps2 = 9.81 * math.tan(config.max_tilt_rad)
         self._lag_horizon_s = max(
             config.velocity_response_tau_s - config.guidance_response_tau_s, 0.0
         )
@@ -395,6 +418,7 @@ class MissionBelief:
         self._last_yaw_rad = self.config.road_direction_rad
         self._lidar_t_s: float | None = None
         self._yaw_ref: tuple[float, float] | None = None
+        self._v_ref: tuple[float, FloatArray] | None = None
         self.yaw_step_rad = 0.0
         self._last_cmd_h: FloatArray = np.zeros(4)
         self._landing_streak = 0
@@ -469,6 +493,7 @@ class MissionBelief:
                     self._last_cmd_h[:2], odom.velocity_w_mps, float(odom.yaw_rad), dt_s
                 )
             self._last_yaw_rad = self._yaw(odom)
+            self._absorb_velocity_steps(odom)
             p_local = self._dead_reckon(odom, anchor=over_road)
             self.latency.record_odometry(
                 float(odom.t_s), p_local, odom.velocity_w_mps, self._last_yaw_rad
@@ -619,6 +644,25 @@ class MissionBelief:
             return self._p_local
         self._v_local, self._t_local = v, t
         return self._p_local
+
+    def _absorb_velocity_steps(self, odom: Odometry) -> None:
+        """Carry a step of the odometry's velocity bias into the deck's track.
+
+        The deck is tracked in the landing frame, which moves at the odometry's velocity: a
+        bias step of the odometry velocity (:func:`odometry_velocity_step_w`) changes the deck's
+        velocity in that frame by the same step (else the feed-forward and the blind final's
+        prediction carry the old bias).
+        """
+        t = float(odom.t_s)
+        v = np.asarray(odom.velocity_w_mps, dtype=np.float64)
+        prev = self._v_ref
+        if prev is not None and t > prev[0]:
+            step = odometry_velocity_step_w(prev[1], v, t - prev[0], self._max_accel_mps2)
+            if np.any(step != 0.0) and self.estimator.n_updates > 0:
+                _LOG.warning("odometry velocity step of %.2f m/s absorbed", float(np.hypot(*step)))
+                self.estimator.shift_velocity(step)
+        if prev is None or t > prev[0]:
+            self._v_ref = (t, v.copy())
 
     def _absorb_yaw_steps(self, odom: Odometry, during_attempt: bool) -> Odometry:
         """Odometry with physically impossible yaw jumps (a compass step) taken out.
