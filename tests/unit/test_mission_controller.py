@@ -642,3 +642,70 @@ def test_a_compass_step_is_absorbed_not_flown() -> None:
     stepped, absorbed = fly(math.radians(-12.0))
     assert absorbed == pytest.approx(math.radians(-12.0))
     np.testing.assert_allclose(stepped, plain, atol=1e-9)
+
+
+def test_low_over_the_deck_a_detection_off_the_track_is_another_object() -> None:
+    # Issue 12 (distractor_deck): below the safe height, a deck-like circle 0.9 m beside the
+    # tracked deck (far outside the track's innovation gate) is neither servoed on nor fused;
+    # the tracked deck is accepted again right after. High above the deck the same detection is
+    # left to the estimator (not rejected by the belief).
+    rig = Rig()
+    rig.to_servo()
+    rig.p = np.array([rig.p[0], rig.p[1], 2.5])  # 1.0 m above the deck plane (z 1.5 m)
+    deck = np.array([0.2, 0.0, -1.0])
+    rig.tick(deck_rel=deck, n=10)
+    assert rig.mc.belief.estimator.n_updates >= 5
+    n = rig.mc.belief.estimator.n_updates
+    rig.tick(deck_rel=deck + np.array([0.0, 0.9, 0.0]))
+    assert rig.mc.telemetry is not None and not rig.mc.telemetry.detected
+    assert rig.mc.belief.inconsistent_detections == 1
+    assert rig.mc.belief.estimator.n_updates == n
+    rig.tick(deck_rel=deck)
+    assert rig.mc.telemetry.detected
+    assert rig.mc.belief.estimator.n_updates == n + 1
+
+
+def test_an_odometry_velocity_bias_step_moves_the_deck_velocity_with_it() -> None:
+    # Issue 12 (odom_velocity_bias): the deck is tracked in the frame of the integrated
+    # odometry velocity; when that velocity's bias steps by 0.9 m/s (no vehicle accelerates by
+    # 27 m/s^2), the deck's estimated velocity steps with it, so the relative velocity the
+    # blind final predicts with is unchanged.
+    rig = Rig()
+    rig.to_servo()
+    rig.tick(deck_rel=np.array([0.5, 0.0, -3.5]), n=10)
+    b0 = rig.mc.belief.estimate()
+    assert b0.deck_relative_velocity_w_mps is not None
+    rig.v = rig.v + np.array([0.9, 0.0, 0.0])  # the reported velocity only (a bias step)
+    rig.tick(frame=False)
+    b1 = rig.mc.belief.estimate()
+    assert b1.deck_relative_velocity_w_mps is not None
+    np.testing.assert_allclose(b1.deck_velocity_w_mps - b0.deck_velocity_w_mps, [0.9, 0.0],
+                               atol=1e-9)
+    np.testing.assert_allclose(b1.deck_relative_velocity_w_mps,
+                               b0.deck_relative_velocity_w_mps, atol=1e-9)
+
+
+def test_no_deck_fusion_while_the_odometry_is_stale() -> None:
+    # Issue 12 (odom_dropout): detections arriving while the odometry has stopped (its last
+    # message repeated) are not fused into the deck track (the UAV's pose at their exposure
+    # is unknown); after the gap the first detection re-anchors the deck's position.
+    rig = Rig()
+    rig.to_servo()
+    deck = np.array([0.5, 0.0, -3.5])
+    rig.tick(deck_rel=deck, n=10)
+    n = rig.mc.belief.estimator.n_updates
+    stale = Odometry(rig.t - 0.5 * DT, rig.p.copy(), rig.v.copy(), 0.0, 0.0, rig.yaw)
+    for _ in range(6):  # 0.2 s of frames with the same old odometry message
+        rig.tracker.next = deck_detection(rig.p, rig.yaw, rig.pitch, rig.p + deck, rig.t)
+        fr = CameraFrame(np.full((2, 2), (rig.frames + 1) % 251, np.uint8), rig.t,
+                         GimbalAngles(0.0, rig.pitch, 0.0))
+        rig.frames += 1
+        rig.mc.update(Observation(rig.t, stale, rig.ranges.copy(), rig.t, fr,
+                                  GimbalAngles(0.0, rig.pitch, 0.0)))
+        rig.t += DT
+    # frames 0.5, 1.5, 2.5 DT after the odometry are fused (at most 0.1 s), the 3 later not
+    assert rig.mc.belief.estimator.n_updates == n + 3
+    rig.tick(deck_rel=deck)  # odometry back after a 0.22 s gap: re-anchored, not an update
+    assert rig.mc.belief.estimator.n_updates == n + 3
+    rig.tick(deck_rel=deck)
+    assert rig.mc.belief.estimator.n_updates == n + 4

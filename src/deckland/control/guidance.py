@@ -46,6 +46,8 @@ __all__ = [
     "GuidanceParams",
     "ServoFeatures",
     "abort_command",
+    "blind_committed",
+    "blind_contact_time_s",
     "blind_final_command",
     "catch_up_command",
     "deck_within",
@@ -145,6 +147,12 @@ class GuidanceParams:
             ``0.3 m + slope * height`` (a tighter cone than ``descent_cone_slope``'s).
         commit_offset_m: The blind final descends only while the predicted touchdown offset
             (:func:`predicted_touchdown_offset_m`) is within this, m.
+        blind_drift_mps: Drift rate of the blind prediction (:func:`blind_committed`), m/s;
+            0 = none.
+        contact_max_offset_m: Largest predicted touchdown offset, drift included, that still
+            lands on the deck (:func:`blind_committed`), m.
+        lidar_landing_height_m: Height above the deck where TOUCHDOWN's fast descent starts
+            (:func:`blind_contact_time_s`), m.
         touchdown_position_gain_per_s: TOUCHDOWN's gain toward the predicted deck centre, 1/s.
         intercept: Limits of the intercept catch-up (:mod:`deckland.control.intercept`); None:
             the paper's catch-up along the road.
@@ -172,6 +180,9 @@ class GuidanceParams:
     servo_descent_max_mps: float = math.inf
     fast_descent_cone_slope: float = 0.0
     commit_offset_m: float = math.inf
+    blind_drift_mps: float = 0.0
+    contact_max_offset_m: float = math.inf
+    lidar_landing_height_m: float = 0.0
     touchdown_position_gain_per_s: float = 0.0
     intercept: InterceptLimits | None = None
     lead_s: float = 0.0
@@ -418,19 +429,59 @@ def predicted_touchdown_offset_m(belief: GuidanceBelief, descent_mps: float) -> 
     return float(np.hypot(*rel))
 
 
+def blind_contact_time_s(
+    height_m: float, landing_height_m: float, blind_descent_mps: float,
+    touchdown_descent_mps: float,
+) -> float:
+    """Time from ``height_m`` above the deck to contact, s: blind descent, then touchdown's.
+
+    Down to ``landing_height_m`` at ``blind_descent_mps``, the rest at
+    ``touchdown_descent_mps``. NaN for an unknown height or a non-positive speed.
+    """
+    if not (math.isfinite(height_m) and blind_descent_mps > 0.0 and touchdown_descent_mps > 0.0):
+        return math.nan
+    h = max(height_m, 0.0)
+    low = min(h, max(landing_height_m, 0.0))
+    return (h - low) / blind_descent_mps + low / touchdown_descent_mps
+
+
+def blind_committed(belief: GuidanceBelief, params: GuidanceParams) -> bool:
+    """Whether a blind descent from here is expected to end on the deck.
+
+    The deck centre predicted at touchdown (:func:`predicted_touchdown_offset_m`) must be
+    within ``commit_offset_m``, and, with ``blind_drift_mps > 0``, that offset plus the
+    prediction's drift over the time the deck will have been unseen at contact
+    (``lost_s`` + :func:`blind_contact_time_s`, times ``blind_drift_mps``) within
+    ``contact_max_offset_m``: a long blind phase (a frozen or dark camera, a dropout) lands
+    wherever the deck's estimated velocity was wrong. Without odometry: False (no dead
+    reckoning). An unknown height or loss time adds no drift.
+    """
+    if belief.position_w_m is None:
+        return False
+    pred = predicted_touchdown_offset_m(belief, params.blind_descent_mps)
+    if pred > params.commit_offset_m:
+        return False
+    if params.blind_drift_mps <= 0.0:
+        return True
+    lost = float(getattr(belief, "lost_s", 0.0))
+    t_go = blind_contact_time_s(belief.height_above_deck_m, params.lidar_landing_height_m,
+                                params.blind_descent_mps, params.touchdown_descent_mps)
+    unseen = (lost if math.isfinite(lost) else 0.0) + (t_go if math.isfinite(t_go) else 0.0)
+    return pred + params.blind_drift_mps * unseen <= params.contact_max_offset_m
+
+
 def blind_final_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray:
     """The deck's velocity + a correction toward its predicted centre, descending if committed.
 
     The deck-velocity estimator keeps predicting the deck's position from its last detections
     (constant velocity); steering toward that prediction keeps the blind final over the deck
     instead of only matching the vehicle's velocity. It descends only while the predicted
-    touchdown offset is within ``commit_offset_m``; otherwise it holds its height while it
-    corrects (the mode logic aborts if that does not come right).
+    touchdown offset, with the prediction's drift, lands on the deck (:func:`blind_committed`);
+    otherwise it holds its height while it corrects (the mode logic aborts if that does not
+    come right).
     """
     out = feed_forward(belief) + blind_correction_h(belief, params.blind_position_gain_per_s)
-    if belief.position_w_m is not None and (
-        predicted_touchdown_offset_m(belief, params.blind_descent_mps) <= params.commit_offset_m
-    ):
+    if blind_committed(belief, params):
         out[2] -= params.blind_descent_mps
     return out
 

@@ -148,6 +148,18 @@ def valid_odometry(odom: Odometry | None, t_s: float, timeout_s: float) -> Odome
     return odom
 
 
+def yaw_jump_is_step(jump_rad: float, dt_s: float, max_yaw_rate_radps: float) -> bool:
+    """Whether a yaw change between two odometry stamps is a step, not a turn.
+
+    The vehicle turns at most ``max_yaw_rate_radps`` (its limit): over ``dt_s`` its yaw changes
+    by at most that times ``dt_s``, plus :data:`_YAW_JUMP_MARGIN_RAD` for the estimate's noise;
+    a larger change is a step of the compass (or of the flight controller's heading).
+    """
+    if not (math.isfinite(jump_rad) and math.isfinite(dt_s) and dt_s > 0.0):
+        return False
+    return abs(jump_rad) > max_yaw_rate_radps * dt_s + _YAW_JUMP_MARGIN_RAD
+
+
 def odometry_velocity_step_w(
     v_prev_w_mps: FloatArray, v_w_mps: FloatArray, dt_s: float, max_accel_mps2: float
 ) -> FloatArray:
@@ -667,9 +679,9 @@ class MissionBelief:
     def _absorb_yaw_steps(self, odom: Odometry, during_attempt: bool) -> Odometry:
         """Odometry with physically impossible yaw jumps (a compass step) taken out.
 
-        Between two odometry stamps the yaw can turn by at most about twice the commanded
-        yaw-rate limit (plus ``_YAW_JUMP_MARGIN_RAD``); a larger jump is a step of the compass
-        (or of the flight controller's heading), not a turn, and is kept in
+        Between two odometry stamps the yaw can turn by at most the yaw-rate limit times their
+        interval (plus ``_YAW_JUMP_MARGIN_RAD``, :func:`yaw_jump_is_step`); a larger jump is a
+        step of the compass (or of the flight controller's heading), not a turn, and is kept in
         :attr:`yaw_step_rad` and subtracted from every later yaw, so the heading the commands
         are rotated by stays continuous (the heading-bias estimate then learns what remains).
         Only during a landing attempt: over the road (hovering, waiting) a heading jump (an
@@ -683,8 +695,7 @@ class MissionBelief:
             t0, y0 = self._yaw_ref
             if t > t0:
                 jump = wrap_angle(y - y0)
-                allowed = 2.0 * self.config.max_yaw_rate_radps * (t - t0) + _YAW_JUMP_MARGIN_RAD
-                if abs(jump) > allowed:
+                if yaw_jump_is_step(jump, t - t0, self.config.max_yaw_rate_radps):
                     self.yaw_step_rad = wrap_angle(self.yaw_step_rad + jump)
                     _LOG.warning("compass step of %.1f deg absorbed", math.degrees(jump))
         if self._yaw_ref is None or t > self._yaw_ref[0]:

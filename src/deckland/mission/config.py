@@ -128,6 +128,10 @@ class MissionConfig:
             touchdown (the relative position plus the relative velocity over the time to go)
             is within this; otherwise it holds its height and corrects, m.
         commit_grace_s: The blind final aborts when it stays uncommitted this long, s.
+        blind_drift_mps: How fast the blind prediction of the deck may drift from the truth
+            (the deck's velocity is known only to about this): the blind final descends only
+            while the predicted touchdown offset plus this times the time without a detection
+            at contact stays within ``touchdown_max_offset_m`` (0 = no such margin), m/s.
         touchdown_max_offset_m: TOUCHDOWN aborts (climbs) when the predicted touchdown offset
             exceeds this (the feet would leave the deck), m.
         touchdown_position_gain_per_s: Gain steering TOUCHDOWN toward the predicted deck
@@ -250,6 +254,7 @@ class MissionConfig:
     blind_descent_mps: float = 1.0
     commit_offset_m: float = 0.3
     commit_grace_s: float = 0.3
+    blind_drift_mps: float = 0.2
     touchdown_max_offset_m: float = 0.45
     touchdown_position_gain_per_s: float = 1.0
     # [touchdown]
@@ -353,7 +358,7 @@ class MissionConfig:
             "catch_up_speed_margin_mps", "truck_speed_prior_mps", "contact_min_s", "hold_last_s",
             "catch_up_standoff_m", "front_to_deck_m", "servo_horizontal_gain_per_s",
             "servo_vertical_gain_per_s", "touchdown_position_gain_per_s",
-            "fast_descent_cone_slope",
+            "fast_descent_cone_slope", "blind_drift_mps",
         ):
             non_negative_float(getattr(self, name), name)
         float_in_range(self.min_detection_confidence, "min_detection_confidence", 0.0, 1.0)
@@ -470,6 +475,9 @@ class MissionConfig:
             blind_descent_mps=self.blind_descent_mps,
             touchdown_descent_mps=self.touchdown_descent_mps,
             commit_offset_m=self.commit_offset_m,
+            blind_drift_mps=self.blind_drift_mps,
+            contact_max_offset_m=self.touchdown_max_offset_m,
+            lidar_landing_height_m=self.lidar_landing_height_m,
             touchdown_position_gain_per_s=self.touchdown_position_gain_per_s,
             descent_cone_slope=self.descent_cone_slope,
             # a vehicle slower than the guidance's nominal one gets proportionally lower gains

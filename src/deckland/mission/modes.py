@@ -15,7 +15,8 @@ States (:class:`MissionState`) and transitions:
 * ``SERVO`` (IBVS with constant ``L(s*, Z*)`` + the estimated vehicle velocity as feed-forward;
   the gimbal keeps the deck centre at ``s*``'s row): -> ``TOUCHDOWN`` when the down lidar reads
   at most ``lidar_landing_height_m`` over the deck in ``lidar_confirm_readings`` consecutive
-  readings; deck lost below ``safe_height_m`` (height above the deck) for
+  readings (-> ``ABORT`` instead if the deck is lost then and a blind descent is not
+  committed); deck lost below ``safe_height_m`` (height above the deck) for
   ``low_loss_timeout_s`` -> ``BLIND_FINAL`` if committed (the deck centre predicted at
   touchdown within ``commit_offset_m``; else it holds height, steering toward the predicted
   deck); lost for ``loss_timeout_s``, longer than
@@ -26,7 +27,10 @@ States (:class:`MissionState`) and transitions:
   at the lidar's landing height; -> ``SERVO`` if the deck is detected again; -> ``ABORT`` after
   ``blind_final_duration_s``, or when the predicted deck centre is still more than
   ``blind_final_max_offset_m`` away after a short grace. It descends only while the deck centre
-  predicted at touchdown is within ``commit_offset_m`` (else it holds height and corrects, and
+  predicted at touchdown is within ``commit_offset_m``, and within ``touchdown_max_offset_m``
+  with the prediction's drift over the time without a detection at contact
+  (``blind_drift_mps``; :func:`deckland.control.guidance.blind_committed`) (else it holds
+  height and corrects, and
   aborts when that lasts ``commit_grace_s``).
 * ``TOUCHDOWN`` (keep the vehicle's velocity, descend at ``touchdown_descent_mps``) -> ``LANDED``
   on contact: the down range at most ``contact_range_m``, or the descent stalled (odometry
@@ -53,7 +57,11 @@ from enum import Enum
 
 import numpy as np
 
-from deckland.control.guidance import deck_within, predicted_touchdown_offset_m
+from deckland.control.guidance import (
+    blind_committed,
+    deck_within,
+    predicted_touchdown_offset_m,
+)
 from deckland.control.mux import CommandSource
 from deckland.frames import wrap_angle
 from deckland.mission.belief import Belief
@@ -158,6 +166,7 @@ class ModeLogic:
 
     def __init__(self, config: MissionConfig) -> None:
         self.config = config
+        self._guidance = config.guidance_params()
         self.laser_trigger = LaserDropTrigger(config.laser_trigger_config())
         self.camera_trigger = CameraTrigger(
             config.camera_trigger_detections, config.min_detection_confidence
@@ -225,14 +234,13 @@ class ModeLogic:
         return abs(wrap_angle(course - self.config.road_direction_rad)) > self.config.turn_abort_rad
 
     def committed(self, b: Belief) -> bool:
-        """Fit for a blind descent: odometry valid, the predicted touchdown offset small.
+        """Fit for a blind descent (:func:`deckland.control.guidance.blind_committed`).
 
-        The deck centre predicted at touchdown must be within ``commit_offset_m``.
+        Odometry valid, the deck centre predicted at touchdown within ``commit_offset_m``, and
+        with the blind prediction's drift (``blind_drift_mps`` over the time the deck will have
+        been unseen at contact) within ``touchdown_max_offset_m``.
         """
-        cfg = self.config
-        if b.odometry is None:
-            return False  # no dead reckoning, no prediction of the deck: never descend blind
-        return predicted_touchdown_offset_m(b, cfg.blind_descent_mps) <= cfg.commit_offset_m
+        return blind_committed(b, self._guidance)
 
     def contact(self, b: Belief, in_state_s: float) -> bool:
         """Touching, or the descent has stalled.
@@ -298,7 +306,11 @@ class ModeLogic:
                 self.enter(MissionState.ABORT, clock)
         elif st is MissionState.SERVO:
             low = math.isfinite(h_deck) and h_deck < cfg.safe_height_m
-            if landing_height:
+            if landing_height and b.lost_s > cfg.low_loss_timeout_s and not self.committed(b):
+                # down at the landing height on a stale picture, the deck predicted off: the
+                # fast descent would land on its edge (a gust, a frozen camera): climb now
+                self.enter(MissionState.ABORT, clock)
+            elif landing_height:
                 self.enter(MissionState.TOUCHDOWN, clock)
             elif low and b.lost_s > cfg.low_loss_timeout_s and self.committed(b):
                 self.enter(MissionState.BLIND_FINAL, clock)
