@@ -26,6 +26,7 @@ from deckland.mission.belief import (
     fusable_detection,
     odometry_velocity_step_w,
     yaw_jump_is_step,
+    yaw_rate_bound_radps,
 )
 from deckland.mission.config import MissionConfig
 
@@ -158,3 +159,18 @@ def test_a_compass_step_beyond_the_yaw_rate_limit() -> None:
     assert not yaw_jump_is_step(0.35, 0.2, rate)
     assert not yaw_jump_is_step(0.35, 0.0, rate)
     assert not yaw_jump_is_step(math.nan, dt, rate)
+
+
+def test_the_yaw_rate_bound_follows_the_commands() -> None:
+    limit = math.radians(150.0)
+    # a 1 rad/s command raises the bound at once; it decays with 0.5 s after the command stops
+    b = yaw_rate_bound_radps(0.0, 1.0, 1.0 / 30.0, limit)
+    assert b == pytest.approx(1.0)
+    b = yaw_rate_bound_radps(b, 0.0, 0.5, limit)
+    assert b == pytest.approx(math.exp(-1.0))
+    # never beyond the vehicle's limit; unknown inputs give the limit
+    assert yaw_rate_bound_radps(0.0, 5.0, 0.03, limit) == pytest.approx(limit)
+    assert yaw_rate_bound_radps(0.0, math.nan, 0.03, limit) == pytest.approx(limit)
+    # holding yaw (servo): a -0.136 rad compass step in 40 ms is far beyond 0.5 rad/s of slack
+    assert yaw_jump_is_step(-0.136, 0.04, 0.0 + 0.5)
+    assert not yaw_jump_is_step(-0.136, 0.04, limit)  # the bare limit would miss it

@@ -86,6 +86,12 @@ _MAX_RESULT_WAIT_S = 0.5
 #: Yaw change between two odometry stamps beyond the yaw-rate bound that is a step, radians.
 _YAW_JUMP_MARGIN_RAD = 0.05
 
+#: Memory of the yaw-rate bound of :func:`yaw_rate_bound_radps` (the vehicle's yaw response is
+#: about 0.15 s), s; and the yaw rate allowed beyond it (disturbances, the response's overshoot),
+#: rad/s.
+_YAW_BOUND_TAU_S = 0.5
+_YAW_RATE_SLACK_RADPS = 0.5
+
 #: Longest odometry gap bridged by dead reckoning, s (longer: re-anchored to the odometry).
 _MAX_DEAD_RECKONING_GAP_S = 3.0
 
@@ -146,6 +152,22 @@ def valid_odometry(odom: Odometry | None, t_s: float, timeout_s: float) -> Odome
     if not math.isfinite(ot) or (math.isfinite(t_s) and t_s - ot > timeout_s):
         return None
     return odom
+
+
+def yaw_rate_bound_radps(
+    bound_radps: float, commanded_radps: float, dt_s: float, max_yaw_rate_radps: float
+) -> float:
+    """Bound on the vehicle's |yaw rate| after one more yaw-rate command, rad/s.
+
+    The yaw rate follows the command through a first-order lag, so it never exceeds the largest
+    recent |command|; the bound forgets older commands with the time constant
+    :data:`_YAW_BOUND_TAU_S` (longer than the vehicle's yaw response). A non-finite command or
+    time step gives the vehicle's limit ``max_yaw_rate_radps`` (nothing is known).
+    """
+    if not (math.isfinite(commanded_radps) and math.isfinite(dt_s) and math.isfinite(bound_radps)):
+        return max_yaw_rate_radps
+    decayed = bound_radps * math.exp(-max(dt_s, 0.0) / _YAW_BOUND_TAU_S)
+    return min(max(abs(commanded_radps), decayed), max_yaw_rate_radps)
 
 
 def yaw_jump_is_step(jump_rad: float, dt_s: float, max_yaw_rate_radps: float) -> bool:
@@ -431,6 +453,9 @@ class MissionBelief:
         self._lidar_t_s: float | None = None
         self._yaw_ref: tuple[float, float] | None = None
         self._v_ref: tuple[float, FloatArray] | None = None
+        # nothing commanded yet: the vehicle may turn as fast as it can
+        self._yaw_rate_bound = self.config.max_yaw_rate_radps
+        self._yaw_bound_clock_s = 0.0
         self.yaw_step_rad = 0.0
         self._last_cmd_h: FloatArray = np.zeros(4)
         self._landing_streak = 0
@@ -581,9 +606,15 @@ class MissionBelief:
     def record_command(self, command_h: FloatArray) -> None:
         """The (limited) command sent this tick, ``[vx, vy, vz, yaw_rate]`` in H.
 
-        It is the input of the compass-bias estimate and of the lagged relative position.
+        It is the input of the compass-bias estimate, of the lagged relative position and of
+        the bound on the vehicle's yaw rate (:func:`yaw_rate_bound_radps`).
         """
         self._last_cmd_h = np.asarray(command_h, dtype=np.float64)
+        dt = self._clock_s - self._yaw_bound_clock_s
+        self._yaw_rate_bound = yaw_rate_bound_radps(
+            self._yaw_rate_bound, float(self._last_cmd_h[3]), dt, self.config.max_yaw_rate_radps
+        )
+        self._yaw_bound_clock_s = self._clock_s
 
     # --- requests of the mode logic ---------------------------------------------------------
 
@@ -679,8 +710,10 @@ class MissionBelief:
     def _absorb_yaw_steps(self, odom: Odometry, during_attempt: bool) -> Odometry:
         """Odometry with physically impossible yaw jumps (a compass step) taken out.
 
-        Between two odometry stamps the yaw can turn by at most the yaw-rate limit times their
-        interval (plus ``_YAW_JUMP_MARGIN_RAD``, :func:`yaw_jump_is_step`); a larger jump is a
+        Between two odometry stamps the yaw can turn by at most the yaw rate the vehicle can have
+        (:func:`yaw_rate_bound_radps` of the recent commands, plus ``_YAW_RATE_SLACK_RADPS``, at
+        most its limit) times their interval (plus ``_YAW_JUMP_MARGIN_RAD``,
+        :func:`yaw_jump_is_step`); a larger jump is a
         step of the compass (or of the flight controller's heading), not a turn, and is kept in
         :attr:`yaw_step_rad` and subtracted from every later yaw, so the heading the commands
         are rotated by stays continuous (the heading-bias estimate then learns what remains).
@@ -695,7 +728,9 @@ class MissionBelief:
             t0, y0 = self._yaw_ref
             if t > t0:
                 jump = wrap_angle(y - y0)
-                if yaw_jump_is_step(jump, t - t0, self.config.max_yaw_rate_radps):
+                rate = min(self._yaw_rate_bound + _YAW_RATE_SLACK_RADPS,
+                           self.config.max_yaw_rate_radps)
+                if yaw_jump_is_step(jump, t - t0, rate):
                     self.yaw_step_rad = wrap_angle(self.yaw_step_rad + jump)
                     _LOG.warning("compass step of %.1f deg absorbed", math.degrees(jump))
         if self._yaw_ref is None or t > self._yaw_ref[0]:
