@@ -16,6 +16,7 @@ from deckland.messages import (
     GimbalAngles,
     Observation,
     Odometry,
+    VelocityCommand,
 )
 from deckland.mission.config import MissionConfig, SwitchMode
 from deckland.mission.controller import MissionController, MissionPilot, MissionState
@@ -331,21 +332,38 @@ def test_loss_low_goes_blind_then_lidar_touchdown_then_landed() -> None:
     assert v.as_array().tolist() == [0.0] * 4
 
 
+def _slide(rig: Rig, v_xy_mps: object, ticks: int = 4, **tick: object) -> VelocityCommand:
+    """Ramp the UAV's horizontal velocity to ``v_xy_mps`` over ``ticks`` ticks; the last command.
+
+    Spread over ticks (at most 0.5 m/s a tick): a larger change within one odometry interval is
+    no vehicle's acceleration, and the belief reads it as a step of the odometry's velocity
+    bias. ``tick`` is passed to every :meth:`Rig.tick` (a scalar ``v_xy_mps`` is along x).
+    """
+    target = np.asarray(v_xy_mps, dtype=float).reshape(-1)
+    if target.shape == (1,):
+        target = np.array([target[0], 0.0])
+    v0 = rig.v[:2].copy()
+    v = None
+    for k in range(1, ticks + 1):
+        rig.v[:2] = v0 + (target - v0) * k / ticks
+        _, v, _ = rig.tick(**tick)  # type: ignore[arg-type]
+    assert v is not None
+    return v
+
+
 def test_blind_final_holds_height_until_the_relative_velocity_is_matched() -> None:
     # Deck and UAV still (no speed prior), then the UAV slides at 1.5 m/s: the deck centre
     # predicted at touchdown is over a metre away, so the blind final corrects at constant
     # height instead of descending ...
     rig = Rig(low_loss_timeout_s=0.1, safe_height_m=1.5, use_speed_prior=False)
     assert _to_blind(rig).velocity.vz_mps == pytest.approx(-1.0)
-    rig.v[:2] = 1.5, 0.0
-    _, v, _ = rig.tick()
+    v = _slide(rig, 1.5)
     assert rig.state is MissionState.BLIND_FINAL and v.vz_mps == 0.0
     # ... descends again once the relative velocity is matched ...
-    rig.v[:2] = 0.0
-    _, v, _ = rig.tick()
+    v = _slide(rig, 0.0)
     assert rig.state is MissionState.BLIND_FINAL and v.vz_mps == pytest.approx(-1.0)
     # ... and climbs away if the deck centre drifts out of reach.
-    rig.v[:2] = 1.5, 0.0
+    _slide(rig, 1.5)
     rig.tick(n=int(0.6 / DT))
     assert MissionState.ABORT in [st for st, _ in rig.history[-int(0.6 / DT):]]
     assert rig.history[-1][1].velocity.vz_mps > 0.0
@@ -354,12 +372,14 @@ def test_blind_final_holds_height_until_the_relative_velocity_is_matched() -> No
 def test_touchdown_aborts_when_the_feet_would_miss_the_deck() -> None:
     rig = Rig()
     rig.to_servo()
+    _slide(rig, rig.mc.estimator.velocity_w_mps, ticks=10, deck_rel=np.array([0.5, 0.0, -3.5]))
     rig.p[2] = 1.5 + 0.6
     rig.v[:2] = rig.mc.estimator.velocity_w_mps
     rig.tick(deck_rel=np.array([0.0, 0.0, -0.6]), ranges=np.array([0.5, 0.6, 0.6]), n=2)
     assert rig.state is MissionState.TOUCHDOWN
-    rig.v[:2] = rig.mc.estimator.velocity_w_mps + np.array([0.0, 1.5])  # sliding sideways
-    rig.tick(ranges=np.array([0.5, 0.6, 0.6]), n=2)
+    # sliding sideways at 1.5 m/s: 0.56 m predicted at contact, beyond 0.45 m
+    _slide(rig, rig.mc.estimator.velocity_w_mps + np.array([0.0, 1.5]), ticks=4,
+           ranges=np.array([0.5, 0.6, 0.6]))
     assert rig.state is MissionState.ABORT
     _, v, _ = rig.tick(ranges=np.array([0.5, 0.6, 0.6]))
     assert v.vz_mps == pytest.approx(rig.cfg.abort_climb_mps) and not v.motors_off
@@ -401,7 +421,7 @@ def test_blind_final_aborts_when_the_predicted_deck_runs_away() -> None:
     rig.tracker.next = None
     rig.tick(n=5)
     assert rig.state is MissionState.BLIND_FINAL
-    rig.v[:2] = 2.0, 0.0
+    _slide(rig, 2.0)
     for _ in range(60):
         rig.tick()
         if rig.state is not MissionState.BLIND_FINAL:
@@ -593,6 +613,7 @@ def test_laser_spikes_high_above_the_deck_do_not_start_touchdown() -> None:
 def test_a_laser_stuck_at_contact_range_is_no_contact_while_descending() -> None:
     rig = Rig()
     rig.to_servo()
+    _slide(rig, rig.mc.estimator.velocity_w_mps, ticks=10, deck_rel=np.array([0.5, 0.0, -3.5]))
     rig.p[2] = 1.5 + 0.6
     rig.v[:2] = rig.mc.estimator.velocity_w_mps
     rig.tick(deck_rel=np.array([0.0, 0.0, -0.6]), ranges=np.array([0.5, 0.6, 0.6]), n=2)
