@@ -140,10 +140,10 @@ def test_shift_velocity_moves_only_the_velocity() -> None:
     v = est.velocity_w_mps
     p = est.position_w_m(0.95)
     assert est.shift_velocity(np.array([-0.9, 0.1]))
-    np.testing.assert_allclose(est.velocity_w_mps, v + [-0.9, 0.1])
+    np.testing.assert_allclose(est.velocity_w_mps, v + np.array([-0.9, 0.1]))
     np.testing.assert_allclose(est.position_w_m(0.95), p)
     assert not est.shift_velocity(np.array([np.inf, 0.0]))
-    np.testing.assert_allclose(est.velocity_w_mps, v + [-0.9, 0.1])
+    np.testing.assert_allclose(est.velocity_w_mps, v + np.array([-0.9, 0.1]))
 
 
 def test_a_compass_step_beyond_the_yaw_rate_limit() -> None:
