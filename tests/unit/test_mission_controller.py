@@ -16,6 +16,7 @@ from deckland.messages import (
     GimbalAngles,
     Observation,
     Odometry,
+    VelocityCommand,
 )
 from deckland.mission.config import MissionConfig, SwitchMode
 from deckland.mission.controller import MissionController, MissionPilot, MissionState
@@ -331,21 +332,38 @@ def test_loss_low_goes_blind_then_lidar_touchdown_then_landed() -> None:
     assert v.as_array().tolist() == [0.0] * 4
 
 
+def _slide(rig: Rig, v_xy_mps: object, ticks: int = 4, **tick: object) -> VelocityCommand:
+    """Ramp the UAV's horizontal velocity to ``v_xy_mps`` over ``ticks`` ticks; the last command.
+
+    Spread over ticks (at most 0.5 m/s a tick): a larger change within one odometry interval is
+    no vehicle's acceleration, and the belief reads it as a step of the odometry's velocity
+    bias. ``tick`` is passed to every :meth:`Rig.tick` (a scalar ``v_xy_mps`` is along x).
+    """
+    target = np.asarray(v_xy_mps, dtype=float).reshape(-1)
+    if target.shape == (1,):
+        target = np.array([target[0], 0.0])
+    v0 = rig.v[:2].copy()
+    v = None
+    for k in range(1, ticks + 1):
+        rig.v[:2] = v0 + (target - v0) * k / ticks
+        _, v, _ = rig.tick(**tick)  # type: ignore[arg-type]
+    assert v is not None
+    return v
+
+
 def test_blind_final_holds_height_until_the_relative_velocity_is_matched() -> None:
     # Deck and UAV still (no speed prior), then the UAV slides at 1.5 m/s: the deck centre
     # predicted at touchdown is over a metre away, so the blind final corrects at constant
     # height instead of descending ...
     rig = Rig(low_loss_timeout_s=0.1, safe_height_m=1.5, use_speed_prior=False)
     assert _to_blind(rig).velocity.vz_mps == pytest.approx(-1.0)
-    rig.v[:2] = 1.5, 0.0
-    _, v, _ = rig.tick()
+    v = _slide(rig, 1.5)
     assert rig.state is MissionState.BLIND_FINAL and v.vz_mps == 0.0
     # ... descends again once the relative velocity is matched ...
-    rig.v[:2] = 0.0
-    _, v, _ = rig.tick()
+    v = _slide(rig, 0.0)
     assert rig.state is MissionState.BLIND_FINAL and v.vz_mps == pytest.approx(-1.0)
     # ... and climbs away if the deck centre drifts out of reach.
-    rig.v[:2] = 1.5, 0.0
+    _slide(rig, 1.5)
     rig.tick(n=int(0.6 / DT))
     assert MissionState.ABORT in [st for st, _ in rig.history[-int(0.6 / DT):]]
     assert rig.history[-1][1].velocity.vz_mps > 0.0
@@ -354,12 +372,14 @@ def test_blind_final_holds_height_until_the_relative_velocity_is_matched() -> No
 def test_touchdown_aborts_when_the_feet_would_miss_the_deck() -> None:
     rig = Rig()
     rig.to_servo()
+    _slide(rig, rig.mc.estimator.velocity_w_mps, ticks=10, deck_rel=np.array([0.5, 0.0, -3.5]))
     rig.p[2] = 1.5 + 0.6
     rig.v[:2] = rig.mc.estimator.velocity_w_mps
     rig.tick(deck_rel=np.array([0.0, 0.0, -0.6]), ranges=np.array([0.5, 0.6, 0.6]), n=2)
     assert rig.state is MissionState.TOUCHDOWN
-    rig.v[:2] = rig.mc.estimator.velocity_w_mps + np.array([0.0, 1.5])  # sliding sideways
-    rig.tick(ranges=np.array([0.5, 0.6, 0.6]), n=2)
+    # sliding sideways at 1.5 m/s: 0.56 m predicted at contact, beyond 0.45 m
+    _slide(rig, rig.mc.estimator.velocity_w_mps + np.array([0.0, 1.5]), ticks=4,
+           ranges=np.array([0.5, 0.6, 0.6]))
     assert rig.state is MissionState.ABORT
     _, v, _ = rig.tick(ranges=np.array([0.5, 0.6, 0.6]))
     assert v.vz_mps == pytest.approx(rig.cfg.abort_climb_mps) and not v.motors_off
@@ -401,7 +421,7 @@ def test_blind_final_aborts_when_the_predicted_deck_runs_away() -> None:
     rig.tracker.next = None
     rig.tick(n=5)
     assert rig.state is MissionState.BLIND_FINAL
-    rig.v[:2] = 2.0, 0.0
+    _slide(rig, 2.0)
     for _ in range(60):
         rig.tick()
         if rig.state is not MissionState.BLIND_FINAL:
@@ -593,6 +613,7 @@ def test_laser_spikes_high_above_the_deck_do_not_start_touchdown() -> None:
 def test_a_laser_stuck_at_contact_range_is_no_contact_while_descending() -> None:
     rig = Rig()
     rig.to_servo()
+    _slide(rig, rig.mc.estimator.velocity_w_mps, ticks=10, deck_rel=np.array([0.5, 0.0, -3.5]))
     rig.p[2] = 1.5 + 0.6
     rig.v[:2] = rig.mc.estimator.velocity_w_mps
     rig.tick(deck_rel=np.array([0.0, 0.0, -0.6]), ranges=np.array([0.5, 0.6, 0.6]), n=2)
@@ -665,3 +686,70 @@ def test_gimbal_turns_to_the_predicted_deck_when_lost_before_the_abort() -> None
             assert lost[-1] == pytest.approx(expected, abs=math.radians(3.0))
         else:  # reacquiring only after the abort: the row is held until then
             assert lost[-1] == g_track.pitch_rad
+
+
+def test_low_over_the_deck_a_detection_off_the_track_is_another_object() -> None:
+    # Issue 12 (distractor_deck): below the safe height, a deck-like circle 0.9 m beside the
+    # tracked deck (far outside the track's innovation gate) is neither servoed on nor fused;
+    # the tracked deck is accepted again right after. High above the deck the same detection is
+    # left to the estimator (not rejected by the belief).
+    rig = Rig()
+    rig.to_servo()
+    rig.p = np.array([rig.p[0], rig.p[1], 2.5])  # 1.0 m above the deck plane (z 1.5 m)
+    deck = np.array([0.2, 0.0, -1.0])
+    rig.tick(deck_rel=deck, n=10)
+    assert rig.mc.belief.estimator.n_updates >= 5
+    n = rig.mc.belief.estimator.n_updates
+    rig.tick(deck_rel=deck + np.array([0.0, 0.9, 0.0]))
+    assert rig.mc.telemetry is not None and not rig.mc.telemetry.detected
+    assert rig.mc.belief.inconsistent_detections == 1
+    assert rig.mc.belief.estimator.n_updates == n
+    rig.tick(deck_rel=deck)
+    assert rig.mc.telemetry.detected
+    assert rig.mc.belief.estimator.n_updates == n + 1
+
+
+def test_an_odometry_velocity_bias_step_moves_the_deck_velocity_with_it() -> None:
+    # Issue 12 (odom_velocity_bias): the deck is tracked in the frame of the integrated
+    # odometry velocity; when that velocity's bias steps by 0.9 m/s (no vehicle accelerates by
+    # 27 m/s^2), the deck's estimated velocity steps with it, so the relative velocity the
+    # blind final predicts with is unchanged.
+    rig = Rig()
+    rig.to_servo()
+    rig.tick(deck_rel=np.array([0.5, 0.0, -3.5]), n=10)
+    b0 = rig.mc.belief.estimate()
+    assert b0.deck_relative_velocity_w_mps is not None
+    rig.v = rig.v + np.array([0.9, 0.0, 0.0])  # the reported velocity only (a bias step)
+    rig.tick(frame=False)
+    b1 = rig.mc.belief.estimate()
+    assert b1.deck_relative_velocity_w_mps is not None
+    np.testing.assert_allclose(b1.deck_velocity_w_mps - b0.deck_velocity_w_mps, [0.9, 0.0],
+                               atol=1e-9)
+    np.testing.assert_allclose(b1.deck_relative_velocity_w_mps,
+                               b0.deck_relative_velocity_w_mps, atol=1e-9)
+
+
+def test_no_deck_fusion_while_the_odometry_is_stale() -> None:
+    # Issue 12 (odom_dropout): detections arriving while the odometry has stopped (its last
+    # message repeated) are not fused into the deck track (the UAV's pose at their exposure
+    # is unknown); after the gap the first detection re-anchors the deck's position.
+    rig = Rig()
+    rig.to_servo()
+    deck = np.array([0.5, 0.0, -3.5])
+    rig.tick(deck_rel=deck, n=10)
+    n = rig.mc.belief.estimator.n_updates
+    stale = Odometry(rig.t - 0.5 * DT, rig.p.copy(), rig.v.copy(), 0.0, 0.0, rig.yaw)
+    for _ in range(6):  # 0.2 s of frames with the same old odometry message
+        rig.tracker.next = deck_detection(rig.p, rig.yaw, rig.pitch, rig.p + deck, rig.t)
+        fr = CameraFrame(np.full((2, 2), (rig.frames + 1) % 251, np.uint8), rig.t,
+                         GimbalAngles(0.0, rig.pitch, 0.0))
+        rig.frames += 1
+        rig.mc.update(Observation(rig.t, stale, rig.ranges.copy(), rig.t, fr,
+                                  GimbalAngles(0.0, rig.pitch, 0.0)))
+        rig.t += DT
+    # frames 0.5, 1.5, 2.5 DT after the odometry are fused (at most 0.1 s), the 3 later not
+    assert rig.mc.belief.estimator.n_updates == n + 3
+    rig.tick(deck_rel=deck)  # odometry back after a 0.22 s gap: re-anchored, not an update
+    assert rig.mc.belief.estimator.n_updates == n + 3
+    rig.tick(deck_rel=deck)
+    assert rig.mc.belief.estimator.n_updates == n + 4

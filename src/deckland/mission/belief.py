@@ -50,7 +50,7 @@ from deckland.control.deck_geometry import (
     camera_pose_world,
     rotate_ellipse,
 )
-from deckland.control.estimator import DeckVelocityEstimator
+from deckland.control.estimator import INNOVATION_GATE_D2, DeckVelocityEstimator
 from deckland.control.guidance import ServoFeatures
 from deckland.control.heading import HeadingBiasConfig, HeadingBiasEstimator
 from deckland.control.intercept import curve_feed_forward_w
@@ -87,8 +87,30 @@ _MAX_RESULT_WAIT_S = 0.5
 #: Yaw change between two odometry stamps beyond the yaw-rate bound that is a step, radians.
 _YAW_JUMP_MARGIN_RAD = 0.05
 
+#: Memory of the yaw-rate bound of :func:`yaw_rate_bound_radps` (the vehicle's yaw response is
+#: about 0.15 s), s; and the yaw rate allowed beyond it (disturbances, the response's overshoot),
+#: rad/s.
+_YAW_BOUND_TAU_S = 0.5
+_YAW_RATE_SLACK_RADPS = 0.5
+
 #: Longest odometry gap bridged by dead reckoning, s (longer: re-anchored to the odometry).
 _MAX_DEAD_RECKONING_GAP_S = 3.0
+
+#: An odometry gap longer than this leaves the landing frame's position uncertain (the UAV's
+#: acceleration through the gap is unknown): the deck's track re-anchors its position on the
+#: next detection (its velocity is kept), s.
+_DECK_REANCHOR_GAP_S = 0.15
+
+#: A detection exposed more than this after the newest odometry stamp is not fused into the
+#: deck's track: the UAV's pose at its exposure would be extrapolated from stale odometry, s.
+_MAX_FUSE_ODOMETRY_AGE_S = 0.1
+
+#: Odometry velocity change beyond the physical acceleration bound that counts as a bias step
+#: (about 5 sigma of the difference of two velocity estimates), m/s.
+_VELOCITY_STEP_MARGIN_MPS = 0.3
+
+#: Detections a deck track needs before a contradicting one is rejected as another object.
+_MIN_TRACK_UPDATES = 5
 
 #: Odometry beyond these magnitudes is treated as corrupted (missing).
 _MAX_POSITION_M = 1e6
@@ -131,6 +153,63 @@ def valid_odometry(odom: Odometry | None, t_s: float, timeout_s: float) -> Odome
     if not math.isfinite(ot) or (math.isfinite(t_s) and t_s - ot > timeout_s):
         return None
     return odom
+
+
+def yaw_rate_bound_radps(
+    bound_radps: float, commanded_radps: float, dt_s: float, max_yaw_rate_radps: float
+) -> float:
+    """Bound on the vehicle's |yaw rate| after one more yaw-rate command, rad/s.
+
+    The yaw rate follows the command through a first-order lag, so it never exceeds the largest
+    recent |command|; the bound forgets older commands with the time constant
+    :data:`_YAW_BOUND_TAU_S` (longer than the vehicle's yaw response). A non-finite command or
+    time step gives the vehicle's limit ``max_yaw_rate_radps`` (nothing is known).
+    """
+    if not (math.isfinite(commanded_radps) and math.isfinite(dt_s) and math.isfinite(bound_radps)):
+        return max_yaw_rate_radps
+    decayed = bound_radps * math.exp(-max(dt_s, 0.0) / _YAW_BOUND_TAU_S)
+    return min(max(abs(commanded_radps), decayed), max_yaw_rate_radps)
+
+
+def yaw_jump_is_step(jump_rad: float, dt_s: float, max_yaw_rate_radps: float) -> bool:
+    """Whether a yaw change between two odometry stamps is a step, not a turn.
+
+    The vehicle turns at most ``max_yaw_rate_radps`` (its limit): over ``dt_s`` its yaw changes
+    by at most that times ``dt_s``, plus :data:`_YAW_JUMP_MARGIN_RAD` for the estimate's noise;
+    a larger change is a step of the compass (or of the flight controller's heading).
+    """
+    if not (math.isfinite(jump_rad) and math.isfinite(dt_s) and dt_s > 0.0):
+        return False
+    return abs(jump_rad) > max_yaw_rate_radps * dt_s + _YAW_JUMP_MARGIN_RAD
+
+
+def odometry_velocity_step_w(
+    v_prev_w_mps: FloatArray, v_w_mps: FloatArray, dt_s: float, max_accel_mps2: float
+) -> FloatArray:
+    """(2,) the horizontal odometry velocity change no physical acceleration explains, m/s.
+
+    Between two odometry stamps ``dt_s`` apart the vehicle's velocity changes by at most
+    ``max_accel_mps2 * dt_s`` (plus :data:`_VELOCITY_STEP_MARGIN_MPS` for the estimate's
+    noise); a larger change is a step of the estimate's velocity bias (a fault, or its end),
+    returned whole. Zeros otherwise (and for a non-positive or non-finite ``dt_s``).
+    """
+    dv = np.asarray(v_w_mps, dtype=np.float64)[:2] - np.asarray(v_prev_w_mps, dtype=np.float64)[:2]
+    if not (math.isfinite(dt_s) and dt_s > 0.0) or not np.all(np.isfinite(dv)):
+        return np.zeros(2)
+    if float(np.hypot(*dv)) > max_accel_mps2 * dt_s + _VELOCITY_STEP_MARGIN_MPS:
+        return dv
+    return np.zeros(2)
+
+
+def fusable_detection(det_t_s: float, odom_t_s: float) -> bool:
+    """Whether a detection exposed at ``det_t_s`` may be fused with odometry of ``odom_t_s``.
+
+    The UAV's pose at the exposure comes from the odometry; a detection exposed more than
+    :data:`_MAX_FUSE_ODOMETRY_AGE_S` after the newest odometry stamp (an odometry dropout)
+    would be placed with a pose extrapolated from stale odometry. Non-finite stamps: False.
+    """
+    age = det_t_s - odom_t_s
+    return math.isfinite(age) and age <= _MAX_FUSE_ODOMETRY_AGE_S
 
 
 def finite_t(t: object) -> float:
@@ -347,6 +426,7 @@ class MissionBelief:
         self._h_R_virtual = body_R_camera(
             0.0, config.landing_gimbal_pitch_rad + config.gimbal_mount_pitch_offset_rad, 0.0
         )
+        self._max_accel_mps2 = 9.81 * math.tan(config.max_tilt_rad)
         self._lag_horizon_s = max(
             config.velocity_response_tau_s - config.guidance_response_tau_s, 0.0
         )
@@ -379,6 +459,10 @@ class MissionBelief:
         self._last_yaw_rad = self.config.road_direction_rad
         self._lidar_t_s: float | None = None
         self._yaw_ref: tuple[float, float] | None = None
+        self._v_ref: tuple[float, FloatArray] | None = None
+        # nothing commanded yet: the vehicle may turn as fast as it can
+        self._yaw_rate_bound = self.config.max_yaw_rate_radps
+        self._yaw_bound_clock_s = 0.0
         self.yaw_step_rad = 0.0
         self._last_cmd_h: FloatArray = np.zeros(4)
         self._landing_streak = 0
@@ -389,6 +473,7 @@ class MissionBelief:
         self._p_local: FloatArray | None = None
         self._v_local: FloatArray = np.zeros(3)
         self._t_local = -math.inf
+        self._deck_reanchor = False
         self._ranges: FloatArray = np.full(3, np.nan)
         self._laser_t_s = math.nan
         self._down_m = math.nan
@@ -403,6 +488,7 @@ class MissionBelief:
         self._last_frame_t_s = -math.inf
         self._last_fingerprint: bytes | None = None
         self.frozen_frames = 0
+        self.inconsistent_detections = 0
 
     # --- read-outs --------------------------------------------------------------------------
 
@@ -454,6 +540,7 @@ class MissionBelief:
                     self._last_cmd_h[:2], odom.velocity_w_mps, float(odom.yaw_rad), dt_s
                 )
             self._last_yaw_rad = self._yaw(odom)
+            self._absorb_velocity_steps(odom)
             p_local = self._dead_reckon(odom, anchor=over_road)
             self.latency.record_odometry(
                 float(odom.t_s), p_local, odom.velocity_w_mps, self._last_yaw_rad
@@ -548,9 +635,15 @@ class MissionBelief:
     def record_command(self, command_h: FloatArray) -> None:
         """The (limited) command sent this tick, ``[vx, vy, vz, yaw_rate]`` in H.
 
-        It is the input of the compass-bias estimate and of the lagged relative position.
+        It is the input of the compass-bias estimate, of the lagged relative position and of
+        the bound on the vehicle's yaw rate (:func:`yaw_rate_bound_radps`).
         """
         self._last_cmd_h = np.asarray(command_h, dtype=np.float64)
+        dt = self._clock_s - self._yaw_bound_clock_s
+        self._yaw_rate_bound = yaw_rate_bound_radps(
+            self._yaw_rate_bound, float(self._last_cmd_h[3]), dt, self.config.max_yaw_rate_radps
+        )
+        self._yaw_bound_clock_s = self._clock_s
 
     # --- requests of the mode logic ---------------------------------------------------------
 
@@ -614,6 +707,8 @@ class MissionBelief:
             self._p_local = p.copy()
         elif t > self._t_local:
             dt = t - self._t_local
+            if dt > _DECK_REANCHOR_GAP_S:
+                self._deck_reanchor = True
             xy = self._p_local[:2] + 0.5 * (self._v_local[:2] + v[:2]) * dt
             self._p_local = np.array([xy[0], xy[1], p[2]])
         else:
@@ -622,12 +717,33 @@ class MissionBelief:
         self._v_local, self._t_local = v, t
         return self._p_local
 
+    def _absorb_velocity_steps(self, odom: Odometry) -> None:
+        """Carry a step of the odometry's velocity bias into the deck's track.
+
+        The deck is tracked in the landing frame, which moves at the odometry's velocity: a
+        bias step of the odometry velocity (:func:`odometry_velocity_step_w`) changes the deck's
+        velocity in that frame by the same step (else the feed-forward and the blind final's
+        prediction carry the old bias).
+        """
+        t = float(odom.t_s)
+        v = np.asarray(odom.velocity_w_mps, dtype=np.float64)
+        prev = self._v_ref
+        if prev is not None and t > prev[0]:
+            step = odometry_velocity_step_w(prev[1], v, t - prev[0], self._max_accel_mps2)
+            if np.any(step != 0.0) and self.estimator.n_updates > 0:
+                _LOG.warning("odometry velocity step of %.2f m/s absorbed", float(np.hypot(*step)))
+                self.estimator.shift_velocity(step)
+        if prev is None or t > prev[0]:
+            self._v_ref = (t, v.copy())
+
     def _absorb_yaw_steps(self, odom: Odometry, during_attempt: bool) -> Odometry:
         """Odometry with physically impossible yaw jumps (a compass step) taken out.
 
-        Between two odometry stamps the yaw can turn by at most about twice the commanded
-        yaw-rate limit (plus ``_YAW_JUMP_MARGIN_RAD``); a larger jump is a step of the compass
-        (or of the flight controller's heading), not a turn, and is kept in
+        Between two odometry stamps the yaw can turn by at most the yaw rate the vehicle can have
+        (:func:`yaw_rate_bound_radps` of the recent commands, plus ``_YAW_RATE_SLACK_RADPS``, at
+        most its limit) times their interval (plus ``_YAW_JUMP_MARGIN_RAD``,
+        :func:`yaw_jump_is_step`); a larger jump is a
+        step of the compass (or of the flight controller's heading), not a turn, and is kept in
         :attr:`yaw_step_rad` and subtracted from every later yaw, so the heading the commands
         are rotated by stays continuous (the heading-bias estimate then learns what remains).
         Only during a landing attempt: over the road (hovering, waiting) a heading jump (an
@@ -641,8 +757,9 @@ class MissionBelief:
             t0, y0 = self._yaw_ref
             if t > t0:
                 jump = wrap_angle(y - y0)
-                allowed = 2.0 * self.config.max_yaw_rate_radps * (t - t0) + _YAW_JUMP_MARGIN_RAD
-                if abs(jump) > allowed:
+                rate = min(self._yaw_rate_bound + _YAW_RATE_SLACK_RADPS,
+                           self.config.max_yaw_rate_radps)
+                if yaw_jump_is_step(jump, t - t0, rate):
                     self.yaw_step_rad = wrap_angle(self.yaw_step_rad + jump)
                     _LOG.warning("compass step of %.1f deg absorbed", math.degrees(jump))
         if self._yaw_ref is None or t > self._yaw_ref[0]:
@@ -749,6 +866,15 @@ class MissionBelief:
         if not np.all(np.isfinite(s)):
             self._det_streak = 0
             return
+        deck_w = None
+        if odom is not None and tracking_deck:
+            deck_w = self._measure_deck_w(det, gimbal, odom)
+            if deck_w is not None and self._inconsistent(deck_w, float(det.t_s)):
+                # low over the deck, a detection far from the deck's track is another object
+                # (a deck-like marking, a reflection): neither servoed on nor fused
+                self.inconsistent_detections += 1
+                self._det_streak = 0
+                return
         self._det_streak += 1
         self._result_detected = True
         self._last_detection = det
@@ -760,8 +886,24 @@ class MissionBelief:
         self._detection = det
         self._detection_s = s
         self._detection_gimbal = gimbal
-        if odom is not None and tracking_deck:
-            self._update_estimator(det, gimbal, odom)
+        if deck_w is not None:
+            self._fuse_deck(deck_w, float(det.t_s))
+
+    def _inconsistent(self, deck_w: FloatArray, det_t_s: float) -> bool:
+        """Whether a measured deck position contradicts an established track while low.
+
+        Below ``safe_height_m`` over the deck, with a track of at least
+        :data:`_MIN_TRACK_UPDATES` detections (and no re-anchoring pending), a measurement
+        outside the estimator's innovation gate is not the deck being tracked. Higher up it is
+        left to the estimator (which restarts its track after repeated outliers).
+        """
+        h = self._h_deck
+        if not (math.isfinite(h) and h < self.config.safe_height_m):
+            return False
+        if self._deck_reanchor or self.estimator.n_updates < _MIN_TRACK_UPDATES:
+            return False
+        d2 = self.estimator.innovation_d2(deck_w[:2], det_t_s)
+        return math.isfinite(d2) and d2 > INNOVATION_GATE_D2
 
     def _servo_features(
         self, det: DeckDetection, s: FloatArray, gimbal: GimbalAngles
@@ -789,11 +931,18 @@ class MissionBelief:
                 pass
         return s, h_R_c
 
-    def _update_estimator(self, det: DeckDetection, gimbal: GimbalAngles, odom: Odometry) -> None:
-        """Feed the deck's position measured in this detection to the velocity estimator."""
+    def _measure_deck_w(
+        self, det: DeckDetection, gimbal: GimbalAngles, odom: Odometry
+    ) -> FloatArray | None:
+        """The deck's ENU position measured in this detection (None: not measurable).
+
+        None while the odometry is stale (:func:`fusable_detection`): the UAV's pose at the
+        exposure would be extrapolated from an old velocity, and the deck's apparent motion would
+        corrupt its velocity.
+        """
+        if not fusable_detection(float(det.t_s), float(odom.t_s)):
+            return None
         dt = min(max(float(det.t_s) - float(odom.t_s), -0.5), 0.5)
-        if not math.isfinite(dt):
-            return
         p = self._local_position(odom)
         p_exp = p + np.asarray(odom.velocity_w_mps, dtype=np.float64) * dt
         yaw = self._yaw(odom)
@@ -807,10 +956,25 @@ class MissionBelief:
             )
             deck_w = self.measure_deck(det, pose)
         except ValueError:
-            return
-        if deck_w is not None and np.all(np.isfinite(deck_w)):
-            self.estimator.update(deck_w[:2], float(det.t_s))
-            self.path.update(deck_w[:2], float(det.t_s))
+            return None
+        if deck_w is None or not np.all(np.isfinite(deck_w)):
+            return None
+        return np.asarray(deck_w, dtype=np.float64)
+
+    def _fuse_deck(self, deck_w: FloatArray, det_t_s: float) -> None:
+        """Feed a measured deck position to the velocity estimator (and the path fit).
+
+        After a long odometry gap (:data:`_DECK_REANCHOR_GAP_S`) the landing frame has shifted
+        by an unknown amount: the first detection re-anchors the deck's position (its velocity
+        is kept).
+        """
+        if self._deck_reanchor and self.estimator.n_updates > 0:
+            self.estimator.seed(deck_w[:2], det_t_s, self.estimator.config.position_sigma_m)
+            self.path.reset()
+        else:
+            self.estimator.update(deck_w[:2], det_t_s)
+        self._deck_reanchor = False
+        self.path.update(deck_w[:2], det_t_s)
 
     def _plane_deck_position_w(self, det: DeckDetection, pose: CameraPose) -> FloatArray | None:
         return plane_deck_position_w(self.camera, det, pose, self.config.deck_plane_z_w_m)
