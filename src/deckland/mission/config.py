@@ -258,7 +258,7 @@ class MissionConfig:
     blind_descent_mps: float = 1.0
     commit_offset_m: float = 0.3
     commit_grace_s: float = 0.3
-    blind_drift_mps: float = 0.2
+    blind_drift_mps: float = 0.25
     touchdown_max_offset_m: float = 0.45
     touchdown_position_gain_per_s: float = 1.0
     # [touchdown]
