@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
-import math
 import sys
 import time
 from pathlib import Path
@@ -23,20 +22,11 @@ import cv2
 import numpy as np
 
 from _reference import reference_canny_ms
-from deckland.messages import GimbalAngles
+from _views import VIEWS, view_pose
 from deckland.sim.config import load_sim_config
-from deckland.sim.render import Renderer, camera_pose_w
+from deckland.sim.render import Renderer
 from deckland.sim.truck import Truck
 from deckland.sim.world import Track
-
-VIEWS = {
-    "hover, no truck": ((40.0, 0.0, 6.0), 0.0, 90.0),
-    "hover, truck below": ((0.0, 0.0, 6.0), 0.0, 90.0),
-    "catch-up, 45 deg": ((-6.0, 0.0, 4.0), 0.0, 45.0),
-    "servo close, 1 m": ((-0.6, 0.0, 2.5), 0.0, 80.0),
-    "servo, 2 m": ((-0.8, 0.0, 3.5), 0.0, 80.0),
-    "low oblique": ((-10.0, -3.0, 3.0), 0.3, 20.0),
-}
 
 
 def main() -> int:
@@ -61,17 +51,12 @@ def main() -> int:
     b_t_c = np.array(cfg.camera.b_t_c_m)
     totals = dict.fromkeys(renderers, 0.0)
     per_view: dict[str, dict[str, float]] = {}
-    for name, (off, dyaw, pitch) in VIEWS.items():
+    for name, view in VIEWS.items():
         acc = dict.fromkeys(renderers, 0.0)
         for i in range(args.frames):
             truck.step(1.0 / 30.0)
             st = truck.state
-            c, s = math.cos(st.heading_rad), math.sin(st.heading_rad)
-            p = st.position_w_m + np.array([c * off[0] - s * off[1], s * off[0] + c * off[1],
-                                            off[2]])
-            yaw = st.heading_rad + dyaw
-            w_R_c, w_t_c = camera_pose_w(p, np.eye(3), yaw,
-                                         GimbalAngles(0.0, math.radians(pitch), 0.0), b_t_c)
+            w_R_c, w_t_c, p, yaw = view_pose(st, view, b_t_c)
             blur = (2.0, 0.5) if i % 4 == 0 else (0.0, 0.0)
             order = list(renderers) if i % 2 else list(reversed(renderers))
             for key in order:

@@ -24,24 +24,16 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from deckland.messages import GimbalAngles
+from _views import VERY_CLOSE_VIEW, view_pose
+from _views import VIEWS as STANDARD_VIEWS
 from deckland.sim.config import load_sim_config
-from deckland.sim.render import Renderer, camera_pose_w
+from deckland.sim.render import Renderer
 from deckland.sim.truck import Truck
 from deckland.sim.world import Track
 from deckland.vision import DeckDetector, DeckTracker
 
 DEFAULT_DIR = Path("/tmp/deckland_render_before")
-#: name: (offset in the truck frame (x fwd, y left, z up) m, yaw offset rad, gimbal pitch deg)
-VIEWS: dict[str, tuple[tuple[float, float, float], float, float]] = {
-    "hover, no truck": ((40.0, 0.0, 6.0), 0.0, 90.0),
-    "hover, truck below": ((0.0, 0.0, 6.0), 0.0, 90.0),
-    "catch-up, 45 deg": ((-6.0, 0.0, 4.0), 0.0, 45.0),
-    "servo close, 1 m": ((-0.6, 0.0, 2.5), 0.0, 80.0),
-    "servo, 2 m": ((-0.8, 0.0, 3.5), 0.0, 80.0),
-    "servo, 0.5 m": ((-0.4, 0.1, 2.0), 0.0, 88.0),
-    "low oblique": ((-10.0, -3.0, 3.0), 0.3, 20.0),
-}
+VIEWS = {**STANDARD_VIEWS, **VERY_CLOSE_VIEW}
 
 
 def render_all(frames_per_view: int) -> dict[str, np.ndarray]:
@@ -52,17 +44,12 @@ def render_all(frames_per_view: int) -> dict[str, np.ndarray]:
     truck = Truck(cfg.truck, Track.from_config(cfg.world), np.random.default_rng(1))
     b_t_c = np.array(cfg.camera.b_t_c_m)
     out = {}
-    for name, (off, dyaw, pitch) in VIEWS.items():
+    for name, view in VIEWS.items():
         imgs = []
         for i in range(frames_per_view):
             truck.step(1.0 / 30.0)
             st = truck.state
-            c, s = math.cos(st.heading_rad), math.sin(st.heading_rad)
-            p = st.position_w_m + np.array([c * off[0] - s * off[1], s * off[0] + c * off[1],
-                                            off[2]])
-            yaw = st.heading_rad + dyaw
-            w_R_c, w_t_c = camera_pose_w(p, np.eye(3), yaw,
-                                         GimbalAngles(0.0, math.radians(pitch), 0.0), b_t_c)
+            w_R_c, w_t_c, p, yaw = view_pose(st, view, b_t_c)
             imgs.append(r.render(w_R_c, w_t_c, st, uav_position_w_m=p, uav_yaw_rad=yaw,
                                  blur_px=(2.0, 0.5) if i % 4 == 0 else (0.0, 0.0)))
         out[name] = np.stack(imgs)

@@ -11,16 +11,15 @@ Run: .venv/bin/python benchmarks/sim_render.py [--frames N]
 from __future__ import annotations
 
 import argparse
-import math
 import time
 
 import cv2
 import numpy as np
 
 from _reference import reference_canny_ms as canny_ms
-from deckland.messages import GimbalAngles
+from _views import VIEWS, view_pose
 from deckland.sim.config import load_sim_config
-from deckland.sim.render import Renderer, camera_pose_w
+from deckland.sim.render import Renderer
 from deckland.sim.truck import Truck
 from deckland.sim.world import Track, build_ground
 
@@ -39,31 +38,16 @@ def main() -> None:
     track = Track.from_config(cfg.world)
     truck = Truck(cfg.truck, track, np.random.default_rng(1))
     b_t_c = np.array(cfg.camera.b_t_c_m)
-    views = {
-        # name: (offset in truck frame (x fwd, y left, z up), yaw offset, gimbal pitch deg)
-        "hover, no truck in view": ((40.0, 0.0, 6.0), 0.0, 90.0),
-        "hover, truck below": ((0.0, 0.0, 6.0), 0.0, 90.0),
-        "catch-up behind, 45 deg": ((-6.0, 0.0, 4.0), 0.0, 45.0),
-        # the camera 1.0 m above the deck (deck top at 1.5 m): the deck fills the frame
-        "servoing close, 80 deg": ((-0.6, 0.0, 2.5), 0.0, 80.0),
-        # 2.0 m above the deck: the deck fills about half the frame
-        "servoing, 2 m above deck": ((-0.8, 0.0, 3.5), 0.0, 80.0),
-        "fixed 45 deg, low, oblique": ((-10.0, -3.0, 3.0), 0.3, 20.0),
-    }
+    views = VIEWS
     total_n, total_t = 0, 0.0
     rates = {}
-    for name, (off, dyaw, pitch) in views.items():
+    for name, view in views.items():
         n = args.frames
         dt_acc = 0.0
         for i in range(n):
             truck.step(1.0 / 30.0)
             st = truck.state
-            c, s = math.cos(st.heading_rad), math.sin(st.heading_rad)
-            p = st.position_w_m + np.array([c * off[0] - s * off[1], s * off[0] + c * off[1],
-                                            off[2]])
-            yaw = st.heading_rad + dyaw
-            w_R_c, w_t_c = camera_pose_w(p, np.eye(3), yaw,
-                                         GimbalAngles(0.0, math.radians(pitch), 0.0), b_t_c)
+            w_R_c, w_t_c, p, yaw = view_pose(st, view, b_t_c)
             t1 = time.thread_time()
             r.render(w_R_c, w_t_c, st, uav_position_w_m=p, uav_yaw_rad=yaw,
                      blur_px=(2.0, 0.5) if i % 4 == 0 else (0.0, 0.0))
@@ -75,8 +59,8 @@ def main() -> None:
     print(f"{'all views':32s} {total_n / total_t:7.1f} frames/s "
           "(1 core, cv2.setNumThreads(1), 640x360, all effects on, blur every 4th frame)")
     canny = canny_ms()
-    close = rates["servoing close, 80 deg"]
-    mid = rates["servoing, 2 m above deck"]
+    close = rates["servo close, 1 m above the deck"]
+    mid = rates["servo, 2 m above the deck"]
     print(f"cv2.Canny reference frame here: {canny:.2f} ms -> reference core: close servo view "
           f"{close * canny:.0f} frames/s (target >= 1500), 2 m above the deck "
           f"{mid * canny:.0f} frames/s, all views "
