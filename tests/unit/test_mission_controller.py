@@ -753,3 +753,26 @@ def test_no_deck_fusion_while_the_odometry_is_stale() -> None:
     assert rig.mc.belief.estimator.n_updates == n + 3
     rig.tick(deck_rel=deck)
     assert rig.mc.belief.estimator.n_updates == n + 4
+
+
+def test_a_diverging_deck_track_aborts_high_up_instead_of_being_chased() -> None:
+    """High over the deck, detections that jump 3 m off the track's prediction (beyond the
+    path fit's 2 m gate) four times in a row mean a diverged track: abort and retry."""
+    rig = Rig()
+    rig.to_servo(deck_rel=(0.5, 0.0, -3.5))
+    deck = rig.p + np.array([0.5, 0.0, -3.5])
+    for _ in range(10):  # a consistent track: the deck drives on, the UAV follows
+        deck = deck + np.array([TRUCK_MPS * DT, 0.0, 0.0])
+        rig.p = rig.p + np.array([TRUCK_MPS * DT, 0.0, 0.0])
+        rig.v = np.array([TRUCK_MPS, 0.0, 0.0])
+        rig.tick(deck_rel=deck - rig.p)
+    assert rig.state is MissionState.SERVO
+    assert not rig.mc.belief.path.diverged
+    states = []
+    for _ in range(6):  # the detector now reports something 3 m to the side
+        deck = deck + np.array([TRUCK_MPS * DT, 0.0, 0.0])
+        rig.p = rig.p + np.array([TRUCK_MPS * DT, 0.0, 0.0])
+        rig.tick(deck_rel=deck - rig.p + np.array([0.0, 3.0, 0.0]))
+        states.append(rig.state)
+    assert states[:3] == [MissionState.SERVO] * 3  # three misses are not yet a divergence
+    assert MissionState.ABORT in states[3:]

@@ -329,6 +329,9 @@ class Belief:
             frame's exposure to the tick, and the gimbal pitch of that frame (what the gimbal
             controller points by, every tick); None without compensation, without a
             detection in the last ``loss_timeout_s``, or if it cannot be propagated.
+        deck_track_diverged: Whether the deck's path fit (:mod:`deckland.mission.path`) has
+            diverged: its recent measurements jump away from its prediction (a distractor, a
+            wrong association, noise); the mission aborts and retries rather than chase it.
     """
 
     t_s: float
@@ -360,6 +363,7 @@ class Belief:
     deck_yaw_rate_radps: float = 0.0
     deck_velocity_ff_w_mps: FloatArray | None = None
     detection_row_now: tuple[float, float] | None = None
+    deck_track_diverged: bool = False
 
     @property
     def position_w_m(self) -> FloatArray | None:
@@ -612,6 +616,7 @@ class MissionBelief:
             deck_yaw_rate_radps=self.path.yaw_rate_radps,
             deck_velocity_ff_w_mps=self._deck_velocity_ff(),
             detection_row_now=self._detection_row_now(since),
+            deck_track_diverged=self.path.diverged,
         )
 
     def _detection_row_now(self, since_detection_s: float) -> tuple[float, float] | None:

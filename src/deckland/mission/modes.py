@@ -20,9 +20,9 @@ States (:class:`MissionState`) and transitions:
   ``low_loss_timeout_s`` -> ``BLIND_FINAL`` if committed (the deck centre predicted at
   touchdown within ``commit_offset_m``; else it holds height, steering toward the predicted
   deck); lost for ``loss_timeout_s``, longer than
-  ``servo_timeout_s`` in SERVO, or the vehicle turning by more than ``turn_abort_rad`` while
-  high -> ``ABORT``. While the deck is briefly lost the UAV keeps the vehicle's velocity at
-  constant height.
+  ``servo_timeout_s`` in SERVO, the vehicle turning by more than ``turn_abort_rad`` while
+  high, or the deck's track diverging while high (also in CATCH_UP) -> ``ABORT``. While the
+  deck is briefly lost the UAV keeps the vehicle's velocity at constant height.
 * ``BLIND_FINAL`` (keep the vehicle's velocity, descend at ``blind_descent_mps``) -> ``TOUCHDOWN``
   at the lidar's landing height; -> ``SERVO`` if the deck is detected again; -> ``ABORT`` after
   ``blind_final_duration_s``, or when the predicted deck centre is still more than
@@ -295,6 +295,9 @@ class ModeLogic:
                     self.enter(MissionState.SERVO, clock)
             elif cfg.intercept_guidance and not intercept_attempt_ok(b, cfg):
                 self.enter(MissionState.ABORT, clock)  # logged: the deck is too fast to land on
+            elif b.deck_track_diverged:
+                _LOG.warning("deck track diverged in catch-up: abort and retry")
+                self.enter(MissionState.ABORT, clock)
             elif (
                 b.detection_streak >= cfg.vision_switch_detections
                 and b.detection is not None
@@ -319,6 +322,9 @@ class ModeLogic:
             elif in_state_s > cfg.servo_timeout_s:
                 self.enter(MissionState.ABORT, clock)
             elif not low and self.vehicle_turning(b):
+                self.enter(MissionState.ABORT, clock)
+            elif not low and b.deck_track_diverged:
+                _LOG.warning("deck track diverged in servo: abort and retry")
                 self.enter(MissionState.ABORT, clock)
         elif st is MissionState.BLIND_FINAL:
             if landing_height:
