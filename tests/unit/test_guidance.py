@@ -34,6 +34,7 @@ class FakeBelief:
     deck_relative_velocity_w_mps: FloatArray | None = None
     height_above_deck_m: float = math.nan
     servo_features: ServoFeatures | None = None
+    lost_s: float = 0.0
 
 
 PARAMS = MissionConfig().guidance_params()

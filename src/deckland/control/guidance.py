@@ -121,6 +121,11 @@ class GuidanceBelief(Protocol):
         """Fresh servo features (None if none, or older than the hold time)."""
         ...
 
+    @property
+    def lost_s(self) -> float:
+        """Time the deck has been lost, s (0 while it is seen; inf if never seen)."""
+        ...
+
 
 @dataclass(frozen=True)
 class GuidanceParams:
@@ -463,7 +468,7 @@ def blind_committed(belief: GuidanceBelief, params: GuidanceParams) -> bool:
         return False
     if params.blind_drift_mps <= 0.0:
         return True
-    lost = float(getattr(belief, "lost_s", 0.0))
+    lost = float(belief.lost_s)
     t_go = blind_contact_time_s(belief.height_above_deck_m, params.lidar_landing_height_m,
                                 params.blind_descent_mps, params.touchdown_descent_mps)
     unseen = (lost if math.isfinite(lost) else 0.0) + (t_go if math.isfinite(t_go) else 0.0)
