@@ -27,6 +27,7 @@ from deckland.sim.world import (
     SegmentKind,
     Track,
     TrackSegment,
+    _draw_lane_edges,
     _draw_polyline,
     _tiled_grain,
     _value_noise,
@@ -147,12 +148,7 @@ def _highway_image(world: WorldConfig) -> np.ndarray:
     img = (img * (1.0 - alpha) + asphalt * alpha).astype(np.uint8)
     del asphalt, alpha, road
     if world.lane_lines:
-        half = 0.5 * world.road_width_m - 0.15
-        for side in (-1.0, 1.0):
-            nx = -np.sin(line[:, 2]) * side * half
-            ny = np.cos(line[:, 2]) * side * half
-            edge = gm.world_to_px(np.column_stack([line[:, 0] + nx, line[:, 1] + ny]))
-            _draw_polyline(img, edge, 205, 0.12 * ppm)
+        _draw_lane_edges(img, gm, line, world.road_width_m, ppm)
         dash_period = track.length_m / max(1, round(track.length_m / _DASH_PERIOD_M))
         n1 = one.shape[0] - 1
         s_vals = np.tile(np.linspace(0.0, track.length_m, n1, endpoint=False), 3)

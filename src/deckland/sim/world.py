@@ -315,6 +315,26 @@ def _add_tiled_grain(rng: np.random.Generator, field_: np.ndarray, sigma: float)
             blk += tile[: blk.shape[0], : blk.shape[1]]
 
 
+def _draw_lane_edges(img: np.ndarray, gm: GroundMap, line: FloatArray, road_width_m: float,
+                     ppm: float, closed: bool = False) -> None:
+    """Paint the road's two edge lines, 0.15 m inside its edges, on the ground image.
+
+    Args:
+        img: Ground image being drawn, uint8, modified in place.
+        gm: Its pixel mapping (only ``world_to_px`` is used).
+        line: (N, 3) road centre line samples ``(x, y, heading)``, ENU metres and radians.
+        road_width_m: Road width, metres.
+        ppm: Ground pixels per metre.
+        closed: Whether the line is a closed loop.
+    """
+    half = 0.5 * road_width_m - 0.15
+    for side in (-1.0, 1.0):
+        nx = -np.sin(line[:, 2]) * side * half
+        ny = np.cos(line[:, 2]) * side * half
+        edge = gm.world_to_px(np.column_stack([line[:, 0] + nx, line[:, 1] + ny]))
+        _draw_polyline(img, edge, 205, 0.12 * ppm, closed=closed)
+
+
 def _draw_polyline(img: np.ndarray, pts_px: FloatArray, value: int, width_px: float,
                    closed: bool = False) -> None:
     sh = 4
@@ -385,12 +405,7 @@ def _base_ground_image(world: WorldConfig) -> np.ndarray:
     asphalt = np.clip(asphalt_f[on_road], 0, 255).astype(np.uint8)
     img[on_road] = (img[on_road] * (1.0 - alpha) + asphalt * alpha).astype(np.uint8)
     if world.lane_lines:
-        half = 0.5 * world.road_width_m - 0.15
-        for side in (-1.0, 1.0):
-            nx = -np.sin(line[:, 2]) * side * half
-            ny = np.cos(line[:, 2]) * side * half
-            edge = gm.world_to_px(np.column_stack([line[:, 0] + nx, line[:, 1] + ny]))
-            _draw_polyline(img, edge, 205, 0.12 * ppm, closed=True)
+        _draw_lane_edges(img, gm, line, world.road_width_m, ppm, closed=True)
         # dashed centre line: 3 m dashes every 6 m
         s_vals = np.linspace(0.0, track.length_m, line.shape[0])
         dash = (s_vals % 6.0) < 3.0
