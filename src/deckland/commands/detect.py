@@ -22,9 +22,9 @@ from typing import TextIO
 import cv2
 import numpy as np
 
-from deckland.eval.detector_eval import detection_record, read_gray_u8
+from deckland.eval.detector_eval import SequenceDetector, detection_record, read_gray_u8
 from deckland.messages import DeckDetection
-from deckland.vision import DeckDetector, DeckTracker
+from deckland.vision import DeckDetector
 
 IMAGE_SUFFIXES = frozenset({".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".pgm", ".ppm"})
 VIDEO_SUFFIXES = frozenset({".mp4", ".avi", ".mov", ".mkv", ".webm", ".mpg", ".mpeg", ".m4v"})
@@ -116,9 +116,7 @@ def draw_detection(gray: np.ndarray, det: DeckDetection | None) -> np.ndarray:
 
 def run(args: argparse.Namespace) -> int:
     """Run the detector over PATH and write JSON lines (and overlays)."""
-    detector = DeckDetector()
-    trackers: dict[str, DeckTracker] = {}
-    counts: dict[str, int] = {}
+    find = SequenceDetector(DeckDetector(), args.track)
     sink: TextIO = sys.stdout
     opened = None
     if args.jsonl is not None:
@@ -128,13 +126,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         for seq, name, gray in iter_frames(args.path):
             t0 = time.perf_counter()
-            if args.track:
-                tracker = trackers.setdefault(seq, DeckTracker(detector))
-                n = counts.get(seq, 0)
-                counts[seq] = n + 1
-                det = tracker.update(gray, n / 30.0)
-            else:
-                det = detector.detect(gray)
+            det = find(seq, gray)
             ms = 1e3 * (time.perf_counter() - t0)
             sink.write(json.dumps(detection_record(seq, name, det, ms)) + "\n")
             if args.overlay is not None:

@@ -377,6 +377,29 @@ def guess_from_detection(detection: DeckDetection | None) -> EllipseGuess | None
     )
 
 
+class SequenceDetector:
+    """The deck in frame after frame: detected in each alone, or tracked within each sequence.
+
+    With ``track`` every sequence gets its own :class:`DeckTracker`, its frames time-stamped
+    ``index / 30`` s in the order they are given (a 30 Hz camera).
+    """
+
+    def __init__(self, detector: DeckDetector, track: bool) -> None:
+        self.detector = detector
+        self.track = track
+        self._trackers: dict[str, DeckTracker] = {}
+        self._counts: dict[str, int] = {}
+
+    def __call__(self, sequence: str, gray: np.ndarray) -> DeckDetection | None:
+        """The detection in the next frame of ``sequence`` (None if no deck)."""
+        if not self.track:
+            return self.detector.detect(gray)
+        tracker = self._trackers.setdefault(sequence, DeckTracker(self.detector))
+        n = self._counts.get(sequence, 0)
+        self._counts[sequence] = n + 1
+        return tracker.update(gray, n / 30.0)
+
+
 def run_on_dataset(
     dataset_dir: Path, detector: DeckDetector | None = None, track: bool = False
 ) -> tuple[dict[str, list[EllipseLabel]], list[dict[str, object]]]:
@@ -573,21 +596,13 @@ def run_on_negatives(
     if not files:
         raise ValueError(f"negatives: no images under {negatives_dir}")
     det = detector if detector is not None else DeckDetector()
-    trackers: dict[str, DeckTracker] = {}
-    counts: dict[str, int] = {}
+    find = SequenceDetector(det, track)
     out: list[NegativeFrameResult] = []
     for f in files:
         rel = f.relative_to(negatives_dir)
         kind = rel.parts[0] if len(rel.parts) > 1 else ""
         gray = read_gray_u8(f, "negatives")
-        if track:
-            folder = rel.parent.as_posix()
-            tracker = trackers.setdefault(folder, DeckTracker(det))
-            n = counts.get(folder, 0)
-            counts[folder] = n + 1
-            found = tracker.update(gray, n / 30.0)
-        else:
-            found = det.detect(gray)
+        found = find(rel.parent.as_posix(), gray)
         out.append(
             NegativeFrameResult(
                 rel.as_posix(),
