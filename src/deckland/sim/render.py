@@ -182,12 +182,26 @@ def _shrink_convex(poly: FloatArray, d: float = _AA_BLOAT_PX) -> list[tuple[floa
 
 def _fixed(polys: list[FloatArray]) -> list[np.ndarray]:
     """Shrink (see :data:`_AA_BLOAT_PX`) and convert to cv2 fixed-point int32 (N, 1, 2)."""
-    fixed = []
+    return [f for f in _fixed_each(polys) if f is not None]
+
+
+def _fixed_each(polys: list[FloatArray] | FloatArray) -> list[np.ndarray | None]:
+    """:func:`_fixed` per polygon: the (N, 1, 2) int32 polygon, or None where it vanishes.
+
+    The rounding is Python's ``round`` of each ``coordinate * 16`` (half to even, as
+    ``np.round``: the same integers).
+    """
+    out: list[np.ndarray | None] = []
     for poly in polys:
         q = _shrink_convex(poly)
-        if q is not None:
-            fixed.append(np.round(np.array(q) * _SCALE).astype(np.int32).reshape(-1, 1, 2))
-    return fixed
+        out.append(None if q is None else np.array(
+            [[(round(x * _SCALE), round(y * _SCALE))] for x, y in q], dtype=np.int32))
+    return out
+
+
+#: Below this many polygons :func:`_fixed_each` (plain Python) is faster than the batched
+#: :func:`_fixed_quads` (whose numpy calls cost about as much as 8 polygons' Python), measured.
+_BATCH_MIN_POLYS = 8
 
 
 @lru_cache(maxsize=16)
@@ -395,6 +409,15 @@ class Renderer:
         self._order_cache: dict[tuple[bytes, int], list[int]] = {}
         self._faces = _box_faces(self.boxes)
         self._face_rows = np.array([f[3] for faces in self._faces for f in faces])  # (6 N, 4)
+        # the faces' fields as arrays (box-major, as self._faces), for the batched selection
+        flat = [f for faces in self._faces for f in faces]
+        self._face_axis = np.array([f[0] for f in flat], dtype=np.intp)
+        self._face_side = np.array([f[1] for f in flat], dtype=bool)
+        self._face_bound = np.array([f[2] for f in flat])
+        self._face_top = np.array([f[4] for f in flat], dtype=bool)
+        self._face_lit_index = [2 * f[0] + int(f[1]) for f in flat]
+        self._face_albedo = [b.albedo for b in self.boxes for _ in range(6)]
+        self._face_box = np.repeat(np.arange(len(self.boxes)), 6)
         self._deck_index = next(i for i, b in enumerate(self.boxes) if b.name == "deck")
         self._shadow_corners_t = np.vstack([b.corners() for b in self.boxes
                                             if b.name in ("chassis", "cab", "deck")])
@@ -412,7 +435,6 @@ class Renderer:
         h, w = self.height_px, self.width_px
         self._albedo = np.empty((h, w), np.uint8)
         self._light = np.empty((h, w), np.uint8)
-        self._out = np.empty((h, w), np.uint8)
         self._mask = np.zeros((h, w), np.uint8)  # the deck's coverage (see _deck_mask)
         self._deck_mask_box: tuple[int, int, int, int] | None = None
         yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
@@ -672,10 +694,9 @@ class Renderer:
             if uav_position_w_m is not None and deck_plane and deck_quad is not None:
                 self._uav_shadow(uav_position_w_m, uav_yaw_rad, self.config.truck.deck.height_m,
                                  c_R_w, t, truck, cover)
-        out = self._out
-        cv2.multiply(alb, light, dst=out, scale=job.gain / 255.0)
+        out = cv2.multiply(alb, light, scale=job.gain / 255.0)  # a new array, returned
         if not effects:
-            return out.copy()
+            return out
         if self.glare_active and truck is not None and deck_quad is not None:
             self._glare(truck, c_R_w, t, out, cover)
         if im.vignetting > 0:
@@ -688,7 +709,7 @@ class Renderer:
             oy, ox = job.noise_offset_px
             cv2.add(out, self._noise_pos[oy:oy + h, ox:ox + w], dst=out)
             cv2.subtract(out, self._noise_neg[oy:oy + h, ox:ox + w], dst=out)
-        return out.copy()
+        return out
 
     def _deck_cover_px(self, truck: TruckState, c_R_w: FloatArray, w_t_c: FloatArray
                        ) -> FloatArray | None:
@@ -1017,6 +1038,9 @@ class Renderer:
                 hidden_corner = _inside_convex(cover, uv, _COVER_MARGIN_PX) & front
                 hidden_box = _bool_list(hidden_corner.reshape(nb, 8).all(axis=1))
                 hidden_box[self._deck_index] = False
+        if all(all_fr):  # every corner in front of the camera: select the faces in one batch
+            return self._draw_faces_batched(truck, c_R_w, w_t_c, order, uv, cam_t, lits,
+                                            out_view, hidden_box, hidden_corner)
         deck_poly: FloatArray | None = None
         cam = cam_t.tolist()
         hidden_face: list[bool] | None = None
@@ -1077,6 +1101,68 @@ class Renderer:
             if fx:
                 cv2.fillPoly(self._albedo, fx, albedo, cv2.LINE_AA, _SHIFT)
                 cv2.fillPoly(self._light, fx, lit, cv2.LINE_AA, _SHIFT)
+        return deck_poly
+
+    def _draw_faces_batched(self, truck: TruckState, c_R_w: FloatArray, w_t_c: FloatArray,
+                            order: list[int], uv: FloatArray, cam_t: FloatArray,
+                            lits: list[tuple[int, int]], out_view: list[bool],
+                            hidden_box: list[bool], hidden_corner: np.ndarray | None
+                            ) -> FloatArray | None:
+        """:meth:`_draw_truck`'s face selection and fills when every corner is in front.
+
+        The same faces in the same order as its per-face loop (boxes in ``order``, each box's
+        faces in :attr:`_faces` order; back faces, boxes outside the view or under the deck,
+        faces under the deck and faces wholly off the image dropped), selected with array
+        operations; the same polygons (rows of ``uv``) and fixed-point vertices, so the same
+        pixels.
+
+        Args:
+            uv: (8 N, 2) every box corner in dst index coordinates.
+            cam_t: (3,) camera centre in the truck frame, metres.
+            lits: Per axis the light of its ``(lo, hi)`` faces.
+            out_view: Per box whether it lies outside the view.
+            hidden_box: Per box whether the deck's top hides it (False for the deck).
+            hidden_corner: (8 N,) corners the deck's top hides, or None (no cover).
+
+        Returns:
+            The deck top's pixel polygon if drawn, else None.
+        """
+        if not order:
+            return None
+        ok = (cam_t[self._face_axis] > self._face_bound) == self._face_side  # front faces
+        box_ok = ~(np.array(out_view) | np.array(hidden_box))
+        ok &= box_ok[self._face_box]
+        if hidden_corner is not None:
+            ok &= ~(hidden_corner[self._face_rows].all(axis=1) & ~self._face_top)
+        idx = (np.array(order, dtype=np.intp)[:, None] * 6 + np.arange(6)).ravel()
+        sel = idx[ok[idx]]
+        if sel.size == 0:
+            return None
+        polys = uv[self._face_rows[sel]]  # (K, 4, 2)
+        lo, hi = polys.min(axis=1), polys.max(axis=1)
+        m = _OFFSCREEN_MARGIN_PX
+        w, h = self.width_px, self.height_px
+        on = ~((hi[:, 0] < -m) | (lo[:, 0] > w + m) | (hi[:, 1] < -m) | (lo[:, 1] > h + m))
+        sel, polys = sel[on], polys[on]
+        top = self._face_top[sel]
+        top_list = _bool_list(top)
+        quads = polys[~top]
+        fixed_iter = iter(_fixed_quads(quads) if len(quads) >= _BATCH_MIN_POLYS
+                          else _fixed_each(quads))
+        flat_lits = [v for pair in lits for v in pair]
+        deck_poly: FloatArray | None = None
+        for k, (f, is_top) in enumerate(zip(sel.tolist(), top_list, strict=True)):
+            lit = flat_lits[self._face_lit_index[f]]
+            if is_top:
+                poly = polys[k]
+                if self._draw_deck_top(truck, c_R_w, w_t_c, poly):
+                    _fill(self._light, [poly], lit)
+                    deck_poly = poly
+                continue
+            fq = next(fixed_iter)
+            if fq is not None:
+                cv2.fillPoly(self._albedo, [fq], self._face_albedo[f], cv2.LINE_AA, _SHIFT)
+                cv2.fillPoly(self._light, [fq], lit, cv2.LINE_AA, _SHIFT)
         return deck_poly
 
     def _draw_deck_top(self, truck: TruckState, c_R_w: FloatArray, w_t_c: FloatArray,
