@@ -9,8 +9,8 @@ bit-identical, the largest and mean absolute grey-level difference on the stored
 whether the outcome is the same. Bit-identical frames give the detector and the mission the same
 input, so the same detections and the same landing. Save with the old code first, e.g.::
 
-    git stash; .venv/bin/python benchmarks/render_landing_exactness.py --save /tmp/land_before
-    git stash pop; .venv/bin/python benchmarks/render_landing_exactness.py --compare /tmp/land_before
+    git stash; .venv/bin/python benchmarks/render_landing_exactness.py --save /tmp/before
+    git stash pop; .venv/bin/python benchmarks/render_landing_exactness.py --compare /tmp/before
 
 Without saved frames it prints how to make them and exits 0 (so ``make bench`` passes).
 """

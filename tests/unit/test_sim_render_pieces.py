@@ -143,3 +143,82 @@ def test_in_place_ground_build_is_the_full_size_formula() -> None:
     want = _ground_formula(world)
     assert got.shape == want.shape and got.shape[1] > 1024
     np.testing.assert_array_equal(got, want)
+
+
+def _loop_instead(self: Renderer, truck, c_R_w, w_t_c, order, uv, cam_t, lits,  # type: ignore[no-untyped-def]
+                  out_view, hidden_box, hidden_corner):
+    nb = len(self.boxes)
+    return self._draw_faces_loop(truck, c_R_w, w_t_c, order, uv, cam_t, lits, [True] * nb,
+                                 [True] * nb, out_view, hidden_box, hidden_corner)
+
+
+def test_batched_face_selection_draws_the_per_face_loops_pixels(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The faces selected in one batch (every corner in front) are the box-by-box loop's: the
+    same frames, bit for bit, from close above the deck to the catch-up view."""
+    batched = _frames(monkeypatch, single=False)
+    monkeypatch.setattr(Renderer, "_draw_faces_batched", _loop_instead)
+    looped = _frames(monkeypatch, single=False)
+    assert len(batched) == len(looped) == 3 * len(VIEWS)
+    for a, b in zip(batched, looped, strict=True):
+        assert np.array_equal(a, b)
+
+
+def test_batched_face_selection_is_used_and_agrees_on_random_poses(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Random camera poses around the truck (all in front of every box or not): the frames of
+    the batched selection equal the loop's, and the batched path is taken for most of them."""
+    cfg = load_sim_config()
+    truck = Truck(cfg.truck, Track.from_config(cfg.world), np.random.default_rng(3))
+    truck.step(0.5)
+    st = truck.state
+    b_t_c = np.array(cfg.camera.b_t_c_m)
+    rng = np.random.default_rng(7)
+    poses = []
+    for _ in range(40):
+        off = rng.uniform([-8.0, -4.0, 1.7], [8.0, 4.0, 7.0])
+        c, s = math.cos(st.heading_rad), math.sin(st.heading_rad)
+        p = st.position_w_m + np.array([c * off[0] - s * off[1], s * off[0] + c * off[1], off[2]])
+        yaw = st.heading_rad + float(rng.uniform(-math.pi, math.pi))
+        poses.append(camera_pose_w(p, np.eye(3), yaw, GimbalAngles(
+            0.0, math.radians(float(rng.uniform(20.0, 90.0))), 0.0), b_t_c))
+    ground = GroundMap(np.full((64, 64), 90, np.uint8), 0.5, -64.0, 64.0, 90)
+    calls = []
+    orig = Renderer._draw_faces_batched
+
+    def counting(self: Renderer, *a: object) -> object:
+        calls.append(1)
+        return orig(self, *a)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(Renderer, "_draw_faces_batched", counting)
+    r = Renderer(cfg, np.random.default_rng(0), ground=ground)
+    batched = [r.render(R, t, st, effects=False) for R, t in poses]
+    monkeypatch.setattr(Renderer, "_draw_faces_batched", _loop_instead)
+    r = Renderer(cfg, np.random.default_rng(0), ground=ground)
+    looped = [r.render(R, t, st, effects=False) for R, t in poses]
+    assert len(calls) >= 20
+    for a, b in zip(batched, looped, strict=True):
+        assert np.array_equal(a, b)
+
+
+def test_python_shrink_equals_the_batched_one_and_numpys_rounding() -> None:
+    """:func:`_fixed_each` (plain Python, for few polygons) gives the fixed-point vertices of
+    :func:`_fixed_quads` and of ``np.round`` of the scalar shrink, None where they vanish."""
+    rng = np.random.default_rng(11)
+    for k in (1, 3, 7, 12):
+        base = np.array([[0.0, 0.0], [40.0, 3.0], [44.0, 30.0], [2.0, 35.0]])
+        quads = np.stack([base * rng.uniform(0.01, 3.0) + rng.normal(0, 2.0, (4, 2))
+                          + rng.uniform(-50, 600, 2) for _ in range(k)])
+        quads[0] = quads[0][::-1]  # the other winding
+        each = render_mod._fixed_each(quads)
+        batch = render_mod._fixed_quads(quads)
+        for q, a, b in zip(quads, each, batch, strict=True):
+            s = render_mod._shrink_convex(q)
+            want = None if s is None else np.round(np.array(s) * 16.0).astype(
+                np.int32).reshape(-1, 1, 2)
+            for got in (a, b):
+                assert (got is None) == (want is None)
+                if want is not None:
+                    assert got is not None and np.array_equal(got, want)
+    flat = np.array([[[0.0, 0.0], [5.0, 0.0], [10.0, 0.0], [3.0, 0.0]]])  # no area: nothing
+    assert render_mod._fixed_each(flat) == [None]

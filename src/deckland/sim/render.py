@@ -1041,6 +1041,20 @@ class Renderer:
         if all(all_fr):  # every corner in front of the camera: select the faces in one batch
             return self._draw_faces_batched(truck, c_R_w, w_t_c, order, uv, cam_t, lits,
                                             out_view, hidden_box, hidden_corner)
+        return self._draw_faces_loop(truck, c_R_w, w_t_c, order, uv, cam_t, lits, all_fr,
+                                     any_fr, out_view, hidden_box, hidden_corner)
+
+    def _draw_faces_loop(self, truck: TruckState, c_R_w: FloatArray, w_t_c: FloatArray,
+                         order: list[int], uv: FloatArray, cam_t: FloatArray,
+                         lits: list[tuple[int, int]], all_fr: list[bool], any_fr: list[bool],
+                         out_view: list[bool], hidden_box: list[bool],
+                         hidden_corner: np.ndarray | None) -> FloatArray | None:
+        """:meth:`_draw_truck`'s faces, box by box: also for boxes cut by the near plane.
+
+        Arguments as :meth:`_draw_faces_batched`, with per box whether all (``all_fr``) and
+        any (``any_fr``) of its corners lie in front of the camera.
+        """
+        w, h = self.width_px, self.height_px
         deck_poly: FloatArray | None = None
         cam = cam_t.tolist()
         hidden_face: list[bool] | None = None
@@ -1085,8 +1099,9 @@ class Renderer:
         quads = [j for j, f in enumerate(faces) if not f[3] and f[0].shape[0] == 4]
         fixed: dict[int, np.ndarray | None] = {}
         if quads:
-            fixed = dict(zip(quads, _fixed_quads(np.stack([faces[j][0] for j in quads])),
-                             strict=True))
+            stacked = np.stack([faces[j][0] for j in quads])
+            fixed = dict(zip(quads, _fixed_quads(stacked) if len(quads) >= _BATCH_MIN_POLYS
+                             else _fixed_each(stacked), strict=True))
         for j, (poly, albedo, lit, deck_top) in enumerate(faces):
             if deck_top:
                 if self._draw_deck_top(truck, c_R_w, w_t_c, poly):
@@ -1117,6 +1132,10 @@ class Renderer:
         pixels.
 
         Args:
+            truck: Truck truth state.
+            c_R_w: (3, 3) world to camera rotation.
+            w_t_c: (3,) camera centre in ENU, metres.
+            order: Far-to-near box order (see :meth:`_paint_order_for`).
             uv: (8 N, 2) every box corner in dst index coordinates.
             cam_t: (3,) camera centre in the truck frame, metres.
             lits: Per axis the light of its ``(lo, hi)`` faces.
