@@ -480,9 +480,9 @@ class Renderer:
                  ) -> FloatArray | None:
         """Clip a world polygon to the near plane; (N, 2) float dst-index coordinates."""
         pc = (points_w - w_t_c) @ c_R_w.T
-        if np.all(pc[:, 2] < _NEAR_M):
+        if (pc[:, 2] < _NEAR_M).all():
             return None
-        if np.any(pc[:, 2] < _NEAR_M):
+        if (pc[:, 2] < _NEAR_M).any():
             pc = _clip_near(pc)
             if pc.shape[0] < 3:
                 return None
@@ -528,7 +528,7 @@ class Renderer:
         pc = c_R_w @ (np.asarray(centre_w, float) - w_t_c)
         if pc[2] < -radius_m:
             return False
-        return bool(np.all(self._frustum_normals @ pc >= -radius_m))
+        return bool((self._frustum_normals @ pc >= -radius_m).all())
 
     # ------------------------------------------------------------------ rendering
     def render_view(
@@ -729,7 +729,7 @@ class Renderer:
         if cam_t[2] <= cfg.deck.height_m + 1e-3:
             return None
         pc = (truck.to_world(self._deck_top_t) - w_t_c) @ c_R_w.T
-        if not bool(np.all(pc[:, 2] >= _NEAR_M)):
+        if not bool((pc[:, 2] >= _NEAR_M).all()):
             return None
         uvw = pc @ self.K.T
         quad: FloatArray = uvw[:, :2] / uvw[:, 2:3] - 0.5
@@ -794,7 +794,7 @@ class Renderer:
         hidden = [False] * (ground.shape[0] // 8)
         g3 = np.column_stack([ground.astype(np.float64), np.zeros(ground.shape[0])])
         pc = (g3 - w_t_c) @ c_R_w.T
-        if bool(np.all(pc[:, 2] >= _NEAR_M)):
+        if bool((pc[:, 2] >= _NEAR_M).all()):
             # every corner's shadow in front of the camera: project them all once; the hull of
             # a box's shadow in the image is the image of its hull on the ground
             uvw = pc @ self.K.T
@@ -802,6 +802,8 @@ class Renderer:
             if cover is not None:  # a box's shadow wholly under the deck's image is not drawn
                 hidden = _bool_list(_inside_convex(cover, uv, _COVER_MARGIN_PX
                                                    ).reshape(-1, 8).all(axis=1))
+                if all(hidden):
+                    return
             uv32 = uv.astype(np.float32)
             np.clip(uv, -1e5, 1e5, out=uv)
             for k, hid in enumerate(hidden):
@@ -870,12 +872,10 @@ class Renderer:
             _fill_union(self._light, fixed, shade)
             return True
         w, h = self.width_px, self.height_px
-        lo = np.floor(np.minimum(uv.min(axis=0), cover.min(axis=0))) - 2
-        hi = np.ceil(np.maximum(uv.max(axis=0), cover.max(axis=0))) + 3
-        lo_sh = np.floor(uv.min(axis=0)) - 2
-        hi_sh = np.ceil(uv.max(axis=0)) + 3
-        x0, y0 = max(0, int(max(lo[0], lo_sh[0]))), max(0, int(max(lo[1], lo_sh[1])))
-        x1, y1 = min(w, int(min(hi[0], hi_sh[0]))), min(h, int(min(hi[1], hi_sh[1])))
+        # the shadow's bounding box in the image: its coverage is zero beyond it
+        (ux0, uy0), (ux1, uy1) = uv.min(axis=0).tolist(), uv.max(axis=0).tolist()
+        x0, y0 = max(0, math.floor(ux0) - 2), max(0, math.floor(uy0) - 2)
+        x1, y1 = min(w, math.ceil(ux1) + 3), min(h, math.ceil(uy1) + 3)
         if x1 <= x0 or y1 <= y0:
             return True  # not in the image
         shift = np.array([x0 << _SHIFT, y0 << _SHIFT], dtype=np.int32)
@@ -913,7 +913,7 @@ class Renderer:
                                   sy * allp[:, 0] + cy * allp[:, 1]]) + uav_p[:2]
             xy -= ((uav_p[2] - plane_z) / s[2]) * s[np.newaxis, :2]
             pc = (np.column_stack([xy, np.full(len(xy), plane_z)]) - w_t_c) @ c_R_w.T
-            if np.all(pc[:, 2] > _NEAR_M):
+            if (pc[:, 2] > _NEAR_M).all():
                 uvw = pc @ self.K.T
                 uv = uvw[:, :2] / uvw[:, 2:3] - 0.5
                 np.clip(uv, -1e5, 1e5, out=uv)
@@ -933,12 +933,12 @@ class Renderer:
             pc = (pts - w_t_c) @ c_R_w.T
             a_xy = np.abs(pt[:, :2])
             inside = np.maximum(a_xy[:, 0], a_xy[:, 1]) < hs - 1e-3
-            if bool(np.all(pc[:, 2] >= _NEAR_M)):
+            if bool((pc[:, 2] >= _NEAR_M).all()):
                 uvw = pc @ self.K.T
                 uv = uvw[:, :2] / uvw[:, 2:3] - 0.5
                 np.clip(uv, -1e5, 1e5, out=uv)
                 if cover is not None and self._uav_shadow_masked(uv, cover, shade,
-                                                                 bool(np.all(inside))):
+                                                                 bool(inside.all())):
                     return
                 # parts wholly on the deck (the clip changes nothing): one projection, batched
                 ins_part = inside.tolist()
@@ -1243,7 +1243,7 @@ class Renderer:
         """
         tex, alb = self.deck_texture, self._albedo
         inner = (H @ self._deck_inner_h).T
-        if (x1 - x0) * (y1 - y0) < _DECK_SPLIT_MIN_PX or not bool(np.all(inner[:, 2] > 0.0)):
+        if (x1 - x0) * (y1 - y0) < _DECK_SPLIT_MIN_PX or not bool((inner[:, 2] > 0.0).all()):
             cv2.warpPerspective(tex, M, (x1 - x0, y1 - y0), dst=alb[y0:y1, x0:x1],
                                 flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_TRANSPARENT)
             return
@@ -1303,7 +1303,7 @@ class Renderer:
         sx0, sy0 = x0 - (int(u) - r), y0 - (int(v) - r)
         if cover is not None:
             box = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=np.float64) - 0.5
-            if bool(np.all(_inside_convex(cover, box, _COVER_MARGIN_PX))):
+            if bool(_inside_convex(cover, box, _COVER_MARGIN_PX).all()):
                 roi = out[y0:y1, x0:x1]  # the spot's square lies on the deck: no mask needed
                 cv2.add(roi, spot[sy0:sy0 + (y1 - y0), sx0:sx0 + (x1 - x0)], dst=roi)
                 return
@@ -1377,14 +1377,14 @@ def _inside_convex(poly: FloatArray, pts: FloatArray, margin: float) -> np.ndarr
     b = poly[_cyclic(poly.shape[0])[0]]
     e = b - a
     ln = np.hypot(e[:, 0], e[:, 1])
-    area2 = float(np.sum(a[:, 0] * b[:, 1] - b[:, 0] * a[:, 1]))
-    if not np.all(ln > 1e-9) or abs(area2) < 1e-9:
+    area2 = float((a[:, 0] * b[:, 1] - b[:, 0] * a[:, 1]).sum())
+    if not (ln > 1e-9).all() or abs(area2) < 1e-9:
         return np.zeros(pts.shape[0], dtype=bool)
     sgn = 1.0 if area2 > 0 else -1.0
     # signed distance of each point to each edge's line, positive inside
     d = sgn * (e[None, :, 0] * (pts[:, None, 1] - a[None, :, 1])
                - e[None, :, 1] * (pts[:, None, 0] - a[None, :, 0])) / ln[None, :]
-    out: np.ndarray = np.all(d >= margin, axis=1)
+    out: np.ndarray = (d >= margin).all(axis=1)
     return out
 
 
