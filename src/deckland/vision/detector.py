@@ -106,6 +106,23 @@ class DetectorParams:
             the deck is cut by the image border), the disk may be mostly under a shadow: at
             least this share of it must still be fully white, and ``min_disk_fraction`` of it
             white or shadowed white (the rest is the cross).
+        glare_min_plain_ring_rays: A glare spot (the sun's reflection on the deck) adds light
+            and saturates: the ring under it is lifted toward the white and fails the plain ray
+            test. When at least this share of the rays (but fewer than ``min_ring_rays``)
+            pass it, the rays are also tested against their own levels
+            (:func:`deckland.vision.pattern._glare_ring_rays`), and ``min_ring_rays`` of them must
+            pass one test or the other.
+        glare_min_contrast: ... on a candidate of at least this global contrast (grey
+            levels: a glare spot lies on a deck in the sun, whose white and black are far
+            apart; the test is not for faint rings).
+        glare_white_drop: On a glare ray the band outside the ring must be within this share
+            of the contrast of the global white (not a shadow).
+        glare_min_dip: ... and the ring this share of the contrast darker than both its sides.
+        glare_lift: A run of rays where the glare saturates the ring too is not held against
+            it when the rays on both sides of the run show the ring lifted by at least this
+            share of the contrast (a glare spot's fall-off) ...
+        glare_max_washed: ... and the runs cover at most this share of the visible rays.
+        glare_confidence: Confidence factor of a candidate accepted through the glare test.
         min_confidence: Detections scoring below this are dropped.
         accept_confidence: A candidate scoring this much ends the search (candidates are
             checked largest first).
@@ -159,6 +176,13 @@ class DetectorParams:
     min_disk_fraction: float = 0.45
     shadow_level: float = 0.25
     shadow_min_white_fraction: float = 0.15
+    glare_min_plain_ring_rays: float = 0.6
+    glare_min_contrast: float = 80.0
+    glare_white_drop: float = 0.25
+    glare_min_dip: float = 0.12
+    glare_lift: float = 0.25
+    glare_max_washed: float = 0.15
+    glare_confidence: float = 1.0
     min_confidence: float = 0.2
     accept_confidence: float = 0.9
     max_candidates: int = 4
@@ -206,6 +230,13 @@ class DetectorParams:
         float_in_range(self.min_disk_fraction, "min_disk_fraction", 0.0, 1.0)
         float_in_range(self.shadow_level, "shadow_level", 0.0, 0.5)
         float_in_range(self.shadow_min_white_fraction, "shadow_min_white_fraction", 0.0, 1.0)
+        float_in_range(self.glare_min_plain_ring_rays, "glare_min_plain_ring_rays", 0.0, 1.0)
+        positive_float(self.glare_min_contrast, "glare_min_contrast")
+        float_in_range(self.glare_white_drop, "glare_white_drop", 0.0, 1.0)
+        float_in_range(self.glare_min_dip, "glare_min_dip", 0.0, 1.0)
+        float_in_range(self.glare_lift, "glare_lift", 0.0, 1.0)
+        float_in_range(self.glare_max_washed, "glare_max_washed", 0.0, 1.0)
+        float_in_range(self.glare_confidence, "glare_confidence", 0.0, 1.0)
         float_in_range(self.min_confidence, "min_confidence", 0.0, 1.0)
         float_in_range(self.accept_confidence, "accept_confidence", 0.0, 1.0)
         positive_int(self.max_candidates, "max_candidates")

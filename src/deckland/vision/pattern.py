@@ -110,6 +110,9 @@ class PatternScore:
         check: The outcome (:class:`PatternCheck`).
         base_confidence: The confidence the base checks alone give (also when the
             verification failed; 0 when a base check failed).
+        ring_score: Share of the visible rays that show the ring on the path that accepted
+            it (plain, occluded, glare-aware or shadowed; 0 when a base check failed).
+        glare: Whether the ring was accepted through the glare-aware ray test.
     """
 
     visible: float
@@ -126,6 +129,8 @@ class PatternScore:
     crossing_dark: float = math.nan
     check: PatternCheck = PatternCheck.NOT_VISIBLE
     base_confidence: float = 0.0
+    ring_score: float = 0.0
+    glare: bool = False
 
     @property
     def contrast(self) -> float:
@@ -292,6 +297,65 @@ def _shifted_cross(gray: GrayImage, rect: RotatedRect, contrast: float) -> float
     return best
 
 
+def _glare_ring_rays(
+    out_ray: NDArray[np.float32],
+    ring_ray: NDArray[np.float32],
+    disk_ray: NDArray[np.float32],
+    vis: NDArray[np.bool_],
+    levels: tuple[float, float],
+    params: DetectorParams,
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """The rays that show the ring, glare-aware, and those a glare spot washed out.
+
+    A ray shows the ring plainly when the band outside is brighter than the ring by half the
+    global contrast. Under a glare spot (light added, the white saturating) the ring is lifted
+    toward the white. A ray still shows it when the band outside is not darkened (no shadow:
+    within ``glare_white_drop`` of the contrast of the global white) and the ring is a dip of
+    at least ``glare_min_dip`` of the contrast below the darker of its two sides, the band
+    outside and the disk's brightest sample on that ray (a ray along a cross arm keeps the
+    white beyond the arm's end). Where the spot saturates the ring too, no test can see it:
+    a run of such rays (outside bright, ring lifted by half the contrast, no dip) is *washed
+    out*, and not held against the ring, when the rays on both sides of the run show the ring
+    lifted but seen, as a glare spot's smooth fall-off makes them (a ring broken open, or
+    covered by a bright object, is dark right up to the gap).
+
+    Args:
+        out_ray: (n_theta,) median of the band just outside the ring per ray, grey levels.
+        ring_ray: (n_theta,) darkest sample of the ring band per ray, grey levels.
+        disk_ray: (n_theta,) brightest disk sample per ray (-1 where out of the image).
+        vis: (n_theta,) rays whose ring and outer band are in the image.
+        levels: Global (white, black) grey levels.
+        params: Detector parameters (``glare_*``).
+
+    Returns:
+        ``(seen, washed)``, (n_theta,) masks, both False on rays not in ``vis``.
+    """
+    white, black = levels
+    contrast = white - black
+    bright_out = out_ray >= white - params.glare_white_drop * contrast
+    plain = (out_ray - ring_ray) > 0.5 * contrast
+    dip = np.minimum(out_ray, disk_ray) - ring_ray >= params.glare_min_dip * contrast
+    seen = vis & (plain | (bright_out & dip))
+    washed = vis & bright_out & ~seen & (ring_ray > black + 0.5 * contrast)
+    if washed.any():
+        lifted = seen & (ring_ray > black + params.glare_lift * contrast)
+        n = washed.shape[0]
+        excused = np.zeros(n, dtype=bool)
+        start = 0
+        while start < n:  # each run of washed rays, circularly (a few rays, rarely run)
+            if not washed[start] or washed[start - 1]:
+                start += 1
+                continue
+            stop = start
+            while washed[(stop + 1) % n] and (stop + 1) % n != start:
+                stop += 1
+            if lifted[start - 1] and lifted[(stop + 1) % n]:
+                excused[np.arange(start, stop + 1) % n] = True
+            start = stop + 1
+        washed = excused
+    return seen, washed
+
+
 def _clip01(x: float) -> float:
     """``float(np.clip(x, 0, 1))`` of a finite number (same value, less overhead)."""
     return float(min(max(float(x), 0.0), 1.0))
@@ -368,6 +432,31 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
         if n_cross_vis < _N_THETA:
             ang = np.where(cross_vis, ang, float(np.mean(ang[cross_vis])))
         cross = float(2.0 * np.abs(np.mean(ang * _HARMONIC4)) / contrast)
+    ring_score = ring_rays
+    glared = False
+    glare_ok: NDArray[np.bool_] | None = None
+    if (
+        params.glare_min_plain_ring_rays <= ring_rays < params.min_ring_rays
+        and contrast >= params.glare_min_contrast
+    ):
+        # A glare spot over part of the ring (the sun's reflection adds light and saturates):
+        # there the ring is lifted toward the white around it but stays a dip below both of
+        # its sides, measured on each ray against that ray's own levels.
+        seen, washed = _glare_ring_rays(
+            out_ray,
+            ring_ray,
+            np.where(disk_in, prof[:, _B_DISK], -1.0).max(axis=1),
+            vis,
+            (white_out, black_ring),
+            params,
+        )
+        n_washed = int(np.count_nonzero(washed))
+        glare_ok = seen[vis]
+        if n_washed <= params.glare_max_washed * n_vis:
+            glare_rays = int(np.count_nonzero(seen)) / (n_vis - n_washed)
+            if glare_rays >= params.min_ring_rays:
+                glared = True
+                ring_score = glare_rays
     # An occluder (a foot, a leg) hides part of the ring: accept fewer ring rays when the
     # cross and its dark centre are plainly there.
     crossed = cross >= params.occluded_min_cross and centre_dark >= 0.5
@@ -375,12 +464,12 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
     hard_ok = (
         (
             ring_rays >= params.min_ring_rays
+            or glared
             or (crossed and ring_rays >= params.occluded_min_ring_rays)
         )
         and white_ok
         and disk_fraction >= params.min_disk_fraction
     )
-    ring_score = ring_rays
     shadowed = False
     if (
         (crossed or visible < 0.95)
@@ -393,6 +482,8 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
         # cross's harmonic is then not measurable, the ring and disk checks still hold).
         lvl = params.shadow_level * contrast
         shadow = ((out_ray - ring_ray) > lvl)[vis] & (ring_ray[vis] < black_ring + lvl)
+        if glare_ok is not None:  # a shadow on one side of the deck, glare on the other
+            shadow |= glare_ok
         shadow_ring_rays = int(np.count_nonzero(shadow)) / n_vis
         shadowed = (
             shadow_ring_rays >= params.min_ring_rays
@@ -400,7 +491,7 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
             and disk_fraction >= params.shadow_min_white_fraction
         )
         if shadowed:
-            ring_score = max(ring_rays, shadow_ring_rays)
+            ring_score = max(ring_score, shadow_ring_rays)
     if not (hard_ok or shadowed):
         failed = PatternCheck.NO_RING if ring_score < params.min_ring_rays else PatternCheck.NO_DISK
         return PatternScore(
@@ -480,6 +571,7 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
         * (0.55 + 0.25 * t_cross + 0.2 * t_centre)
         * (0.7 + 0.3 * visible)  # a deck cut by the border is fitted on an arc only
         * (0.8 if shadowed else 1.0)  # the shadow path's checks are looser
+        * (params.glare_confidence if glared and not shadowed else 1.0)
     )
     conf = 0.0
     if check is PatternCheck.VERIFIED:
@@ -501,4 +593,6 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
         crossing_dark,
         check,
         base_conf,
+        ring_score,
+        glared,
     )
