@@ -16,6 +16,11 @@ the pattern check's outcome on the refined label (why the true ellipse was rejec
 
     .venv/bin/python benchmarks/glare_frames.py record --family outdoor --seeds 4976543969830669432
     .venv/bin/python benchmarks/glare_frames.py eval [--dir /tmp/glare/frames] [--json OUT]
+    .venv/bin/python benchmarks/glare_frames.py negatives NEGATIVES_DIR [--variants 3]
+
+``negatives``: the false-deck count on a ``deckland make-negatives`` folder whose every image
+gets glare spots centred on its dark structures (:func:`add_glare`), so that glare lifts part
+of each look-alike; run it with another checkout's interpreter to compare detectors.
 """
 
 from __future__ import annotations
@@ -191,6 +196,60 @@ def evaluate(folder: Path, pattern: str = "*.npz") -> dict[str, Any]:
     }
 
 
+def add_glare(gray: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """``gray`` with a saturating Gaussian glare spot centred on one of its dark pixels.
+
+    The spot (sigma 8-60 px, peak 120-255 grey levels, added and clipped as the renderer's
+    glare) lands on a dark structure of the frame, where a look-alike ring, wheel or outline
+    is, so that it lifts part of it as sun glare lifts part of the deck's ring.
+    """
+    med = float(np.median(gray))
+    ys, xs = np.nonzero(gray < med - 40.0)
+    if ys.size == 0:
+        ys, xs = np.nonzero(gray <= np.percentile(gray, 5))
+    k = int(rng.integers(ys.size))
+    sig = float(rng.uniform(8.0, 60.0))
+    peak = float(rng.uniform(120.0, 255.0))
+    yy, xx = np.mgrid[0 : gray.shape[0], 0 : gray.shape[1]]
+    spot = peak * np.exp(-0.5 * ((yy - ys[k]) ** 2 + (xx - xs[k]) ** 2) / sig**2)
+    return np.clip(gray.astype(np.float64) + spot, 0, 255).astype(np.uint8)
+
+
+def negatives_with_glare(folder: Path, variants: int, seed: int) -> dict[str, Any]:
+    """False decks on a negatives folder with glare spots added (:func:`add_glare`).
+
+    Every image of ``folder`` (``deckland make-negatives``) gets ``variants`` glare spots
+    (one per copy), drawn from ``seed``; a detection at any confidence is a false deck.
+    """
+    from deckland.eval.detector_eval import NEGATIVE_SUFFIXES, read_gray_u8
+
+    det = DeckDetector()
+    rng = np.random.default_rng(seed)
+    files = sorted(p for p in folder.rglob("*") if p.suffix.lower() in NEGATIVE_SUFFIXES)
+    if not files:
+        raise SystemExit(f"no images under {folder}")
+    per_kind: dict[str, list[int]] = collections.defaultdict(lambda: [0, 0, 0])
+    frames: list[dict[str, Any]] = []
+    for f in files:
+        gray = read_gray_u8(f, "negatives")
+        kind = f.relative_to(folder).parts[0]
+        for v in range(variants):
+            d = det.detect(add_glare(gray, rng))
+            c = per_kind[kind]
+            c[0] += 1
+            if d is not None:
+                c[1] += 1
+                c[2] += int(d.confidence >= MISSION_MIN_CONFIDENCE)
+                frames.append({"file": f.relative_to(folder).as_posix(), "variant": v,
+                               "confidence": round(float(d.confidence), 4),
+                               "verified": bool(d.verified)})
+    tot = [sum(c[i] for c in per_kind.values()) for i in range(3)]
+    return {"frames": tot[0], "false_decks": tot[1], "false_decks_at_floor": tot[2],
+            "per_kind": {k: {"frames": c[0], "false_decks": c[1], "at_floor": c[2]}
+                         for k, c in sorted(per_kind.items())},
+            "false_deck_frames": frames}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -202,8 +261,15 @@ def main(argv: list[str] | None = None) -> int:
     ev.add_argument("--dir", type=Path, default=DEFAULT_DIR)
     ev.add_argument("--json", type=Path, default=None)
     ev.add_argument("--files", default="*.npz", help="glob of the recordings to score")
+    neg = sub.add_parser("negatives")
+    neg.add_argument("folder", type=Path, help="a `deckland make-negatives` folder")
+    neg.add_argument("--variants", type=int, default=3, help="glare spots per image")
+    neg.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
     cv2.setNumThreads(1)
+    if args.cmd == "negatives":
+        print(json.dumps(negatives_with_glare(args.folder, args.variants, args.seed)))
+        return 0
     if args.cmd == "record":
         for s in args.seeds.split(","):
             print(json.dumps(record(args.family, int(s), args.out)), flush=True)

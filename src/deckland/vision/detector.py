@@ -114,7 +114,8 @@ class DetectorParams:
             pass one test or the other.
         glare_min_contrast: ... on a candidate of at least this global contrast (grey
             levels: a glare spot lies on a deck in the sun, whose white and black are far
-            apart; the test is not for faint rings).
+            apart; the test is not for faint rings) whose semi-minor axis is at least
+            ``glare_min_px`` pixels.
         glare_white_drop: On a glare ray the band outside the ring must be within this share
             of the contrast of the global white (not a shadow).
         glare_min_dip: ... and the ring this share of the contrast darker than both its sides.
@@ -122,6 +123,9 @@ class DetectorParams:
             it when the rays on both sides of the run show the ring lifted by at least this
             share of the contrast (a glare spot's fall-off) ...
         glare_max_washed: ... and the runs cover at most this share of the visible rays.
+        glare_crossing_arms: A crossing lifted by glare passes the cross's verification when
+            its dip below the white near the centre is at least this share of the arms' dip
+            next to it (:func:`deckland.vision.pattern._glare_crossing_ok`).
         glare_confidence: Confidence factor of a candidate accepted through the glare test.
         min_confidence: Detections scoring below this are dropped.
         accept_confidence: A candidate scoring this much ends the search (candidates are
@@ -177,11 +181,13 @@ class DetectorParams:
     shadow_level: float = 0.25
     shadow_min_white_fraction: float = 0.15
     glare_min_plain_ring_rays: float = 0.6
-    glare_min_contrast: float = 80.0
+    glare_min_contrast: float = 100.0
+    glare_min_px: float = 30.0
     glare_white_drop: float = 0.25
     glare_min_dip: float = 0.12
     glare_lift: float = 0.25
     glare_max_washed: float = 0.15
+    glare_crossing_arms: float = 0.75
     glare_confidence: float = 1.0
     min_confidence: float = 0.2
     accept_confidence: float = 0.9
@@ -232,10 +238,12 @@ class DetectorParams:
         float_in_range(self.shadow_min_white_fraction, "shadow_min_white_fraction", 0.0, 1.0)
         float_in_range(self.glare_min_plain_ring_rays, "glare_min_plain_ring_rays", 0.0, 1.0)
         positive_float(self.glare_min_contrast, "glare_min_contrast")
+        positive_float(self.glare_min_px, "glare_min_px")
         float_in_range(self.glare_white_drop, "glare_white_drop", 0.0, 1.0)
         float_in_range(self.glare_min_dip, "glare_min_dip", 0.0, 1.0)
         float_in_range(self.glare_lift, "glare_lift", 0.0, 1.0)
         float_in_range(self.glare_max_washed, "glare_max_washed", 0.0, 1.0)
+        float_in_range(self.glare_crossing_arms, "glare_crossing_arms", 0.0, 2.0)
         float_in_range(self.glare_confidence, "glare_confidence", 0.0, 1.0)
         float_in_range(self.min_confidence, "min_confidence", 0.0, 1.0)
         float_in_range(self.accept_confidence, "accept_confidence", 0.0, 1.0)

@@ -153,13 +153,20 @@ _U = _RADII[None, :] * np.cos(_THETA)[:, None]  # (theta, radius) grid, normalis
 _V = _RADII[None, :] * np.sin(_THETA)[:, None]
 
 
-def _arm_count(prof: np.ndarray, disk_level: float, black_level: float) -> int:
+def _arm_count(
+    prof: np.ndarray, disk_level: float, black_level: float, glare_dip: float | None = None
+) -> int:
     """How many dark arms cross the circles of the disk between 0.3 and 0.6 of the radius.
 
     Args:
         prof: Polar profile, (theta, radius) grey levels on the normalised ellipse grid.
         disk_level: Grey level of the white disk.
         black_level: Grey level of the black ring.
+
+        glare_dip: With a value (grey levels), glare-aware: the black level around each angle
+            is the darkest within +-45 deg (which always holds an arm: a glare spot lifts
+            the arms under it), and an angle counts as dark only where that local black lies
+            this far below the local white.
 
     Returns:
         The number of circular runs of angles whose mean level over the band is darker than
@@ -169,8 +176,13 @@ def _arm_count(prof: np.ndarray, disk_level: float, black_level: float) -> int:
     ang = prof[:, _B_ARM_COUNT].mean(axis=1)
     # The white level around each angle (a shadow greys part of the disk): the brightest
     # within +-45 deg, which always holds disk between two arms 90 deg apart.
-    white = np.minimum(ang[_ARM_WINDOW].max(axis=1), disk_level)
-    dark = ang < 0.5 * (white + black_level)
+    around = ang[_ARM_WINDOW]
+    white = np.minimum(around.max(axis=1), disk_level)
+    if glare_dip is None:
+        dark = ang < 0.5 * (white + black_level)
+    else:
+        black = around.min(axis=1)
+        dark = (ang < 0.5 * (white + black)) & (white - black >= glare_dip)
     if dark.all():
         return 0
     return int(np.count_nonzero(dark & ~dark[_PREV_THETA]))
@@ -199,6 +211,8 @@ _B_SQUARE = _band(1.04, 1.18)  # the white square's band checked by the verifica
 _B_ARM_COUNT = _band(0.3, 0.6)  # circles on which the four arms are counted
 _B_ARMS = _band(0.3, 0.7)  # where every ray from near the centre crosses the arms' ends
 _B_CROSSING = _band(0.0, 0.14)  # where the crossing lies, with room for perspective's shift
+_B_NEAR_WHITE = _band(0.14, 0.4)  # the disk's white around the crossing (between the arms)
+_B_NEAR_ARMS = _band(0.14, 0.3)  # the arms next to the crossing
 #: Radii (index range) of the ring-width measurement: the dark run from 0.96 inward to 0.5.
 _I_RING_START = int(np.flatnonzero(_RADII <= 0.96 + 1e-9)[-1])
 _I_RING_STOP = int(np.flatnonzero(_RADII >= 0.5 - 1e-9)[0])
@@ -356,6 +370,40 @@ def _glare_ring_rays(
     return seen, washed
 
 
+def _glare_crossing_ok(
+    prof: NDArray[np.float32], black: float, contrast: float, params: DetectorParams
+) -> bool:
+    """Whether the cross's crossing is there under a glare spot that lifts it (see below).
+
+    Glare adds light that falls off smoothly, so the crossing and the arms next to it are
+    lifted alike, the white beside them saturating: the crossing (darkest sample within 0.14
+    of the radius) must be lifted (by ``glare_lift`` of the contrast above the ring's black),
+    a dip of at least a quarter of the contrast below the white near the centre (median over
+    rays of the brightest sample within 0.14-0.4), and at least ``glare_crossing_arms`` as far
+    below it as the arms next to it are (median over rays of the darkest sample within
+    0.14-0.3, most rays there crossing an arm). Four arms that do not meet, a dot or a plain
+    disk leave the centre white.
+
+    Args:
+        prof: (n_theta, n_radii) polar profile of the candidate, grey levels.
+        black: Global black of the ring, grey levels.
+        contrast: Global white minus black, grey levels.
+        params: Detector parameters (``glare_*``).
+    """
+    crossing = float(prof[:, _B_CROSSING].min())
+    if crossing <= black + params.glare_lift * contrast:
+        return False  # not lifted: the plain test's verdict stands
+    white_near = _median(prof[:, _B_NEAR_WHITE].max(axis=1))
+    arms_near = _median(prof[:, _B_NEAR_ARMS].min(axis=1))
+    dip = white_near - crossing
+    arm_dip = white_near - arms_near
+    return bool(
+        dip >= 0.25 * contrast
+        and arm_dip >= params.glare_min_dip * contrast
+        and dip >= params.glare_crossing_arms * arm_dip
+    )
+
+
 def _clip01(x: float) -> float:
     """``float(np.clip(x, 0, 1))`` of a finite number (same value, less overhead)."""
     return float(min(max(float(x), 0.0), 1.0))
@@ -434,10 +482,12 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
         cross = float(2.0 * np.abs(np.mean(ang * _HARMONIC4)) / contrast)
     ring_score = ring_rays
     glared = False
+    # The glare-aware tests (only where the plain ones fail): on a deck in the sun, large
+    # enough for the levels of each ray to be resolved.
+    glare_able = contrast >= params.glare_min_contrast and min(a, b) >= params.glare_min_px
     glare_ok: NDArray[np.bool_] | None = None
     if (
-        params.glare_min_plain_ring_rays <= ring_rays < params.min_ring_rays
-        and contrast >= params.glare_min_contrast
+        params.glare_min_plain_ring_rays <= ring_rays < params.min_ring_rays and glare_able
     ):
         # A glare spot over part of the ring (the sun's reflection adds light and saturates):
         # there the ring is lifted toward the white around it but stays a dip below both of
@@ -532,12 +582,31 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
             # the near side, along the minor axis): look for the arms around shifted centres
             # (for the check only: the confidence keeps the centred harmonic).
             cross_v = max(cross_v, _shifted_cross(gray, rect, contrast))
-        if cross_v < params.verify_min_cross or crossing_dark < params.verify_min_crossing_dark:
+        crossing_ok = crossing_dark >= params.verify_min_crossing_dark
+        if (
+            not crossing_ok
+            and cross_v >= params.verify_min_cross
+            and glare_able
+        ):
+            # A glare spot near the centre lifts the crossing (and the arms around it) toward
+            # the white: it must then be as dark as the arms next to it.
+            crossing_ok = _glare_crossing_ok(prof, black_ring, contrast, params)
+            glared = glared or crossing_ok
+        if cross_v < params.verify_min_cross or not crossing_ok:
             check = PatternCheck.NO_CROSS
         elif not shadowed:
             # Seen whole, the cross meets every circle of the disk in four arms:
             # a three- or five-spoke wheel, a Y or a star is not the deck.
             arms = _arm_count(prof, disk_level, black_ring)
+            if arms != 4 and glare_able:
+                # A glare spot lifts the arms under it above the global midpoint: count them
+                # against the levels around each angle, when an arm is seen lifted.
+                arm_black = prof[:, _B_ARM_COUNT].mean(axis=1)[_ARM_WINDOW].min(axis=1)
+                if float(arm_black.max()) > black_ring + params.glare_lift * contrast:
+                    arms = _arm_count(
+                        prof, disk_level, black_ring, params.glare_min_dip * contrast
+                    )
+                    glared = glared or arms == 4
             if arms != 4:
                 check = PatternCheck.NO_CROSS
     cross_seen = parts.cross
