@@ -18,6 +18,12 @@ the pattern check's outcome on the refined label (why the true ellipse was rejec
     .venv/bin/python benchmarks/glare_frames.py eval [--dir /tmp/glare/frames] [--json OUT]
     .venv/bin/python benchmarks/glare_frames.py negatives NEGATIVES_DIR [--variants 3]
 
+``speed``: full-frame detection on the real dev frames with and without the glare-aware
+tests, interleaved frame by frame (CPU time, one core, scaled to the reference core), and the
+number of dev frames whose detection they change.
+
+    .venv/bin/python benchmarks/glare_frames.py speed [--repeats 3]
+
 ``negatives``: the false-deck count on a ``deckland make-negatives`` folder whose every image
 gets glare spots centred on its dark structures (:func:`add_glare`), so that glare lifts part
 of each look-alike; run it with another checkout's interpreter to compare detectors.
@@ -27,10 +33,12 @@ from __future__ import annotations
 
 import argparse
 import collections
+import dataclasses
 import itertools
 import json
 import math
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -250,6 +258,52 @@ def negatives_with_glare(folder: Path, variants: int, seed: int) -> dict[str, An
             "false_deck_frames": frames}
 
 
+def speed_ab(dataset: Path, repeats: int) -> dict[str, Any]:
+    """Full-frame detection with and without the glare-aware tests, interleaved frame by frame.
+
+    Each dev frame is detected by both detectors in turn (``repeats`` times, order alternating;
+    a frame's time is its median), so that the shared machine's drift hits both alike; the
+    glare-off detector (``glare_min_contrast`` out of reach) runs exactly the plain tests. Also
+    counts the dev frames whose detection differs between the two.
+    """
+    from _reference import dev_sequences, reference_canny_ms
+
+    frames = [f for _, seq in dev_sequences(dataset) for f in seq]
+    on = DeckDetector()
+    off = DeckDetector(dataclasses.replace(on.params, glare_min_contrast=1e9))
+    canny0 = reference_canny_ms()
+    t_on: list[list[float]] = [[] for _ in frames]
+    t_off: list[list[float]] = [[] for _ in frames]
+    differ = 0
+    for r in range(repeats):
+        for i, img in enumerate(frames):
+            pair = ((on, t_on), (off, t_off)) if (i + r) % 2 == 0 else ((off, t_off), (on, t_on))
+            got = []
+            for det, acc in pair:
+                c0 = time.thread_time()
+                got.append(det.detect(img))
+                acc[i].append(1e3 * (time.thread_time() - c0))
+            if r == 0:
+                a, b = got
+                same = (a is None) == (b is None) and (
+                    a is None or b is None or (
+                        np.array_equal(a.center_px, b.center_px)
+                        and np.array_equal(a.axes_px, b.axes_px)
+                        and a.confidence == b.confidence and a.verified == b.verified))
+                differ += int(not same)
+    canny = 0.5 * (canny0 + reference_canny_ms())
+    med_on = [float(np.median(t)) for t in t_on]
+    med_off = [float(np.median(t)) for t in t_off]
+
+    def stats(ms: list[float]) -> dict[str, float]:
+        p50 = float(np.percentile(ms, 50))
+        return {"p50_ms": p50, "p99_ms": float(np.percentile(ms, 99)), "max_ms": max(ms),
+                "fps_p50": 1e3 / p50, "fps_p50_ref": 1e3 / p50 * canny}
+
+    return {"frames": len(frames), "canny_ms": canny, "glare_on": stats(med_on),
+            "glare_off": stats(med_off), "detections_differ": differ}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -265,8 +319,17 @@ def main(argv: list[str] | None = None) -> int:
     neg.add_argument("folder", type=Path, help="a `deckland make-negatives` folder")
     neg.add_argument("--variants", type=int, default=3, help="glare spots per image")
     neg.add_argument("--seed", type=int, default=0)
+    sp = sub.add_parser("speed")
+    sp.add_argument("--dataset", type=Path, default=None)
+    sp.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args(argv)
     cv2.setNumThreads(1)
+    if args.cmd == "speed":
+        from _reference import DEFAULT_DATASET
+
+        res = speed_ab(args.dataset or DEFAULT_DATASET, args.repeats)
+        print(json.dumps(res, indent=1))
+        return 0
     if args.cmd == "negatives":
         print(json.dumps(negatives_with_glare(args.folder, args.variants, args.seed)))
         return 0

@@ -327,7 +327,8 @@ def _glare_ring_rays(
     within ``glare_white_drop`` of the contrast of the global white) and the ring is a dip of
     at least ``glare_min_dip`` of the contrast below the darker of its two sides, the band
     outside and the disk's brightest sample on that ray (a ray along a cross arm keeps the
-    white beyond the arm's end). Where the spot saturates the ring too, no test can see it:
+    white beyond the arm's end), on two neighbouring rays at least (a spot's fall-off spans
+    several; a lone such ray is the blurred edge of a gap or an occluder). Where the spot saturates the ring too, no test can see it:
     a run of such rays (outside bright, ring lifted by half the contrast, no dip) is *washed
     out*, and not held against the ring, when the rays on both sides of the run show the ring
     lifted but seen, as a glare spot's smooth fall-off makes them (a ring broken open, or
@@ -349,7 +350,11 @@ def _glare_ring_rays(
     bright_out = out_ray >= white - params.glare_white_drop * contrast
     plain = (out_ray - ring_ray) > 0.5 * contrast
     dip = np.minimum(out_ray, disk_ray) - ring_ray >= params.glare_min_dip * contrast
-    seen = vis & (plain | (bright_out & dip))
+    lifted_dip = vis & bright_out & dip & ~plain
+    # A glare spot's fall-off lifts the ring over several neighbouring rays; a lone one is the
+    # blurred edge of a gap or of an occluder.
+    lifted_dip &= np.roll(lifted_dip, 1) | np.roll(lifted_dip, -1)
+    seen = (vis & plain) | lifted_dip
     washed = vis & bright_out & ~seen & (ring_ray > black + 0.5 * contrast)
     if washed.any():
         lifted = seen & (ring_ray > black + params.glare_lift * contrast)
