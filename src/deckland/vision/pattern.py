@@ -328,11 +328,12 @@ def _glare_ring_rays(
     at least ``glare_min_dip`` of the contrast below the darker of its two sides, the band
     outside and the disk's brightest sample on that ray (a ray along a cross arm keeps the
     white beyond the arm's end), on two neighbouring rays at least (a spot's fall-off spans
-    several; a lone such ray is the blurred edge of a gap or an occluder). Where the spot saturates the ring too, no test can see it:
-    a run of such rays (outside bright, ring lifted by half the contrast, no dip) is *washed
-    out*, and not held against the ring, when the rays on both sides of the run show the ring
-    lifted but seen, as a glare spot's smooth fall-off makes them (a ring broken open, or
-    covered by a bright object, is dark right up to the gap).
+    several; a lone such ray is the blurred edge of a gap or an occluder). Where the spot
+    saturates the ring too, no test can see it: a run of such rays (outside bright, ring
+    lifted by half the contrast, no dip) is *washed out*, and not held against the ring, when
+    the rays on both sides of the run show the ring lifted but seen, as a glare spot's smooth
+    fall-off makes them (a ring broken open, or covered by a bright object, is dark right up
+    to the gap).
 
     Args:
         out_ray: (n_theta,) median of the band just outside the ring per ray, grey levels.
