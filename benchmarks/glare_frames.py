@@ -10,9 +10,11 @@ trial under ``--out``.
 
 ``eval``: runs :meth:`DeckDetector.detect` (full frame, no tracking) on every recorded frame
 and scores it against the label with the dataset's matching rule
-(:func:`deckland.eval.detector_eval.matches`): recall overall, with glare on the deck's ring
-(spot centre within 0.3 m of the ring's circle), by height band; and for the missed frames
-the pattern check's outcome on the refined label (why the true ellipse was rejected).
+(:func:`deckland.eval.detector_eval.matches`): recall at any confidence and at the mission's
+floor (0.5), and detections elsewhere than the deck, overall, with glare on the deck's ring
+(spot centre within 0.3 m of the ring's circle), with the whole ring in view, by height
+band; and for the missed full-view glare frames the pattern check's outcome on the refined
+label (why the true ellipse was rejected).
 
     .venv/bin/python benchmarks/glare_frames.py record --family outdoor --seeds 4976543969830669432
     .venv/bin/python benchmarks/glare_frames.py eval [--dir /tmp/glare/frames] [--json OUT]

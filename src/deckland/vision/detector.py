@@ -30,7 +30,10 @@ Method (after Keipour et al., "Real-Time Ellipse Detection for Robotics Applicat
    UAV's own when the sun is high behind it) multiplies the pattern's reflectance: the black
    ring and cross stay near black while the white turns grey, so when the plain checks fail
    the ring is also accepted where it is near black with a grey or white outside, and the disk
-   where it is grey or white (:attr:`DetectorParams.shadow_level`).
+   where it is grey or white (:attr:`DetectorParams.shadow_level`). A glare spot does the
+   opposite (light added, saturating): when the plain checks fail on a large, high-contrast
+   candidate, the ring, the crossing and the arms are also tested against the local levels
+   around them (``DetectorParams.glare_*``; :mod:`deckland.vision.pattern`).
 
 The ellipse returned is the ring's *outer* edge in OpenCV RotatedRect convention
 (``cv2.fitEllipse`` / ``cv2.ellipse``: pixel centres at integer coordinates, full axis lengths,

@@ -25,6 +25,16 @@ the ellipse; it sends the deck's perpendicular cross arms to perpendicular direc
      to be resolved (:attr:`~deckland.vision.detector.DetectorParams.verify_cross_min_px`).
      This rejects plain rings, dots and calibration boards of rings.
 
+3. **Glare-aware tests**, run only where a plain test fails, on large candidates of high
+   contrast (a deck in the sun): a glare spot (the sun's reflection) adds light that falls
+   off smoothly and saturates, lifting the black ring, the crossing and the arms under it
+   toward the white. The ring is then tested on each ray against that ray's own levels (a
+   dip below both of its sides, a saturated run not held against it when the rays on both
+   sides are seen lifted), the crossing against the arms next to it, and the arms counted
+   against the levels around each angle (:func:`_glare_ring_rays`,
+   :func:`_glare_crossing_ok`, :func:`_arm_count`); :attr:`PatternScore.glare` tells that
+   they accepted the candidate.
+
    A part that can be seen and is wrong rejects the candidate (:class:`PatternCheck` names
    which). A candidate whose every part was seen and right is *verified*; one whose cross or
    square could not be seen (a small deck, a deck cut by the image border) passes *unverified*,
