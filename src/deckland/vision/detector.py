@@ -129,7 +129,6 @@ class DetectorParams:
         glare_crossing_arms: A crossing lifted by glare passes the cross's verification when
             its dip below the white near the centre is at least this share of the arms' dip
             next to it (:func:`deckland.vision.pattern._glare_crossing_ok`).
-        glare_confidence: Confidence factor of a candidate accepted through the glare test.
         min_confidence: Detections scoring below this are dropped.
         accept_confidence: A candidate scoring this much ends the search (candidates are
             checked largest first).
@@ -191,7 +190,6 @@ class DetectorParams:
     glare_lift: float = 0.25
     glare_max_washed: float = 0.15
     glare_crossing_arms: float = 0.75
-    glare_confidence: float = 1.0
     min_confidence: float = 0.2
     accept_confidence: float = 0.9
     max_candidates: int = 4
@@ -247,7 +245,6 @@ class DetectorParams:
         float_in_range(self.glare_lift, "glare_lift", 0.0, 1.0)
         float_in_range(self.glare_max_washed, "glare_max_washed", 0.0, 1.0)
         float_in_range(self.glare_crossing_arms, "glare_crossing_arms", 0.0, 2.0)
-        float_in_range(self.glare_confidence, "glare_confidence", 0.0, 1.0)
         float_in_range(self.min_confidence, "min_confidence", 0.0, 1.0)
         float_in_range(self.accept_confidence, "accept_confidence", 0.0, 1.0)
         positive_int(self.max_candidates, "max_candidates")

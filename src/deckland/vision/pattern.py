@@ -656,7 +656,6 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
         * (0.55 + 0.25 * t_cross + 0.2 * t_centre)
         * (0.7 + 0.3 * visible)  # a deck cut by the border is fitted on an arc only
         * (0.8 if shadowed else 1.0)  # the shadow path's checks are looser
-        * (params.glare_confidence if glared and not shadowed else 1.0)
     )
     conf = 0.0
     if check is PatternCheck.VERIFIED:
