@@ -30,7 +30,10 @@ Method (after Keipour et al., "Real-Time Ellipse Detection for Robotics Applicat
    UAV's own when the sun is high behind it) multiplies the pattern's reflectance: the black
    ring and cross stay near black while the white turns grey, so when the plain checks fail
    the ring is also accepted where it is near black with a grey or white outside, and the disk
-   where it is grey or white (:attr:`DetectorParams.shadow_level`).
+   where it is grey or white (:attr:`DetectorParams.shadow_level`). A glare spot does the
+   opposite (light added, saturating): when the plain checks fail on a large, high-contrast
+   candidate, the ring, the crossing and the arms are also tested against the local levels
+   around them (``DetectorParams.glare_*``; :mod:`deckland.vision.pattern`).
 
 The ellipse returned is the ring's *outer* edge in OpenCV RotatedRect convention
 (``cv2.fitEllipse`` / ``cv2.ellipse``: pixel centres at integer coordinates, full axis lengths,
@@ -106,6 +109,26 @@ class DetectorParams:
             the deck is cut by the image border), the disk may be mostly under a shadow: at
             least this share of it must still be fully white, and ``min_disk_fraction`` of it
             white or shadowed white (the rest is the cross).
+        glare_min_plain_ring_rays: A glare spot (the sun's reflection on the deck) adds light
+            and saturates: the ring under it is lifted toward the white and fails the plain ray
+            test. When at least this share of the rays (but fewer than ``min_ring_rays``)
+            pass it, the rays are also tested against their own levels
+            (:func:`deckland.vision.pattern._glare_ring_rays`), and ``min_ring_rays`` of them must
+            pass one test or the other.
+        glare_min_contrast: ... on a candidate of at least this global contrast (grey
+            levels: a glare spot lies on a deck in the sun, whose white and black are far
+            apart; the test is not for faint rings) whose semi-minor axis is at least
+            ``glare_min_px`` pixels.
+        glare_white_drop: On a glare ray the band outside the ring must be within this share
+            of the contrast of the global white (not a shadow).
+        glare_min_dip: ... and the ring this share of the contrast darker than both its sides.
+        glare_lift: A run of rays where the glare saturates the ring too is not held against
+            it when the rays on both sides of the run show the ring lifted by at least this
+            share of the contrast (a glare spot's fall-off) ...
+        glare_max_washed: ... and the runs cover at most this share of the visible rays.
+        glare_crossing_arms: A crossing lifted by glare passes the cross's verification when
+            its dip below the white near the centre is at least this share of the arms' dip
+            next to it (:func:`deckland.vision.pattern._glare_crossing_ok`).
         min_confidence: Detections scoring below this are dropped.
         accept_confidence: A candidate scoring this much ends the search (candidates are
             checked largest first).
@@ -159,6 +182,14 @@ class DetectorParams:
     min_disk_fraction: float = 0.45
     shadow_level: float = 0.25
     shadow_min_white_fraction: float = 0.15
+    glare_min_plain_ring_rays: float = 0.6
+    glare_min_contrast: float = 100.0
+    glare_min_px: float = 30.0
+    glare_white_drop: float = 0.25
+    glare_min_dip: float = 0.12
+    glare_lift: float = 0.25
+    glare_max_washed: float = 0.15
+    glare_crossing_arms: float = 0.75
     min_confidence: float = 0.2
     accept_confidence: float = 0.9
     max_candidates: int = 4
@@ -206,6 +237,14 @@ class DetectorParams:
         float_in_range(self.min_disk_fraction, "min_disk_fraction", 0.0, 1.0)
         float_in_range(self.shadow_level, "shadow_level", 0.0, 0.5)
         float_in_range(self.shadow_min_white_fraction, "shadow_min_white_fraction", 0.0, 1.0)
+        float_in_range(self.glare_min_plain_ring_rays, "glare_min_plain_ring_rays", 0.0, 1.0)
+        positive_float(self.glare_min_contrast, "glare_min_contrast")
+        positive_float(self.glare_min_px, "glare_min_px")
+        float_in_range(self.glare_white_drop, "glare_white_drop", 0.0, 1.0)
+        float_in_range(self.glare_min_dip, "glare_min_dip", 0.0, 1.0)
+        float_in_range(self.glare_lift, "glare_lift", 0.0, 1.0)
+        float_in_range(self.glare_max_washed, "glare_max_washed", 0.0, 1.0)
+        float_in_range(self.glare_crossing_arms, "glare_crossing_arms", 0.0, 2.0)
         float_in_range(self.min_confidence, "min_confidence", 0.0, 1.0)
         float_in_range(self.accept_confidence, "accept_confidence", 0.0, 1.0)
         positive_int(self.max_candidates, "max_candidates")

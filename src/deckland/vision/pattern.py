@@ -25,6 +25,16 @@ the ellipse; it sends the deck's perpendicular cross arms to perpendicular direc
      to be resolved (:attr:`~deckland.vision.detector.DetectorParams.verify_cross_min_px`).
      This rejects plain rings, dots and calibration boards of rings.
 
+3. **Glare-aware tests**, run only where a plain test fails, on large candidates of high
+   contrast (a deck in the sun): a glare spot (the sun's reflection) adds light that falls
+   off smoothly and saturates, lifting the black ring, the crossing and the arms under it
+   toward the white. The ring is then tested on each ray against that ray's own levels (a
+   dip below both of its sides, a saturated run not held against it when the rays on both
+   sides are seen lifted), the crossing against the arms next to it, and the arms counted
+   against the levels around each angle (:func:`_glare_ring_rays`,
+   :func:`_glare_crossing_ok`, :func:`_arm_count`); :attr:`PatternScore.glare` tells that
+   they accepted the candidate.
+
    A part that can be seen and is wrong rejects the candidate (:class:`PatternCheck` names
    which). A candidate whose every part was seen and right is *verified*; one whose cross or
    square could not be seen (a small deck, a deck cut by the image border) passes *unverified*,
@@ -110,6 +120,9 @@ class PatternScore:
         check: The outcome (:class:`PatternCheck`).
         base_confidence: The confidence the base checks alone give (also when the
             verification failed; 0 when a base check failed).
+        ring_score: Share of the visible rays that show the ring on the path that accepted
+            it (plain, occluded, glare-aware or shadowed; 0 when a base check failed).
+        glare: Whether the ring was accepted through the glare-aware ray test.
     """
 
     visible: float
@@ -126,6 +139,8 @@ class PatternScore:
     crossing_dark: float = math.nan
     check: PatternCheck = PatternCheck.NOT_VISIBLE
     base_confidence: float = 0.0
+    ring_score: float = 0.0
+    glare: bool = False
 
     @property
     def contrast(self) -> float:
@@ -148,13 +163,20 @@ _U = _RADII[None, :] * np.cos(_THETA)[:, None]  # (theta, radius) grid, normalis
 _V = _RADII[None, :] * np.sin(_THETA)[:, None]
 
 
-def _arm_count(prof: np.ndarray, disk_level: float, black_level: float) -> int:
+def _arm_count(
+    prof: np.ndarray, disk_level: float, black_level: float, glare_dip: float | None = None
+) -> int:
     """How many dark arms cross the circles of the disk between 0.3 and 0.6 of the radius.
 
     Args:
         prof: Polar profile, (theta, radius) grey levels on the normalised ellipse grid.
         disk_level: Grey level of the white disk.
         black_level: Grey level of the black ring.
+
+        glare_dip: With a value (grey levels), glare-aware: the black level around each angle
+            is the darkest within +-45 deg (which always holds an arm: a glare spot lifts
+            the arms under it), and an angle counts as dark only where that local black lies
+            this far below the local white.
 
     Returns:
         The number of circular runs of angles whose mean level over the band is darker than
@@ -164,8 +186,13 @@ def _arm_count(prof: np.ndarray, disk_level: float, black_level: float) -> int:
     ang = prof[:, _B_ARM_COUNT].mean(axis=1)
     # The white level around each angle (a shadow greys part of the disk): the brightest
     # within +-45 deg, which always holds disk between two arms 90 deg apart.
-    white = np.minimum(ang[_ARM_WINDOW].max(axis=1), disk_level)
-    dark = ang < 0.5 * (white + black_level)
+    around = ang[_ARM_WINDOW]
+    white = np.minimum(around.max(axis=1), disk_level)
+    if glare_dip is None:
+        dark = ang < 0.5 * (white + black_level)
+    else:
+        black = around.min(axis=1)
+        dark = (ang < 0.5 * (white + black)) & (white - black >= glare_dip)
     if dark.all():
         return 0
     return int(np.count_nonzero(dark & ~dark[_PREV_THETA]))
@@ -194,6 +221,8 @@ _B_SQUARE = _band(1.04, 1.18)  # the white square's band checked by the verifica
 _B_ARM_COUNT = _band(0.3, 0.6)  # circles on which the four arms are counted
 _B_ARMS = _band(0.3, 0.7)  # where every ray from near the centre crosses the arms' ends
 _B_CROSSING = _band(0.0, 0.14)  # where the crossing lies, with room for perspective's shift
+_B_NEAR_WHITE = _band(0.14, 0.4)  # the disk's white around the crossing (between the arms)
+_B_NEAR_ARMS = _band(0.14, 0.3)  # the arms next to the crossing
 #: Radii (index range) of the ring-width measurement: the dark run from 0.96 inward to 0.5.
 _I_RING_START = int(np.flatnonzero(_RADII <= 0.96 + 1e-9)[-1])
 _I_RING_STOP = int(np.flatnonzero(_RADII >= 0.5 - 1e-9)[0])
@@ -292,6 +321,105 @@ def _shifted_cross(gray: GrayImage, rect: RotatedRect, contrast: float) -> float
     return best
 
 
+def _glare_ring_rays(
+    out_ray: NDArray[np.float32],
+    ring_ray: NDArray[np.float32],
+    disk_ray: NDArray[np.float32],
+    vis: NDArray[np.bool_],
+    levels: tuple[float, float],
+    params: DetectorParams,
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """The rays that show the ring, glare-aware, and those a glare spot washed out.
+
+    A ray shows the ring plainly when the band outside is brighter than the ring by half the
+    global contrast. Under a glare spot (light added, the white saturating) the ring is lifted
+    toward the white. A ray still shows it when the band outside is not darkened (no shadow:
+    within ``glare_white_drop`` of the contrast of the global white) and the ring is a dip of
+    at least ``glare_min_dip`` of the contrast below the darker of its two sides, the band
+    outside and the disk's brightest sample on that ray (a ray along a cross arm keeps the
+    white beyond the arm's end), on two neighbouring rays at least (a spot's fall-off spans
+    several; a lone such ray is the blurred edge of a gap or an occluder). Where the spot
+    saturates the ring too, no test can see it: a run of such rays (outside bright, ring
+    lifted by half the contrast, no dip) is *washed out*, and not held against the ring, when
+    the rays on both sides of the run show the ring lifted but seen, as a glare spot's smooth
+    fall-off makes them (a ring broken open, or covered by a bright object, is dark right up
+    to the gap).
+
+    Args:
+        out_ray: (n_theta,) median of the band just outside the ring per ray, grey levels.
+        ring_ray: (n_theta,) darkest sample of the ring band per ray, grey levels.
+        disk_ray: (n_theta,) brightest disk sample per ray (-1 where out of the image).
+        vis: (n_theta,) rays whose ring and outer band are in the image.
+        levels: Global (white, black) grey levels.
+        params: Detector parameters (``glare_*``).
+
+    Returns:
+        ``(seen, washed)``, (n_theta,) masks, both False on rays not in ``vis``.
+    """
+    white, black = levels
+    contrast = white - black
+    bright_out = out_ray >= white - params.glare_white_drop * contrast
+    plain = (out_ray - ring_ray) > 0.5 * contrast
+    dip = np.minimum(out_ray, disk_ray) - ring_ray >= params.glare_min_dip * contrast
+    lifted_dip = vis & bright_out & dip & ~plain
+    # A glare spot's fall-off lifts the ring over several neighbouring rays; a lone one is the
+    # blurred edge of a gap or of an occluder.
+    lifted_dip &= np.roll(lifted_dip, 1) | np.roll(lifted_dip, -1)
+    seen = (vis & plain) | lifted_dip
+    washed = vis & bright_out & ~seen & (ring_ray > black + 0.5 * contrast)
+    if washed.any():
+        lifted = seen & (ring_ray > black + params.glare_lift * contrast)
+        n = washed.shape[0]
+        excused = np.zeros(n, dtype=bool)
+        start = 0
+        while start < n:  # each run of washed rays, circularly (a few rays, rarely run)
+            if not washed[start] or washed[start - 1]:
+                start += 1
+                continue
+            stop = start
+            while washed[(stop + 1) % n] and (stop + 1) % n != start:
+                stop += 1
+            if lifted[start - 1] and lifted[(stop + 1) % n]:
+                excused[np.arange(start, stop + 1) % n] = True
+            start = stop + 1
+        washed = excused
+    return seen, washed
+
+
+def _glare_crossing_ok(
+    prof: NDArray[np.float32], black: float, contrast: float, params: DetectorParams
+) -> bool:
+    """Whether the cross's crossing is there under a glare spot that lifts it (see below).
+
+    Glare adds light that falls off smoothly, so the crossing and the arms next to it are
+    lifted alike, the white beside them saturating: the crossing (darkest sample within 0.14
+    of the radius) must be lifted (by ``glare_lift`` of the contrast above the ring's black),
+    a dip of at least a quarter of the contrast below the white near the centre (median over
+    rays of the brightest sample within 0.14-0.4), and at least ``glare_crossing_arms`` as far
+    below it as the arms next to it are (median over rays of the darkest sample within
+    0.14-0.3, most rays there crossing an arm). Four arms that do not meet, a dot or a plain
+    disk leave the centre white.
+
+    Args:
+        prof: (n_theta, n_radii) polar profile of the candidate, grey levels.
+        black: Global black of the ring, grey levels.
+        contrast: Global white minus black, grey levels.
+        params: Detector parameters (``glare_*``).
+    """
+    crossing = float(prof[:, _B_CROSSING].min())
+    if crossing <= black + params.glare_lift * contrast:
+        return False  # not lifted: the plain test's verdict stands
+    white_near = _median(prof[:, _B_NEAR_WHITE].max(axis=1))
+    arms_near = _median(prof[:, _B_NEAR_ARMS].min(axis=1))
+    dip = white_near - crossing
+    arm_dip = white_near - arms_near
+    return bool(
+        dip >= 0.25 * contrast
+        and arm_dip >= params.glare_min_dip * contrast
+        and dip >= params.glare_crossing_arms * arm_dip
+    )
+
+
 def _clip01(x: float) -> float:
     """``float(np.clip(x, 0, 1))`` of a finite number (same value, less overhead)."""
     return float(min(max(float(x), 0.0), 1.0))
@@ -368,6 +496,33 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
         if n_cross_vis < _N_THETA:
             ang = np.where(cross_vis, ang, float(np.mean(ang[cross_vis])))
         cross = float(2.0 * np.abs(np.mean(ang * _HARMONIC4)) / contrast)
+    ring_score = ring_rays
+    glared = False
+    # The glare-aware tests (only where the plain ones fail): on a deck in the sun, large
+    # enough for the levels of each ray to be resolved.
+    glare_able = contrast >= params.glare_min_contrast and min(a, b) >= params.glare_min_px
+    glare_ok: NDArray[np.bool_] | None = None
+    if (
+        params.glare_min_plain_ring_rays <= ring_rays < params.min_ring_rays and glare_able
+    ):
+        # A glare spot over part of the ring (the sun's reflection adds light and saturates):
+        # there the ring is lifted toward the white around it but stays a dip below both of
+        # its sides, measured on each ray against that ray's own levels.
+        seen, washed = _glare_ring_rays(
+            out_ray,
+            ring_ray,
+            np.where(disk_in, prof[:, _B_DISK], -1.0).max(axis=1),
+            vis,
+            (white_out, black_ring),
+            params,
+        )
+        n_washed = int(np.count_nonzero(washed))
+        glare_ok = seen[vis]
+        if n_washed <= params.glare_max_washed * n_vis:
+            glare_rays = int(np.count_nonzero(seen)) / (n_vis - n_washed)
+            if glare_rays >= params.min_ring_rays:
+                glared = True
+                ring_score = glare_rays
     # An occluder (a foot, a leg) hides part of the ring: accept fewer ring rays when the
     # cross and its dark centre are plainly there.
     crossed = cross >= params.occluded_min_cross and centre_dark >= 0.5
@@ -375,12 +530,12 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
     hard_ok = (
         (
             ring_rays >= params.min_ring_rays
+            or glared
             or (crossed and ring_rays >= params.occluded_min_ring_rays)
         )
         and white_ok
         and disk_fraction >= params.min_disk_fraction
     )
-    ring_score = ring_rays
     shadowed = False
     if (
         (crossed or visible < 0.95)
@@ -393,6 +548,8 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
         # cross's harmonic is then not measurable, the ring and disk checks still hold).
         lvl = params.shadow_level * contrast
         shadow = ((out_ray - ring_ray) > lvl)[vis] & (ring_ray[vis] < black_ring + lvl)
+        if glare_ok is not None:  # a shadow on one side of the deck, glare on the other
+            shadow |= glare_ok
         shadow_ring_rays = int(np.count_nonzero(shadow)) / n_vis
         shadowed = (
             shadow_ring_rays >= params.min_ring_rays
@@ -400,7 +557,7 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
             and disk_fraction >= params.shadow_min_white_fraction
         )
         if shadowed:
-            ring_score = max(ring_rays, shadow_ring_rays)
+            ring_score = max(ring_score, shadow_ring_rays)
     if not (hard_ok or shadowed):
         failed = PatternCheck.NO_RING if ring_score < params.min_ring_rays else PatternCheck.NO_DISK
         return PatternScore(
@@ -441,12 +598,31 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
             # the near side, along the minor axis): look for the arms around shifted centres
             # (for the check only: the confidence keeps the centred harmonic).
             cross_v = max(cross_v, _shifted_cross(gray, rect, contrast))
-        if cross_v < params.verify_min_cross or crossing_dark < params.verify_min_crossing_dark:
+        crossing_ok = crossing_dark >= params.verify_min_crossing_dark
+        if (
+            not crossing_ok
+            and cross_v >= params.verify_min_cross
+            and glare_able
+        ):
+            # A glare spot near the centre lifts the crossing (and the arms around it) toward
+            # the white: it must then be as dark as the arms next to it.
+            crossing_ok = _glare_crossing_ok(prof, black_ring, contrast, params)
+            glared = glared or crossing_ok
+        if cross_v < params.verify_min_cross or not crossing_ok:
             check = PatternCheck.NO_CROSS
         elif not shadowed:
             # Seen whole, the cross meets every circle of the disk in four arms:
             # a three- or five-spoke wheel, a Y or a star is not the deck.
             arms = _arm_count(prof, disk_level, black_ring)
+            if arms != 4 and glare_able:
+                # A glare spot lifts the arms under it above the global midpoint: count them
+                # against the levels around each angle, when an arm is seen lifted.
+                arm_black = prof[:, _B_ARM_COUNT].mean(axis=1)[_ARM_WINDOW].min(axis=1)
+                if float(arm_black.max()) > black_ring + params.glare_lift * contrast:
+                    arms = _arm_count(
+                        prof, disk_level, black_ring, params.glare_min_dip * contrast
+                    )
+                    glared = glared or arms == 4
             if arms != 4:
                 check = PatternCheck.NO_CROSS
     cross_seen = parts.cross
@@ -501,4 +677,6 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
         crossing_dark,
         check,
         base_conf,
+        ring_score,
+        glared,
     )
