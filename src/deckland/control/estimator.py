@@ -24,6 +24,7 @@ __all__ = [
     "DeckVelocityEstimator",
     "EstimatorConfig",
     "feed_forward_heading",
+    "turn_transition",
 ]
 
 _LOG = logging.getLogger(__name__)
@@ -95,11 +96,33 @@ def feed_forward_heading(velocity_w_mps: FloatArray, yaw_rad: float) -> FloatArr
     return np.array([c * vx + s * vy, -s * vx + c * vy, 0.0, 0.0])
 
 
-class DeckVelocityEstimator:
-    """Constant-velocity Kalman filter on the deck's horizontal ENU position.
+def turn_transition(dt_s: float, yaw_rate_radps: float) -> FloatArray:
+    """(4, 4) transition of ``[px, py, vx, vy]`` over ``dt_s`` at a known turn rate.
 
-    State ``[px, py, vx, vy]`` (m, m/s). Feed it back-projected deck positions with
-    :meth:`update`; read :attr:`velocity_w_mps`.
+    The coordinated turn (constant speed and turn rate ``w``): the velocity turns by
+    ``R(w dt)``, the position advances by ``integral_0^dt R(w tau) d tau @ v``. For ``w = 0``
+    exactly the constant-velocity transition (``p + v dt``).
+    """
+    F = np.eye(4)
+    w = float(yaw_rate_radps)
+    th = w * dt_s
+    if th == 0.0 or not math.isfinite(th):
+        F[0, 2] = F[1, 3] = dt_s
+        return F
+    c, s = math.cos(th), math.sin(th)
+    F[2:, 2:] = [[c, -s], [s, c]]
+    F[:2, 2:] = np.array([[s, c - 1.0], [1.0 - c, s]]) / w
+    return F
+
+
+class DeckVelocityEstimator:
+    """Kalman filter on the deck's horizontal ENU position (constant velocity or known turn).
+
+    Between measurements the deck moves at constant velocity, or on a coordinated turn at a
+    known rate (:func:`turn_transition`). State ``[px, py, vx, vy]`` (m, m/s). Feed it
+    back-projected deck positions with :meth:`update` (with the turn rate the road imposes,
+    if known:
+    :func:`deckland.control.road_map.road_turn_rate_radps`); read :attr:`velocity_w_mps`.
     """
 
     def __init__(self, config: EstimatorConfig) -> None:
@@ -130,6 +153,11 @@ class DeckVelocityEstimator:
     def velocity_sigma_mps(self) -> float:
         """Root of the mean velocity variance, m/s."""
         return float(math.sqrt(0.5 * (self._P[2, 2] + self._P[3, 3])))
+
+    @property
+    def state_t_s(self) -> float | None:
+        """Time of the state (the newest fused or seeded measurement), s; None before any."""
+        return self._t_s
 
     def position_w_m(self, t_s: float) -> FloatArray | None:
         """(2,) deck position predicted at ``t_s``, or None before the first detection."""
@@ -186,7 +214,9 @@ class DeckVelocityEstimator:
         self._x[2:] += d
         return True
 
-    def innovation_d2(self, deck_position_w_m: object, t_s: float) -> float:
+    def innovation_d2(
+        self, deck_position_w_m: object, t_s: float, yaw_rate_radps: float = 0.0
+    ) -> float:
         """Squared Mahalanobis distance of a measurement from the track's prediction.
 
         The same statistic :meth:`update` gates with (chi-square, 2 degrees of freedom; the
@@ -197,6 +227,8 @@ class DeckVelocityEstimator:
         Args:
             deck_position_w_m: (2,) or (3,) deck centre in ENU, metres (x, y used).
             t_s: Exposure time of the image, seconds.
+            yaw_rate_radps: The deck's turn rate over the prediction (0: constant velocity),
+                rad/s.
         """
         z = np.asarray(deck_position_w_m, dtype=np.float64).reshape(-1)[:2]
         if (z.shape != (2,) or not np.all(np.isfinite(z)) or not math.isfinite(t_s)
@@ -205,8 +237,7 @@ class DeckVelocityEstimator:
         dt = t_s - self._t_s
         if not 0.0 < dt <= self.config.max_gap_s:
             return math.nan
-        F = np.eye(4)
-        F[0, 2] = F[1, 3] = dt
+        F = turn_transition(dt, yaw_rate_radps)
         q = self.config.accel_sigma_mps2**2
         G = np.array([[0.5 * dt * dt, 0.0], [0.0, 0.5 * dt * dt], [dt, 0.0], [0.0, dt]])
         P_pred = F @ self._P @ F.T + q * (G @ G.T)
@@ -214,12 +245,16 @@ class DeckVelocityEstimator:
         innov = z - (F @ self._x)[:2]
         return float(innov @ np.linalg.solve(S, innov))
 
-    def update(self, deck_position_w_m: object, t_s: float) -> bool:
+    def update(
+        self, deck_position_w_m: object, t_s: float, yaw_rate_radps: float = 0.0
+    ) -> bool:
         """Fuse one back-projected deck position.
 
         Args:
             deck_position_w_m: (2,) or (3,) deck centre in ENU, metres (x, y used).
             t_s: Exposure time of the image, seconds.
+            yaw_rate_radps: The deck's turn rate since the previous measurement (0: constant
+                velocity; from the road map: a coordinated turn), rad/s.
 
         Returns:
             True if the measurement was used; False if rejected (non-finite, out of order,
@@ -245,8 +280,7 @@ class DeckVelocityEstimator:
             self._restart_position(z, t_s)
             self.n_updates += 1
             return True
-        F = np.eye(4)
-        F[0, 2] = F[1, 3] = dt
+        F = turn_transition(dt, yaw_rate_radps)
         q = self.config.accel_sigma_mps2**2
         G = np.array([[0.5 * dt * dt, 0.0], [0.0, 0.5 * dt * dt], [dt, 0.0], [0.0, dt]])
         x_pred = F @ self._x

@@ -48,6 +48,7 @@ __all__ = [
     "abort_command",
     "blind_committed",
     "blind_contact_time_s",
+    "blind_feed_forward",
     "blind_final_command",
     "catch_up_command",
     "deck_within",
@@ -218,6 +219,20 @@ def feed_forward(belief: GuidanceBelief) -> FloatArray:
     """
     v = getattr(belief, "deck_velocity_ff_w_mps", None)
     return feed_forward_heading(belief.deck_velocity_w_mps if v is None else v, belief.yaw_rad)
+
+
+def blind_feed_forward(belief: GuidanceBelief) -> FloatArray:
+    """(4,) the feed-forward of the blind final and touchdown, heading frame, m/s.
+
+    A belief with a road map offers ``deck_road_velocity_w_mps``: the deck's speed along the
+    road, in the road's direction where the deck will be (its velocity across the road, a
+    driver's wander that changes within a fraction of a second, is not carried blind to the
+    contact); it is used then, else :func:`feed_forward`.
+    """
+    v = getattr(belief, "deck_road_velocity_w_mps", None)
+    if v is None:
+        return feed_forward(belief)
+    return feed_forward_heading(v, belief.yaw_rad)
 
 
 def deck_within(rel_w_m: FloatArray | None, height_m: float, slope: float) -> bool:
@@ -485,7 +500,9 @@ def blind_final_command(belief: GuidanceBelief, params: GuidanceParams) -> Float
     otherwise it holds its height while it corrects (the mode logic aborts if that does not
     come right).
     """
-    out = feed_forward(belief) + blind_correction_h(belief, params.blind_position_gain_per_s)
+    out = blind_feed_forward(belief) + blind_correction_h(
+        belief, params.blind_position_gain_per_s
+    )
     if blind_committed(belief, params):
         out[2] -= params.blind_descent_mps
     return out
@@ -493,7 +510,7 @@ def blind_final_command(belief: GuidanceBelief, params: GuidanceParams) -> Float
 
 def touchdown_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray:
     """The deck's velocity + a correction toward its centre, descending fast."""
-    out: FloatArray = feed_forward(belief) + blind_correction_h(
+    out: FloatArray = blind_feed_forward(belief) + blind_correction_h(
         belief, params.touchdown_position_gain_per_s
     )
     out[2] -= params.touchdown_descent_mps

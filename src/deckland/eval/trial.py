@@ -219,6 +219,23 @@ def long_straight_start_s(track: Track) -> float:
     return float(best.s0_m)
 
 
+#: Spacing of the road map's points handed to the mission, metres (on the figure 8's 18 m
+#: curves the chords are within 7 mm of the arcs).
+ROAD_MAP_SPACING_M = 1.0
+
+
+def road_map_points(track: Track) -> tuple[tuple[float, float], ...]:
+    """The track's centreline as the mission's road map (``MissionConfig.road_map_w_m``).
+
+    Only a closed track (the figure 8, the MBZIRC arena's known map) is handed over; on the
+    endless highway the mission follows the deck's own track (empty: no map).
+    """
+    if not track.closed:
+        return ()
+    pts = track.sample(ROAD_MAP_SPACING_M)
+    return tuple((float(x), float(y)) for x, y in pts[:, :2])
+
+
 def build_setup(
     sim: SimConfig | None = None,
     mission: MissionConfig | None = None,
@@ -275,6 +292,8 @@ def build_setup(
         base,
         hover_point_w_m=(float(hover_xy[0]), float(hover_xy[1])),
         road_direction_rad=float(heading),
+        road_map_w_m=road_map_points(track) if base.use_road_map else (),
+        road_map_closed=track.closed,
         ground_height_w_m=ground_z,
         deck_height_m=know.deck.height_m,
         deck_circle_diameter_m=know.deck.circle_outer_diameter_m,

@@ -55,6 +55,12 @@ from deckland.control.guidance import ServoFeatures
 from deckland.control.heading import HeadingBiasConfig, HeadingBiasEstimator
 from deckland.control.intercept import curve_feed_forward_w
 from deckland.control.response import relative_after_lag
+from deckland.control.road_map import (
+    RoadMap,
+    nearest_arc_length_m,
+    predict_on_road,
+    road_turn_rate_radps,
+)
 from deckland.frames import body_R_camera, wrap_angle
 from deckland.messages import DeckDetection, GimbalAngles, Observation, Odometry
 from deckland.mission.compensation import LatencyCompensator
@@ -332,6 +338,13 @@ class Belief:
         deck_track_diverged: Whether the deck's path fit (:mod:`deckland.mission.path`) has
             diverged: its recent measurements jump away from its prediction (a distractor, a
             wrong association, noise); the mission aborts and retries rather than chase it.
+        deck_road_velocity_w_mps: (2,) with a road map, the deck's speed along the road in the
+            road's direction where the deck will be after the vehicle's response lag (its
+            velocity across the road, a driver's wander that does not last, left out): the
+            feed-forward of the blind final and touchdown. None without a map or a deck track.
+        deck_road_heading_rad: With a road map, the road's direction at the deck's predicted
+            position (ENU yaw), radians (what "the vehicle turning off the road" is judged
+            against); None without a map or a deck track.
     """
 
     t_s: float
@@ -364,6 +377,8 @@ class Belief:
     deck_velocity_ff_w_mps: FloatArray | None = None
     detection_row_now: tuple[float, float] | None = None
     deck_track_diverged: bool = False
+    deck_road_velocity_w_mps: FloatArray | None = None
+    deck_road_heading_rad: float | None = None
 
     @property
     def position_w_m(self) -> FloatArray | None:
@@ -422,6 +437,7 @@ class MissionBelief:
         self.latency = LatencyCompensator(b_t_c_m)
         self.estimator = DeckVelocityEstimator(config.estimator_config())
         self.path = DeckPathEstimator()  # the deck's turn rate (issue 11's feed-forward)
+        self.road: RoadMap | None = config.road_map()
         self.heading_bias = HeadingBiasEstimator(
             HeadingBiasConfig(response_tau_s=config.velocity_response_tau_s)
         )
@@ -447,6 +463,7 @@ class MissionBelief:
     def _clear(self) -> None:
         self.estimator.reset()
         self.path.reset()
+        self._road_s_m: float | None = None  # the deck's arc length on the road map
         self.heading_bias.reset()
         self.latency.reset()
         self._clock_s = 0.0
@@ -583,6 +600,8 @@ class MissionBelief:
                     self._h_deck,
                 )
             servo = ServoFeatures(s, h_R_c, s_now)
+        deck_v_now = self._deck_velocity_now_w()
+        road_v, road_h = self._road_velocity()
         return Belief(
             t_s=self._t_s,
             clock_s=clock,
@@ -605,8 +624,7 @@ class MissionBelief:
             deck_relative_w_m=rel,
             deck_relative_lagged_w_m=lagged,
             deck_relative_velocity_w_mps=None if odom is None else (
-                self.estimator.velocity_w_mps
-                - np.asarray(odom.velocity_w_mps, dtype=np.float64)[:2]
+                deck_v_now - np.asarray(odom.velocity_w_mps, dtype=np.float64)[:2]
             ),
             servo=servo,
             servo_fresh=fresh,
@@ -617,6 +635,8 @@ class MissionBelief:
             deck_velocity_ff_w_mps=self._deck_velocity_ff(),
             detection_row_now=self._detection_row_now(since),
             deck_track_diverged=self.path.diverged,
+            deck_road_velocity_w_mps=road_v,
+            deck_road_heading_rad=road_h,
         )
 
     def _detection_row_now(self, since_detection_s: float) -> tuple[float, float] | None:
@@ -653,15 +673,93 @@ class MissionBelief:
     # --- requests of the mode logic ---------------------------------------------------------
 
     def _deck_velocity_ff(self) -> FloatArray | None:
+        if self.road is not None:
+            on_road = self._deck_on_road(self.config.velocity_response_tau_s)
+            if on_road is not None:
+                return on_road[1]
         if not self.config.intercept_guidance:
             return None
         return curve_feed_forward_w(self.estimator.velocity_w_mps, self.path.yaw_rate_radps,
                                     self.config.velocity_response_tau_s)
 
+    # --- the deck on the road map (issue 11: through the curves) ----------------------------
+
+    def _deck_on_road(self, lead_s: float) -> tuple[FloatArray, FloatArray] | None:
+        """The deck's (position, velocity) ``lead_s`` after the tick, carried along the road.
+
+        From the filter's newest state (its measurement time) by :func:`predict_on_road`; None
+        without a map, a deck track or a tick time.
+        """
+        road, t_now, t_x = self.road, self._last_t_s, self.estimator.state_t_s
+        if road is None or t_now is None or t_x is None or self.estimator.n_updates == 0:
+            return None
+        x = self.estimator.position_w_m(t_x)
+        v = self.estimator.velocity_w_mps
+        if x is None or not (np.all(np.isfinite(x)) and np.all(np.isfinite(v))):
+            return None
+        return predict_on_road(road, x, v, t_now - t_x + max(lead_s, 0.0), self._road_s_m)
+
+    def _deck_position_now_w(self) -> FloatArray | None:
+        """(2,) the deck's predicted position at the tick (on the road with a map)."""
+        if self._last_t_s is None:
+            return None
+        on_road = self._deck_on_road(0.0)
+        if on_road is not None:
+            return on_road[0]
+        return self.estimator.position_w_m(self._last_t_s)
+
+    def _deck_velocity_now_w(self) -> FloatArray:
+        """(2,) the deck's predicted velocity at the tick (turned with the road with a map)."""
+        on_road = self._deck_on_road(0.0)
+        return on_road[1] if on_road is not None else self.estimator.velocity_w_mps
+
+    def _road_velocity(self) -> tuple[FloatArray | None, float | None]:
+        """``(deck_road_velocity_w_mps, deck_road_heading_rad)`` of :class:`Belief`."""
+        road = self.road
+        if road is None:
+            return None, None
+        ahead = self._deck_on_road(self.config.velocity_response_tau_s)
+        now = self._deck_on_road(0.0)
+        if ahead is None or now is None:
+            return None, None
+        s_now, _ = nearest_arc_length_m(road, now[0], self._road_s_m)
+        heading = road.heading_at_rad(s_now)
+        s_ahead, _ = nearest_arc_length_m(road, ahead[0], s_now)
+        h = road.heading_at_rad(s_ahead)
+        u = np.array([math.cos(h), math.sin(h)])
+        speed = max(float(ahead[1] @ u), 0.0)
+        return speed * u, wrap_angle(heading)
+
+    def _road_turn_rate_radps(self) -> float:
+        """The turn rate the road imposes on the deck's current estimate, rad/s (0: no map)."""
+        road, t_x = self.road, self.estimator.state_t_s
+        if road is None or t_x is None or self.estimator.n_updates == 0:
+            return 0.0
+        x = self.estimator.position_w_m(t_x)
+        if x is None:
+            return 0.0
+        return road_turn_rate_radps(road, x, self.estimator.velocity_w_mps, self._road_s_m)
+
+    def _update_road_s(self) -> None:
+        """The arc length of the deck's filtered position, searched near the previous one.
+
+        Kept from fusion to fusion so that where the road crosses itself (the figure 8's
+        crossing) the deck stays on the branch it drives on; None without a map or a track.
+        """
+        road, t_x = self.road, self.estimator.state_t_s
+        if road is None or t_x is None or self.estimator.n_updates == 0:
+            self._road_s_m = None
+            return
+        x = self.estimator.position_w_m(t_x)
+        if x is None or not np.all(np.isfinite(x)):
+            return
+        self._road_s_m, _ = nearest_arc_length_m(road, x, self._road_s_m)
+
     def forget_deck(self) -> None:
         """Restart the deck track (a new wait for the vehicle)."""
         self.estimator.reset()
         self.path.reset()
+        self._road_s_m = None
 
     def restart_detection_streak(self) -> None:
         """Count consecutive detections from zero (a new attempt)."""
@@ -907,7 +1005,7 @@ class MissionBelief:
             return False
         if self._deck_reanchor or self.estimator.n_updates < _MIN_TRACK_UPDATES:
             return False
-        d2 = self.estimator.innovation_d2(deck_w[:2], det_t_s)
+        d2 = self.estimator.innovation_d2(deck_w[:2], det_t_s, self._road_turn_rate_radps())
         return math.isfinite(d2) and d2 > INNOVATION_GATE_D2
 
     def _servo_features(
@@ -977,7 +1075,8 @@ class MissionBelief:
             self.estimator.seed(deck_w[:2], det_t_s, self.estimator.config.position_sigma_m)
             self.path.reset()
         else:
-            self.estimator.update(deck_w[:2], det_t_s)
+            self.estimator.update(deck_w[:2], det_t_s, self._road_turn_rate_radps())
+        self._update_road_s()
         self._deck_reanchor = False
         self.path.update(deck_w[:2], det_t_s)
 
@@ -1026,12 +1125,12 @@ class MissionBelief:
         """
         if odom is None or self._last_t_s is None:
             return None
-        deck = self.estimator.position_w_m(self._last_t_s)
+        deck = self._deck_position_now_w()
         if deck is None or not np.all(np.isfinite(deck)):
             return None
         rel = np.asarray(deck - self._local_position(odom)[:2])
         if horizon_s > 0.0:
-            rel = relative_after_lag(rel, self.estimator.velocity_w_mps, odom.velocity_w_mps,
+            rel = relative_after_lag(rel, self._deck_velocity_now_w(), odom.velocity_w_mps,
                                      self._last_cmd_h, self._yaw(odom), self.response_model,
                                      horizon_s)
         return rel

@@ -18,6 +18,8 @@ from enum import Enum
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from deckland._validate import (
     finite_float,
     float_in_range,
@@ -31,6 +33,7 @@ from deckland.control.guidance import GuidanceParams
 from deckland.control.intercept import InterceptLimits
 from deckland.control.limits import VehicleLimits
 from deckland.control.response import VelocityResponseModel
+from deckland.control.road_map import RoadMap
 from deckland.control.tracker import TrackerGains
 from deckland.mission.trigger import LaserTriggerConfig
 
@@ -54,6 +57,14 @@ class MissionConfig:
     Attributes:
         hover_point_w_m: (x, y) ENU of the road point to hover over, metres (from the map).
         road_direction_rad: Direction of travel of the vehicle at the hover point (ENU yaw).
+        road_map_w_m: The road's centreline, ``(x, y)`` ENU points in the direction of travel,
+            metres (from the map; empty: no map). With a map the deck's track turns with the
+            road (:mod:`deckland.control.road_map`): its filter is a coordinated turn at the
+            road's rate, its prediction and feed-forward follow the road through curves, and
+            the blind final and touchdown feed forward the velocity along the road.
+        road_map_closed: Whether the mapped road is a loop (the figure 8).
+        use_road_map: Whether a trial's composition hands the mission the track's map
+            (``road_map_w_m``); False: the mission is told only the hover point and direction.
         hover_height_m: Hover height, ENU z, metres (the road is at ``ground_height_w_m``).
         ground_height_w_m: ENU z of the road surface, metres.
         deck_height_m: Height of the deck above the road, metres (MBZIRC 2017: 1.5).
@@ -195,6 +206,9 @@ class MissionConfig:
     # [map]
     hover_point_w_m: tuple[float, float] = (0.0, 0.0)
     road_direction_rad: float = 0.0
+    road_map_w_m: tuple[tuple[float, float], ...] = ()
+    road_map_closed: bool = True
+    use_road_map: bool = True
     hover_height_m: float = 5.0
     ground_height_w_m: float = 0.0
     deck_height_m: float = 1.5
@@ -310,11 +324,13 @@ class MissionConfig:
             raise ValueError(f"hover_point_w_m: expected (x, y), got {hp!r}")
         for i, v in enumerate(hp):
             finite_float(v, f"hover_point_w_m[{i}]")
+        self.road_map()  # checks the points
         if not isinstance(self.switch_mode, SwitchMode):
             raise TypeError(f"switch_mode: expected SwitchMode, got {self.switch_mode!r}")
         for name in (
             "camera_trigger", "use_speed_prior", "servo_virtual_camera", "estimate_heading_bias",
             "precompensate_response", "compensate_latency", "intercept_guidance", "face_traffic",
+            "road_map_closed", "use_road_map",
         ):
             if not isinstance(getattr(self, name), bool):
                 raise TypeError(f"{name}: expected a bool, got {getattr(self, name)!r}")
@@ -400,6 +416,28 @@ class MissionConfig:
         self.response_model()
 
     # --- views on the sub-configs of the control pieces -------------------------------------
+
+    def road_map(self) -> RoadMap | None:
+        """The road map of ``road_map_w_m`` (None without one).
+
+        Raises:
+            ValueError: Points that are not finite ``(x, y)`` pairs, or fewer than two.
+        """
+        pts = self.road_map_w_m
+        if not isinstance(pts, tuple):
+            raise TypeError(f"road_map_w_m: expected a tuple of (x, y), got {type(pts).__name__}")
+        if not pts:
+            return None
+        try:
+            arr = np.asarray(pts, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError("road_map_w_m: expected (x, y) number pairs") from None
+        if arr.ndim != 2 or arr.shape[1] != 2:
+            raise ValueError(f"road_map_w_m: expected (x, y) pairs, got shape {arr.shape}")
+        try:
+            return RoadMap.from_polyline(arr, closed=self.road_map_closed)
+        except ValueError as exc:
+            raise ValueError(f"road_map_w_m: {exc}") from None
 
     @property
     def deck_plane_z_w_m(self) -> float:
@@ -584,6 +622,10 @@ def _coerce(hint: Any, value: Any, label: str) -> Any:
             raise ValueError(
                 f"{label}: expected one of {[m.value for m in SwitchMode]}, got {value!r}"
             ) from exc
+    if hint == tuple[tuple[float, float], ...]:
+        if not isinstance(value, list | tuple):
+            raise TypeError(f"{label}: expected a list of [x, y], got {value!r}")
+        return tuple(_coerce(tuple[float, float], v, label) for v in value)
     if typing.get_origin(hint) is tuple:
         if not isinstance(value, list | tuple) or len(value) != 2:
             raise TypeError(f"{label}: expected [x, y], got {value!r}")

@@ -226,12 +226,18 @@ class ModeLogic:
         )
 
     def vehicle_turning(self, b: Belief) -> bool:
-        """The deck's estimated course is more than ``turn_abort_rad`` off the road."""
+        """The deck's estimated course is more than ``turn_abort_rad`` off the road.
+
+        The road's direction at the deck with a road map (a curve of the map is followed, not
+        a turn off the road), else the direction at the hover point.
+        """
         v = b.deck_velocity_w_mps
         if b.deck_updates < 5 or math.hypot(v[0], v[1]) < 1.0:
             return False
         course = math.atan2(v[1], v[0])
-        return abs(wrap_angle(course - self.config.road_direction_rad)) > self.config.turn_abort_rad
+        road = b.deck_road_heading_rad
+        ref = self.config.road_direction_rad if road is None else road
+        return abs(wrap_angle(course - ref)) > self.config.turn_abort_rad
 
     def committed(self, b: Belief) -> bool:
         """Fit for a blind descent (:func:`deckland.control.guidance.blind_committed`).
