@@ -12,8 +12,7 @@ is out of view (the blind final). This module turns a sampled centreline into a
 * :func:`road_turn_rate_radps`: the turn rate the road imposes on a vehicle at a position and
   speed (the coordinated-turn rate of :class:`deckland.control.estimator.DeckVelocityEstimator`);
 * :func:`predict_on_road`: a vehicle carried along the road at its speed, keeping its lateral
-  offset from the centreline and the angle of its velocity to the road (exact for a vehicle
-  driving parallel to the centreline).
+  offset from the centreline (exact for a vehicle driving parallel to the centreline).
 
 The map is in the odometry's (GPS) frame: the mission's deck positions are off the map by the
 UAV's position error (about a metre); the along-road error shifts the predicted curve entry by
@@ -212,9 +211,11 @@ def predict_on_road(
 ) -> tuple[FloatArray, FloatArray]:
     """A vehicle carried ``dt_s`` along the road at its speed (positions, velocity ENU).
 
-    The vehicle keeps its lateral offset from the centreline and the angle between its velocity
-    and the road; it advances by ``speed_along * dt_s`` along the centreline (``speed_along``:
-    its velocity's component along the road, at least 0). Its velocity turns with the road.
+    The vehicle advances by ``speed_along * dt_s`` along the centreline (``speed_along``: its
+    velocity's component along the road, at least 0) at its present lateral offset from the
+    centreline: a velocity across the road (a driver's wander, which reverses within a fraction
+    of a second) is not integrated into the position. The velocity keeps its angle to the road
+    and turns with it.
 
     Args:
         road: The map.

@@ -1,0 +1,132 @@
+"""The road map and the coordinated-turn deck filter against closed forms (issue 11: curves)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from deckland.control.estimator import (
+    DeckVelocityEstimator,
+    EstimatorConfig,
+    turn_transition,
+)
+from deckland.control.intercept import predict_constant_turn
+from deckland.control.road_map import (
+    RoadMap,
+    nearest_arc_length_m,
+    predict_on_road,
+    road_turn_rate_radps,
+)
+from deckland.mission.config import MissionConfig
+
+R_M = 18.0
+
+
+def circle_map(n: int = 720) -> RoadMap:
+    """A counter-clockwise circle of radius 18 m from (0, -R), heading east there."""
+    th = np.linspace(0.0, 2.0 * math.pi, n, endpoint=False)
+    pts = np.column_stack([R_M * np.sin(th), -R_M * np.cos(th)])
+    return RoadMap.from_polyline(pts, closed=True)
+
+
+def test_circle_length_heading_curvature() -> None:
+    road = circle_map()
+    # a 720-gon's perimeter: 2 n R sin(pi / n)
+    assert road.length_m == pytest.approx(2 * 720 * R_M * math.sin(math.pi / 720), rel=1e-9)
+    assert road.turn_per_lap_rad == pytest.approx(2.0 * math.pi)
+    for s in (0.0, 10.0, 55.0, 110.0, 300.0):
+        assert road.curvature_at_per_m(s) == pytest.approx(1.0 / R_M, rel=1e-3)
+    # heading grows by s / R, continuously over laps
+    assert road.heading_at_rad(250.0) - road.heading_at_rad(20.0) == pytest.approx(
+        230.0 / R_M, abs=2e-3
+    )
+
+
+@pytest.mark.parametrize("dt_s", [0.3, 1.0, 4.0])
+def test_predict_on_circle_matches_closed_form(dt_s: float) -> None:
+    road = circle_map()
+    speed = 6.0
+    lat = 0.4  # driving 0.4 m left of the centreline: a circle of radius R - lat
+    p0 = np.array([0.0, -R_M + lat])
+    v0 = np.array([speed, 0.0])
+    p1, v1 = predict_on_road(road, p0, v0, dt_s)
+    a = speed * dt_s / R_M  # the centreline's arc advanced at the along-road speed
+    r = R_M - lat
+    assert p1 == pytest.approx([r * math.sin(a), -r * math.cos(a)], abs=2e-3)
+    assert v1 == pytest.approx([speed * math.cos(a), speed * math.sin(a)], abs=2e-3)
+
+
+def test_straight_is_constant_velocity_and_turn_rate() -> None:
+    road = RoadMap.from_polyline([[0.0, 0.0], [100.0, 0.0]], closed=False)
+    p, v = predict_on_road(road, [10.0, 1.0], [4.0, 0.3], 2.0)
+    assert p == pytest.approx([18.0, 1.0])  # along the road at the lateral offset it has
+    assert v == pytest.approx([4.0, 0.3])  # the velocity keeps its angle to the road
+    assert road_turn_rate_radps(road, [10.0, 1.0], [4.0, 0.0]) == 0.0
+    circle = circle_map()
+    assert road_turn_rate_radps(circle, [0.0, -R_M], [5.0, 0.0]) == pytest.approx(
+        5.0 / R_M, rel=1e-3
+    )
+    assert road_turn_rate_radps(circle, [0.0, -R_M], [-5.0, 0.0]) == 0.0  # against the road
+
+
+def test_crossing_keeps_the_branch() -> None:
+    # two straights crossing at the origin, joined into a loop (an X of a figure 8)
+    a = [[-20.0 + i, 0.0] for i in range(41)]            # east along y = 0
+    b = [[20.0, 0.0], [20.0, 20.0], [0.0, 20.0]]        # up and around
+    c = [[0.0, 20.0 - i] for i in range(41)]             # south along x = 0 through the origin
+    d = [[0.0, -20.0], [-20.0, -20.0], [-20.0, 0.0]]
+    road = RoadMap.from_polyline(np.array(a + b[1:] + c[1:] + d[1:-1]), closed=True)
+    s_east, _ = nearest_arc_length_m(road, [0.0, 0.05], near_s_m=18.0)
+    assert s_east == pytest.approx(20.0, abs=1e-6)
+    s_south, _ = nearest_arc_length_m(road, [0.05, 0.0], near_s_m=s_east + 80.0)
+    assert road.heading_at_rad(s_south) % (2 * math.pi) == pytest.approx(1.5 * math.pi)
+
+
+def test_map_input_is_checked() -> None:
+    with pytest.raises(ValueError, match="points_w_m"):
+        RoadMap.from_polyline([[0.0, 0.0], [0.0, 0.0]], closed=False)
+    with pytest.raises(ValueError, match="road_map_w_m"):
+        MissionConfig(road_map_w_m=((0.0, 0.0), (math.nan, 1.0)))
+    with pytest.raises(ValueError, match="road_map_w_m"):
+        MissionConfig(road_map_w_m=((0.0, 0.0),))
+    cfg = MissionConfig.from_mapping({"map": {"road_map_w_m": [[0, 0], [3, 4]],
+                                              "road_map_closed": False}})
+    road = cfg.road_map()
+    assert road is not None and road.length_m == pytest.approx(5.0)
+
+
+def test_turn_transition_matches_constant_turn_and_cv() -> None:
+    x = np.array([1.0, -2.0, 3.0, 1.5])
+    for w in (0.3, -0.4):
+        p, v = predict_constant_turn(x[:2], x[2:], w, 0.7)
+        assert turn_transition(0.7, w) @ x == pytest.approx(np.concatenate([p, v]))
+    cv = np.eye(4)
+    cv[0, 2] = cv[1, 3] = 0.7
+    assert np.array_equal(turn_transition(0.7, 0.0), cv)
+
+
+def test_coordinated_turn_filter_tracks_a_circle_without_lag() -> None:
+    """A deck on an 18 m circle at 7 m/s, measured at 30 Hz: with the road's turn rate the
+    filter's velocity follows the turn; the constant-velocity filter lags behind it."""
+    speed, w = 7.0, 7.0 / R_M
+    cfg = EstimatorConfig(prior_speed_mps=speed, prior_direction_rad=0.0)
+    ct, cv = DeckVelocityEstimator(cfg), DeckVelocityEstimator(cfg)
+    rng = np.random.default_rng(3)
+    err_ct, err_cv = [], []
+    for k in range(90):
+        t = k / 30.0
+        a = w * t
+        z = np.array([R_M * math.sin(a), -R_M * math.cos(a)]) + rng.normal(0.0, 0.03, 2)
+        ct.update(z, t, w)
+        cv.update(z, t)
+        v_true = speed * np.array([math.cos(a), math.sin(a)])
+        if k >= 45:
+            err_ct.append(float(np.hypot(*(ct.velocity_w_mps - v_true))))
+            err_cv.append(float(np.hypot(*(cv.velocity_w_mps - v_true))))
+    assert max(err_ct) < 0.25
+    assert np.mean(err_cv) > 3.0 * np.mean(err_ct)
+    # the recovered turn: the filter's course advances at the road's rate
+    course = math.atan2(ct.velocity_w_mps[1], ct.velocity_w_mps[0])
+    assert course == pytest.approx(w * 89 / 30.0, abs=0.03)
