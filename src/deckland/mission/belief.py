@@ -877,6 +877,20 @@ class MissionBelief:
             return np.asarray(odom.position_w_m, dtype=np.float64)
         return self._p_local
 
+    def _uav_position_at_w(self, odom: Odometry, t_s: float) -> FloatArray:
+        """(2,) the UAV's landing-frame position carried from its odometry stamp to ``t_s``.
+
+        The odometry arrives late (its latency, plus up to one period of its rate): the
+        position of its stamp lags the tick by tens of milliseconds, a relative-position error
+        of the UAV's speed times that age (0.15 m at 6 m/s) against a deck predicted at the
+        tick. The age is bounded by :data:`_MAX_FUSE_ODOMETRY_AGE_S` (older: not extrapolated
+        further).
+        """
+        age = min(max(t_s - float(odom.t_s), 0.0), _MAX_FUSE_ODOMETRY_AGE_S)
+        v = np.asarray(odom.velocity_w_mps, dtype=np.float64)[:2]
+        out: FloatArray = self._local_position(odom)[:2] + v * age
+        return out
+
     def _yaw(self, odom: Odometry) -> float:
         """Reported yaw corrected by the estimated compass bias, radians."""
         return float(odom.yaw_rad) - self.heading_bias.bias_rad
@@ -1128,7 +1142,7 @@ class MissionBelief:
         deck = self._deck_position_now_w()
         if deck is None or not np.all(np.isfinite(deck)):
             return None
-        rel = np.asarray(deck - self._local_position(odom)[:2])
+        rel = np.asarray(deck - self._uav_position_at_w(odom, self._last_t_s))
         if horizon_s > 0.0:
             rel = relative_after_lag(rel, self._deck_velocity_now_w(), odom.velocity_w_mps,
                                      self._last_cmd_h, self._yaw(odom), self.response_model,
