@@ -130,3 +130,37 @@ def test_coordinated_turn_filter_tracks_a_circle_without_lag() -> None:
     # the recovered turn: the filter's course advances at the road's rate
     course = math.atan2(ct.velocity_w_mps[1], ct.velocity_w_mps[0])
     assert course == pytest.approx(w * 89 / 30.0, abs=0.03)
+
+
+def test_blind_and_touchdown_feed_the_road_velocity_and_cap_the_correction() -> None:
+    """The blind final and touchdown feed forward the road-aligned deck velocity when the
+    belief offers one, and their correction toward the deck centre is at most
+    ``touchdown_max_correction_mps`` (it is slip at contact)."""
+    from dataclasses import dataclass, field, replace
+
+    from deckland.control.guidance import blind_final_command, touchdown_command
+
+    @dataclass(frozen=True)
+    class Belief:
+        position_w_m: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 2.5]))
+        yaw_rad: float = 0.0
+        deck_velocity_w_mps: np.ndarray = field(default_factory=lambda: np.array([4.0, 0.3]))
+        deck_relative_w_m: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.6]))
+        deck_relative_lagged_w_m: np.ndarray | None = None
+        deck_relative_velocity_w_mps: np.ndarray = field(default_factory=lambda: np.zeros(2))
+        height_above_deck_m: float = 0.5
+        servo_features: None = None
+        lost_s: float = 0.0
+        deck_road_velocity_w_mps: np.ndarray | None = None
+
+    params = replace(MissionConfig().guidance_params(), touchdown_position_gain_per_s=1.0,
+                     touchdown_max_correction_mps=0.25)
+    b = Belief()
+    # no road velocity: the filter's velocity, correction 1/s x 0.6 m capped at 0.25 m/s
+    np.testing.assert_allclose(touchdown_command(b, params)[:2], [4.0, 0.3 + 0.25], atol=1e-12)
+    road = replace(b, deck_road_velocity_w_mps=np.array([4.05, 0.0]))
+    np.testing.assert_allclose(touchdown_command(road, params)[:2], [4.05, 0.25], atol=1e-12)
+    uncapped = replace(params, touchdown_max_correction_mps=math.inf)
+    np.testing.assert_allclose(touchdown_command(road, uncapped)[:2], [4.05, 0.6], atol=1e-12)
+    blind = blind_final_command(road, replace(params, blind_position_gain_per_s=1.0))
+    np.testing.assert_allclose(blind[:2], [4.05, 0.25], atol=1e-12)

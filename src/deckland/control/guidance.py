@@ -160,6 +160,8 @@ class GuidanceParams:
         lidar_landing_height_m: Height above the deck where TOUCHDOWN's fast descent starts
             (:func:`blind_contact_time_s`), m.
         touchdown_position_gain_per_s: TOUCHDOWN's gain toward the predicted deck centre, 1/s.
+        touchdown_max_correction_mps: Largest speed of the blind final's and TOUCHDOWN's
+            correction toward the predicted deck centre, m/s (it is slip at contact).
         intercept: Limits of the intercept catch-up (:mod:`deckland.control.intercept`); None:
             the paper's catch-up along the road.
         lead_s: Feed-forward lead of the intercept catch-up on the deck's turn, seconds.
@@ -190,6 +192,7 @@ class GuidanceParams:
     contact_max_offset_m: float = math.inf
     lidar_landing_height_m: float = 0.0
     touchdown_position_gain_per_s: float = 0.0
+    touchdown_max_correction_mps: float = math.inf
     intercept: InterceptLimits | None = None
     lead_s: float = 0.0
     yaw_target_rad: float | None = None
@@ -421,13 +424,22 @@ def ibvs_servo_command(
     return descent_guard(v, belief, params)
 
 
-def blind_correction_h(belief: GuidanceBelief, gain_per_s: float) -> FloatArray:
-    """(4,) horizontal correction toward the predicted deck centre, heading frame, m/s."""
+def blind_correction_h(
+    belief: GuidanceBelief, gain_per_s: float, max_mps: float = math.inf
+) -> FloatArray:
+    """(4,) horizontal correction toward the predicted deck centre, heading frame, m/s.
+
+    ``gain_per_s`` times the predicted offset, its magnitude at most ``max_mps``.
+    """
     out = np.zeros(4)
     rel = belief.deck_relative_w_m
     if belief.position_w_m is None or rel is None:
         return out
-    corr_w = np.array([*(gain_per_s * rel), 0.0])
+    c = gain_per_s * np.asarray(rel, dtype=np.float64)
+    norm = float(np.hypot(*c))
+    if norm > max_mps:
+        c = c * (max_mps / norm)
+    corr_w = np.array([c[0], c[1], 0.0])
     out[:3] = heading_from_world(corr_w, belief.yaw_rad)
     return out
 
@@ -501,7 +513,7 @@ def blind_final_command(belief: GuidanceBelief, params: GuidanceParams) -> Float
     come right).
     """
     out = blind_feed_forward(belief) + blind_correction_h(
-        belief, params.blind_position_gain_per_s
+        belief, params.blind_position_gain_per_s, params.touchdown_max_correction_mps
     )
     if blind_committed(belief, params):
         out[2] -= params.blind_descent_mps
@@ -511,7 +523,7 @@ def blind_final_command(belief: GuidanceBelief, params: GuidanceParams) -> Float
 def touchdown_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray:
     """The deck's velocity + a correction toward its centre, descending fast."""
     out: FloatArray = blind_feed_forward(belief) + blind_correction_h(
-        belief, params.touchdown_position_gain_per_s
+        belief, params.touchdown_position_gain_per_s, params.touchdown_max_correction_mps
     )
     out[2] -= params.touchdown_descent_mps
     return out

@@ -150,6 +150,10 @@ class MissionConfig:
             exceeds this (the feet would leave the deck), m.
         touchdown_position_gain_per_s: Gain steering TOUCHDOWN toward the predicted deck
             centre, 1/s.
+        touchdown_max_correction_mps: Largest horizontal speed TOUCHDOWN's and the blind
+            final's correction toward the predicted deck centre may add to the feed-forward,
+            m/s: the correction is a velocity relative to the deck at contact (slip), so it is
+            kept small (the offset is corrected while the deck is seen).
         lidar_landing_height_m: Down-lidar range (over the deck) that starts TOUCHDOWN, metres.
         lidar_confirm_readings: Consecutive new down-lidar readings needed for the landing
             height (and for the TOUCHDOWN abort range): rejects single spurious returns.
@@ -275,6 +279,7 @@ class MissionConfig:
     blind_drift_mps: float = 0.25
     touchdown_max_offset_m: float = 0.45
     touchdown_position_gain_per_s: float = 1.0
+    touchdown_max_correction_mps: float = 0.25
     # [touchdown]
     lidar_landing_height_m: float = 0.6
     lidar_confirm_readings: int = 2
@@ -379,6 +384,7 @@ class MissionConfig:
             "catch_up_speed_margin_mps", "truck_speed_prior_mps", "contact_min_s", "hold_last_s",
             "catch_up_standoff_m", "front_to_deck_m", "servo_horizontal_gain_per_s",
             "servo_vertical_gain_per_s", "touchdown_position_gain_per_s",
+            "touchdown_max_correction_mps",
             "fast_descent_cone_slope", "blind_drift_mps",
         ):
             non_negative_float(getattr(self, name), name)
@@ -522,6 +528,7 @@ class MissionConfig:
             contact_max_offset_m=self.touchdown_max_offset_m,
             lidar_landing_height_m=self.lidar_landing_height_m,
             touchdown_position_gain_per_s=self.touchdown_position_gain_per_s,
+            touchdown_max_correction_mps=self.touchdown_max_correction_mps,
             descent_cone_slope=self.descent_cone_slope,
             # a vehicle slower than the guidance's nominal one gets proportionally lower gains
             servo_horizontal_gain_per_s=self.servo_horizontal_gain_per_s * slow,
