@@ -23,6 +23,7 @@ __all__ = [
     "ConicEllipse",
     "back_project_to_plane",
     "camera_pose_world",
+    "circle_center_px",
     "conic_from_ellipse",
     "ellipse_from_conic",
     "project_circle",
@@ -192,6 +193,45 @@ def rotate_ellipse(
     H_inv = np.linalg.inv(Hm)
     C = conic_from_ellipse(center_px, axes_px, angle_deg)
     return ellipse_from_conic(H_inv.T @ C @ H_inv)
+
+
+def circle_center_px(
+    camera: PinholeCamera,
+    center_px: object,
+    axes_px: object,
+    angle_deg: float,
+    w_R_c: object,
+) -> FloatArray | None:
+    """The image of a horizontal circle's centre (not the centre of its image ellipse), pixels.
+
+    Under perspective the centre of a circle's image ellipse is not the image of the circle's
+    centre: the near half of the circle looks larger, so the ellipse's centre lies nearer the
+    camera (centimetres at a few metres, growing with the obliqueness of the view and the
+    circle's size). The image of the centre is the pole of the plane's vanishing line with
+    respect to the ellipse's conic: ``x_c ~ C^-1 l``, ``l = K^-T n_c``, ``n_c`` the plane's normal
+    (world up) in the camera frame (Hartley & Zisserman, Multiple View Geometry, 8.6).
+
+    Args:
+        camera: Intrinsics (ideal pinhole; distortion ignored: the ellipse is taken as fitted).
+        center_px: (2,) ellipse centre, pixels.
+        axes_px: (2,) full axes, pixels.
+        angle_deg: Width-axis angle, degrees.
+        w_R_c: (3, 3) rotation from the camera optical frame to ENU.
+
+    Returns:
+        (2,) pixel of the circle's centre, or None if it is not finite (a degenerate view).
+    """
+    R = as_float_array(w_R_c, "w_R_c", (3, 3))
+    C = conic_from_ellipse(center_px, axes_px, angle_deg)
+    n_c = R.T @ np.array([0.0, 0.0, 1.0])
+    line = np.linalg.solve(camera.K.T, n_c)
+    try:
+        x = np.linalg.solve(C, line)
+    except np.linalg.LinAlgError:
+        return None
+    if not (np.all(np.isfinite(x)) and abs(float(x[2])) > 1e-12):
+        return None
+    return np.asarray(x[:2] / x[2], dtype=np.float64)
 
 
 def back_project_to_plane(

@@ -48,6 +48,7 @@ from deckland.control.deck_geometry import (
     CameraPose,
     back_project_to_plane,
     camera_pose_world,
+    circle_center_px,
     rotate_ellipse,
 )
 from deckland.control.estimator import INNOVATION_GATE_D2, DeckVelocityEstimator
@@ -277,7 +278,13 @@ def down_height_m(ranges: FloatArray, odom: Odometry | None) -> float:
 def plane_deck_position_w(
     camera: PinholeCamera, det: DeckDetection, pose: CameraPose, deck_plane_z_w_m: float
 ) -> FloatArray | None:
-    """The deck centre in ENU: the ray through the ellipse centre meets the deck plane.
+    """The deck centre in ENU: the ray through the image of the circle's centre meets its plane.
+
+    The image of the centre is the pole of the deck plane's vanishing line with respect to the
+    detected ellipse (:func:`deckland.control.deck_geometry.circle_center_px`), not the
+    ellipse's centre, which lies nearer the camera (about 7 cm for a 1.2 m circle 3 m ahead
+    from 2.5 m up). Should the pole be unusable (not finite, or farther from the ellipse's
+    centre than a quarter of its minor axis) the ellipse's centre is used.
 
     Args:
         camera: The camera's intrinsics.
@@ -288,7 +295,14 @@ def plane_deck_position_w(
     Returns:
         (3,) the deck centre, ENU metres, or None if the ray misses the plane.
     """
-    return back_project_to_plane(camera, det.center_px, pose, deck_plane_z_w_m)
+    pixel = np.asarray(det.center_px, dtype=np.float64)
+    try:
+        pole = circle_center_px(camera, det.center_px, det.axes_px, det.angle_deg, pose.w_R_c)
+    except (ValueError, np.linalg.LinAlgError):
+        pole = None
+    if pole is not None and float(np.hypot(*(pole - pixel))) <= 0.25 * float(min(det.axes_px)):
+        pixel = pole
+    return back_project_to_plane(camera, pixel, pose, deck_plane_z_w_m)
 
 
 @dataclass(frozen=True)
