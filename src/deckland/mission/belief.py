@@ -478,6 +478,7 @@ class MissionBelief:
         self.estimator.reset()
         self.path.reset()
         self._road_s_m: float | None = None  # the deck's arc length on the road map
+        self._road_cache: dict[tuple[float | None, ...], tuple[FloatArray, FloatArray]] = {}
         self.heading_bias.reset()
         self.latency.reset()
         self._clock_s = 0.0
@@ -711,7 +712,15 @@ class MissionBelief:
         v = self.estimator.velocity_w_mps
         if x is None or not (np.all(np.isfinite(x)) and np.all(np.isfinite(v))):
             return None
-        return predict_on_road(road, x, v, t_now - t_x + max(lead_s, 0.0), self._road_s_m)
+        # the same prediction is asked several times a tick: keep the tick's answers
+        key = (t_now, t_x, lead_s, self._road_s_m, *x.tolist(), *v.tolist())
+        hit = self._road_cache.get(key)
+        if hit is None:
+            if len(self._road_cache) > 8:
+                self._road_cache.clear()
+            hit = predict_on_road(road, x, v, t_now - t_x + max(lead_s, 0.0), self._road_s_m)
+            self._road_cache[key] = hit
+        return hit
 
     def _deck_position_now_w(self) -> FloatArray | None:
         """(2,) the deck's predicted position at the tick (on the road with a map)."""
