@@ -58,6 +58,24 @@ def test_predict_on_circle_matches_closed_form(dt_s: float) -> None:
     assert v1 == pytest.approx([speed * math.cos(a), speed * math.sin(a)], abs=2e-3)
 
 
+def test_misaligned_map_is_a_translation() -> None:
+    """Positions measured in a frame off the map by a constant vector (the UAV's GPS error,
+    here across the road where the deck is): with ``lane_offset_m=0`` the deck driving on the
+    centreline is predicted exactly (the offset-curve model would turn the 0.9 m offset with
+    the road and miss by up to 1.8 m). A misalignment along the road shifts the curve's
+    start by as much (not tested)."""
+    road = circle_map()
+    e = np.array([0.0, -0.9])  # the map's misalignment
+    speed = 6.0
+    for dt in (0.5, 2.0, 6.0):
+        p1, v1 = predict_on_road(road, np.array([0.0, -R_M]) + e, [speed, 0.0], dt,
+                                 lane_offset_m=0.0)
+        a = speed * dt / R_M
+        expected = e + np.array([R_M * math.sin(a), -R_M * math.cos(a)])
+        assert p1 == pytest.approx(expected, abs=3e-3)
+        assert v1 == pytest.approx([speed * math.cos(a), speed * math.sin(a)], abs=2e-2)
+
+
 def test_straight_is_constant_velocity_and_turn_rate() -> None:
     road = RoadMap.from_polyline([[0.0, 0.0], [100.0, 0.0]], closed=False)
     p, v = predict_on_road(road, [10.0, 1.0], [4.0, 0.3], 2.0)

@@ -207,15 +207,17 @@ def road_turn_rate_radps(
 
 def predict_on_road(
     road: RoadMap, position_w_m: object, velocity_w_mps: object, dt_s: float,
-    near_s_m: float | None = None,
+    near_s_m: float | None = None, lane_offset_m: float | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """A vehicle carried ``dt_s`` along the road at its speed (positions, velocity ENU).
 
     The vehicle advances by ``speed_along * dt_s`` along the centreline (``speed_along``: its
-    velocity's component along the road, at least 0) at its present lateral offset from the
-    centreline: a velocity across the road (a driver's wander, which reverses within a fraction
-    of a second) is not integrated into the position. The velocity keeps its angle to the road
-    and turns with it.
+    velocity's component along the road, at least 0) in its lane: its position moves as the
+    point ``lane_offset_m`` left of the centreline does, and the rest of its offset from the
+    centreline (the map's misalignment: positions measured in a frame off the map by the UAV's
+    position error) is carried along unturned. A velocity across the road (a driver's wander,
+    which reverses within a fraction of a second) is not integrated into the position. The
+    velocity keeps its angle to the road and turns with it.
 
     Args:
         road: The map.
@@ -223,6 +225,8 @@ def predict_on_road(
         velocity_w_mps: (2,) velocity now, m/s.
         dt_s: Horizon, seconds (>= 0; a negative one is taken as 0).
         near_s_m: The vehicle's arc length if known (:func:`nearest_arc_length_m`).
+        lane_offset_m: The vehicle's offset left of the centreline, metres; None: all of its
+            offset from the nearest centreline point (a map without misalignment).
 
     Returns:
         ``(position_w_m, velocity_w_mps)`` after ``dt_s``, each (2,).
@@ -240,12 +244,9 @@ def predict_on_road(
     dh = h1 - h0
     c, sn = math.cos(dh), math.sin(dh)
     v1 = np.array([c * v[0] - sn * v[1], sn * v[0] + c * v[1]])
+    lane = lat if lane_offset_m is None else finite_float(lane_offset_m, "lane_offset_m")
     n0 = np.array([-math.sin(h0), math.cos(h0)])
     n1 = np.array([-math.sin(h1), math.cos(h1)])
-    # the centreline point's displacement plus the turn of the lateral offset; the vehicle's
-    # own offset from its nearest point (the polyline's chord error) rides along unchanged
-    base0 = road.point_at_w_m(s0) + lat * n0
-    rest = p - base0
-    p1 = road.point_at_w_m(s1) + lat * n1 + np.array([c * rest[0] - sn * rest[1],
-                                                      sn * rest[0] + c * rest[1]])
+    # the displacement of the lane's point; the rest of the offset rides along unturned
+    p1 = p + road.point_at_w_m(s1) - road.point_at_w_m(s0) + lane * (n1 - n0)
     return p1, v1

@@ -718,7 +718,10 @@ class MissionBelief:
         if hit is None:
             if len(self._road_cache) > 8:
                 self._road_cache.clear()
-            hit = predict_on_road(road, x, v, t_now - t_x + max(lead_s, 0.0), self._road_s_m)
+            # the deck's lane: the centreline (its offset from the map is the map's
+            # misalignment, about the UAV's GPS error, a translation)
+            hit = predict_on_road(road, x, v, t_now - t_x + max(lead_s, 0.0), self._road_s_m,
+                                  lane_offset_m=0.0)
             self._road_cache[key] = hit
         return hit
 
