@@ -182,3 +182,28 @@ def test_blind_and_touchdown_feed_the_road_velocity_and_cap_the_correction() -> 
     np.testing.assert_allclose(touchdown_command(road, uncapped)[:2], [4.05, 0.6], atol=1e-12)
     blind = blind_final_command(road, replace(params, blind_position_gain_per_s=1.0))
     np.testing.assert_allclose(blind[:2], [4.05, 0.25], atol=1e-12)
+
+
+def test_trial_hands_the_figure_8_map_to_the_mission() -> None:
+    """The composition root gives the mission the figure 8's centreline (on the map's own
+    points the road's heading is the track's), and no map with ``use_road_map=False``."""
+    from dataclasses import replace
+
+    from deckland.eval.trial import build_setup
+    from deckland.sim.config import load_sim_config
+    from deckland.sim.world import Track
+
+    setup = build_setup(load_sim_config())
+    road = setup.mission.road_map()
+    assert road is not None and road.closed
+    track = Track()
+    assert road.length_m == pytest.approx(track.length_m, rel=1e-3)
+    for s in (10.0, 60.0, 120.0, 200.0):
+        p, h = track.point_at(s)
+        s_map, lat = nearest_arc_length_m(road, p, near_s_m=s)
+        assert abs(lat) < 0.01
+        assert math.remainder(road.heading_at_rad(s_map) - h, 2 * math.pi) == pytest.approx(
+            0.0, abs=0.03)
+        assert road.curvature_at_per_m(s_map) == pytest.approx(track.curvature_at(s), abs=2e-3)
+    bare = build_setup(load_sim_config(), replace(MissionConfig(), use_road_map=False))
+    assert bare.mission.road_map() is None
