@@ -117,8 +117,9 @@ def test_site_defaults_equal_the_simulated_vehicles_site() -> None:
         a, b = getattr(mine, name), getattr(setup.mission, name)
         if isinstance(a, float):
             assert a == pytest.approx(b, rel=1e-12, abs=1e-12), name
-        elif isinstance(a, tuple):
-            assert a == pytest.approx(b, rel=1e-12, abs=1e-12), name
+        elif isinstance(a, tuple):  # (x, y) pairs, and the road map's points
+            np.testing.assert_allclose(np.asarray(a, dtype=float), np.asarray(b, dtype=float),
+                                       rtol=1e-12, atol=1e-12, err_msg=name)
         else:
             assert a == b, name
     assert site.camera == know.camera

@@ -23,6 +23,9 @@ Keys (degrees and km/h only here, converted once):
 ``calibration``           calibration file (ROS camera_info YAML / OpenCV), relative to the TOML
 ``camera_*``              or inline intrinsics: ``width_px``, ``height_px``, ``fx_px``, ``fy_px``,
                           ``cx_px``, ``cy_px`` (OpenCV convention), ``distortion`` (5 numbers)
+``road_map_ne_m``          the road's centreline, ``[[north, east], ...]`` LOCAL_NED m in the
+                          direction of travel (the known track map; ``[]``: none)
+``road_map_closed``       whether that road is a loop (the figure 8)
 ``max_horizontal_speed_mps``, ``max_vertical_speed_mps``, ``max_yaw_rate_deg_s``: vehicle limits
 ``control_hz``            mission control rate (set-points are streamed at it, >= 10 Hz)
 ``autopilot_response``    ``"auto"`` (default): the mission is told the velocity-step response of
@@ -35,6 +38,7 @@ Keys (degrees and km/h only here, converted once):
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -53,7 +57,18 @@ SITE_OWNED_MISSION_KEYS = (
     "hover_point_w_m", "road_direction_rad", "hover_height_m", "ground_height_w_m",
     "deck_height_m", "deck_circle_diameter_m", "laser_tilt_rad", "laser_mount_z_m",
     "max_horizontal_speed_mps", "max_vertical_speed_mps", "max_yaw_rate_radps",
+    "road_map_w_m", "road_map_closed",
 )
+
+
+@functools.lru_cache(maxsize=1)
+def default_road_map_ne_m() -> tuple[tuple[float, float], ...]:
+    """The simulated vehicle's default site's road (its figure 8), LOCAL_NED ``(north, east)``."""
+    from deckland.sim.config import load_sim_config
+    from deckland.sim.knowledge import road_map_points, static_knowledge
+
+    pts = road_map_points(static_knowledge(load_sim_config()).track)
+    return tuple((y, x) for x, y in pts)  # ENU (east, north) -> NED (north, east)
 
 
 #: Values of ``[site] autopilot_response``.
@@ -86,6 +101,8 @@ class SiteConfig:
     max_yaw_rate_radps: float = math.radians(150.0)
     control_hz: float = 30.0
     autopilot_response: str = "auto"
+    road_map_ne_m: tuple[tuple[float, float], ...] = field(default_factory=default_road_map_ne_m)
+    road_map_closed: bool = True
 
     def __post_init__(self) -> None:
         for name in ("hover_north_m", "hover_east_m", "road_course_rad"):
@@ -106,6 +123,14 @@ class SiteConfig:
         hz = positive_float(self.control_hz, "site.control_hz")
         if not 10.0 <= hz <= 200.0:
             raise ValueError(f"site.control_hz: must be in [10, 200] Hz, got {hz}")
+        if not isinstance(self.road_map_ne_m, tuple):
+            raise TypeError(f"site.road_map_ne_m: expected [[north, east], ...], got "
+                            f"{self.road_map_ne_m!r}")
+        for i, pt in enumerate(self.road_map_ne_m):
+            if not isinstance(pt, tuple) or len(pt) != 2:
+                raise ValueError(f"site.road_map_ne_m[{i}]: expected [north, east], got {pt!r}")
+            finite_float(pt[0], f"site.road_map_ne_m[{i}][0]")
+            finite_float(pt[1], f"site.road_map_ne_m[{i}][1]")
         self.telemetry_config()  # checks the laser ids
         if self.autopilot_response not in AUTOPILOT_RESPONSE_CHOICES:
             raise ValueError(
@@ -141,6 +166,8 @@ class SiteConfig:
             max_horizontal_speed_mps=float(self.max_horizontal_speed_mps),
             max_vertical_speed_mps=float(self.max_vertical_speed_mps),
             max_yaw_rate_radps=float(self.max_yaw_rate_radps),
+            road_map_w_m=tuple((float(e), float(n)) for n, e in self.road_map_ne_m),
+            road_map_closed=bool(self.road_map_closed),
         )
 
     @classmethod
@@ -185,6 +212,16 @@ class SiteConfig:
                 if base_dir is not None and not p.is_absolute():
                     p = base_dir / p
                 kw["camera"] = load_calibration(p)
+            elif key == "road_map_ne_m":
+                if not isinstance(value, list) or not all(
+                    isinstance(v, list) and len(v) == 2 for v in value
+                ):
+                    raise TypeError(f"{label}: expected [[north, east], ...], got {value!r}")
+                kw[key] = tuple((_num(v[0], label), _num(v[1], label)) for v in value)
+            elif key == "road_map_closed":
+                if not isinstance(value, bool):
+                    raise TypeError(f"{label}: expected true/false, got {value!r}")
+                kw[key] = value
             elif key == "autopilot_response":
                 if not isinstance(value, str):
                     raise TypeError(f"{label}: expected 'auto' or 'mission', got {value!r}")

@@ -35,7 +35,7 @@ from deckland.mission.recording import RecordingTracker
 from deckland.sim.config import SimConfig, load_sim_config
 from deckland.sim.contact import ContactOutcome
 from deckland.sim.faults import CATALOG, FaultSpec
-from deckland.sim.knowledge import static_knowledge
+from deckland.sim.knowledge import road_map_points, static_knowledge
 from deckland.sim.runner import SimResult, run_simulation
 from deckland.sim.stages import Stage, StageTimer
 from deckland.sim.world import SegmentKind, Track
@@ -217,23 +217,6 @@ def long_straight_start_s(track: Track) -> float:
         key=lambda seg: seg.length_m,
     )
     return float(best.s0_m)
-
-
-#: Spacing of the road map's points handed to the mission, metres (on the figure 8's 18 m
-#: curves the chords are within 7 mm of the arcs).
-ROAD_MAP_SPACING_M = 1.0
-
-
-def road_map_points(track: Track) -> tuple[tuple[float, float], ...]:
-    """The track's centreline as the mission's road map (``MissionConfig.road_map_w_m``).
-
-    Only a closed track (the figure 8, the MBZIRC arena's known map) is handed over; on the
-    endless highway the mission follows the deck's own track (empty: no map).
-    """
-    if not track.closed:
-        return ()
-    pts = track.sample(ROAD_MAP_SPACING_M)
-    return tuple((float(x), float(y)) for x, y in pts[:, :2])
 
 
 def build_setup(

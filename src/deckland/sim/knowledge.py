@@ -61,6 +61,23 @@ class StaticKnowledge:
     velocity_response_gain: float = 1.0
 
 
+#: Spacing of the road map's points handed to a mission, metres (on the figure 8's 18 m curves
+#: the chords are within 7 mm of the arcs).
+ROAD_MAP_SPACING_M = 1.0
+
+
+def road_map_points(track: Track) -> tuple[tuple[float, float], ...]:
+    """The track's centreline as a mission's road map (``MissionConfig.road_map_w_m``), ENU.
+
+    Only a closed track (the figure 8, the MBZIRC arena's known map) is handed over; on the
+    endless highway the mission follows the deck's own track (empty: no map).
+    """
+    if not track.closed:
+        return ()
+    pts = track.sample(ROAD_MAP_SPACING_M)
+    return tuple((float(x), float(y)) for x, y in pts[:, :2])
+
+
 def static_knowledge(config: SimConfig) -> StaticKnowledge:
     """What the mission may know about a simulated scenario before it flies."""
     return StaticKnowledge(
