@@ -48,6 +48,7 @@ __all__ = [
     "abort_command",
     "blind_committed",
     "blind_contact_time_s",
+    "blind_feed_forward",
     "blind_final_command",
     "catch_up_command",
     "deck_within",
@@ -159,6 +160,8 @@ class GuidanceParams:
         lidar_landing_height_m: Height above the deck where TOUCHDOWN's fast descent starts
             (:func:`blind_contact_time_s`), m.
         touchdown_position_gain_per_s: TOUCHDOWN's gain toward the predicted deck centre, 1/s.
+        touchdown_max_correction_mps: Largest speed of the blind final's and TOUCHDOWN's
+            correction toward the predicted deck centre, m/s (it is slip at contact).
         intercept: Limits of the intercept catch-up (:mod:`deckland.control.intercept`); None:
             the paper's catch-up along the road.
         lead_s: Feed-forward lead of the intercept catch-up on the deck's turn, seconds.
@@ -189,6 +192,7 @@ class GuidanceParams:
     contact_max_offset_m: float = math.inf
     lidar_landing_height_m: float = 0.0
     touchdown_position_gain_per_s: float = 0.0
+    touchdown_max_correction_mps: float = math.inf
     intercept: InterceptLimits | None = None
     lead_s: float = 0.0
     yaw_target_rad: float | None = None
@@ -218,6 +222,20 @@ def feed_forward(belief: GuidanceBelief) -> FloatArray:
     """
     v = getattr(belief, "deck_velocity_ff_w_mps", None)
     return feed_forward_heading(belief.deck_velocity_w_mps if v is None else v, belief.yaw_rad)
+
+
+def blind_feed_forward(belief: GuidanceBelief) -> FloatArray:
+    """(4,) the feed-forward of the blind final and touchdown, heading frame, m/s.
+
+    A belief with a road map offers ``deck_road_velocity_w_mps``: the deck's speed along the
+    road, in the road's direction where the deck will be (its velocity across the road, a
+    driver's wander that changes within a fraction of a second, is not carried blind to the
+    contact); it is used then, else :func:`feed_forward`.
+    """
+    v = getattr(belief, "deck_road_velocity_w_mps", None)
+    if v is None:
+        return feed_forward(belief)
+    return feed_forward_heading(v, belief.yaw_rad)
 
 
 def deck_within(rel_w_m: FloatArray | None, height_m: float, slope: float) -> bool:
@@ -406,13 +424,22 @@ def ibvs_servo_command(
     return descent_guard(v, belief, params)
 
 
-def blind_correction_h(belief: GuidanceBelief, gain_per_s: float) -> FloatArray:
-    """(4,) horizontal correction toward the predicted deck centre, heading frame, m/s."""
+def blind_correction_h(
+    belief: GuidanceBelief, gain_per_s: float, max_mps: float = math.inf
+) -> FloatArray:
+    """(4,) horizontal correction toward the predicted deck centre, heading frame, m/s.
+
+    ``gain_per_s`` times the predicted offset, its magnitude at most ``max_mps``.
+    """
     out = np.zeros(4)
     rel = belief.deck_relative_w_m
     if belief.position_w_m is None or rel is None:
         return out
-    corr_w = np.array([*(gain_per_s * rel), 0.0])
+    c = gain_per_s * np.asarray(rel, dtype=np.float64)
+    norm = float(np.hypot(*c))
+    if norm > max_mps:
+        c = c * (max_mps / norm)
+    corr_w = np.array([c[0], c[1], 0.0])
     out[:3] = heading_from_world(corr_w, belief.yaw_rad)
     return out
 
@@ -485,7 +512,9 @@ def blind_final_command(belief: GuidanceBelief, params: GuidanceParams) -> Float
     otherwise it holds its height while it corrects (the mode logic aborts if that does not
     come right).
     """
-    out = feed_forward(belief) + blind_correction_h(belief, params.blind_position_gain_per_s)
+    out = blind_feed_forward(belief) + blind_correction_h(
+        belief, params.blind_position_gain_per_s, params.touchdown_max_correction_mps
+    )
     if blind_committed(belief, params):
         out[2] -= params.blind_descent_mps
     return out
@@ -493,8 +522,8 @@ def blind_final_command(belief: GuidanceBelief, params: GuidanceParams) -> Float
 
 def touchdown_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray:
     """The deck's velocity + a correction toward its centre, descending fast."""
-    out: FloatArray = feed_forward(belief) + blind_correction_h(
-        belief, params.touchdown_position_gain_per_s
+    out: FloatArray = blind_feed_forward(belief) + blind_correction_h(
+        belief, params.touchdown_position_gain_per_s, params.touchdown_max_correction_mps
     )
     out[2] -= params.touchdown_descent_mps
     return out

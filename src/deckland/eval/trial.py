@@ -35,7 +35,7 @@ from deckland.mission.recording import RecordingTracker
 from deckland.sim.config import SimConfig, load_sim_config
 from deckland.sim.contact import ContactOutcome
 from deckland.sim.faults import CATALOG, FaultSpec
-from deckland.sim.knowledge import static_knowledge
+from deckland.sim.knowledge import road_map_points, static_knowledge
 from deckland.sim.runner import SimResult, run_simulation
 from deckland.sim.stages import Stage, StageTimer
 from deckland.sim.world import SegmentKind, Track
@@ -275,6 +275,8 @@ def build_setup(
         base,
         hover_point_w_m=(float(hover_xy[0]), float(hover_xy[1])),
         road_direction_rad=float(heading),
+        road_map_w_m=road_map_points(track) if base.use_road_map else (),
+        road_map_closed=track.closed,
         ground_height_w_m=ground_z,
         deck_height_m=know.deck.height_m,
         deck_circle_diameter_m=know.deck.circle_outer_diameter_m,
