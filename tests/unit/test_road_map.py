@@ -17,6 +17,7 @@ from deckland.control.road_map import (
     RoadMap,
     nearest_arc_length_m,
     predict_on_road,
+    road_fits_track,
     road_turn_rate_radps,
 )
 from deckland.mission.config import MissionConfig
@@ -207,3 +208,22 @@ def test_trial_hands_the_figure_8_map_to_the_mission() -> None:
         assert road.curvature_at_per_m(s_map) == pytest.approx(track.curvature_at(s), abs=2e-3)
     bare = build_setup(load_sim_config(), replace(MissionConfig(), use_road_map=False))
     assert bare.mission.road_map() is None
+
+
+def test_a_track_off_the_map_or_against_it_does_not_fit() -> None:
+    """A map of another road must not steer the prediction: the deck fits the circle only
+    within 5 m of its centreline and, when moving, within 60 deg of its direction."""
+    road = circle_map()
+    s, lat = nearest_arc_length_m(road, np.array([0.0, -R_M + 1.0]))  # heading east there
+    assert lat == pytest.approx(1.0, abs=1e-3)
+    assert road_fits_track(road, s, lat, np.array([6.0, 0.0]))
+    assert road_fits_track(road, s, lat, np.array([0.3, -0.4]))  # too slow to tell
+    # 59 and 61 degrees off the road's direction
+    for deg, fits in ((59.0, True), (61.0, False), (180.0, False)):
+        a = math.radians(deg)
+        assert road_fits_track(road, s, lat, 6.0 * np.array([math.cos(a), math.sin(a)])) is fits
+    s_far, lat_far = nearest_arc_length_m(road, np.array([0.0, -R_M - 5.5]))
+    assert abs(lat_far) == pytest.approx(5.5, abs=1e-3)
+    assert not road_fits_track(road, s_far, lat_far, np.array([6.0, 0.0]))
+    assert not road_fits_track(road, s, math.nan, np.array([6.0, 0.0]))
+    assert not road_fits_track(road, s, lat, np.array([math.inf, 0.0]))

@@ -32,6 +32,7 @@ __all__ = [
     "RoadMap",
     "nearest_arc_length_m",
     "predict_on_road",
+    "road_fits_track",
     "road_turn_rate_radps",
 ]
 
@@ -40,6 +41,16 @@ _MIN_SEGMENT_M = 1e-6
 
 #: Half width of the road searched around a known arc length, metres.
 NEAR_WINDOW_M = 25.0
+
+#: Farthest a deck track may lie from the map's centreline and still be on that road, metres
+#: (the UAV's GPS error plus a lane or two).
+MAP_MAX_OFFSET_M = 5.0
+
+#: Largest angle between a moving deck's velocity and the road's direction on that road, rad.
+MAP_MAX_HEADING_ERROR_RAD = math.radians(60.0)
+
+#: Below this speed a deck track's direction says nothing about the road, m/s.
+MAP_MIN_HEADING_SPEED_MPS = 1.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -203,6 +214,37 @@ def road_turn_rate_radps(
     h = road.heading_at_rad(s)
     along = float(v[0] * math.cos(h) + v[1] * math.sin(h))
     return max(along, 0.0) * road.curvature_at_per_m(s)
+
+
+def road_fits_track(
+    road: RoadMap, s_m: float, lateral_m: float, velocity_w_mps: object
+) -> bool:
+    """Whether a deck track at ``(s_m, lateral_m)`` moving at ``velocity_w_mps`` is on the road.
+
+    A map of another road (a site file's stale track, the wrong direction of travel) must not
+    steer the prediction: the track fits when it lies within :data:`MAP_MAX_OFFSET_M` of the
+    centreline and, moving faster than :data:`MAP_MIN_HEADING_SPEED_MPS`, within
+    :data:`MAP_MAX_HEADING_ERROR_RAD` of the road's direction there.
+
+    Args:
+        road: The map.
+        s_m: The track's arc length (:func:`nearest_arc_length_m`), metres.
+        lateral_m: Its signed offset from the centreline, metres.
+        velocity_w_mps: (2,) its velocity, ENU m/s.
+    """
+    if not (math.isfinite(s_m) and math.isfinite(lateral_m)):
+        return False
+    if abs(lateral_m) > MAP_MAX_OFFSET_M:
+        return False
+    v = np.asarray(velocity_w_mps, dtype=np.float64).ravel()[:2]
+    speed = float(np.hypot(v[0], v[1])) if v.size == 2 else math.nan
+    if not math.isfinite(speed):
+        return False
+    if speed < MAP_MIN_HEADING_SPEED_MPS:
+        return True
+    h = road.heading_at_rad(s_m)
+    along = float(v[0] * math.cos(h) + v[1] * math.sin(h))
+    return along >= speed * math.cos(MAP_MAX_HEADING_ERROR_RAD)
 
 
 def predict_on_road(

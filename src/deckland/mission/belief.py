@@ -60,6 +60,7 @@ from deckland.control.road_map import (
     RoadMap,
     nearest_arc_length_m,
     predict_on_road,
+    road_fits_track,
     road_turn_rate_radps,
 )
 from deckland.frames import body_R_camera, wrap_angle
@@ -478,6 +479,7 @@ class MissionBelief:
         self.estimator.reset()
         self.path.reset()
         self._road_s_m: float | None = None  # the deck's arc length on the road map
+        self._road_fits = True  # whether the deck's track fits the map (road_fits_track)
         self._road_cache: dict[tuple[float | None, ...], tuple[FloatArray, FloatArray]] = {}
         self.heading_bias.reset()
         self.latency.reset()
@@ -703,9 +705,10 @@ class MissionBelief:
         """The deck's (position, velocity) ``lead_s`` after the tick, carried along the road.
 
         From the filter's newest state (its measurement time) by :func:`predict_on_road`; None
-        without a map, a deck track or a tick time.
+        without a map, a deck track or a tick time, or when the deck's track does not fit the
+        map (:func:`road_fits_track`).
         """
-        road, t_now, t_x = self.road, self._last_t_s, self.estimator.state_t_s
+        road, t_now, t_x = self._fitting_road(), self._last_t_s, self.estimator.state_t_s
         if road is None or t_now is None or t_x is None or self.estimator.n_updates == 0:
             return None
         x = self.estimator.position_w_m(t_x)
@@ -741,7 +744,7 @@ class MissionBelief:
 
     def _road_velocity(self) -> tuple[FloatArray | None, float | None]:
         """``(deck_road_velocity_w_mps, deck_road_heading_rad)`` of :class:`Belief`."""
-        road = self.road
+        road = self._fitting_road()
         if road is None:
             return None, None
         ahead = self._deck_on_road(self.config.velocity_response_tau_s)
@@ -758,13 +761,17 @@ class MissionBelief:
 
     def _road_turn_rate_radps(self) -> float:
         """The turn rate the road imposes on the deck's current estimate, rad/s (0: no map)."""
-        road, t_x = self.road, self.estimator.state_t_s
+        road, t_x = self._fitting_road(), self.estimator.state_t_s
         if road is None or t_x is None or self.estimator.n_updates == 0:
             return 0.0
         x = self.estimator.position_w_m(t_x)
         if x is None:
             return 0.0
         return road_turn_rate_radps(road, x, self.estimator.velocity_w_mps, self._road_s_m)
+
+    def _fitting_road(self) -> RoadMap | None:
+        """The road map while the deck's track fits it (its last fusion), else None."""
+        return self.road if self._road_fits else None
 
     def _update_road_s(self) -> None:
         """The arc length of the deck's filtered position, searched near the previous one.
@@ -779,13 +786,16 @@ class MissionBelief:
         x = self.estimator.position_w_m(t_x)
         if x is None or not np.all(np.isfinite(x)):
             return
-        self._road_s_m, _ = nearest_arc_length_m(road, x, self._road_s_m)
+        self._road_s_m, lateral_m = nearest_arc_length_m(road, x, self._road_s_m)
+        self._road_fits = road_fits_track(road, self._road_s_m, lateral_m,
+                                          self.estimator.velocity_w_mps)
 
     def forget_deck(self) -> None:
         """Restart the deck track (a new wait for the vehicle)."""
         self.estimator.reset()
         self.path.reset()
         self._road_s_m = None
+        self._road_fits = True
 
     def restart_detection_streak(self) -> None:
         """Count consecutive detections from zero (a new attempt)."""
