@@ -160,6 +160,35 @@ class DeckVelocityEstimator:
         self._P[0, 0] = self._P[1, 1] = sigma * sigma
         return True
 
+    def seed_state(
+        self, deck_position_w_m: object, velocity_w_mps: object, t_s: float, sigma_m: float,
+        velocity_sigma_mps: float,
+    ) -> bool:
+        """Set a rough deck position *and* velocity before any detection (a far track).
+
+        Like :meth:`seed`, the first detection replaces the position (not gated against it);
+        the velocity is kept with ``velocity_sigma_mps`` and refined by later detections.
+
+        Args:
+            deck_position_w_m: (2,) deck centre in ENU, metres.
+            velocity_w_mps: (2,) deck velocity in ENU, m/s.
+            t_s: Time of that state, seconds.
+            sigma_m: Position standard deviation, metres (> 0).
+            velocity_sigma_mps: Velocity standard deviation, m/s (> 0).
+
+        Returns:
+            False (and nothing changes) if an input is not finite.
+        """
+        v = np.asarray(velocity_w_mps, dtype=np.float64).reshape(-1)[:2]
+        if v.shape != (2,) or not np.all(np.isfinite(v)):
+            return False
+        sv = positive_float(velocity_sigma_mps, "velocity_sigma_mps")
+        if not self.seed(deck_position_w_m, t_s, sigma_m):
+            return False
+        self._x[2:] = v
+        self._P[2, 2] = self._P[3, 3] = sv * sv
+        return True
+
     def _restart_position(self, z: FloatArray, t_s: float) -> None:
         self._x[:2] = z
         r2 = self.config.position_sigma_m**2

@@ -57,6 +57,7 @@ __all__ = [
     "gimbal_pitch_at_deck_rad",
     "goto_hover_command",
     "ibvs_servo_command",
+    "lead_relative_position_w",
     "predicted_touchdown_offset_m",
     "touchdown_command",
 ]
@@ -166,6 +167,14 @@ class GuidanceParams:
             the traffic: the road direction + pi).
         deck_plane_z_w_m: The deck's height (ENU z), metres: the intercept catch-up descends
             toward it as it closes (None: holds the hover height).
+        rendezvous_lead_s: The intercept catch-up aims at the relative position predicted this
+            far ahead at the current relative velocity (:func:`lead_relative_position_w`): a
+            velocity loop lagging by about this starts (and brakes) in time, seconds; 0 = none.
+        turn_ahead_m: Facing the traffic, the UAV turns to the road direction only once the
+            deck is more than this ahead of it (a deck alongside is servoed on facing the
+            traffic, without a half turn that hides it), metres.
+        descend_behind: The intercept catch-up's approach descent also while the deck is still
+            behind, coming up in the camera's view (the moving start facing the traffic).
     """
 
     hover_point_w_m: tuple[float, float]
@@ -193,6 +202,9 @@ class GuidanceParams:
     lead_s: float = 0.0
     yaw_target_rad: float | None = None
     deck_plane_z_w_m: float | None = None
+    rendezvous_lead_s: float = 0.0
+    turn_ahead_m: float = 0.0
+    descend_behind: bool = False
 
     @property
     def hover_w_m(self) -> FloatArray:
@@ -263,13 +275,19 @@ def catch_up_velocity_w(belief: GuidanceBelief, params: GuidanceParams) -> Float
     if p is None:
         return None
     if params.intercept is not None and belief.deck_relative_w_m is not None:
+        rel_aim = belief.deck_relative_w_m
+        v_uav = getattr(belief, "velocity_w_mps", None)
+        if params.rendezvous_lead_s > 0.0 and v_uav is not None:
+            rel_aim = lead_relative_position_w(rel_aim, belief.deck_velocity_w_mps,
+                                               np.asarray(v_uav)[:2], params.rendezvous_lead_s)
         return intercept_catch_up_velocity_w(
-            p, belief.deck_relative_w_m, belief.deck_velocity_w_mps,
+            p, rel_aim, belief.deck_velocity_w_mps,
             getattr(belief, "deck_yaw_rate_radps", 0.0), params.intercept,
             hold_height_m=params.hover_height_m,
             vertical_gain_per_s=params.gains.vertical_gain_per_s, lead_s=params.lead_s,
             road_w=params.road_w, deck_plane_z_w_m=params.deck_plane_z_w_m,
             uav_velocity_w_mps=getattr(belief, "velocity_w_mps", None),
+            descend_behind=params.descend_behind,
         )
     v_deck = belief.deck_velocity_w_mps
     speed_cap = float(np.hypot(*v_deck)) + params.catch_up_speed_margin_mps
@@ -291,6 +309,22 @@ def catch_up_velocity_w(belief: GuidanceBelief, params: GuidanceParams) -> Float
     return out
 
 
+def lead_relative_position_w(
+    rel_w_m: FloatArray, deck_velocity_w_mps: FloatArray, uav_velocity_w_mps: FloatArray,
+    lead_s: float,
+) -> FloatArray:
+    """(2,) the deck's position relative to the UAV ``lead_s`` ahead, both velocities held, m.
+
+    ``rel + (v_deck - v_uav) * lead_s``: what a law should act on when its vehicle answers
+    about ``lead_s`` late (a first-order velocity loop of that time constant).
+    """
+    out: FloatArray = np.asarray(rel_w_m, dtype=np.float64) + (
+        np.asarray(deck_velocity_w_mps, dtype=np.float64)
+        - np.asarray(uav_velocity_w_mps, dtype=np.float64)
+    ) * float(lead_s)
+    return out
+
+
 def catch_up_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray | None:
     """(4,) :func:`catch_up_velocity_w` in H, yaw along the road (None without odometry).
 
@@ -302,7 +336,9 @@ def catch_up_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArr
         return None
     yaw = params.yaw_rad
     rel = belief.deck_relative_w_m
-    if params.yaw_target_rad is not None and rel is not None and float(rel @ params.road_w) > 0:
+    if params.yaw_target_rad is not None and rel is not None and (
+        float(rel @ params.road_w) > params.turn_ahead_m
+    ):
         yaw = params.road_direction_rad
     return track_command(v_w, belief.yaw_rad, yaw, params.gains)
 

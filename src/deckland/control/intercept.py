@@ -292,6 +292,7 @@ def intercept_catch_up_velocity_w(
     uav_velocity_w_mps: object | None = None,
     approach_above_deck_m: float = 2.0,
     approach_slope: float = 0.4,
+    descend_behind: bool = False,
 ) -> FloatArray:
     """(3,) ENU catch-up velocity: the minimum-time rendezvous with the deck, within limits.
 
@@ -319,17 +320,19 @@ def intercept_catch_up_velocity_w(
             the UAV flies at least about the deck's speed (no longer falling behind).
         approach_above_deck_m: Lowest height above the deck of that approach, metres.
         approach_slope: Height above the deck per metre of horizontal distance.
+        descend_behind: The approach descent also while the deck is still behind (a moving
+            start facing the traffic: the deck comes up from behind, in the camera's view).
     """
     p = as_float_array(np.asarray(position_w_m, dtype=np.float64).ravel(), "position_w_m", (3,))
     out = np.zeros(3)
     height = float(hold_height_m)
     rel = _vec2(rel_w_m, "rel_w_m")
     ahead = road_w is None or float(rel @ _vec2(road_w, "road_w")) > 0.0
-    if uav_velocity_w_mps is not None:  # and not falling behind any more
+    if uav_velocity_w_mps is not None and not descend_behind:  # and not falling behind
         dv = _vec2(np.asarray(uav_velocity_w_mps, dtype=np.float64).ravel()[:2], "uav_velocity")
         ahead = ahead and float(np.hypot(*dv)) >= float(np.hypot(*_vec2(
             deck_velocity_w_mps, "deck_velocity_w_mps"))) - 0.5
-    if deck_plane_z_w_m is not None and ahead:
+    if deck_plane_z_w_m is not None and (ahead or descend_behind):
         d = float(np.hypot(*rel))
         height = min(height, float(deck_plane_z_w_m)
                      + max(approach_above_deck_m, approach_slope * d))

@@ -57,6 +57,7 @@ from deckland.control.intercept import curve_feed_forward_w
 from deckland.control.response import relative_after_lag
 from deckland.frames import body_R_camera, wrap_angle
 from deckland.messages import DeckDetection, GimbalAngles, Observation, Odometry
+from deckland.mission.approach import ApproachEstimate, RoadWatch
 from deckland.mission.compensation import LatencyCompensator
 from deckland.mission.config import MissionConfig
 from deckland.mission.landing_pose import features_from_ellipse
@@ -115,6 +116,11 @@ _MIN_TRACK_UPDATES = 5
 #: Odometry beyond these magnitudes is treated as corrupted (missing).
 _MAX_POSITION_M = 1e6
 _MAX_SPEED_MPS = 1e3
+
+#: Uncertainty of the deck's position seeded from the vehicle's far track, metres.
+_APPROACH_POSITION_SIGMA_M = 1.5
+#: Uncertainty of the velocity seeded from it, m/s.
+_APPROACH_VELOCITY_SIGMA_MPS = 1.0
 
 #: Measures the deck centre in ENU from a detection and the camera's pose (None: not measurable).
 DeckMeasurement = Callable[[DeckDetection, CameraPose], "FloatArray | None"]
@@ -332,6 +338,8 @@ class Belief:
         deck_track_diverged: Whether the deck's path fit (:mod:`deckland.mission.path`) has
             diverged: its recent measurements jump away from its prediction (a distractor, a
             wrong association, noise); the mission aborts and retries rather than chase it.
+        approach: With ``approach_detection``, the approaching vehicle's front tracked far up
+            the road while waiting (:mod:`deckland.mission.approach`); None otherwise.
     """
 
     t_s: float
@@ -364,6 +372,7 @@ class Belief:
     deck_velocity_ff_w_mps: FloatArray | None = None
     detection_row_now: tuple[float, float] | None = None
     deck_track_diverged: bool = False
+    approach: ApproachEstimate | None = None
 
     @property
     def position_w_m(self) -> FloatArray | None:
@@ -431,6 +440,10 @@ class MissionBelief:
             0.0, config.landing_gimbal_pitch_rad + config.gimbal_mount_pitch_offset_rad, 0.0
         )
         self._max_accel_mps2 = 9.81 * math.tan(config.max_tilt_rad)
+        self.road_watch: RoadWatch | None = None
+        if config.approach_detection:
+            self.road_watch = RoadWatch(camera, config.ground_height_w_m, config.hover_point_w_m,
+                                        config.road_direction_rad)
         self._lag_horizon_s = max(
             config.velocity_response_tau_s - config.guidance_response_tau_s, 0.0
         )
@@ -509,7 +522,8 @@ class MissionBelief:
     # --- the tick ---------------------------------------------------------------------------
 
     def observe(
-        self, obs: Observation, *, over_road: bool, searching: bool, tracking_deck: bool
+        self, obs: Observation, *, over_road: bool, searching: bool, tracking_deck: bool,
+        watching_road: bool = False,
     ) -> Belief:
         """Condition one tick's observation and update the estimate.
 
@@ -519,6 +533,8 @@ class MissionBelief:
                 odometry's height bias).
             searching: Only watching for the vehicle (the detector runs at a reduced rate).
             tracking_deck: Detections feed the deck estimate.
+            watching_road: Hovering, waiting: the road is watched for an approaching vehicle
+                (with ``approach_detection``).
 
         Returns:
             The estimate after this observation.
@@ -556,6 +572,8 @@ class MissionBelief:
         self._laser_t_s = finite_t(obs.laser_t_s)
         self._down_m = down_height_m(ranges, odom)
         self._detect(obs, odom, searching, tracking_deck)
+        if watching_road and odom is not None and obs.frame is not None:
+            self._watch_road(obs, odom)
         self._h_deck = self._height_above_deck_m(odom, self._down_m)
         self._update_lidar_streaks(odom, self._down_m)
         return self.estimate()
@@ -617,6 +635,7 @@ class MissionBelief:
             deck_velocity_ff_w_mps=self._deck_velocity_ff(),
             detection_row_now=self._detection_row_now(since),
             deck_track_diverged=self.path.diverged,
+            approach=None if self.road_watch is None else self.road_watch.estimate,
         )
 
     def _detection_row_now(self, since_detection_s: float) -> tuple[float, float] | None:
@@ -670,6 +689,48 @@ class MissionBelief:
     def hold_detection_clock(self) -> None:
         """Treat the deck as just seen (entering SERVO: its loss timers start now)."""
         self._last_det_clock_s = max(self._last_det_clock_s, self._clock_s - 1e-9)
+
+    def restart_road_watch(self) -> None:
+        """Forget the road's background and the vehicle's far track (a new wait)."""
+        if self.road_watch is not None:
+            self.road_watch.reset()
+
+    def seed_from_approach(self) -> bool:
+        """Deck position and velocity from the vehicle's far track, before any detection.
+
+        The deck is ``front_to_deck_m`` behind the tracked front, at the track's speed along
+        the road. Returns whether the estimator was seeded.
+        """
+        est = None if self.road_watch is None else self.road_watch.estimate
+        if est is None or self.estimator.n_updates != 0:
+            return False
+        cfg = self.config
+        d = np.array([math.cos(cfg.road_direction_rad), math.sin(cfg.road_direction_rad)])
+        deck = est.front_w_m(self.road_watch.origin_w_m, cfg.road_direction_rad) - (
+            cfg.front_to_deck_m * d
+        )
+        return self.estimator.seed_state(deck, est.velocity_w_mps(cfg.road_direction_rad),
+                                         est.t_s, _APPROACH_POSITION_SIGMA_M,
+                                         _APPROACH_VELOCITY_SIGMA_MPS)
+
+    def _watch_road(self, obs: Observation, odom: Odometry) -> None:
+        """Feed a new frame to the road watch, with the camera's pose at its exposure."""
+        frame = obs.frame
+        watch = self.road_watch
+        gimbal = None if frame is None else valid_gimbal(frame.gimbal)
+        if watch is None or frame is None or gimbal is None:
+            return
+        t_frame = finite_t(frame.t_s)
+        if not math.isfinite(t_frame):
+            return
+        try:
+            pose = camera_pose_world(
+                self._local_position(odom), odom.roll_rad, odom.pitch_rad, self._yaw(odom),
+                self._camera_gimbal(gimbal), self.b_t_c_m,
+            )
+            watch.update(frame.image, t_frame, pose)
+        except (ValueError, TypeError):
+            _LOG.exception("road watch failed on frame %s", getattr(frame, "seq", "?"))
 
     def seed_from_laser(self, event: LaserTriggerEvent) -> None:
         """Rough deck position when a laser fires: its hit point, moved back to the deck.

@@ -36,6 +36,10 @@ from deckland.mission.trigger import LaserTriggerConfig
 
 __all__ = ["MissionConfig", "SwitchMode", "load_mission_config"]
 
+#: With the far track's moving start, the UAV facing the traffic turns to the road direction
+#: only once the deck is this far ahead (issue 11), metres.
+_TURN_AHEAD_M = 4.0
+
 
 class SwitchMode(Enum):
     """How CATCH_UP hands over to SERVO (Keipour et al., Section 3.3)."""
@@ -190,6 +194,14 @@ class MissionConfig:
             ``wait_gimbal_pitch_rad``) watching the vehicle approach: the intercept then starts
             while the vehicle is still behind (a moving start); the yaw target of every
             tracker-flown state is :attr:`yaw_target_rad`.
+        approach_detection: While waiting (facing the traffic), watch the road for a moving
+            object (:mod:`deckland.vision.motion`, :mod:`deckland.mission.approach`): its track
+            measures the vehicle's speed far up the road (before its deck can be detected),
+            seeds the deck's estimate and triggers the moving start when it is due
+            (:meth:`deckland.mission.modes.ModeLogic.approach_due`); its first estimate is the
+            first detection.
+        approach_lead_s: The moving start fires this much earlier than a rendezvous from rest
+            needs (the velocity loop's lag, the estimate's noise), seconds.
     """
 
     # [map]
@@ -303,6 +315,8 @@ class MissionConfig:
     intercept_accel_fraction: float = 0.6
     intercept_handover_speed_mps: float = 1.5
     face_traffic: bool = False
+    approach_detection: bool = False
+    approach_lead_s: float = 0.6
 
     def __post_init__(self) -> None:
         hp = self.hover_point_w_m
@@ -315,6 +329,7 @@ class MissionConfig:
         for name in (
             "camera_trigger", "use_speed_prior", "servo_virtual_camera", "estimate_heading_bias",
             "precompensate_response", "compensate_latency", "intercept_guidance", "face_traffic",
+            "approach_detection",
         ):
             if not isinstance(getattr(self, name), bool):
                 raise TypeError(f"{name}: expected a bool, got {getattr(self, name)!r}")
@@ -363,7 +378,7 @@ class MissionConfig:
             "catch_up_speed_margin_mps", "truck_speed_prior_mps", "contact_min_s", "hold_last_s",
             "catch_up_standoff_m", "front_to_deck_m", "servo_horizontal_gain_per_s",
             "servo_vertical_gain_per_s", "touchdown_position_gain_per_s",
-            "fast_descent_cone_slope", "blind_drift_mps",
+            "fast_descent_cone_slope", "blind_drift_mps", "approach_lead_s",
         ):
             non_negative_float(getattr(self, name), name)
         float_in_range(self.min_detection_confidence, "min_detection_confidence", 0.0, 1.0)
@@ -492,6 +507,9 @@ class MissionConfig:
             fast_descent_cone_slope=self.fast_descent_cone_slope,
             intercept=self.intercept_limits() if self.intercept_guidance else None,
             lead_s=self.velocity_response_tau_s,
+            rendezvous_lead_s=self.velocity_response_tau_s if self.approach_detection else 0.0,
+            turn_ahead_m=_TURN_AHEAD_M if self.approach_detection else 0.0,
+            descend_behind=self.approach_detection,
             yaw_target_rad=self.yaw_target_rad,
             deck_plane_z_w_m=self.deck_plane_z_w_m if self.intercept_guidance else None,
         )

@@ -271,6 +271,7 @@ class MissionController:
             over_road=st in OVER_ROAD_STATES,
             searching=st in IDLE_STATES,
             tracking_deck=st in ESTIMATING_STATES,
+            watching_road=st is MissionState.WAIT_FOR_VEHICLE,
         )
         if b.detection_row_now is not None:  # compensated: the newest centre, propagated
             self._gimbal_track_rad = self.gimbal_controller.command(*b.detection_row_now)
@@ -326,8 +327,10 @@ class MissionController:
         """What entering ``state`` asks of the belief."""
         if state is MissionState.WAIT_FOR_VEHICLE:
             self.belief.forget_deck()
+            self.belief.restart_road_watch()
         elif state is MissionState.CATCH_UP:
             self.belief.restart_detection_streak()
+            self.belief.seed_from_approach()
         elif state is MissionState.SERVO:
             self.belief.hold_detection_clock()
 

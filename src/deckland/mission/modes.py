@@ -62,8 +62,10 @@ from deckland.control.guidance import (
     deck_within,
     predicted_touchdown_offset_m,
 )
+from deckland.control.intercept import moving_start_gap_m
 from deckland.control.mux import CommandSource
 from deckland.frames import wrap_angle
+from deckland.mission.approach import road_coordinates
 from deckland.mission.belief import Belief
 from deckland.mission.config import MissionConfig, SwitchMode
 from deckland.mission.path import intercept_attempt_ok, intercept_handover_ok
@@ -225,6 +227,30 @@ class ModeLogic:
             and abs(wrap_angle(b.yaw_rad - cfg.yaw_target_rad)) < math.radians(10)
         )
 
+    def approach_due(self, b: Belief) -> bool:
+        """Whether the moving start must begin now to meet the deck at its speed.
+
+        From rest at the planned acceleration ``a`` the UAV matches the deck's speed ``V``
+        after ``V^2 / (2a)`` of the deck's gap behind it
+        (:func:`deckland.control.intercept.moving_start_gap_m`); the start fires when the
+        deck's predicted gap (the tracked front, ``front_to_deck_m`` behind it) is within that
+        plus ``V`` times the velocity loop's lag and ``approach_lead_s``.
+        """
+        est = b.approach
+        p = b.position_w_m
+        if est is None or p is None or not math.isfinite(b.t_s):
+            return False
+        cfg = self.config
+        v = est.speed_mps
+        uav_along, _ = road_coordinates(p[:2], np.asarray(cfg.hover_point_w_m),
+                                        cfg.road_direction_rad)
+        front_along = est.along_m + v * max(b.t_s - est.t_s, 0.0)
+        gap = uav_along - (front_along - cfg.front_to_deck_m)
+        need = moving_start_gap_m(v, cfg.intercept_limits().max_accel_mps2) + v * (
+            cfg.velocity_response_tau_s + cfg.approach_lead_s
+        )
+        return gap <= need
+
     def vehicle_turning(self, b: Belief) -> bool:
         """The deck's estimated course is more than ``turn_abort_rad`` off the road."""
         v = b.deck_velocity_w_mps
@@ -284,6 +310,13 @@ class ModeLogic:
                           event.laser_name, event.baseline_m, event.range_m)
             if b.frame_arrived and cfg.camera_trigger and self.camera_trigger.update(b.detection):
                 fired = True
+            if cfg.approach_detection and b.approach is not None:
+                if self.first_detection_t_s is None and math.isfinite(b.t_s):
+                    self.first_detection_t_s = b.t_s  # the vehicle seen far up the road
+                if self.approach_due(b):
+                    _LOG.info("moving start: vehicle at %.1f m/s, front %.1f m up the road",
+                              b.approach.speed_mps, -b.approach.along_m)
+                    fired = True
             if fired:
                 if self.first_detection_t_s is None and math.isfinite(b.t_s):
                     self.first_detection_t_s = b.t_s

@@ -1,0 +1,141 @@
+"""The far vehicle track (issue 11's moving start): motion blobs, road projection, line fit."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from deckland.camera import PinholeCamera
+from deckland.control.deck_geometry import camera_pose_world
+from deckland.control.estimator import DeckVelocityEstimator, EstimatorConfig
+from deckland.control.guidance import lead_relative_position_w
+from deckland.control.intercept import InterceptLimits, intercept_catch_up_velocity_w
+from deckland.messages import GimbalAngles
+from deckland.mission.approach import (
+    FRONT_POINT_HEIGHT_M,
+    ApproachConfig,
+    RoadWatch,
+    VehicleApproachTracker,
+    road_coordinates,
+)
+from deckland.vision.motion import MotionParams, MovingObjectDetector
+
+
+def _background(rng: np.random.Generator, h: int = 360, w: int = 640) -> np.ndarray:
+    base = rng.normal(110.0, 12.0, size=(h // 8, w // 8))
+    big = np.kron(base, np.ones((8, 8)))
+    return np.clip(big, 0, 255).astype(np.uint8)
+
+
+def test_motion_blob_bottom_is_the_moving_boxs_lowest_row() -> None:
+    rng = np.random.default_rng(3)
+    bg = _background(rng)
+    det = MovingObjectDetector(MotionParams(warmup_frames=5))
+    for k in range(8):
+        noisy = np.clip(bg + rng.normal(0, 2.0, bg.shape), 0, 255).astype(np.uint8)
+        assert det.update(noisy, 0.1 * k) == []  # nothing moves
+    img = bg.copy()
+    img[100:140, 300:340] = 20  # a dark box, rows 100..139
+    blobs = det.update(img, 1.0)
+    assert len(blobs) == 1
+    b = blobs[0]
+    # the box's last row is 139; at downscale 2 and blur 5 the edge spreads by a pixel or two
+    assert abs(b.bottom_px[1] - 139.0) <= 3.0
+    assert 300.0 <= b.bottom_px[0] <= 339.0  # within the box's columns
+    assert b.area_px >= 40 * 40 * 0.8
+
+
+def test_motion_params_reject_bad_values() -> None:
+    with pytest.raises(ValueError, match="blur_px"):
+        MotionParams(blur_px=4)
+    with pytest.raises(ValueError, match="learn_rate"):
+        MotionParams(learn_rate=0.0)
+    with pytest.raises(ValueError, match="top_margin_px"):
+        MotionParams(top_margin_px=-1)
+
+
+def test_road_coordinates_of_a_rotated_road() -> None:
+    a, c = road_coordinates(np.array([1.0, 3.0]), np.array([1.0, 1.0]), math.pi / 2)
+    assert a == pytest.approx(2.0) and c == pytest.approx(0.0, abs=1e-12)
+    a, c = road_coordinates(np.array([0.0, 1.0]), np.array([1.0, 1.0]), math.pi / 2)
+    assert a == pytest.approx(0.0, abs=1e-12) and c == pytest.approx(1.0)
+
+
+def test_tracker_recovers_a_constant_speed_approach_and_ignores_clutter() -> None:
+    trk = VehicleApproachTracker(ApproachConfig())
+    est = None
+    for k in range(20):
+        t = k / 30.0
+        along = -40.0 + 14.0 * t
+        # the vehicle, a ghost farther up the road, one point off the road
+        est = trk.update(t, [(along - 6.0, 0.5), (along, 0.3), (-10.0, 12.0)])
+    assert est is not None
+    assert est.speed_mps == pytest.approx(14.0, rel=1e-9)
+    assert est.along_m == pytest.approx(-40.0 + 14.0 * 19 / 30.0, abs=1e-9)
+    assert est.left_m == pytest.approx(0.3)
+    # an outlier far from the prediction is not taken
+    est2 = trk.update(20 / 30.0, [(-5.0, 0.0)])
+    assert est2 is not None and est2.samples == est.samples
+
+
+def test_tracker_refuses_a_parked_object() -> None:
+    trk = VehicleApproachTracker()
+    for k in range(20):
+        est = trk.update(k / 30.0, [(-30.0, 0.0)])
+    assert est is None
+
+
+def test_road_watch_casts_a_blob_onto_the_road() -> None:
+    cam = PinholeCamera(640, 360, 342.4, 342.4, 320.0, 180.0)
+    ground_z = 0.0
+    watch = RoadWatch(cam, ground_z, (0.0, 0.0), 0.0)
+    # UAV at 7 m facing west (against traffic moving east), gimbal 30 deg down
+    pose = camera_pose_world(np.array([0.0, 0.0, 7.0]), 0.0, 0.0, math.pi,
+                             GimbalAngles(0.0, math.radians(30.0), 0.0), np.zeros(3))
+    # a point 25 m up the road (west) at the cast height projects to this pixel
+    p_c = pose.w_R_c.T @ (np.array([-25.0, 0.0, ground_z + FRONT_POINT_HEIGHT_M]) - pose.w_t_c_m)
+    u, v = cam.fx_px * p_c[0] / p_c[2] + cam.cx_px, cam.fy_px * p_c[1] / p_c[2] + cam.cy_px
+    from deckland.control.deck_geometry import back_project_to_plane
+
+    hit = back_project_to_plane(cam, np.array([u, v]), pose, watch.plane_z_w_m)
+    assert hit is not None
+    a, c = road_coordinates(hit[:2], watch.origin_w_m, watch.road_direction_rad)
+    assert a == pytest.approx(-25.0, abs=1e-6) and c == pytest.approx(0.0, abs=1e-6)
+
+
+def test_seed_state_sets_position_and_velocity_and_the_first_detection_replaces_position() -> None:
+    est = DeckVelocityEstimator(EstimatorConfig())
+    assert est.seed_state([10.0, 1.0], [13.0, 0.5], 2.0, 1.5, 1.0)
+    assert est.velocity_w_mps == pytest.approx([13.0, 0.5])
+    assert est.position_w_m(3.0) == pytest.approx([23.0, 1.5])
+    assert est.n_updates == 0
+    assert est.update([12.0, 0.0], 2.1)  # replaces the rough position, keeps the velocity
+    assert est.position_w_m(2.1) == pytest.approx([12.0, 0.0])
+    assert est.velocity_w_mps == pytest.approx([13.0, 0.5])
+    assert not est.seed_state([0.0, 0.0], [math.nan, 0.0], 1.0, 1.0, 1.0)
+
+
+def test_lead_relative_position_is_the_constant_velocity_prediction() -> None:
+    rel = lead_relative_position_w(np.array([-10.0, 1.0]), np.array([14.0, 0.0]),
+                                   np.array([4.0, 1.0]), 0.5)
+    assert rel == pytest.approx([-5.0, 0.5])
+
+
+def test_moving_start_descent_behind_only_when_asked() -> None:
+    lim = InterceptLimits()
+    kw = dict(hold_height_m=7.0, vertical_gain_per_s=1.0, lead_s=0.0, road_w=np.array([1.0, 0]),
+              deck_plane_z_w_m=1.5, uav_velocity_w_mps=np.zeros(2))
+    p = np.array([0.0, 0.0, 7.0])
+    rel = np.array([-5.0, 0.0])  # deck 5 m behind, coming
+    held = intercept_catch_up_velocity_w(p, rel, np.array([14.0, 0.0]), 0.0, lim, **kw)
+    assert held[2] == pytest.approx(0.0)
+    down = intercept_catch_up_velocity_w(p, rel, np.array([14.0, 0.0]), 0.0, lim,
+                                         descend_behind=True, **kw)
+    # toward deck + max(2, 0.4 * 5) = 3.5 m: 1/s * (3.5 - 7)
+    assert down[2] == pytest.approx(-3.5)
+    # the horizontal law is the same: v_t + c u with c = min(sqrt(2 a d), k d, limit)
+    assert down[:2] == pytest.approx(held[:2])
+    c = min(math.sqrt(2 * lim.max_accel_mps2 * 5.0), lim.close_gain_per_s * 5.0)
+    assert held[0] == pytest.approx(max(14.0 - c, 0.0))
