@@ -208,7 +208,6 @@ ENDLESS_ROAD_MISSION: dict[str, Any] = {
     "idle_detection_stride": 1,
     "catch_up_timeout_s": 10.0,
     "approach_detection": True,
-    "estimator_accel_sigma_mps2": 2.0,
 }
 
 

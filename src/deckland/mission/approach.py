@@ -68,7 +68,7 @@ class ApproachConfig:
     corridor_half_width_m: float = 5.0
     min_range_m: float = 4.0
     max_range_m: float = 60.0
-    window_s: float = 0.6
+    window_s: float = 1.0
     min_samples: int = 6
     min_span_s: float = 0.25
     gate_m: float = 3.0

@@ -119,8 +119,10 @@ _MAX_SPEED_MPS = 1e3
 
 #: Uncertainty of the deck's position seeded from the vehicle's far track, metres.
 _APPROACH_POSITION_SIGMA_M = 1.5
+#: The road watch goes on into the catch-up while the UAV is slower than this, m/s.
+_ROAD_WATCH_MAX_SPEED_MPS = 0.5
 #: Uncertainty of the velocity seeded from it, m/s.
-_APPROACH_VELOCITY_SIGMA_MPS = 1.0
+_APPROACH_VELOCITY_SIGMA_MPS = 0.4
 
 #: Measures the deck centre in ENU from a detection and the camera's pose (None: not measurable).
 DeckMeasurement = Callable[[DeckDetection, CameraPose], "FloatArray | None"]
@@ -690,6 +692,18 @@ class MissionBelief:
         """Treat the deck as just seen (entering SERVO: its loss timers start now)."""
         self._last_det_clock_s = max(self._last_det_clock_s, self._clock_s - 1e-9)
 
+    def road_watch_still(self) -> bool:
+        """Whether the road watch may go on in the catch-up.
+
+        No deck detection fused yet, and the UAV (with odometry) still nearly at rest: the
+        background stays valid (the gimbal is held too, see the controller).
+        """
+        odom = self._odom
+        if self.road_watch is None or odom is None or self.estimator.n_updates != 0:
+            return False
+        v = np.asarray(odom.velocity_w_mps, dtype=np.float64)
+        return float(np.hypot(v[0], v[1])) < _ROAD_WATCH_MAX_SPEED_MPS
+
     def restart_road_watch(self) -> None:
         """Forget the road's background and the vehicle's far track (a new wait)."""
         if self.road_watch is not None:
@@ -701,12 +715,13 @@ class MissionBelief:
         The deck is ``front_to_deck_m`` behind the tracked front, at the track's speed along
         the road. Returns whether the estimator was seeded.
         """
-        est = None if self.road_watch is None else self.road_watch.estimate
-        if est is None or self.estimator.n_updates != 0:
+        watch = self.road_watch
+        est = None if watch is None else watch.estimate
+        if watch is None or est is None or self.estimator.n_updates != 0:
             return False
         cfg = self.config
         d = np.array([math.cos(cfg.road_direction_rad), math.sin(cfg.road_direction_rad)])
-        deck = est.front_w_m(self.road_watch.origin_w_m, cfg.road_direction_rad) - (
+        deck = est.front_w_m(watch.origin_w_m, cfg.road_direction_rad) - (
             cfg.front_to_deck_m * d
         )
         return self.estimator.seed_state(deck, est.velocity_w_mps(cfg.road_direction_rad),

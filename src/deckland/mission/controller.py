@@ -266,13 +266,18 @@ class MissionController:
             finite and within the vehicle's limits.
         """
         st = self.state
+        watching = st is MissionState.WAIT_FOR_VEHICLE or (
+            st is MissionState.CATCH_UP and self.belief.road_watch_still()
+        )
         b = self.belief.observe(
             observation,
             over_road=st in OVER_ROAD_STATES,
             searching=st in IDLE_STATES,
             tracking_deck=st in ESTIMATING_STATES,
-            watching_road=st is MissionState.WAIT_FOR_VEHICLE,
+            watching_road=watching,
         )
+        if watching and st is MissionState.CATCH_UP and self.belief.seed_from_approach():
+            b = self.belief.estimate()  # the moving start waits on a still better far track
         if b.detection_row_now is not None:  # compensated: the newest centre, propagated
             self._gimbal_track_rad = self.gimbal_controller.command(*b.detection_row_now)
         elif b.detection_s is not None and b.detection_gimbal is not None:
@@ -373,6 +378,8 @@ class MissionController:
             return self._gimbal_setpoint_rad
         if st not in GIMBAL_TRACKING_STATES:
             return cfg.wait_gimbal_pitch_rad
+        if st is MissionState.CATCH_UP and self.belief.road_watch_still():
+            return cfg.wait_gimbal_pitch_rad  # the road watch's background needs a still view
         if st is not MissionState.CATCH_UP and st is not MissionState.SERVO:
             return self._gimbal_track_rad
         if b.since_detection_s <= cfg.gimbal_reacquire_s:

@@ -114,9 +114,9 @@ class MovingObjectDetector:
         small = gray if k == 1 else cv2.resize(
             gray, (w // k, h // k), interpolation=cv2.INTER_AREA
         )
-        f = small.astype(np.float32)
+        f: np.ndarray = small.astype(np.float32)
         if p.blur_px > 1:
-            f = cv2.GaussianBlur(f, (p.blur_px, p.blur_px), 0)
+            f = np.asarray(cv2.GaussianBlur(f, (p.blur_px, p.blur_px), 0), dtype=np.float32)
         return f
 
     def update(self, image: np.ndarray, t_s: float) -> list[MotionBlob]:
@@ -147,7 +147,8 @@ class MovingObjectDetector:
         self._frames += 1
         if not self.ready:
             return []
-        fg = cv2.morphologyEx(fg, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
+        fg = np.asarray(cv2.morphologyEx(fg, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8)),
+                        dtype=np.uint8)
         n, labels, stats, _ = cv2.connectedComponentsWithStats(fg, connectivity=8)
         out: list[MotionBlob] = []
         min_area = p.min_area_px / float(k * k)
