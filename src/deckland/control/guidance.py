@@ -51,6 +51,7 @@ __all__ = [
     "blind_final_command",
     "catch_up_command",
     "deck_within",
+    "depth_aware_features",
     "depth_scheduled_ibvs",
     "descent_guard",
     "feed_forward",
@@ -175,6 +176,21 @@ class GuidanceParams:
             traffic, without a half turn that hides it), metres.
         descend_behind: The intercept catch-up's approach descent also while the deck is still
             behind, coming up in the camera's view (the moving start facing the traffic).
+        lateral_hold_behind_m: While the deck is more than this behind, the intercept
+            catch-up flies along the road only (no steering across toward a far deck), m; 0 =
+            off.
+        rendezvous_ahead_m: The intercept catch-up aims this far ahead of the deck along the
+            road (facing the traffic, the camera keeps the deck behind and below, where the
+            gimbal can look; a deck ahead is out of its reach), metres.
+        depth_aware_target: IBVS aims the deck's centre where the landing pose's offset from
+            the camera puts it at the current depth (:func:`depth_aware_features`), not at
+            ``s*``'s normalized centre (which, high above the deck, is a metric offset
+            ``Z / Z*`` times larger).
+        low_guard_height_m: Below this height above the deck, SERVO descends only while the
+            deck centre predicted at touchdown (:func:`predicted_touchdown_offset_m`, the
+            relative velocity included) is within ``commit_offset_m``: it does not reach the
+            blind phase still sliding off the deck (a speed deficit at highway speed), m; 0 =
+            off.
     """
 
     hover_point_w_m: tuple[float, float]
@@ -205,6 +221,10 @@ class GuidanceParams:
     rendezvous_lead_s: float = 0.0
     turn_ahead_m: float = 0.0
     descend_behind: bool = False
+    lateral_hold_behind_m: float = 0.0
+    rendezvous_ahead_m: float = 0.0
+    depth_aware_target: bool = False
+    low_guard_height_m: float = 0.0
 
     @property
     def hover_w_m(self) -> FloatArray:
@@ -275,7 +295,7 @@ def catch_up_velocity_w(belief: GuidanceBelief, params: GuidanceParams) -> Float
     if p is None:
         return None
     if params.intercept is not None and belief.deck_relative_w_m is not None:
-        rel_aim = belief.deck_relative_w_m
+        rel_aim = belief.deck_relative_w_m + params.rendezvous_ahead_m * params.road_w
         v_uav = getattr(belief, "velocity_w_mps", None)
         if params.rendezvous_lead_s > 0.0 and v_uav is not None:
             rel_aim = lead_relative_position_w(rel_aim, belief.deck_velocity_w_mps,
@@ -288,6 +308,7 @@ def catch_up_velocity_w(belief: GuidanceBelief, params: GuidanceParams) -> Float
             road_w=params.road_w, deck_plane_z_w_m=params.deck_plane_z_w_m,
             uav_velocity_w_mps=getattr(belief, "velocity_w_mps", None),
             descend_behind=params.descend_behind,
+            lateral_hold_behind_m=params.lateral_hold_behind_m,
         )
     v_deck = belief.deck_velocity_w_mps
     speed_cap = float(np.hypot(*v_deck)) + params.catch_up_speed_margin_mps
@@ -351,9 +372,15 @@ def descent_guard(
     The cone is judged on the relative position predicted after the vehicle's extra response
     lag (:attr:`GuidanceBelief.deck_relative_lagged_w_m`).
     """
-    if command_h[2] >= 0.0 or deck_within(
+    h = belief.height_above_deck_m
+    low_ok = not (
+        params.low_guard_height_m > 0.0 and math.isfinite(h) and h < params.low_guard_height_m
+        and predicted_touchdown_offset_m(belief, params.blind_descent_mps)
+        > params.commit_offset_m
+    )
+    if command_h[2] >= 0.0 or (low_ok and deck_within(
         belief.deck_relative_lagged_w_m, belief.height_above_deck_m, params.descent_cone_slope
-    ):
+    )):
         return command_h
     out = command_h.copy()
     out[2] = 0.0
@@ -428,8 +455,12 @@ def ibvs_servo_command(
         v = ff + blind_correction_h(belief, params.blind_position_gain_per_s)
     else:
         c_R_b, c_t_b_m = camera_from_body(servo.h_R_c, b_t_c_m)
+        s_use = servo.s_now
+        if params.depth_aware_target:
+            s_use = depth_aware_features(s_use, ibvs.s_star, ibvs.z_star_m,
+                                         belief.height_above_deck_m + float(b_t_c_m[2]))
         try:
-            v = ibvs.command(servo.s_now, c_R_b, c_t_b_m, ff)
+            v = ibvs.command(s_use, c_R_b, c_t_b_m, ff)
         except ValueError:
             v = ff
         else:
@@ -440,6 +471,31 @@ def ibvs_servo_command(
             )
             v = depth_scheduled_ibvs(v, ff, depth, ibvs.gain, ibvs.z_star_m, params, aligned)
     return descent_guard(v, belief, params)
+
+
+def depth_aware_features(
+    s: FloatArray, s_star: FloatArray, z_star_m: float, depth_m: float
+) -> FloatArray:
+    """(5, 2) features shifted so that IBVS centres the deck under the landing pose's offset.
+
+    At the landing pose the deck centre is seen at ``c* = s*[0]`` (the camera is not above
+    the body origin: ``c*`` is the camera's offset over ``Z*``); at depth ``Z`` the same metric
+    offset is seen at ``c* Z*/Z``. Shifting every feature by ``c* (1 - Z*/Z)`` makes the law's
+    equilibrium that point (the deck under the body at any height) instead of the normalized
+    ``c*`` (a metric offset of ``c* Z`` high up). The corners' spread (the depth error) is
+    unchanged. Unknown or smaller depths return ``s`` unchanged.
+
+    Args:
+        s: (5, 2) normalized features (centre first).
+        s_star: (5, 2) desired features.
+        z_star_m: Depth of the landing pose, metres.
+        depth_m: Current depth of the deck (camera height above it), metres.
+    """
+    if not (math.isfinite(depth_m) and depth_m > z_star_m > 0.0):
+        return s
+    shift = np.asarray(s_star, dtype=np.float64)[0] * (1.0 - z_star_m / depth_m)
+    out: FloatArray = np.asarray(s, dtype=np.float64) + shift
+    return out
 
 
 def blind_correction_h(belief: GuidanceBelief, gain_per_s: float) -> FloatArray:

@@ -293,6 +293,7 @@ def intercept_catch_up_velocity_w(
     approach_above_deck_m: float = 2.0,
     approach_slope: float = 0.4,
     descend_behind: bool = False,
+    lateral_hold_behind_m: float = 0.0,
 ) -> FloatArray:
     """(3,) ENU catch-up velocity: the minimum-time rendezvous with the deck, within limits.
 
@@ -322,6 +323,9 @@ def intercept_catch_up_velocity_w(
         approach_slope: Height above the deck per metre of horizontal distance.
         descend_behind: The approach descent also while the deck is still behind (a moving
             start facing the traffic: the deck comes up from behind, in the camera's view).
+        lateral_hold_behind_m: If > 0 (with ``road_w``): while the deck is more than this
+            behind, the UAV does not steer across the road toward it (a far deck on a curve is
+            off the road line it will arrive on; the UAV waits over the road), metres.
     """
     p = as_float_array(np.asarray(position_w_m, dtype=np.float64).ravel(), "position_w_m", (3,))
     out = np.zeros(3)
@@ -341,7 +345,14 @@ def intercept_catch_up_velocity_w(
         return out
     w = float(deck_yaw_rate_radps) if math.isfinite(float(deck_yaw_rate_radps)) else 0.0
     v_ff = curve_feed_forward_w(deck_velocity_w_mps, w, lead_s)
-    v = rendezvous_velocity_w(rel_w_m, v_ff, limits)
+    aim = rel
+    if road_w is not None and lateral_hold_behind_m > 0.0:
+        u_road = _vec2(road_w, "road_w")
+        along = float(rel @ u_road)
+        if along < -lateral_hold_behind_m:
+            aim = along * u_road
+            v_ff = float(v_ff @ u_road) * u_road
+    v = rendezvous_velocity_w(aim, v_ff, limits)
     if road_w is not None:
         u = _vec2(road_w, "road_w")
         back = float(v @ u)

@@ -208,6 +208,9 @@ ENDLESS_ROAD_MISSION: dict[str, Any] = {
     "idle_detection_stride": 1,
     "catch_up_timeout_s": 10.0,
     "approach_detection": True,
+    "estimator_position_sigma_m": 0.4,
+    "estimator_accel_sigma_mps2": 2.5,
+    "velocity_trim_gain_per_s": 1.0,
 }
 
 

@@ -119,6 +119,10 @@ _MAX_SPEED_MPS = 1e3
 
 #: Uncertainty of the deck's position seeded from the vehicle's far track, metres.
 _APPROACH_POSITION_SIGMA_M = 1.5
+#: Largest feed-forward trim (:meth:`MissionBelief.update_velocity_trim`), m/s.
+_MAX_TRIM_MPS = 1.0
+#: The trim integrates only velocity errors below this (near the speed match), m/s.
+_TRIM_MAX_ERROR_MPS = 0.6
 #: The road watch goes on into the catch-up while the UAV is slower than this, m/s.
 _ROAD_WATCH_MAX_SPEED_MPS = 0.5
 #: Uncertainty of the velocity seeded from it, m/s.
@@ -484,6 +488,7 @@ class MissionBelief:
         self._yaw_bound_clock_s = 0.0
         self.yaw_step_rad = 0.0
         self._last_cmd_h: FloatArray = np.zeros(4)
+        self._trim_w: FloatArray = np.zeros(2)
         self._landing_streak = 0
         self._far_streak = 0
         # this tick's conditioned inputs
@@ -676,8 +681,29 @@ class MissionBelief:
     def _deck_velocity_ff(self) -> FloatArray | None:
         if not self.config.intercept_guidance:
             return None
-        return curve_feed_forward_w(self.estimator.velocity_w_mps, self.path.yaw_rate_radps,
-                                    self.config.velocity_response_tau_s)
+        ff: FloatArray = curve_feed_forward_w(self.estimator.velocity_w_mps,
+                                              self.path.yaw_rate_radps,
+                                              self.config.velocity_response_tau_s)
+        return ff + self._trim_w
+
+    def update_velocity_trim(self, active: bool, dt_s: float) -> None:
+        """Integrate the speed deficit behind the deck into the feed-forward's trim.
+
+        While ``active`` (servoing on the deck) and ``velocity_trim_gain_per_s > 0``: the
+        trim grows by ``gain * dt * (v_deck - v_uav)`` (horizontal ENU, odometry velocity),
+        bounded by :data:`_MAX_TRIM_MPS`; otherwise it is cleared.
+        """
+        k = self.config.velocity_trim_gain_per_s
+        odom = self._odom
+        if not active or k <= 0.0 or odom is None:
+            self._trim_w = np.zeros(2)
+            return
+        e = self.estimator.velocity_w_mps - np.asarray(odom.velocity_w_mps, dtype=np.float64)[:2]
+        if not np.all(np.isfinite(e)) or float(np.hypot(*e)) > _TRIM_MAX_ERROR_MPS:
+            return  # only the steady deficit, not the catch-up's transient
+        trim = self._trim_w + k * max(float(dt_s), 0.0) * e
+        n = float(np.hypot(*trim))
+        self._trim_w = trim if n <= _MAX_TRIM_MPS else trim * (_MAX_TRIM_MPS / n)
 
     def forget_deck(self) -> None:
         """Restart the deck track (a new wait for the vehicle)."""
@@ -703,6 +729,10 @@ class MissionBelief:
             return False
         v = np.asarray(odom.velocity_w_mps, dtype=np.float64)
         return float(np.hypot(v[0], v[1])) < _ROAD_WATCH_MAX_SPEED_MPS
+
+    def awaiting_first_deck(self) -> bool:
+        """Whether the deck is estimated from the far track only (no detection fused yet)."""
+        return self.road_watch is not None and self.estimator.n_updates == 0
 
     def restart_road_watch(self) -> None:
         """Forget the road's background and the vehicle's far track (a new wait)."""

@@ -39,6 +39,11 @@ __all__ = ["MissionConfig", "SwitchMode", "load_mission_config"]
 #: With the far track's moving start, the UAV facing the traffic turns to the road direction
 #: only once the deck is this far ahead (issue 11), metres.
 _TURN_AHEAD_M = 4.0
+#: With the far track's moving start, no steering across the road toward a deck farther
+#: behind than this (it arrives along the road the UAV hovers over), metres.
+_LATERAL_HOLD_BEHIND_M = 6.0
+#: With it, the catch-up aims this far ahead of the deck (the camera faces back), metres.
+_RENDEZVOUS_AHEAD_M = 0.0
 
 
 class SwitchMode(Enum):
@@ -202,6 +207,10 @@ class MissionConfig:
             first detection.
         approach_lead_s: The moving start fires this much earlier than a rendezvous from rest
             needs (the velocity loop's lag, the estimate's noise), seconds.
+        velocity_trim_gain_per_s: Integral gain of the feed-forward's trim while servoing (the
+            deck's velocity minus the UAV's, integrated, at most ``_MAX_TRIM_MPS``, added to the
+            feed-forward): removes the steady speed deficit of a velocity loop without an
+            integrator at highway speed (drag), 1/s; 0 = off.
     """
 
     # [map]
@@ -317,6 +326,7 @@ class MissionConfig:
     face_traffic: bool = False
     approach_detection: bool = False
     approach_lead_s: float = 0.6
+    velocity_trim_gain_per_s: float = 0.0
 
     def __post_init__(self) -> None:
         hp = self.hover_point_w_m
@@ -379,6 +389,7 @@ class MissionConfig:
             "catch_up_standoff_m", "front_to_deck_m", "servo_horizontal_gain_per_s",
             "servo_vertical_gain_per_s", "touchdown_position_gain_per_s",
             "fast_descent_cone_slope", "blind_drift_mps", "approach_lead_s",
+            "velocity_trim_gain_per_s",
         ):
             non_negative_float(getattr(self, name), name)
         float_in_range(self.min_detection_confidence, "min_detection_confidence", 0.0, 1.0)
@@ -510,6 +521,10 @@ class MissionConfig:
             rendezvous_lead_s=self.velocity_response_tau_s if self.approach_detection else 0.0,
             turn_ahead_m=_TURN_AHEAD_M if self.approach_detection else 0.0,
             descend_behind=self.approach_detection,
+            lateral_hold_behind_m=_LATERAL_HOLD_BEHIND_M if self.approach_detection else 0.0,
+            rendezvous_ahead_m=_RENDEZVOUS_AHEAD_M if self.approach_detection else 0.0,
+            depth_aware_target=self.approach_detection,
+            low_guard_height_m=self.safe_height_m if self.approach_detection else 0.0,
             yaw_target_rad=self.yaw_target_rad,
             deck_plane_z_w_m=self.deck_plane_z_w_m if self.intercept_guidance else None,
         )

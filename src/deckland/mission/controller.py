@@ -200,6 +200,7 @@ class MissionController:
         self._gimbal_setpoint_rad = self.config.wait_gimbal_pitch_rad
         self._gimbal_track_rad = self.config.wait_gimbal_pitch_rad
         self._telemetry: MissionTelemetry | None = None
+        self._trim_clock_s = 0.0
 
     @property
     def state(self) -> MissionState:
@@ -278,6 +279,13 @@ class MissionController:
         )
         if watching and st is MissionState.CATCH_UP and self.belief.seed_from_approach():
             b = self.belief.estimate()  # the moving start waits on a still better far track
+        if self.config.velocity_trim_gain_per_s > 0.0:
+            self.belief.update_velocity_trim(
+                st in (MissionState.SERVO, MissionState.BLIND_FINAL, MissionState.TOUCHDOWN),
+                b.clock_s - self._trim_clock_s,
+            )
+            self._trim_clock_s = b.clock_s
+            b = self.belief.estimate()
         if b.detection_row_now is not None:  # compensated: the newest centre, propagated
             self._gimbal_track_rad = self.gimbal_controller.command(*b.detection_row_now)
         elif b.detection_s is not None and b.detection_gimbal is not None:
@@ -378,8 +386,11 @@ class MissionController:
             return self._gimbal_setpoint_rad
         if st not in GIMBAL_TRACKING_STATES:
             return cfg.wait_gimbal_pitch_rad
-        if st is MissionState.CATCH_UP and self.belief.road_watch_still():
-            return cfg.wait_gimbal_pitch_rad  # the road watch's background needs a still view
+        if st is MissionState.CATCH_UP and self.belief.awaiting_first_deck():
+            # the road watch's background needs a still view; and until the deck itself is
+            # seen, it is looked for up the road where it comes from (the far track's
+            # prediction of it is only as good as its speed)
+            return cfg.wait_gimbal_pitch_rad
         if st is not MissionState.CATCH_UP and st is not MissionState.SERVO:
             return self._gimbal_track_rad
         if b.since_detection_s <= cfg.gimbal_reacquire_s:

@@ -66,13 +66,21 @@ class MultirotorState:
 
 
 def attitude_from_thrust(nx: float, ny: float, nz: float, yaw: float) -> FloatArray:
-    """``w_R_b`` with body z along the unit thrust direction and the given yaw (heading)."""
+    """``w_R_b`` with body z along the unit thrust direction and the given Z-Y-X yaw.
+
+    The body x axis is perpendicular to ``y_c = (-sin yaw, cos yaw, 0)`` (PX4's
+    ``bodyzToAttitude`` construction), so the Z-Y-X Euler yaw of the result is ``yaw`` at any
+    tilt: the yaw the odometry reports and the heading frame the velocity set-points are
+    rotated by are the same (building the body y axis perpendicular to ``x_c`` instead gives
+    an Euler yaw off by about ``roll * pitch``: 8 deg at 18 deg roll and 24 deg pitch).
+    """
     cx, cy = math.cos(yaw), math.sin(yaw)
-    # y_b = normalize(n x x_c), x_c = (cos yaw, sin yaw, 0)
-    yx, yy, yz = ny * 0.0 - nz * cy, nz * cx - nx * 0.0, nx * cy - ny * cx
-    ln = math.sqrt(yx * yx + yy * yy + yz * yz)
-    yx, yy, yz = yx / ln, yy / ln, yz / ln
-    xx, xy, xz = yy * nz - yz * ny, yz * nx - yx * nz, yx * ny - yy * nx
+    # x_b = normalize(y_c x n), y_c = (-sin yaw, cos yaw, 0)
+    xx, xy, xz = cx * nz, cy * nz, -cy * ny - cx * nx
+    ln = math.sqrt(xx * xx + xy * xy + xz * xz)
+    xx, xy, xz = xx / ln, xy / ln, xz / ln
+    # y_b = n x x_b
+    yx, yy, yz = ny * xz - nz * xy, nz * xx - nx * xz, nx * xy - ny * xx
     return np.array([[xx, yx, nx], [xy, yy, ny], [xz, yz, nz]])
 
 
