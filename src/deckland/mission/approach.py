@@ -15,6 +15,7 @@ seconds.
 
 from __future__ import annotations
 
+import logging
 import math
 from collections import deque
 from dataclasses import dataclass
@@ -33,6 +34,8 @@ __all__ = [
     "VehicleApproachTracker",
     "road_coordinates",
 ]
+
+_LOG = logging.getLogger(__name__)
 
 #: Height above the road at which a blob's lowest point is cast (a vehicle's front bumper and
 #: its shadow's edge lie between the road and ~0.4 m), metres.
@@ -66,14 +69,14 @@ class ApproachConfig:
     """
 
     corridor_half_width_m: float = 5.0
-    min_range_m: float = 4.0
+    min_range_m: float = 8.0
     max_range_m: float = 60.0
     window_s: float = 1.0
     min_samples: int = 6
     min_span_s: float = 0.25
     gate_m: float = 3.0
     max_rms_m: float = 0.8
-    min_speed_mps: float = 2.0
+    min_speed_mps: float = 4.0
     max_speed_mps: float = 30.0
 
     def __post_init__(self) -> None:
@@ -139,91 +142,135 @@ class ApproachEstimate:
 class VehicleApproachTracker:
     """Line fit of the approaching vehicle's front along the road.
 
+    Until a track is confirmed, every candidate point starts or continues a tentative track
+    (nearest-neighbour association within the vehicle's fastest motion); the first tentative
+    track whose line fit is consistent (enough points, small residual, an approach speed within
+    bounds) is confirmed, and from then on only it is followed (gated on its prediction).
+    Stationary clutter (a marking, the background's transient after the hover settled) makes
+    tracks that never move and is never confirmed.
+
     Args:
         config: Parameters (defaults if None).
     """
 
+    #: Most tentative tracks kept at once.
+    MAX_TENTATIVE = 8
+
     def __init__(self, config: ApproachConfig | None = None) -> None:
         self.config = config if config is not None else ApproachConfig()
         self._buf: deque[tuple[float, float, float]] = deque()
+        self._tentative: list[deque[tuple[float, float, float]]] = []
         self._fit: ApproachEstimate | None = None
 
     def reset(self) -> None:
         """Forget the track."""
         self._buf.clear()
+        self._tentative.clear()
         self._fit = None
 
     @property
     def estimate(self) -> ApproachEstimate | None:
-        """The newest consistent estimate (None before one)."""
+        """The newest consistent estimate of the confirmed track (None before one)."""
         return self._fit
-
-    def _predict_along(self, t_s: float) -> float | None:
-        f = self._fit
-        if f is not None:
-            return f.along_m + f.speed_mps * (t_s - f.t_s)
-        if self._buf:
-            return self._buf[-1][1]
-        return None
 
     def update(self, t_s: float, points_rc: list[tuple[float, float]]) -> ApproachEstimate | None:
         """Add one frame's candidate points (road coordinates ``(along, left)``).
 
-        The candidate in the corridor nearest the track's prediction (within ``gate_m``, or
-        within the vehicle's fastest motion since the last point while the track is young) is
-        taken; with no track, the one nearest the hover point. A frame without a candidate adds
-        nothing. Returns the estimate after the frame (None while there is none).
+        Points outside the corridor (or not upstream within range) are ignored. With a
+        confirmed track, the point nearest its prediction within ``gate_m`` extends it; before,
+        the points feed the tentative tracks. Returns the estimate after the frame.
         """
         cfg = self.config
         t = float(t_s)
-        if not math.isfinite(t) or (self._buf and t <= self._buf[-1][0]):
+        if not math.isfinite(t):
             return self._fit
-        while self._buf and self._buf[0][0] < t - cfg.window_s:
-            self._buf.popleft()
-        if not self._buf:
-            self._fit = None
         cands = [
             (a, c) for a, c in points_rc
             if math.isfinite(a) and math.isfinite(c) and abs(c) <= cfg.corridor_half_width_m
             and -cfg.max_range_m <= a <= -cfg.min_range_m
         ]
-        if not cands:
-            return self._fit
-        pred = self._predict_along(t)
-        if pred is None:
-            a, c = max(cands, key=lambda p: p[0])
-        else:
-            a, c = min(cands, key=lambda p: abs(p[0] - pred))
-            gate = cfg.gate_m
-            if self._fit is None and self._buf:
-                gate += cfg.max_speed_mps * (t - self._buf[-1][0])
-            if abs(a - pred) > gate:
-                if self._fit is None:  # a young track that does not continue: start over
-                    self._buf.clear()
-                    self._buf.append((t, a, c))
+        if self._fit is not None:
+            if self._buf and t <= self._buf[-1][0]:
                 return self._fit
-        self._buf.append((t, a, c))
-        self._fit = self._line_fit()
+            self._trim(self._buf, t)
+            f = self._fit
+            pred = f.along_m + f.speed_mps * (t - f.t_s)
+            if cands:
+                a, c = min(cands, key=lambda p: abs(p[0] - pred))
+                if abs(a - pred) <= cfg.gate_m:
+                    self._buf.append((t, a, c))
+                    fit = _line_fit(self._buf, cfg)
+                    if fit is not None:
+                        self._fit = fit
+            if not self._buf:  # lost for a whole window: start over
+                self._fit = None
+            return self._fit
+        self._associate(t, cands)
+        best = None
+        for trk in self._tentative:
+            fit = _line_fit(trk, cfg)
+            # of the consistent tracks, the nearest: the vehicle's front (a smear of its
+            # earlier positions trails behind it)
+            if fit is not None and (best is None or fit.along_m > best[1].along_m):
+                best = (trk, fit)
+        if best is not None:
+            self._buf = best[0]
+            self._fit = best[1]
+            self._tentative.clear()
         return self._fit
 
-    def _line_fit(self) -> ApproachEstimate | None:
+    def _trim(self, buf: deque[tuple[float, float, float]], t: float) -> None:
+        while buf and buf[0][0] < t - self.config.window_s:
+            buf.popleft()
+
+    def _associate(self, t: float, cands: list[tuple[float, float]]) -> None:
         cfg = self.config
-        if len(self._buf) < cfg.min_samples:
-            return None
-        arr = np.array(self._buf)
-        t_now = float(arr[-1, 0])
-        tau = arr[:, 0] - t_now
-        if float(-tau[0]) < cfg.min_span_s:
-            return None
-        A = np.column_stack([np.ones_like(tau), tau])
-        coef, *_ = np.linalg.lstsq(A, arr[:, 1], rcond=None)
-        resid = arr[:, 1] - A @ coef
-        rms = float(np.sqrt(np.mean(resid * resid)))
-        speed = float(coef[1])
-        if rms > cfg.max_rms_m or not cfg.min_speed_mps <= speed <= cfg.max_speed_mps:
-            return None
-        return ApproachEstimate(t_now, float(coef[0]), float(np.mean(arr[:, 2])), speed, rms,
-                                len(self._buf))
+        alive = []
+        for trk in self._tentative:
+            self._trim(trk, t)
+            if trk and trk[-1][0] < t:
+                alive.append(trk)
+        self._tentative = alive
+        free = list(cands)
+        for trk in self._tentative:
+            if not free:
+                break
+            t_last, a_last, _ = trk[-1]
+            reach = cfg.gate_m + cfg.max_speed_mps * (t - t_last)
+            pred = a_last
+            if len(trk) >= 2 and trk[-1][0] > trk[0][0]:  # a rough speed: predict with it
+                pred = a_last + (a_last - trk[0][1]) / (t_last - trk[0][0]) * (t - t_last)
+                reach = cfg.gate_m + 0.3 * cfg.max_speed_mps * (t - t_last)
+            j = min(range(len(free)), key=lambda i: abs(free[i][0] - pred))
+            if abs(free[j][0] - pred) <= reach:
+                a, c = free.pop(j)
+                trk.append((t, a, c))
+        for a, c in free:
+            if len(self._tentative) >= self.MAX_TENTATIVE:
+                break
+            self._tentative.append(deque([(t, a, c)]))
+
+
+def _line_fit(
+    buf: deque[tuple[float, float, float]], cfg: ApproachConfig
+) -> ApproachEstimate | None:
+    """The line fit of a track's points, or None if it is not a consistent approach."""
+    if len(buf) < cfg.min_samples:
+        return None
+    arr = np.array(buf)
+    t_now = float(arr[-1, 0])
+    tau = arr[:, 0] - t_now
+    if float(-tau[0]) < cfg.min_span_s:
+        return None
+    A = np.column_stack([np.ones_like(tau), tau])
+    coef, *_ = np.linalg.lstsq(A, arr[:, 1], rcond=None)
+    resid = arr[:, 1] - A @ coef
+    rms = float(np.sqrt(np.mean(resid * resid)))
+    speed = float(coef[1])
+    if rms > cfg.max_rms_m or not cfg.min_speed_mps <= speed <= cfg.max_speed_mps:
+        return None
+    return ApproachEstimate(t_now, float(coef[0]), float(np.mean(arr[:, 2])), speed, rms,
+                            len(buf))
 
 
 class RoadWatch:
@@ -282,4 +329,10 @@ class RoadWatch:
                                                self.road_direction_rad))
         if not self.detector.ready:
             return self.tracker.estimate
-        return self.tracker.update(t_s, points)
+        est = self.tracker.update(t_s, points)
+        if _LOG.isEnabledFor(logging.DEBUG):
+            _LOG.debug("road watch t=%.3f blobs=%s points=%s est=%s", t_s,
+                       [(round(b.bottom_px[0]), round(b.bottom_px[1]), int(b.area_px))
+                        for b in blobs[:4]],
+                       [(round(a, 1), round(c, 1)) for a, c in points[:4]], est)
+        return est
