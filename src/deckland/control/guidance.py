@@ -307,7 +307,9 @@ def catch_up_velocity_w(belief: GuidanceBelief, params: GuidanceParams) -> Float
             vertical_gain_per_s=params.gains.vertical_gain_per_s, lead_s=params.lead_s,
             road_w=params.road_w, deck_plane_z_w_m=params.deck_plane_z_w_m,
             uav_velocity_w_mps=getattr(belief, "velocity_w_mps", None),
-            descend_behind=params.descend_behind,
+            # below the far view only once the deck itself is seen: seen from low ahead, the
+            # vehicle's cab hides it, and the far track's position is only as good as its speed
+            descend_behind=params.descend_behind and getattr(belief, "deck_updates", 0) > 0,
             lateral_hold_behind_m=params.lateral_hold_behind_m,
         )
     v_deck = belief.deck_velocity_w_mps

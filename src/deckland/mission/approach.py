@@ -72,8 +72,8 @@ class ApproachConfig:
     min_range_m: float = 8.0
     max_range_m: float = 60.0
     window_s: float = 1.0
-    min_samples: int = 6
-    min_span_s: float = 0.25
+    min_samples: int = 15
+    min_span_s: float = 0.6
     gate_m: float = 3.0
     max_rms_m: float = 0.8
     min_speed_mps: float = 4.0

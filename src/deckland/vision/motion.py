@@ -39,7 +39,9 @@ class MotionParams:
         learn_rate: Background learning rate per frame where nothing moves, in (0, 1].
         threshold: Grey-level difference from the background that counts as foreground.
         min_area_px: Smallest blob, full-resolution pixels.
-        warmup_frames: Frames learnt before any blob is reported.
+        warmup_frames: Frames learnt before any blob is reported; during them the background
+            learns everywhere at ``warmup_learn_rate`` (the view's last motions fade out).
+        warmup_learn_rate: Learning rate of the warm-up, in (0, 1].
         top_margin_px: Rows at the top of the image ignored (the horizon, full resolution).
     """
 
@@ -48,7 +50,8 @@ class MotionParams:
     learn_rate: float = 0.1
     threshold: float = 30.0
     min_area_px: float = 60.0
-    warmup_frames: int = 10
+    warmup_frames: int = 45
+    warmup_learn_rate: float = 0.2
     top_margin_px: int = 0
 
     def __post_init__(self) -> None:
@@ -62,6 +65,7 @@ class MotionParams:
         positive_float(self.threshold, "threshold")
         positive_float(self.min_area_px, "min_area_px")
         positive_int(self.warmup_frames, "warmup_frames")
+        float_in_range(self.warmup_learn_rate, "warmup_learn_rate", 1e-6, 1.0)
         if isinstance(self.top_margin_px, bool) or self.top_margin_px < 0:
             raise ValueError(f"top_margin_px: must be an integer >= 0, got {self.top_margin_px}")
 
@@ -141,12 +145,13 @@ class MovingObjectDetector:
         k = p.downscale
         if p.top_margin_px > 0:
             fg[: p.top_margin_px // k] = 0
+        self._frames += 1
+        if not self.ready:  # warming up: learn everything
+            self._bg += np.float32(p.warmup_learn_rate) * (f - self._bg)
+            return []
         # learn where still, slowly everywhere
         rate = np.where(fg > 0, 0.1 * p.learn_rate, p.learn_rate).astype(np.float32)
         self._bg += rate * (f - self._bg)
-        self._frames += 1
-        if not self.ready:
-            return []
         fg = np.asarray(cv2.morphologyEx(fg, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8)),
                         dtype=np.uint8)
         n, labels, stats, _ = cv2.connectedComponentsWithStats(fg, connectivity=8)
