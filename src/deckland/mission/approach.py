@@ -63,7 +63,10 @@ class ApproachConfig:
         min_samples: Points needed for an estimate.
         min_span_s: Time span needed for an estimate, seconds.
         gate_m: A point farther than this from the track's prediction is not the vehicle, m.
-        max_rms_m: Largest fit residual RMS of an estimate, m.
+        max_rms_m: Largest fit residual RMS of an estimate near the hover point, m; farther up
+            the road it grows by ``rms_per_m`` per metre of range (the lowest row of a far
+            vehicle moves in steps of a metre or more).
+        rms_per_m: Growth of that bound with the range, m per m.
         min_speed_mps: Slowest approach speed accepted (a parked object is no vehicle), m/s.
         max_speed_mps: Fastest approach speed accepted, m/s.
     """
@@ -76,12 +79,14 @@ class ApproachConfig:
     min_span_s: float = 0.6
     gate_m: float = 3.0
     max_rms_m: float = 0.8
+    rms_per_m: float = 0.02
     min_speed_mps: float = 4.0
     max_speed_mps: float = 30.0
 
     def __post_init__(self) -> None:
         for n in ("corridor_half_width_m", "min_range_m", "max_range_m", "window_s",
-                  "min_span_s", "gate_m", "max_rms_m", "min_speed_mps", "max_speed_mps"):
+                  "min_span_s", "gate_m", "max_rms_m", "min_speed_mps", "max_speed_mps",
+                  "rms_per_m"):
             positive_float(getattr(self, n), n)
         positive_int(self.min_samples, "min_samples")
         if self.min_samples < 3:
@@ -267,7 +272,8 @@ def _line_fit(
     resid = arr[:, 1] - A @ coef
     rms = float(np.sqrt(np.mean(resid * resid)))
     speed = float(coef[1])
-    if rms > cfg.max_rms_m or not cfg.min_speed_mps <= speed <= cfg.max_speed_mps:
+    bound = cfg.max_rms_m + cfg.rms_per_m * abs(float(np.mean(arr[:, 1])))
+    if rms > bound or not cfg.min_speed_mps <= speed <= cfg.max_speed_mps:
         return None
     return ApproachEstimate(t_now, float(coef[0]), float(np.mean(arr[:, 2])), speed, rms,
                             len(buf))

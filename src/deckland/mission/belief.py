@@ -124,7 +124,7 @@ _MAX_TRIM_MPS = 1.0
 #: The trim integrates only velocity errors below this (near the speed match), m/s.
 _TRIM_MAX_ERROR_MPS = 0.6
 #: The road watch goes on into the catch-up while the UAV is slower than this, m/s.
-_ROAD_WATCH_MAX_SPEED_MPS = 0.5
+_ROAD_WATCH_MAX_SPEED_MPS = 0.2
 #: Uncertainty of the velocity seeded from it, m/s.
 _APPROACH_VELOCITY_SIGMA_MPS = 0.4
 
