@@ -267,16 +267,19 @@ def _line_fit(
     tau = arr[:, 0] - t_now
     if float(-tau[0]) < cfg.min_span_s:
         return None
-    A = np.column_stack([np.ones_like(tau), tau])
-    coef, *_ = np.linalg.lstsq(A, arr[:, 1], rcond=None)
-    resid = arr[:, 1] - A @ coef
+    # Theil-Sen: the median of the pairwise slopes (a wrong blob now and then, a smear that
+    # merges with the vehicle for a few frames, do not move it)
+    i, j = np.triu_indices(len(tau), k=1)
+    dt = tau[j] - tau[i]
+    ok = dt > 1e-6
+    speed = float(np.median((arr[j, 1] - arr[i, 1])[ok] / dt[ok]))
+    along_now = float(np.median(arr[:, 1] - speed * tau))
+    resid = arr[:, 1] - (along_now + speed * tau)
     rms = float(np.sqrt(np.mean(resid * resid)))
-    speed = float(coef[1])
     bound = cfg.max_rms_m + cfg.rms_per_m * abs(float(np.mean(arr[:, 1])))
     if rms > bound or not cfg.min_speed_mps <= speed <= cfg.max_speed_mps:
         return None
-    return ApproachEstimate(t_now, float(coef[0]), float(np.mean(arr[:, 2])), speed, rms,
-                            len(buf))
+    return ApproachEstimate(t_now, along_now, float(np.mean(arr[:, 2])), speed, rms, len(buf))
 
 
 class RoadWatch:

@@ -721,14 +721,17 @@ class MissionBelief:
     def road_watch_still(self) -> bool:
         """Whether the road watch may go on in the catch-up.
 
-        No deck detection fused yet, and the UAV (with odometry) still nearly at rest: the
-        background stays valid (the gimbal is held too, see the controller).
+        No deck detection fused yet, and the UAV (with odometry) still nearly at rest and not
+        commanded to move (its tilt would move the view): the background stays valid (the
+        gimbal is held too, see the controller).
         """
         odom = self._odom
         if self.road_watch is None or odom is None or self.estimator.n_updates != 0:
             return False
         v = np.asarray(odom.velocity_w_mps, dtype=np.float64)
-        return float(np.hypot(v[0], v[1])) < _ROAD_WATCH_MAX_SPEED_MPS
+        cmd = self._last_cmd_h
+        return (float(np.hypot(v[0], v[1])) < _ROAD_WATCH_MAX_SPEED_MPS
+                and float(np.hypot(cmd[0], cmd[1])) < _ROAD_WATCH_MAX_SPEED_MPS)
 
     def awaiting_first_deck(self) -> bool:
         """Whether the deck is estimated from the far track only (no detection fused yet)."""
