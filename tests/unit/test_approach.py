@@ -139,3 +139,88 @@ def test_moving_start_descent_behind_only_when_asked() -> None:
     assert down[:2] == pytest.approx(held[:2])
     c = min(math.sqrt(2 * lim.max_accel_mps2 * 5.0), lim.close_gain_per_s * 5.0)
     assert held[0] == pytest.approx(max(14.0 - c, 0.0))
+
+
+def test_tracker_speed_resists_a_few_wrong_points() -> None:
+    """Theil-Sen: three gross outliers among 20 points leave the speed within 2 %."""
+    trk = VehicleApproachTracker()
+    est = None
+    for k in range(20):
+        t = k / 30.0
+        along = -40.0 + 14.0 * t + (2.5 if k in (5, 11, 17) else 0.0)
+        est = trk.update(t, [(along, 0.0)])
+    assert est is not None
+    assert est.speed_mps == pytest.approx(14.0, rel=0.02)
+
+
+def test_depth_aware_features_put_the_deck_under_the_body_at_any_depth() -> None:
+    """Oracle: project the deck centre straight below the body from a down camera ahead of it.
+
+    Camera 0.1 m ahead of the body (body x = image -y for a camera looking down), the deck centre
+    below the body at depth Z: its normalized row is +0.1 / Z. The shifted features of that view
+    put the centre at s*'s row 0.1 / Z* exactly (the landing pose's own view).
+    """
+    from deckland.control.guidance import depth_aware_features
+
+    z_star = 0.38
+    s_star = np.array([[0.0, 0.1 / z_star], [-1, -1], [1, -1], [1, 1], [-1, 1]], dtype=float)
+    for depth in (0.8, 2.0, 5.0):
+        s = np.zeros((5, 2))
+        s[0] = [0.0, 0.1 / depth]
+        out = depth_aware_features(s, s_star, z_star, depth)
+        assert out[0] == pytest.approx(s_star[0])
+        # the corners move by the same shift (their spread, the depth error, is kept)
+        assert out[1:] - s[1:] == pytest.approx(np.tile(out[0] - s[0], (4, 1)))
+    assert depth_aware_features(s, s_star, z_star, math.nan) is s
+    assert depth_aware_features(s, s_star, z_star, 0.2) is s
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_attitude_from_thrust_has_the_commanded_zyx_yaw_at_any_tilt(seed: int) -> None:
+    """The odometry reports Z-Y-X yaw; the plant rotates set-points by its yaw: the same."""
+    from deckland.frames import rpy_from_rotation
+    from deckland.sim.dynamics import attitude_from_thrust
+
+    rng = np.random.default_rng(seed)
+    for _ in range(50):
+        tilt = rng.uniform(0.0, math.radians(40.0))
+        az = rng.uniform(-math.pi, math.pi)
+        n = np.array([math.sin(tilt) * math.cos(az), math.sin(tilt) * math.sin(az),
+                      math.cos(tilt)])
+        yaw = rng.uniform(-math.pi, math.pi)
+        R = attitude_from_thrust(*n, yaw)
+        assert R.T @ R == pytest.approx(np.eye(3), abs=1e-12)
+        assert np.linalg.det(R) == pytest.approx(1.0)
+        assert R[:, 2] == pytest.approx(n)  # thrust along body z
+        assert math.remainder(rpy_from_rotation(R)[2] - yaw, 2 * math.pi) == pytest.approx(
+            0.0, abs=1e-9)
+
+
+def test_low_guard_holds_the_descent_while_the_deck_slides_off() -> None:
+    from dataclasses import replace
+
+    from deckland.control.guidance import descent_guard
+    from deckland.mission.config import MissionConfig
+
+    params = replace(MissionConfig().guidance_params(), low_guard_height_m=1.5,
+                     commit_offset_m=0.3, blind_descent_mps=1.0)
+
+    class B:
+        position_w_m = np.zeros(3)
+        yaw_rad = 0.0
+        deck_velocity_w_mps = np.array([14.0, 0.0])
+        deck_relative_w_m = np.array([0.1, 0.0])
+        deck_relative_lagged_w_m = np.array([0.1, 0.0])
+        deck_relative_velocity_w_mps = np.array([0.5, 0.0])  # the deck pulls ahead
+        height_above_deck_m = 1.0
+        servo_features = None
+        lost_s = 0.0
+
+    cmd = np.array([14.0, 0.0, -1.0, 0.0])
+    # predicted offset 0.1 + 0.5 * min(1.0 / 1.0, 1) = 0.6 > 0.3: no descent
+    assert descent_guard(cmd, B(), params)[2] == 0.0
+    B.deck_relative_velocity_w_mps = np.array([0.1, 0.0])  # 0.2 <= 0.3: descends
+    assert descent_guard(cmd, B(), params)[2] == -1.0
+    B.height_above_deck_m = 2.0  # above the guard height: the cone alone decides
+    B.deck_relative_velocity_w_mps = np.array([0.5, 0.0])
+    assert descent_guard(cmd, B(), params)[2] == -1.0
