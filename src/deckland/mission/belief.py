@@ -65,6 +65,7 @@ from deckland.control.road_map import (
 )
 from deckland.frames import body_R_camera, wrap_angle
 from deckland.messages import DeckDetection, GimbalAngles, Observation, Odometry
+from deckland.mission.approach import ApproachEstimate, RoadWatch
 from deckland.mission.compensation import LatencyCompensator
 from deckland.mission.config import MissionConfig
 from deckland.mission.landing_pose import features_from_ellipse
@@ -123,6 +124,17 @@ _MIN_TRACK_UPDATES = 5
 #: Odometry beyond these magnitudes is treated as corrupted (missing).
 _MAX_POSITION_M = 1e6
 _MAX_SPEED_MPS = 1e3
+
+#: Uncertainty of the deck's position seeded from the vehicle's far track, metres.
+_APPROACH_POSITION_SIGMA_M = 1.5
+#: Largest feed-forward trim (:meth:`MissionBelief.update_velocity_trim`), m/s.
+_MAX_TRIM_MPS = 1.0
+#: The trim integrates only velocity errors below this (near the speed match), m/s.
+_TRIM_MAX_ERROR_MPS = 0.6
+#: The road watch goes on into the catch-up while the UAV is slower than this, m/s.
+_ROAD_WATCH_MAX_SPEED_MPS = 0.2
+#: Uncertainty of the velocity seeded from it, m/s.
+_APPROACH_VELOCITY_SIGMA_MPS = 0.4
 
 #: Measures the deck centre in ENU from a detection and the camera's pose (None: not measurable).
 DeckMeasurement = Callable[[DeckDetection, CameraPose], "FloatArray | None"]
@@ -360,6 +372,8 @@ class Belief:
         deck_road_heading_rad: With a road map, the road's direction at the deck's predicted
             position (ENU yaw), radians (what "the vehicle turning off the road" is judged
             against); None without a map or a deck track.
+        approach: With ``approach_detection``, the approaching vehicle's front tracked far up
+            the road while waiting (:mod:`deckland.mission.approach`); None otherwise.
     """
 
     t_s: float
@@ -394,6 +408,7 @@ class Belief:
     deck_track_diverged: bool = False
     deck_road_velocity_w_mps: FloatArray | None = None
     deck_road_heading_rad: float | None = None
+    approach: ApproachEstimate | None = None
 
     @property
     def position_w_m(self) -> FloatArray | None:
@@ -462,6 +477,10 @@ class MissionBelief:
             0.0, config.landing_gimbal_pitch_rad + config.gimbal_mount_pitch_offset_rad, 0.0
         )
         self._max_accel_mps2 = 9.81 * math.tan(config.max_tilt_rad)
+        self.road_watch: RoadWatch | None = None
+        if config.approach_detection:
+            self.road_watch = RoadWatch(camera, config.ground_height_w_m, config.hover_point_w_m,
+                                        config.road_direction_rad)
         self._lag_horizon_s = max(
             config.velocity_response_tau_s - config.guidance_response_tau_s, 0.0
         )
@@ -503,6 +522,7 @@ class MissionBelief:
         self._yaw_bound_clock_s = 0.0
         self.yaw_step_rad = 0.0
         self._last_cmd_h: FloatArray = np.zeros(4)
+        self._trim_w: FloatArray = np.zeros(2)
         self._landing_streak = 0
         self._far_streak = 0
         # this tick's conditioned inputs
@@ -543,7 +563,8 @@ class MissionBelief:
     # --- the tick ---------------------------------------------------------------------------
 
     def observe(
-        self, obs: Observation, *, over_road: bool, searching: bool, tracking_deck: bool
+        self, obs: Observation, *, over_road: bool, searching: bool, tracking_deck: bool,
+        watching_road: bool = False,
     ) -> Belief:
         """Condition one tick's observation and update the estimate.
 
@@ -553,6 +574,8 @@ class MissionBelief:
                 odometry's height bias).
             searching: Only watching for the vehicle (the detector runs at a reduced rate).
             tracking_deck: Detections feed the deck estimate.
+            watching_road: Hovering, waiting: the road is watched for an approaching vehicle
+                (with ``approach_detection``).
 
         Returns:
             The estimate after this observation.
@@ -590,6 +613,8 @@ class MissionBelief:
         self._laser_t_s = finite_t(obs.laser_t_s)
         self._down_m = down_height_m(ranges, odom)
         self._detect(obs, odom, searching, tracking_deck)
+        if watching_road and odom is not None and obs.frame is not None:
+            self._watch_road(obs, odom)
         self._h_deck = self._height_above_deck_m(odom, self._down_m)
         self._update_lidar_streaks(odom, self._down_m)
         return self.estimate()
@@ -654,6 +679,7 @@ class MissionBelief:
             deck_track_diverged=self.path.diverged,
             deck_road_velocity_w_mps=road_v,
             deck_road_heading_rad=road_h,
+            approach=None if self.road_watch is None else self.road_watch.estimate,
         )
 
     def _detection_row_now(self, since_detection_s: float) -> tuple[float, float] | None:
@@ -696,8 +722,29 @@ class MissionBelief:
                 return on_road[1]
         if not self.config.intercept_guidance:
             return None
-        return curve_feed_forward_w(self.estimator.velocity_w_mps, self.path.yaw_rate_radps,
-                                    self.config.velocity_response_tau_s)
+        ff: FloatArray = curve_feed_forward_w(self.estimator.velocity_w_mps,
+                                              self.path.yaw_rate_radps,
+                                              self.config.velocity_response_tau_s)
+        return ff + self._trim_w
+
+    def update_velocity_trim(self, active: bool, dt_s: float) -> None:
+        """Integrate the speed deficit behind the deck into the feed-forward's trim.
+
+        While ``active`` (servoing on the deck) and ``velocity_trim_gain_per_s > 0``: the
+        trim grows by ``gain * dt * (v_deck - v_uav)`` (horizontal ENU, odometry velocity),
+        bounded by :data:`_MAX_TRIM_MPS`; otherwise it is cleared.
+        """
+        k = self.config.velocity_trim_gain_per_s
+        odom = self._odom
+        if not active or k <= 0.0 or odom is None:
+            self._trim_w = np.zeros(2)
+            return
+        e = self.estimator.velocity_w_mps - np.asarray(odom.velocity_w_mps, dtype=np.float64)[:2]
+        if not np.all(np.isfinite(e)) or float(np.hypot(*e)) > _TRIM_MAX_ERROR_MPS:
+            return  # only the steady deficit, not the catch-up's transient
+        trim = self._trim_w + k * max(float(dt_s), 0.0) * e
+        n = float(np.hypot(*trim))
+        self._trim_w = trim if n <= _MAX_TRIM_MPS else trim * (_MAX_TRIM_MPS / n)
 
     # --- the deck on the road map (issue 11: through the curves) ----------------------------
 
@@ -804,6 +851,68 @@ class MissionBelief:
     def hold_detection_clock(self) -> None:
         """Treat the deck as just seen (entering SERVO: its loss timers start now)."""
         self._last_det_clock_s = max(self._last_det_clock_s, self._clock_s - 1e-9)
+
+    def road_watch_still(self) -> bool:
+        """Whether the road watch may go on in the catch-up.
+
+        No deck detection fused yet, and the UAV (with odometry) still nearly at rest and not
+        commanded to move (its tilt would move the view): the background stays valid (the
+        gimbal is held too, see the controller).
+        """
+        odom = self._odom
+        if self.road_watch is None or odom is None or self.estimator.n_updates != 0:
+            return False
+        v = np.asarray(odom.velocity_w_mps, dtype=np.float64)
+        cmd = self._last_cmd_h
+        return (float(np.hypot(v[0], v[1])) < _ROAD_WATCH_MAX_SPEED_MPS
+                and float(np.hypot(cmd[0], cmd[1])) < _ROAD_WATCH_MAX_SPEED_MPS)
+
+    def awaiting_first_deck(self) -> bool:
+        """Whether the deck is estimated from the far track only (no detection fused yet)."""
+        return self.road_watch is not None and self.estimator.n_updates == 0
+
+    def restart_road_watch(self) -> None:
+        """Forget the road's background and the vehicle's far track (a new wait)."""
+        if self.road_watch is not None:
+            self.road_watch.reset()
+
+    def seed_from_approach(self) -> bool:
+        """Deck position and velocity from the vehicle's far track, before any detection.
+
+        The deck is ``front_to_deck_m`` behind the tracked front, at the track's speed along
+        the road. Returns whether the estimator was seeded.
+        """
+        watch = self.road_watch
+        est = None if watch is None else watch.estimate
+        if watch is None or est is None or self.estimator.n_updates != 0:
+            return False
+        cfg = self.config
+        d = np.array([math.cos(cfg.road_direction_rad), math.sin(cfg.road_direction_rad)])
+        deck = est.front_w_m(watch.origin_w_m, cfg.road_direction_rad) - (
+            cfg.front_to_deck_m * d
+        )
+        return self.estimator.seed_state(deck, est.velocity_w_mps(cfg.road_direction_rad),
+                                         est.t_s, _APPROACH_POSITION_SIGMA_M,
+                                         _APPROACH_VELOCITY_SIGMA_MPS)
+
+    def _watch_road(self, obs: Observation, odom: Odometry) -> None:
+        """Feed a new frame to the road watch, with the camera's pose at its exposure."""
+        frame = obs.frame
+        watch = self.road_watch
+        gimbal = None if frame is None else valid_gimbal(frame.gimbal)
+        if watch is None or frame is None or gimbal is None:
+            return
+        t_frame = finite_t(frame.t_s)
+        if not math.isfinite(t_frame):
+            return
+        try:
+            pose = camera_pose_world(
+                self._local_position(odom), odom.roll_rad, odom.pitch_rad, self._yaw(odom),
+                self._camera_gimbal(gimbal), self.b_t_c_m,
+            )
+            watch.update(frame.image, t_frame, pose)
+        except (ValueError, TypeError):
+            _LOG.exception("road watch failed on frame %s", getattr(frame, "seq", "?"))
 
     def seed_from_laser(self, event: LaserTriggerEvent) -> None:
         """Rough deck position when a laser fires: its hit point, moved back to the deck.

@@ -200,6 +200,7 @@ class MissionController:
         self._gimbal_setpoint_rad = self.config.wait_gimbal_pitch_rad
         self._gimbal_track_rad = self.config.wait_gimbal_pitch_rad
         self._telemetry: MissionTelemetry | None = None
+        self._trim_clock_s = 0.0
 
     @property
     def state(self) -> MissionState:
@@ -266,12 +267,25 @@ class MissionController:
             finite and within the vehicle's limits.
         """
         st = self.state
+        watching = st is MissionState.WAIT_FOR_VEHICLE or (
+            st is MissionState.CATCH_UP and self.belief.road_watch_still()
+        )
         b = self.belief.observe(
             observation,
             over_road=st in OVER_ROAD_STATES,
             searching=st in IDLE_STATES,
             tracking_deck=st in ESTIMATING_STATES,
+            watching_road=watching,
         )
+        if watching and st is MissionState.CATCH_UP and self.belief.seed_from_approach():
+            b = self.belief.estimate()  # the moving start waits on a still better far track
+        if self.config.velocity_trim_gain_per_s > 0.0:
+            self.belief.update_velocity_trim(
+                st in (MissionState.SERVO, MissionState.BLIND_FINAL, MissionState.TOUCHDOWN),
+                b.clock_s - self._trim_clock_s,
+            )
+            self._trim_clock_s = b.clock_s
+            b = self.belief.estimate()
         if b.detection_row_now is not None:  # compensated: the newest centre, propagated
             self._gimbal_track_rad = self.gimbal_controller.command(*b.detection_row_now)
         elif b.detection_s is not None and b.detection_gimbal is not None:
@@ -326,8 +340,10 @@ class MissionController:
         """What entering ``state`` asks of the belief."""
         if state is MissionState.WAIT_FOR_VEHICLE:
             self.belief.forget_deck()
+            self.belief.restart_road_watch()
         elif state is MissionState.CATCH_UP:
             self.belief.restart_detection_streak()
+            self.belief.seed_from_approach()
         elif state is MissionState.SERVO:
             self.belief.hold_detection_clock()
 
@@ -369,6 +385,11 @@ class MissionController:
         if st is MissionState.LANDED:
             return self._gimbal_setpoint_rad
         if st not in GIMBAL_TRACKING_STATES:
+            return cfg.wait_gimbal_pitch_rad
+        if st is MissionState.CATCH_UP and self.belief.awaiting_first_deck():
+            # the road watch's background needs a still view; and until the deck itself is
+            # seen, it is looked for up the road where it comes from (the far track's
+            # prediction of it is only as good as its speed)
             return cfg.wait_gimbal_pitch_rad
         if st is not MissionState.CATCH_UP and st is not MissionState.SERVO:
             return self._gimbal_track_rad
