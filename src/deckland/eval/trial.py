@@ -211,6 +211,10 @@ ENDLESS_ROAD_MISSION: dict[str, Any] = {
     "estimator_position_sigma_m": 0.4,
     "estimator_accel_sigma_mps2": 2.5,
     "velocity_trim_gain_per_s": 1.0,
+    # at highway speed the deck's velocity turns with the road's curves and changes with the
+    # traffic while it is unseen: a larger drift margin before a blind touchdown (0.25 m/s let
+    # 2 of 20 landings at 50 km/h end on the deck's edge; 0.5 turns them into safe aborts)
+    "blind_drift_mps": 0.5,
 }
 
 
