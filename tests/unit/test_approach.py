@@ -224,3 +224,26 @@ def test_low_guard_holds_the_descent_while_the_deck_slides_off() -> None:
     B.height_above_deck_m = 2.0  # above the guard height: the cone alone decides
     B.deck_relative_velocity_w_mps = np.array([0.5, 0.0])
     assert descent_guard(cmd, B(), params)[2] == -1.0
+
+
+def test_background_learns_at_the_still_and_the_moving_rate() -> None:
+    """The running background: (1 - a) b + a f where nothing moves, a tenth of a where
+    something does (closed form, no blur, no downscale)."""
+    from deckland.vision.motion import MotionParams, MovingObjectDetector
+
+    p = MotionParams(downscale=1, blur_px=1, learn_rate=0.1, threshold=30.0, min_area_px=1.0,
+                     warmup_frames=2, warmup_learn_rate=0.5)
+    det = MovingObjectDetector(p)
+    base = np.full((40, 60), 100, np.uint8)
+    assert det.update(base, 0.0) == []  # the first frame is the background
+    assert det.update(base, 0.1) == []  # warm-up: learns everywhere
+    assert det.ready
+    frame = base.copy()
+    frame[:, :] = 110  # a small change everywhere: still (below the threshold)
+    frame[10:20, 20:30] = 200  # a bright box: moving
+    blobs = det.update(frame, 0.2)
+    assert len(blobs) == 1 and blobs[0].bbox_px == (20, 10, 30, 20)
+    bg = det._bg
+    assert bg is not None
+    np.testing.assert_allclose(bg[0, 0], 100 + 0.1 * 10, rtol=1e-6)
+    np.testing.assert_allclose(bg[15, 25], 100 + 0.01 * 100, rtol=1e-6)

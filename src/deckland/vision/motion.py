@@ -147,11 +147,11 @@ class MovingObjectDetector:
             fg[: p.top_margin_px // k] = 0
         self._frames += 1
         if not self.ready:  # warming up: learn everything
-            self._bg += np.float32(p.warmup_learn_rate) * (f - self._bg)
+            cv2.accumulateWeighted(f, self._bg, p.warmup_learn_rate)
             return []
-        # learn where still, slowly everywhere
-        rate = np.where(fg > 0, 0.1 * p.learn_rate, p.learn_rate).astype(np.float32)
-        self._bg += rate * (f - self._bg)
+        # learn where still, at a tenth of the rate where something moves
+        cv2.accumulateWeighted(f, self._bg, p.learn_rate, mask=1 - fg)
+        cv2.accumulateWeighted(f, self._bg, 0.1 * p.learn_rate, mask=fg)
         fg = np.asarray(cv2.morphologyEx(fg, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8)),
                         dtype=np.uint8)
         n, labels, stats, _ = cv2.connectedComponentsWithStats(fg, connectivity=8)
