@@ -79,6 +79,13 @@ def float_in_range(value: Any, name: str, low: float, high: float) -> float:
     return out
 
 
+def below(obj: Any, name: str, limit_name: str) -> None:
+    """Raise ``ValueError`` unless ``obj.<name>`` is below ``obj.<limit_name>`` (both named)."""
+    value, limit = getattr(obj, name), getattr(obj, limit_name)
+    if value >= limit:
+        raise ValueError(f"{name}: must be below {limit_name} ({limit}), got {value}")
+
+
 def positive_int(value: Any, name: str) -> int:
     """Return ``value`` as an int >= 1 or raise ``ValueError`` naming ``name``."""
     if isinstance(value, bool) or not isinstance(value, int | np.integer):

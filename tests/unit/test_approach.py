@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -247,3 +248,25 @@ def test_background_learns_at_the_still_and_the_moving_rate() -> None:
     assert bg is not None
     np.testing.assert_allclose(bg[0, 0], 100 + 0.1 * 10, rtol=1e-6)
     np.testing.assert_allclose(bg[15, 25], 100 + 0.01 * 100, rtol=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"min_range_m": 50.0, "max_range_m": 40.0}, "min_range_m: must be below max_range_m"),
+        ({"min_speed_mps": 31.0}, "min_speed_mps: must be below max_speed_mps (30.0)"),
+        ({"min_span_s": 5.0, "window_s": 2.0}, "min_span_s: must be below window_s (2.0)"),
+    ],
+)
+def test_approach_config_orders_its_bounds(kwargs: dict[str, float], message: str) -> None:
+    from deckland.mission.approach import ApproachConfig
+
+    with pytest.raises(ValueError, match=re.escape(message)):
+        ApproachConfig(**kwargs)
+
+
+def test_path_config_orders_its_window() -> None:
+    from deckland.mission.path import DeckPathConfig
+
+    with pytest.raises(ValueError, match=re.escape("min_span_s: must be below window_s (1.0)")):
+        DeckPathConfig(min_span_s=2.0, window_s=1.0)

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from deckland._validate import FloatArray, positive_float, positive_int
+from deckland._validate import FloatArray, below, positive_float, positive_int
 from deckland.camera import PinholeCamera
 from deckland.control.deck_geometry import CameraPose, back_project_to_plane
 from deckland.vision.motion import MotionParams, MovingObjectDetector
@@ -91,20 +91,9 @@ class ApproachConfig:
         positive_int(self.min_samples, "min_samples")
         if self.min_samples < 3:
             raise ValueError(f"min_samples: must be >= 3, got {self.min_samples}")
-        if self.min_range_m >= self.max_range_m:
-            raise ValueError(
-                f"min_range_m: must be below max_range_m ({self.max_range_m}), got "
-                f"{self.min_range_m}"
-            )
-        if self.min_speed_mps >= self.max_speed_mps:
-            raise ValueError(
-                f"min_speed_mps: must be below max_speed_mps ({self.max_speed_mps}), got "
-                f"{self.min_speed_mps}"
-            )
-        if self.min_span_s >= self.window_s:
-            raise ValueError(
-                f"min_span_s: must be below window_s ({self.window_s}), got {self.min_span_s}"
-            )
+        below(self, "min_range_m", "max_range_m")
+        below(self, "min_speed_mps", "max_speed_mps")
+        below(self, "min_span_s", "window_s")
 
 
 @dataclass(frozen=True)

@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from deckland._validate import FloatArray, as_float_array, finite_float, positive_float
+from deckland._validate import FloatArray, as_float_array, below, finite_float, positive_float
 from deckland.control.intercept import Feasibility, intercept_feasibility
 
 if TYPE_CHECKING:
@@ -81,10 +81,7 @@ class DeckPathConfig:
             raise ValueError(f"min_samples: must be an integer >= 4, got {self.min_samples}")
         if isinstance(self.diverge_count, bool) or self.diverge_count < 1:
             raise ValueError(f"diverge_count: must be an integer >= 1, got {self.diverge_count}")
-        if self.min_span_s >= self.window_s:
-            raise ValueError(
-                f"min_span_s: must be below window_s ({self.window_s}), got {self.min_span_s}"
-            )
+        below(self, "min_span_s", "window_s")
 
 
 @dataclass(frozen=True)
