@@ -716,10 +716,9 @@ class MissionBelief:
     # --- requests of the mode logic ---------------------------------------------------------
 
     def _deck_velocity_ff(self) -> FloatArray | None:
-        if self.road is not None:
-            on_road = self._deck_on_road(self.config.velocity_response_tau_s)
-            if on_road is not None:
-                return on_road[1]
+        on_road = self._deck_on_road(self.config.velocity_response_tau_s)
+        if on_road is not None:  # None without a map, a track, or a track off the map
+            return on_road[1]
         if not self.config.intercept_guidance:
             return None
         ff: FloatArray = curve_feed_forward_w(self.estimator.velocity_w_mps,
