@@ -20,6 +20,7 @@ from deckland.messages import (
 )
 from deckland.mission.config import MissionConfig, SwitchMode
 from deckland.mission.controller import MissionController, MissionPilot, MissionState
+from deckland.mission.modes import AbortReason
 from deckland.vision.features import Ellipse, ellipse_features_px
 
 CAM = PinholeCamera.from_diagonal_fov()
@@ -234,6 +235,7 @@ def test_vision_switch_and_its_timeout() -> None:
     # aborted; already at the hover height, so the climb ends at once and the retry starts
     assert MissionState.ABORT in [st for st, _ in rig2.history]
     assert rig2.state is MissionState.GOTO_HOVER and rig2.mc.aborts == 1
+    assert rig2.mc.abort_reasons == (AbortReason.CATCH_UP_TIMEOUT,)
 
 
 def test_vision_switch_waits_until_the_deck_is_close() -> None:
@@ -285,7 +287,7 @@ def test_loss_high_aborts_after_timeout() -> None:
     assert v.vx_mps == pytest.approx(expected[0], abs=0.2) and v.vz_mps == 0.0
     rig.tick(n=8)
     assert MissionState.ABORT in [st for st, _ in rig.history[-8:]]
-    assert rig.mc.aborts == 1
+    assert rig.mc.aborts == 1 and rig.mc.abort_reasons == (AbortReason.DECK_LOST,)
 
 
 def _to_blind(rig: Rig) -> Command:
@@ -381,6 +383,7 @@ def test_touchdown_aborts_when_the_feet_would_miss_the_deck() -> None:
     _slide(rig, rig.mc.estimator.velocity_w_mps + np.array([0.0, 1.5]), ticks=4,
            ranges=np.array([0.5, 0.6, 0.6]))
     assert rig.state is MissionState.ABORT
+    assert rig.mc.abort_reasons == (AbortReason.TOUCHDOWN_MISS,)
     _, v, _ = rig.tick(ranges=np.array([0.5, 0.6, 0.6]))
     assert v.vz_mps == pytest.approx(rig.cfg.abort_climb_mps) and not v.motors_off
 
@@ -442,6 +445,7 @@ def test_blind_final_timeout_aborts() -> None:
     assert rig.state is MissionState.BLIND_FINAL
     rig.tick(n=4)
     assert MissionState.ABORT in [st for st, _ in rig.history[-4:]]
+    assert rig.mc.abort_reasons == (AbortReason.BLIND_TIMEOUT,)
 
 
 def test_abort_climbs_then_retries_until_exhausted() -> None:
@@ -776,3 +780,4 @@ def test_a_diverging_deck_track_aborts_high_up_instead_of_being_chased() -> None
         states.append(rig.state)
     assert states[:3] == [MissionState.SERVO] * 3  # three misses are not yet a divergence
     assert MissionState.ABORT in states[3:]
+    assert rig.mc.abort_reasons == (AbortReason.TRACK_DIVERGED,)

@@ -50,9 +50,11 @@ def test_summary_matches_a_hand_count() -> None:
             "outcome": ["landed", "landed", "crashed", "aborted", "landed", "timeout"],
             "time_to_land_s": [5.0, 6.0, np.nan, np.nan, 7.0, np.nan],
             "truck_speed_mps": [15 / 3.6, 15 / 3.6, 15 / 3.6, 30 / 3.6, 30 / 3.6, 30 / 3.6],
+            "abort_reasons": ["", "deck_lost", "", "deck_lost,too_fast", "", np.nan],
         }
     )
     s = campaign_summary(df)
+    assert s["aborts_by_reason"] == {"deck_lost": 2, "too_fast": 1}
     assert s["trials"] == 6 and s["landed"] == 3 and s["success_rate"] == 0.5
     assert s["by_outcome"] == {"aborted": 1, "crashed": 1, "landed": 3, "timeout": 1}
     assert s["time_to_land_s"]["median"] == 6.0

@@ -74,6 +74,12 @@ def campaign_summary(df: pd.DataFrame) -> dict[str, Any]:
             }
     times = df.loc[landed_mask, "time_to_land_s"] if "time_to_land_s" in df else pd.Series([])
     lo, hi = wilson_interval(landed, n)
+    aborts: dict[str, int] = {}
+    if "abort_reasons" in df:
+        for reasons in df["abort_reasons"].dropna():
+            for r in str(reasons).split(","):
+                if r:
+                    aborts[r] = aborts.get(r, 0) + 1
     return {
         "trials": n,
         "landed": landed,
@@ -82,6 +88,7 @@ def campaign_summary(df: pd.DataFrame) -> dict[str, Any]:
         "time_to_land_s": _quantiles(times),
         "by_outcome": by_outcome,
         "by_speed_kmh": by_speed,
+        "aborts_by_reason": dict(sorted(aborts.items(), key=lambda kv: (-kv[1], kv[0]))),
     }
 
 
@@ -314,6 +321,8 @@ def write_campaign_report(df: pd.DataFrame, out_dir: str | Path, title: str) -> 
         + "; ".join(f"{k} {v} s" for k, v in PEER_TIMES_S.items())
         + ")",
         "- outcomes: " + ", ".join(f"{k} {v}" for k, v in s["by_outcome"].items()),
+        "- aborts by reason (every attempt): "
+        + (", ".join(f"{k} {v}" for k, v in s["aborts_by_reason"].items()) or "none"),
         "",
         "## Success against speed",
         "",

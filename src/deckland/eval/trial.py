@@ -138,6 +138,8 @@ class TrialResult:
             touchdown, seconds; equals about ``time_to_land_s`` when the first attempt lands.
         touchdown_vz_mps: Vertical speed relative to the deck at touchdown (positive down), m/s.
         touchdown_slip_mps: Horizontal speed relative to the deck at touchdown, m/s.
+        abort_reasons: Why each attempt was aborted, in order (``AbortReason`` values joined
+            by commas; empty without an abort).
     """
 
     outcome: Outcome
@@ -159,6 +161,7 @@ class TrialResult:
     touchdown_vz_mps: float | None = None
     touchdown_slip_mps: float | None = None
     fault: FaultRecord | None = None
+    abort_reasons: str = ""
 
     def summary(self) -> dict[str, Any]:
         """The ``deckland fly --json`` object (keys fixed by issue 5).
@@ -192,6 +195,7 @@ class TrialResult:
         row["touchdown_vz_mps"] = self.touchdown_vz_mps
         row["touchdown_slip_mps"] = self.touchdown_slip_mps
         row["attempt_time_to_land_s"] = self.attempt_time_to_land_s
+        row["abort_reasons"] = self.abort_reasons
         if self.fault is not None:
             row.update(self.fault.as_row())
         return {k: (math.nan if v is None else v) for k, v in row.items()}
@@ -554,6 +558,7 @@ def run_trial(
             _finite_or_none(sim.touchdown_rel_horizontal_mps) if landed else None
         ),
         fault=_fault_record(sim, pilot.records),
+        abort_reasons=",".join(r.value for r in mission.abort_reasons),
     )
     return TrialRun(result, sim, pilot.records, tracker.detections, setup)
 

@@ -65,6 +65,7 @@ from deckland.mission.modes import (
     IDLE_STATES,
     OVER_ROAD_STATES,
     STATE_SOURCES,
+    AbortReason,
     MissionState,
     ModeLogic,
 )
@@ -216,6 +217,11 @@ class MissionController:
     def aborts(self) -> int:
         """Aborts so far."""
         return self.modes.aborts
+
+    @property
+    def abort_reasons(self) -> tuple[AbortReason, ...]:
+        """Why each abort so far happened, in order."""
+        return tuple(self.modes.abort_reasons)
 
     @property
     def first_detection_t_s(self) -> float | None:

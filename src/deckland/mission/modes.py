@@ -77,6 +77,7 @@ __all__ = [
     "IDLE_STATES",
     "OVER_ROAD_STATES",
     "STATE_SOURCES",
+    "AbortReason",
     "MissionState",
     "ModeLogic",
     "ModeStep",
@@ -105,6 +106,24 @@ class MissionState(Enum):
     def terminal(self) -> bool:
         """Whether the mission is over (LANDED or FAILED)."""
         return self in (MissionState.LANDED, MissionState.FAILED)
+
+
+class AbortReason(Enum):
+    """Why an attempt was aborted (one per entry into ``ABORT``)."""
+
+    TOO_FAST = "too_fast"  # CATCH_UP: the deck cannot be intercepted within the limits
+    TRACK_DIVERGED = "track_diverged"  # CATCH_UP or SERVO (high): the deck's track diverged
+    CATCH_UP_TIMEOUT = "catch_up_timeout"  # CATCH_UP: no vision switch in time
+    LOST_LOW = "lost_low"  # SERVO at the landing height, deck lost and not committed
+    DECK_LOST = "deck_lost"  # SERVO: lost for ``loss_timeout_s``
+    SERVO_TIMEOUT = "servo_timeout"  # SERVO: longer than ``servo_timeout_s``
+    VEHICLE_TURNING = "vehicle_turning"  # SERVO (high): the deck's course left the road
+    BLIND_TIMEOUT = "blind_timeout"  # BLIND_FINAL: longer than ``blind_final_duration_s``
+    BLIND_OFF_DECK = "blind_off_deck"  # BLIND_FINAL: predicted deck still too far
+    BLIND_UNCOMMITTED = "blind_uncommitted"  # BLIND_FINAL: not committed for the grace
+    TOUCHDOWN_MISS = "touchdown_miss"  # TOUCHDOWN: the feet predicted off the deck
+    TOUCHDOWN_TIMEOUT = "touchdown_timeout"  # TOUCHDOWN: no contact in time
+    DECK_GONE = "deck_gone"  # TOUCHDOWN: the down range went far (the deck went away)
 
 
 #: States in which the camera is only watched for the vehicle (reduced detection rate).
@@ -180,6 +199,7 @@ class ModeLogic:
         self.state = MissionState.GOTO_HOVER
         self.tries = 0
         self.aborts = 0
+        self.abort_reasons: list[AbortReason] = []
         self.first_detection_t_s: float | None = None
         self.last_trigger: LaserTriggerEvent | None = None
         self.entry_clock_s = 0.0
@@ -187,10 +207,19 @@ class ModeLogic:
         self.laser_trigger.reset()
         self.camera_trigger.reset()
 
-    def enter(self, state: MissionState, clock_s: float) -> None:
-        """Enter ``state`` at mission time ``clock_s`` (counts tries and aborts)."""
+    def enter(
+        self, state: MissionState, clock_s: float, reason: AbortReason | None = None
+    ) -> None:
+        """Enter ``state`` at mission time ``clock_s`` (counts tries and aborts).
+
+        Args:
+            state: The state entered.
+            clock_s: Mission time, seconds.
+            reason: Why, when ``state`` is ``ABORT`` (kept in :attr:`abort_reasons`).
+        """
         if state is not self.state:
-            _LOG.info("mission: %s -> %s at clock %.3f s", self.state.name, state.name, clock_s)
+            _LOG.info("mission: %s -> %s at clock %.3f s%s", self.state.name, state.name,
+                      clock_s, f" ({reason.value})" if reason is not None else "")
         self.state = state
         self.entry_clock_s = clock_s
         self._uncommitted_since_s = math.inf
@@ -201,6 +230,8 @@ class ModeLogic:
             self.tries += 1
         elif state is MissionState.ABORT:
             self.aborts += 1
+            if reason is not None:
+                self.abort_reasons.append(reason)
 
     def step(self, b: Belief) -> ModeStep:
         """One tick: the transition (at most one) that the belief calls for."""
@@ -333,10 +364,11 @@ class ModeLogic:
                 if in_state_s >= cfg.catch_up_time_s:
                     self.enter(MissionState.SERVO, clock)
             elif cfg.intercept_guidance and not intercept_attempt_ok(b, cfg):
-                self.enter(MissionState.ABORT, clock)  # logged: the deck is too fast to land on
+                # logged: the deck is too fast to land on
+                self.enter(MissionState.ABORT, clock, AbortReason.TOO_FAST)
             elif b.deck_track_diverged:
                 _LOG.warning("deck track diverged in catch-up: abort and retry")
-                self.enter(MissionState.ABORT, clock)
+                self.enter(MissionState.ABORT, clock, AbortReason.TRACK_DIVERGED)
             elif (
                 b.detection_streak >= cfg.vision_switch_detections
                 and b.detection is not None
@@ -345,42 +377,44 @@ class ModeLogic:
             ):
                 self.enter(MissionState.SERVO, clock)
             elif in_state_s >= cfg.catch_up_timeout_s:
-                self.enter(MissionState.ABORT, clock)
+                self.enter(MissionState.ABORT, clock, AbortReason.CATCH_UP_TIMEOUT)
         elif st is MissionState.SERVO:
             low = math.isfinite(h_deck) and h_deck < cfg.safe_height_m
             if landing_height and b.lost_s > cfg.low_loss_timeout_s and not self.committed(b):
                 # down at the landing height on a stale picture, the deck predicted off: the
                 # fast descent would land on its edge (a gust, a frozen camera): climb now
-                self.enter(MissionState.ABORT, clock)
+                self.enter(MissionState.ABORT, clock, AbortReason.LOST_LOW)
             elif landing_height:
                 self.enter(MissionState.TOUCHDOWN, clock)
             elif low and b.lost_s > cfg.low_loss_timeout_s and self.committed(b):
                 self.enter(MissionState.BLIND_FINAL, clock)
             elif b.lost_s > cfg.loss_timeout_s:
-                self.enter(MissionState.ABORT, clock)
+                self.enter(MissionState.ABORT, clock, AbortReason.DECK_LOST)
             elif in_state_s > cfg.servo_timeout_s:
-                self.enter(MissionState.ABORT, clock)
+                self.enter(MissionState.ABORT, clock, AbortReason.SERVO_TIMEOUT)
             elif not low and self.vehicle_turning(b):
-                self.enter(MissionState.ABORT, clock)
+                self.enter(MissionState.ABORT, clock, AbortReason.VEHICLE_TURNING)
             elif not low and b.deck_track_diverged:
                 _LOG.warning("deck track diverged in servo: abort and retry")
-                self.enter(MissionState.ABORT, clock)
+                self.enter(MissionState.ABORT, clock, AbortReason.TRACK_DIVERGED)
         elif st is MissionState.BLIND_FINAL:
             if landing_height:
                 self.enter(MissionState.TOUCHDOWN, clock)
             elif b.detection is not None:
                 self.enter(MissionState.SERVO, clock)
             elif in_state_s > cfg.blind_final_duration_s:
-                self.enter(MissionState.ABORT, clock)
+                self.enter(MissionState.ABORT, clock, AbortReason.BLIND_TIMEOUT)
             elif (
                 in_state_s > _BLIND_OFFSET_GRACE_S
                 and b.deck_offset_m > cfg.blind_final_max_offset_m
             ):
-                self.enter(MissionState.ABORT, clock)  # still off the deck: do not land blind
+                # still off the deck: do not land blind
+                self.enter(MissionState.ABORT, clock, AbortReason.BLIND_OFF_DECK)
             elif self.committed(b):
                 self._uncommitted_since_s = math.inf
             elif clock - min(self._uncommitted_since_s, clock) > cfg.commit_grace_s:
-                self.enter(MissionState.ABORT, clock)  # not coming right: climb while high
+                # not coming right: climb while high
+                self.enter(MissionState.ABORT, clock, AbortReason.BLIND_UNCOMMITTED)
             else:
                 self._uncommitted_since_s = min(self._uncommitted_since_s, clock)
         elif st is MissionState.TOUCHDOWN:
@@ -389,11 +423,12 @@ class ModeLogic:
             elif predicted_touchdown_offset_m(b, cfg.touchdown_descent_mps) > (
                 cfg.touchdown_max_offset_m
             ):
-                self.enter(MissionState.ABORT, clock)  # the feet would miss the deck: climb
+                # the feet would miss the deck: climb
+                self.enter(MissionState.ABORT, clock, AbortReason.TOUCHDOWN_MISS)
             elif in_state_s > cfg.touchdown_timeout_s:
-                self.enter(MissionState.ABORT, clock)
+                self.enter(MissionState.ABORT, clock, AbortReason.TOUCHDOWN_TIMEOUT)
             elif b.far_streak >= cfg.lidar_confirm_readings:
-                self.enter(MissionState.ABORT, clock)
+                self.enter(MissionState.ABORT, clock, AbortReason.DECK_GONE)
         elif st is MissionState.ABORT:
             odom = b.odometry
             # without odometry the climb is timed: from the deck to the hover height
