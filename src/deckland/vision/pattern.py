@@ -321,6 +321,80 @@ def _shifted_cross(gray: GrayImage, rect: RotatedRect, contrast: float) -> float
     return best
 
 
+#: Centres tried by :func:`_cross_at_best_centre`: shifts of up to 0.2 of the radius along
+#: both axes of the normalised frame (seen close and oblique, the circle's centre lies up to
+#: about a fifth of the radius off the ellipse's centre).
+_CENTRE_SHIFTS = np.array(
+    [(du, dv) for du in (-0.2, -0.1, 0.0, 0.1, 0.2) for dv in (-0.2, -0.1, 0.0, 0.1, 0.2)]
+)
+#: Radii of the disc around a tried centre whose mean is its darkness (as ``_B_CENTRE``).
+_CENTRE_R = np.array([0.0, 0.03, 0.06])
+_SHIFT_R = np.concatenate((_CROSS_R, _CENTRE_R))
+#: (centre, theta, radius) sample grid of the tried centres, normalised frame.
+_SHIFT_DU = _CENTRE_SHIFTS[:, 0, None, None] + (_SHIFT_R[None, :] * np.cos(_THETA)[:, None])
+_SHIFT_DV = _CENTRE_SHIFTS[:, 1, None, None] + (_SHIFT_R[None, :] * np.sin(_THETA)[:, None])
+#: Design matrix (n_theta, 3) of the four-fold harmonic fit: 1, cos 4 theta, sin 4 theta.
+_HARMONIC_BASIS = np.stack((np.ones(_N_THETA), np.cos(4.0 * _THETA), np.sin(4.0 * _THETA)), axis=1)
+
+
+def _cross_at_best_centre(
+    gray: GrayImage, rect: RotatedRect, white: float, contrast: float
+) -> tuple[float, float]:
+    """The cross's four-fold harmonic and centre darkness about the centre that shows it best.
+
+    Seen close and oblique, the deck's centre (where the arms cross) lies off the ellipse's
+    centre by up to about a fifth of the radius, and a deck cut by the image border shows only
+    part of each circle of the disk: both lower the centred measures of :func:`pattern_score`
+    though the cross is plainly there. Around each centre of :data:`_CENTRE_SHIFTS` the circles
+    of 0.2-0.6 of the radius are sampled; the four-fold harmonic is fitted by least squares
+    (``a + b cos 4t + c sin 4t``) on the angles whose whole stretch is inside the image (at
+    least half of them: the fit is then well conditioned; on a full circle it equals the
+    discrete Fourier coefficient of the centred measure), and the centre darkness is that of
+    the disc of 0.06 of the radius around the same centre.
+
+    Args:
+        gray: (H, W) uint8 full-resolution image.
+        rect: The candidate ellipse (full resolution).
+        white: White level of the square, grey levels.
+        contrast: White minus black, grey levels.
+
+    Returns:
+        ``(harmonic, centre_dark)`` as fractions of ``contrast`` (the amplitude ``hypot(b, c)``
+        and ``(white - disc mean) / contrast`` at the centre of the largest amplitude), or
+        ``(0.0, 0.0)`` when no centre keeps half of its angles inside the image.
+    """
+    hgt, wid = gray.shape
+    cx, cy, a, b, c, s = _frame(rect)
+    n_c, n_r = _CENTRE_SHIFTS.shape[0], _CROSS_R.shape[0]
+    mx = (cx + a * _SHIFT_DU * c - b * _SHIFT_DV * s).astype(np.float32)
+    my = (cy + a * _SHIFT_DU * s + b * _SHIFT_DV * c).astype(np.float32)
+    inside = (mx >= 0) & (mx <= wid - 1) & (my >= 0) & (my <= hgt - 1)
+    prof = cv2.remap(
+        gray,
+        mx.reshape(n_c * _N_THETA, -1),
+        my.reshape(n_c * _N_THETA, -1),
+        cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_REPLICATE,
+    ).astype(np.float64).reshape(n_c, _N_THETA, -1)
+    w = inside[:, :, :n_r].all(axis=2).astype(np.float64)  # (centre, theta) angles inside
+    ok = w.sum(axis=1) >= 0.5 * _N_THETA
+    if not ok.any():
+        return 0.0, 0.0
+    y = prof[:, :, :n_r].mean(axis=2)
+    basis = _HARMONIC_BASIS
+    normal = np.einsum("kt,ti,tj->kij", w, basis, basis)
+    rhs = np.einsum("kt,ti,kt->ki", w, basis, y)
+    normal[~ok] = np.eye(3)  # centres left out: any invertible system
+    coef = np.linalg.solve(normal, rhs[:, :, None])[:, :, 0]
+    amp = np.where(ok, np.hypot(coef[:, 1], coef[:, 2]), -1.0)
+    k = int(np.argmax(amp))
+    disc_in = inside[k, :, n_r:]
+    if not disc_in.any():
+        return float(amp[k]) / contrast, 0.0
+    disc = float(prof[k, :, n_r:][disc_in].mean())
+    return float(amp[k]) / contrast, (white - disc) / contrast
+
+
 def _glare_ring_rays(
     out_ray: NDArray[np.float32],
     ring_ray: NDArray[np.float32],
@@ -384,6 +458,53 @@ def _glare_ring_rays(
             start = stop + 1
         washed = excused
     return seen, washed
+
+
+def _glare_ring_share(
+    seen: NDArray[np.bool_], washed: NDArray[np.bool_], n_vis: int, params: DetectorParams
+) -> float:
+    """Share of the visible rays, less the washed-out ones, that show the ring (glare-aware).
+
+    0 when the washed-out rays cover more than ``glare_max_washed`` of the visible rays (a
+    spot that large hides too much of the ring to excuse it).
+    """
+    n_washed = int(np.count_nonzero(washed))
+    if n_washed > params.glare_max_washed * n_vis:
+        return 0.0
+    return int(np.count_nonzero(seen)) / (n_vis - n_washed)
+
+
+def _ring_share_any(
+    out_ray: NDArray[np.float32],
+    ring_ray: NDArray[np.float32],
+    disk_ray: NDArray[np.float32],
+    vis: NDArray[np.bool_],
+    levels: tuple[float, float],
+    glare_able: bool,
+    params: DetectorParams,
+) -> float:
+    """Share of the visible rays on which any ring test sees the ring (for the confidence).
+
+    A ray shows the ring plainly (outside brighter than the ring by half the contrast), under
+    a shadow (the ring within ``shadow_level`` of the contrast of the black, the outside
+    brighter by as much: a shadow greys the white and leaves the black) or, on a candidate
+    where the glare-aware tests apply, under a glare spot (:func:`_glare_ring_rays`; the
+    washed-out rays are then left out of the count, as there).
+
+    Args: as :func:`_glare_ring_rays`, and ``glare_able``: whether the glare test applies.
+    """
+    white, black = levels
+    contrast = white - black
+    lvl = params.shadow_level * contrast
+    seen = vis & (
+        ((out_ray - ring_ray) > 0.5 * contrast)
+        | (((out_ray - ring_ray) > lvl) & (ring_ray < black + lvl))
+    )
+    n_vis = int(np.count_nonzero(vis))
+    if not glare_able:
+        return int(np.count_nonzero(seen)) / n_vis
+    g_seen, washed = _glare_ring_rays(out_ray, ring_ray, disk_ray, vis, levels, params)
+    return _glare_ring_share(seen | g_seen, washed & ~seen, n_vis, params)
 
 
 def _glare_crossing_ok(
@@ -502,6 +623,7 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
     # enough for the levels of each ray to be resolved.
     glare_able = contrast >= params.glare_min_contrast and min(a, b) >= params.glare_min_px
     glare_ok: NDArray[np.bool_] | None = None
+    disk_ray = np.where(disk_in, prof[:, _B_DISK], -1.0).max(axis=1)
     if (
         params.glare_min_plain_ring_rays <= ring_rays < params.min_ring_rays and glare_able
     ):
@@ -509,20 +631,13 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
         # there the ring is lifted toward the white around it but stays a dip below both of
         # its sides, measured on each ray against that ray's own levels.
         seen, washed = _glare_ring_rays(
-            out_ray,
-            ring_ray,
-            np.where(disk_in, prof[:, _B_DISK], -1.0).max(axis=1),
-            vis,
-            (white_out, black_ring),
-            params,
+            out_ray, ring_ray, disk_ray, vis, (white_out, black_ring), params
         )
-        n_washed = int(np.count_nonzero(washed))
         glare_ok = seen[vis]
-        if n_washed <= params.glare_max_washed * n_vis:
-            glare_rays = int(np.count_nonzero(seen)) / (n_vis - n_washed)
-            if glare_rays >= params.min_ring_rays:
-                glared = True
-                ring_score = glare_rays
+        glare_rays = _glare_ring_share(seen, washed, n_vis, params)
+        if glare_rays >= params.min_ring_rays:
+            glared = True
+            ring_score = glare_rays
     # An occluder (a foot, a leg) hides part of the ring: accept fewer ring rays when the
     # cross and its dark centre are plainly there.
     crossed = cross >= params.occluded_min_cross and centre_dark >= 0.5
@@ -585,7 +700,7 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
         k = params.verify_square_white * min(1.0, 0.3 + min(a, b) / 30.0)
         k = params.shadow_level if shadowed else k
         # Per ray, against that ray's own disk and ring (a shadow darkens them together).
-        ray_disk = np.where(disk_in, prof[:, _B_DISK], -1.0).max(axis=1)[vis]
+        ray_disk = disk_ray[vis]
         ray_span = np.maximum(ray_disk - ring_ray[vis], 0.25 * contrast)
         square_rays = int(np.count_nonzero(out_ray[vis] >= ring_ray[vis] + k * ray_span)) / n_vis
         if square_rays < params.verify_min_square_rays:
@@ -644,10 +759,25 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
                 cross_seen = runs >= 2
     if check is PatternCheck.VERIFIED and not (parts.square and cross_seen):
         check = PatternCheck.UNVERIFIED
+    if check.passed and ring_score < 1.0:
+        # Accepted with a few rays short of the ring (a glare spot lifting part of it, a
+        # shadow greying the square beside it): for the confidence, a ray shows the ring
+        # where any of the ring tests sees it.
+        ring_score = max(
+            ring_score,
+            _ring_share_any(out_ray, ring_ray, disk_ray, vis, (white_out, black_ring),
+                            glare_able, params),
+        )
     t_ring = (ring_score - params.min_ring_rays) / max(1e-6, 1.0 - params.min_ring_rays)
     t_white = 1.0 - abs(disk_white - 1.0) / params.max_white_mismatch
     t_centre = _clip01(centre_dark)
     t_cross = _clip01(cross / 0.3)
+    if check.passed and (t_cross < 1.0 or t_centre < 1.0) and not small:
+        # The centred measures miss a cross seen off the ellipse's centre (close, oblique) or
+        # cut by the border: score the cross about the centre that shows it best.
+        best_cross, best_centre = _cross_at_best_centre(gray, rect, white_out, contrast)
+        t_cross = max(t_cross, _clip01(best_cross / 0.3))
+        t_centre = max(t_centre, _clip01(best_centre))
     t_contrast = _clip01(contrast / (3.0 * params.min_contrast))
     base_conf = _clip01(
         (0.5 + 0.5 * t_ring)
