@@ -533,6 +533,36 @@ def drop_small_blobs(mask: GrayImage, min_side_px: int) -> GrayImage:
     return out
 
 
+def _border_runs(
+    contour: NDArray[np.int32], width: int, height: int, min_points: int
+) -> list[NDArray[np.int32]]:
+    """The runs (K, 2) of consecutive points of a contour off the image border.
+
+    Runs shorter than ``min_points`` are dropped; a contour that does not touch the border is
+    one run (all its points). The contour is cyclic: a run may wrap past its first point.
+    """
+    pts = contour.reshape(-1, 2)
+    on_border = (
+        (pts[:, 0] <= 0) | (pts[:, 1] <= 0) | (pts[:, 0] >= width - 1) | (pts[:, 1] >= height - 1)
+    )
+    if not on_border.any():
+        return [pts]
+    if pts.shape[0] - np.count_nonzero(on_border) < min_points:
+        return []
+    # Runs of consecutive non-border points (the contour is cyclic).
+    start = int(np.argmax(on_border))
+    keep = np.concatenate((~on_border[start:], ~on_border[:start]))  # np.roll by -start
+    rolled = np.concatenate((pts[start:], pts[:start]))
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], keep.astype(np.int8), [0]))))
+    return [rolled[s:e] for s, e in zip(edges[::2], edges[1::2], strict=True) if e - s >= min_points]
+
+
+def _bulges(run: NDArray[np.int32], min_solidity: float) -> bool:
+    """Whether the polygon of ``run`` closed by its chord fills ``min_solidity`` of its hull."""
+    hull_area = cv2.contourArea(cv2.convexHull(run))
+    return hull_area > 0.0 and cv2.contourArea(run) >= min_solidity * hull_area
+
+
 def _contour_point_sets(
     contour: NDArray[np.int32], width: int, height: int, min_points: int, min_solidity: float
 ) -> list[NDArray[np.float64]]:
@@ -544,29 +574,10 @@ def _contour_point_sets(
     like an elliptic arc: the polygon of the run closed by its chord fills at least
     ``min_solidity`` of its convex hull.
     """
-    pts = contour.reshape(-1, 2)
-    on_border = (
-        (pts[:, 0] <= 0) | (pts[:, 1] <= 0) | (pts[:, 0] >= width - 1) | (pts[:, 1] >= height - 1)
-    )
-    if not on_border.any():
-        return [pts.astype(np.float64)]
-    if pts.shape[0] - np.count_nonzero(on_border) < min_points:
-        return []
-    # Runs of consecutive non-border points (the contour is cyclic).
-    start = int(np.argmax(on_border))
-    keep = np.concatenate((~on_border[start:], ~on_border[:start]))  # np.roll by -start
-    rolled = np.concatenate((pts[start:], pts[:start]))
-    edges = np.flatnonzero(np.diff(np.concatenate(([0], keep.astype(np.int8), [0]))))
-    out = []
-    for s, e in zip(edges[::2], edges[1::2], strict=True):
-        if e - s < min_points:
-            continue
-        run = rolled[s:e]
-        hull_area = cv2.contourArea(cv2.convexHull(run))
-        if hull_area <= 0.0 or cv2.contourArea(run) < min_solidity * hull_area:
-            continue
-        out.append(run.astype(np.float64))
-    return out
+    runs = _border_runs(contour, width, height, min_points)
+    if len(runs) == 1 and runs[0].shape[0] == contour.reshape(-1, 2).shape[0]:
+        return [runs[0].astype(np.float64)]
+    return [run.astype(np.float64) for run in runs if _bulges(run, min_solidity)]
 
 
 def _near_hull(pts: NDArray[np.float64], tol_px: float) -> NDArray[np.float64]:
@@ -780,6 +791,34 @@ class ContourCandidates:
             cand = self._fit_candidate(pts, first)
             if cand is not None:
                 out.append(cand)
+        return _largest_first(out)
+
+    def broken_border_arcs(self) -> list[RotatedRect]:
+        """Outer arcs of rings both cut by the image border and broken open, largest first.
+
+        A glare spot can lift part of a border-cut ring above the dark threshold: the ring's
+        blob (joined to the cross) is then C-shaped and cut by the border, and its runs off
+        the border trace the ring's outside, the gap and the inside, so they do not bulge like
+        an arc (:func:`_contour_point_sets` drops them). Of each such run with at least three
+        times ``min_contour_points`` points, its points on its convex hull (the ring's outer
+        arc, :func:`hull_arc_points`) are fitted. Run only when the other candidates found
+        no deck.
+        """
+        p = self.params
+        out = []
+        for cnt in self._border:
+            for run in _border_runs(cnt, self.width, self.height, 3 * p.min_contour_points):
+                if _bulges(run, p.min_solidity):
+                    continue  # an arc: already a candidate of open()
+                arc = hull_arc_points(np.ascontiguousarray(run.reshape(-1, 1, 2)), 1.5)
+                if arc is None or arc.shape[0] < p.min_contour_points:
+                    continue
+                first = _fit(arc)
+                if first is None:
+                    continue
+                cand = self._fit_candidate(arc, first)
+                if cand is not None:
+                    out.append(cand)
         return _largest_first(out)
 
     def inner_edges(self) -> list[RotatedRect]:
@@ -1102,6 +1141,10 @@ class DeckDetector:
                     y0,
                     keep_failed=keep_failed,
                 )
+                if best is None:
+                    best = self._best(
+                        gray, cc.broken_border_arcs(), f, x0, y0, keep_failed=keep_failed
+                    )
             if best is None and 2 in parts:
                 best = self._best(
                     gray, cc.inner_edges(), f, x0, y0, inner=True, keep_failed=keep_failed
