@@ -324,17 +324,21 @@ def _shifted_cross(gray: GrayImage, rect: RotatedRect, contrast: float) -> float
 #: Centres tried by :func:`_cross_at_best_centre`: shifts of up to 0.2 of the radius along
 #: both axes of the normalised frame (seen close and oblique, the circle's centre lies up to
 #: about a fifth of the radius off the ellipse's centre).
-_CENTRE_SHIFTS = np.array(
-    [(du, dv) for du in (-0.2, -0.1, 0.0, 0.1, 0.2) for dv in (-0.2, -0.1, 0.0, 0.1, 0.2)]
-)
-#: Radii of the disc around a tried centre whose mean is its darkness (as ``_B_CENTRE``).
-_CENTRE_R = np.array([0.0, 0.03, 0.06])
-_SHIFT_R = np.concatenate((_CROSS_R, _CENTRE_R))
+_CENTRE_SHIFTS = np.array([(du, dv) for du in (-0.15, 0.0, 0.15) for dv in (-0.15, 0.0, 0.15)])
+#: Angles and radii sampled around each tried centre: 24 angles resolve the four-fold harmonic
+#: (its period is 6 of them); the circles of 0.2-0.6 of the radius, then the disc of 0.06.
+_SHIFT_THETA = np.linspace(0.0, 2.0 * math.pi, 24, endpoint=False)
+_SHIFT_CROSS_R = np.array([0.25, 0.4, 0.55])
+_SHIFT_R = np.concatenate((_SHIFT_CROSS_R, [0.0, 0.05]))
 #: (centre, theta, radius) sample grid of the tried centres, normalised frame.
-_SHIFT_DU = _CENTRE_SHIFTS[:, 0, None, None] + (_SHIFT_R[None, :] * np.cos(_THETA)[:, None])
-_SHIFT_DV = _CENTRE_SHIFTS[:, 1, None, None] + (_SHIFT_R[None, :] * np.sin(_THETA)[:, None])
-#: Design matrix (n_theta, 3) of the four-fold harmonic fit: 1, cos 4 theta, sin 4 theta.
-_HARMONIC_BASIS = np.stack((np.ones(_N_THETA), np.cos(4.0 * _THETA), np.sin(4.0 * _THETA)), axis=1)
+_SHIFT_DU = _CENTRE_SHIFTS[:, 0, None, None] + (_SHIFT_R[None, :] * np.cos(_SHIFT_THETA)[:, None])
+_SHIFT_DV = _CENTRE_SHIFTS[:, 1, None, None] + (_SHIFT_R[None, :] * np.sin(_SHIFT_THETA)[:, None])
+#: Design matrix (theta, 3) of the four-fold harmonic fit (1, cos 4t, sin 4t) and the flattened
+#: outer products (theta, 9) of its rows, whose weighted sums are the normal equations.
+_HARMONIC_BASIS = np.stack(
+    (np.ones_like(_SHIFT_THETA), np.cos(4.0 * _SHIFT_THETA), np.sin(4.0 * _SHIFT_THETA)), axis=1
+)
+_HARMONIC_OUTER = (_HARMONIC_BASIS[:, :, None] * _HARMONIC_BASIS[:, None, :]).reshape(-1, 9)
 
 
 def _cross_at_best_centre(
@@ -365,25 +369,24 @@ def _cross_at_best_centre(
     """
     hgt, wid = gray.shape
     cx, cy, a, b, c, s = _frame(rect)
-    n_c, n_r = _CENTRE_SHIFTS.shape[0], _CROSS_R.shape[0]
+    n_c, n_t, n_r = _CENTRE_SHIFTS.shape[0], _SHIFT_THETA.shape[0], _SHIFT_CROSS_R.shape[0]
     mx = (cx + a * _SHIFT_DU * c - b * _SHIFT_DV * s).astype(np.float32)
     my = (cy + a * _SHIFT_DU * s + b * _SHIFT_DV * c).astype(np.float32)
     inside = (mx >= 0) & (mx <= wid - 1) & (my >= 0) & (my <= hgt - 1)
     prof = cv2.remap(
         gray,
-        mx.reshape(n_c * _N_THETA, -1),
-        my.reshape(n_c * _N_THETA, -1),
+        mx.reshape(n_c * n_t, -1),
+        my.reshape(n_c * n_t, -1),
         cv2.INTER_LINEAR,
         borderMode=cv2.BORDER_REPLICATE,
-    ).astype(np.float64).reshape(n_c, _N_THETA, -1)
+    ).astype(np.float64).reshape(n_c, n_t, -1)
     w = inside[:, :, :n_r].all(axis=2).astype(np.float64)  # (centre, theta) angles inside
-    ok = w.sum(axis=1) >= 0.5 * _N_THETA
+    ok = w.sum(axis=1) >= 0.5 * n_t
     if not ok.any():
         return 0.0, 0.0
     y = prof[:, :, :n_r].mean(axis=2)
-    basis = _HARMONIC_BASIS
-    normal = np.einsum("kt,ti,tj->kij", w, basis, basis)
-    rhs = np.einsum("kt,ti,kt->ki", w, basis, y)
+    normal = (w @ _HARMONIC_OUTER).reshape(n_c, 3, 3)
+    rhs = (w * y) @ _HARMONIC_BASIS
     normal[~ok] = np.eye(3)  # centres left out: any invertible system
     coef = np.linalg.solve(normal, rhs[:, :, None])[:, :, 0]
     amp = np.where(ok, np.hypot(coef[:, 1], coef[:, 2]), -1.0)
@@ -772,9 +775,15 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
     t_white = 1.0 - abs(disk_white - 1.0) / params.max_white_mismatch
     t_centre = _clip01(centre_dark)
     t_cross = _clip01(cross / 0.3)
-    if check.passed and (t_cross < 1.0 or t_centre < 1.0) and not small:
-        # The centred measures miss a cross seen off the ellipse's centre (close, oblique) or
-        # cut by the border: score the cross about the centre that shows it best.
+    if (
+        check.passed
+        and not small
+        and (t_cross < 1.0 or t_centre < 1.0)
+        and (n_cross_vis < _N_THETA or centre_dark < 0.5 or cross < params.verify_min_cross)
+    ):
+        # The centred measures miss a cross cut by the border or seen off the ellipse's
+        # centre (close and oblique: the centre then is not dark, or the arms' harmonic is
+        # weak): score the cross about the centre that shows it best.
         best_cross, best_centre = _cross_at_best_centre(gray, rect, white_out, contrast)
         t_cross = max(t_cross, _clip01(best_cross / 0.3))
         t_centre = max(t_centre, _clip01(best_centre))
