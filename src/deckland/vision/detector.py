@@ -554,7 +554,8 @@ def _border_runs(
     keep = np.concatenate((~on_border[start:], ~on_border[:start]))  # np.roll by -start
     rolled = np.concatenate((pts[start:], pts[:start]))
     edges = np.flatnonzero(np.diff(np.concatenate(([0], keep.astype(np.int8), [0]))))
-    return [rolled[s:e] for s, e in zip(edges[::2], edges[1::2], strict=True) if e - s >= min_points]
+    spans = zip(edges[::2], edges[1::2], strict=True)
+    return [rolled[s:e] for s, e in spans if e - s >= min_points]
 
 
 def _bulges(run: NDArray[np.int32], min_solidity: float) -> bool:
