@@ -629,6 +629,11 @@ def hull_arc_points(contour: NDArray[np.int32], tol_px: float) -> NDArray[np.flo
     return out
 
 
+#: Runs of border-cut blobs (largest first) that :meth:`ContourCandidates.broken_border_arcs`
+#: fits.
+_MAX_BROKEN_BORDER_RUNS = 6
+
+
 class ContourCandidates:
     """Dark-blob contours of one search image, turned into ellipse candidates in two stages.
 
@@ -681,6 +686,7 @@ class ContourCandidates:
         self._solid: list[NDArray[np.int32]] = []
         self._broken: list[NDArray[np.int32]] = []
         self._border: list[NDArray[np.int32]] = []
+        self._border_sides: list[tuple[int, int]] = []  # (short, long) bounding-box sides
         self._small: list[tuple[bool, int, tuple[int, int, int, int]]] = []
         self._contours: Sequence[np.ndarray] = ()
         self._holes = np.zeros(0, dtype=np.int64)
@@ -714,6 +720,7 @@ class ContourCandidates:
                     self._broken.append(cnt)
             else:
                 self._border.append(cnt)
+                self._border_sides.append((min(bw, bh), max(bw, bh)))
 
     def small_blob_windows(
         self, max_minor_px: float, max_windows: int
@@ -801,25 +808,38 @@ class ContourCandidates:
         blob (joined to the cross) is then C-shaped and cut by the border, and its runs off
         the border trace the ring's outside, the gap and the inside, so they do not bulge like
         an arc (:func:`_contour_point_sets` drops them). Of each such run with at least three
-        times ``min_contour_points`` points, its points on its convex hull (the ring's outer
-        arc, :func:`hull_arc_points`) are fitted. Run only when the other candidates found
-        no deck.
+        times ``min_contour_points`` points and the size of a deck the glare-aware tests apply
+        to (``glare_min_px``), its points on its convex hull (the ring's outer arc,
+        :func:`hull_arc_points`) are fitted. Run only when the other candidates found no deck.
         """
         p = self.params
-        out = []
-        for cnt in self._border:
+        # The deck the glare-aware tests are for (semi-minor axis >= glare_min_px): its run
+        # spans at least that across and twice that along, at the search scale.
+        short_px, long_px = p.glare_min_px / self.scale, 2.0 * p.glare_min_px / self.scale
+        runs: list[tuple[int, NDArray[np.int32]]] = []
+        for cnt, (short, long) in zip(self._border, self._border_sides, strict=True):
+            if short < short_px or long < long_px:
+                continue
             for run in _border_runs(cnt, self.width, self.height, 3 * p.min_contour_points):
-                if _bulges(run, p.min_solidity):
-                    continue  # an arc: already a candidate of open()
-                arc = hull_arc_points(np.ascontiguousarray(run.reshape(-1, 1, 2)), 1.5)
-                if arc is None or arc.shape[0] < p.min_contour_points:
-                    continue
-                first = _fit(arc)
-                if first is None:
-                    continue
-                cand = self._fit_candidate(arc, first)
-                if cand is not None:
-                    out.append(cand)
+                _, _, rw, rh = cv2.boundingRect(run)
+                if min(rw, rh) >= short_px and max(rw, rh) >= long_px:
+                    runs.append((rw * rh, run))
+        # The largest runs only (a deck close enough to be cut and broken is the largest dark
+        # blob), so that a textured frame's many long runs cost a bounded search.
+        runs.sort(key=lambda r: -r[0])
+        out = []
+        for _, run in runs[:_MAX_BROKEN_BORDER_RUNS]:
+            if _bulges(run, p.min_solidity):
+                continue  # an arc: already a candidate of open()
+            arc = hull_arc_points(np.ascontiguousarray(run.reshape(-1, 1, 2)), 1.5)
+            if arc is None or arc.shape[0] < p.min_contour_points:
+                continue
+            first = _fit(arc)
+            if first is None:
+                continue
+            cand = self._fit_candidate(arc, first)
+            if cand is not None:
+                out.append(cand)
         return _largest_first(out)
 
     def inner_edges(self) -> list[RotatedRect]:
@@ -1142,7 +1162,9 @@ class DeckDetector:
                     y0,
                     keep_failed=keep_failed,
                 )
-                if best is None:
+                if best is None and k == 0:
+                    # Rings both cut by the border and broken open by glare (dark: the first
+                    # pass's threshold holds them).
                     best = self._best(
                         gray, cc.broken_border_arcs(), f, x0, y0, keep_failed=keep_failed
                     )
