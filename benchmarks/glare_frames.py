@@ -12,9 +12,9 @@ trial under ``--out``.
 and scores it against the label with the dataset's matching rule
 (:func:`deckland.eval.detector_eval.matches`): recall at any confidence and at the mission's
 floor (0.5), and detections elsewhere than the deck, overall, with glare on the deck's ring
-(spot centre within 0.3 m of the ring's circle), with the whole ring in view, by height
-band; and for the missed full-view glare frames the pattern check's outcome on the refined
-label (why the true ellipse was rejected).
+(spot centre within 0.3 m of the ring's circle), with the whole ring in view or cut by the
+image border, by height band; and for the missed full-view glare frames the pattern check's
+outcome on the refined label (why the true ellipse was rejected).
 
     .venv/bin/python benchmarks/glare_frames.py record --family outdoor --seeds 4976543969830669432
     .venv/bin/python benchmarks/glare_frames.py eval [--dir /tmp/glare/frames] [--json OUT]
@@ -180,10 +180,15 @@ def evaluate(folder: Path, pattern: str = "*.npz") -> dict[str, Any]:
             band = next((f"{lo}-{hi} m" for lo, hi in itertools.pairwise(HEIGHT_BANDS_M)
                          if lo <= height < hi), "other")
             keys = ["all", f"all {band}"]
+            if not full:
+                keys += ["cut by the border", f"cut by the border {band}"]
             if ring_glare:
                 keys += ["ring glare", f"ring glare {band}"]
                 if full:
                     keys += ["ring glare, full view", f"ring glare, full view {band}"]
+                else:
+                    keys += ["ring glare, cut by the border",
+                             f"ring glare, cut by the border {band}"]
             for k in keys:
                 c = counts[k]
                 c[0] += 1
