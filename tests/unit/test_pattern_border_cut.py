@@ -126,3 +126,14 @@ def test_glare_at_the_border_without_a_deck_gives_no_detection(peak) -> None:
     for u, v in ((320.0, 355.0), (630.0, 180.0), (5.0, 5.0)):
         for sig in (20.0, 60.0):
             assert ON.detect(_glare_px(ground, u, v, sig, peak)) is None
+
+
+def test_small_candidates_keep_the_centred_cross_score(monkeypatch) -> None:
+    """Below ``glare_min_px`` (a far deck, whose centre lies within a pixel or two of the
+    ellipse's, or a small look-alike) the confidence is the centred measures' alone."""
+    frame = render(9.0, 40.0, 20.0, centre_px=(320.0, 350.0), rng=np.random.default_rng(1))
+    assert min(frame.outer[1]) / 2.0 < ON.params.glare_min_px
+    after = pattern_score(frame.image, frame.outer, ON.params)
+    monkeypatch.setattr(pattern_mod, "_cross_at_best_centre", lambda *a: (1.0, 1.0))
+    assert pattern_score(frame.image, frame.outer, ON.params).confidence == after.confidence
+    assert after.check.passed

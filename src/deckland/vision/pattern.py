@@ -777,13 +777,15 @@ def pattern_score(gray: GrayImage, rect: RotatedRect, params: DetectorParams) ->
     t_cross = _clip01(cross / 0.3)
     if (
         check.passed
-        and not small
+        and min(a, b) >= params.glare_min_px
         and (t_cross < 1.0 or t_centre < 1.0)
         and (n_cross_vis < _N_THETA or centre_dark < 0.5 or cross < params.verify_min_cross)
     ):
         # The centred measures miss a cross cut by the border or seen off the ellipse's
         # centre (close and oblique: the centre then is not dark, or the arms' harmonic is
-        # weak): score the cross about the centre that shows it best.
+        # weak): score the cross about the centre that shows it best. Only on a deck close
+        # enough for that shift to matter (the glare-aware tests' size: a small deck's
+        # centre lies within a pixel or two of the ellipse's).
         best_cross, best_centre = _cross_at_best_centre(gray, rect, white_out, contrast)
         t_cross = max(t_cross, _clip01(best_cross / 0.3))
         t_centre = max(t_centre, _clip01(best_centre))
