@@ -7,6 +7,11 @@ odometry: each detection's centre is back-projected onto the deck plane (see
 position in ENU, which a constant-velocity Kalman filter turns into a velocity. The known speed
 and direction (the paper's assumption) enter as an optional prior on the velocity state: the
 filter starts from it and, with no detections, returns it. GPS drift cancels in the velocity.
+
+In traffic the vehicle accelerates and brakes for seconds at a time (the highway's
++-0.5 m/s^2): a constant-velocity filter then lags by about ``a / omega`` (0.3 m/s) and its
+prediction over a blind final drifts by ``a t^2 / 2`` more. With ``jerk_sigma_mps3`` set the filter
+also estimates the acceleration (state ``[p, v, a]``, white jerk), and predicts with it.
 """
 
 from __future__ import annotations
@@ -24,6 +29,7 @@ __all__ = [
     "DeckVelocityEstimator",
     "EstimatorConfig",
     "feed_forward_heading",
+    "process_model",
     "turn_transition",
 ]
 
@@ -49,6 +55,10 @@ class EstimatorConfig:
         no_prior_sigma_mps: Initial velocity standard deviation without a prior, m/s.
         max_rejections: Consecutive gated-out measurements after which the filter restarts.
         max_gap_s: A gap between detections longer than this restarts the position state, s.
+        jerk_sigma_mps3: White-jerk process noise of an acceleration state, m/s^3; None: no
+            acceleration state (constant velocity).
+        accel_prior_sigma_mps2: Initial standard deviation of that acceleration (zero mean),
+            m/s^2.
     """
 
     accel_sigma_mps2: float = 1.0
@@ -59,6 +69,8 @@ class EstimatorConfig:
     no_prior_sigma_mps: float = 10.0
     max_rejections: int = 5
     max_gap_s: float = 2.0
+    jerk_sigma_mps3: float | None = None
+    accel_prior_sigma_mps2: float = 0.5
 
     def __post_init__(self) -> None:
         positive_float(self.accel_sigma_mps2, "accel_sigma_mps2")
@@ -71,6 +83,14 @@ class EstimatorConfig:
         positive_float(self.no_prior_sigma_mps, "no_prior_sigma_mps")
         positive_int(self.max_rejections, "max_rejections")
         positive_float(self.max_gap_s, "max_gap_s")
+        if self.jerk_sigma_mps3 is not None:
+            positive_float(self.jerk_sigma_mps3, "jerk_sigma_mps3")
+        positive_float(self.accel_prior_sigma_mps2, "accel_prior_sigma_mps2")
+
+    @property
+    def state_size(self) -> int:
+        """4 (``[px, py, vx, vy]``) or, with an acceleration state, 6 (``+ [ax, ay]``)."""
+        return 4 if self.jerk_sigma_mps3 is None else 6
 
     @property
     def prior_velocity_w_mps(self) -> FloatArray:
@@ -115,11 +135,43 @@ def turn_transition(dt_s: float, yaw_rate_radps: float) -> FloatArray:
     return F
 
 
+def process_model(
+    dt_s: float, yaw_rate_radps: float, accel_sigma_mps2: float,
+    jerk_sigma_mps3: float | None,
+) -> tuple[FloatArray, FloatArray]:
+    """``(F, Q)`` of the deck's filter over ``dt_s``: transition and process noise.
+
+    Constant velocity (or the coordinated turn, :func:`turn_transition`) with white
+    acceleration ``accel_sigma_mps2`` on ``[px, py, vx, vy]``; with ``jerk_sigma_mps3`` the
+    state is ``[px, py, vx, vy, ax, ay]``: the acceleration (held constant, in ENU) adds
+    ``a dt^2 / 2`` to the position and ``a dt`` to the velocity, and white jerk drives it.
+
+    Returns:
+        ``F`` (n, n) and ``Q`` (n, n) with n = 4 or 6.
+    """
+    F4 = turn_transition(dt_s, yaw_rate_radps)
+    q = accel_sigma_mps2**2
+    G = np.array([[0.5 * dt_s * dt_s, 0.0], [0.0, 0.5 * dt_s * dt_s], [dt_s, 0.0], [0.0, dt_s]])
+    if jerk_sigma_mps3 is None:
+        return F4, q * (G @ G.T)
+    F = np.eye(6)
+    F[:4, :4] = F4
+    F[0, 4] = F[1, 5] = 0.5 * dt_s * dt_s
+    F[2, 4] = F[3, 5] = dt_s
+    Q = np.zeros((6, 6))
+    Q[:4, :4] = q * (G @ G.T)
+    d3, d2 = dt_s**3 / 6.0, 0.5 * dt_s * dt_s
+    Gj = np.array([[d3, 0.0], [0.0, d3], [d2, 0.0], [0.0, d2], [dt_s, 0.0], [0.0, dt_s]])
+    Q += jerk_sigma_mps3**2 * (Gj @ Gj.T)
+    return F, Q
+
+
 class DeckVelocityEstimator:
     """Kalman filter on the deck's horizontal ENU position (constant velocity or known turn).
 
     Between measurements the deck moves at constant velocity, or on a coordinated turn at a
-    known rate (:func:`turn_transition`). State ``[px, py, vx, vy]`` (m, m/s). Feed it
+    known rate (:func:`turn_transition`). State ``[px, py, vx, vy]`` (m, m/s), with
+    ``jerk_sigma_mps3`` also ``[ax, ay]`` (m/s^2, :func:`process_model`). Feed it
     back-projected deck positions with :meth:`update` (with the turn rate the road imposes,
     if known:
     :func:`deckland.control.road_map.road_turn_rate_radps`); read :attr:`velocity_w_mps`.
@@ -131,9 +183,11 @@ class DeckVelocityEstimator:
 
     def reset(self) -> None:
         """Forget the track; the velocity returns to the prior."""
-        self._x: FloatArray = np.zeros(4)
-        self._x[2:] = self.config.prior_velocity_w_mps
-        self._P: FloatArray = np.diag([1e6, 1e6, 1.0, 1.0])
+        n = self.config.state_size
+        self._x: FloatArray = np.zeros(n)
+        self._x[2:4] = self.config.prior_velocity_w_mps
+        self._P: FloatArray = np.diag([1e6, 1e6, 1.0, 1.0] + [
+            self.config.accel_prior_sigma_mps2**2] * (n - 4))
         sigma = (
             self.config.prior_sigma_mps
             if self.config.prior_speed_mps is not None
@@ -147,7 +201,22 @@ class DeckVelocityEstimator:
     @property
     def velocity_w_mps(self) -> FloatArray:
         """(2,) current velocity estimate in ENU, m/s (the prior before any detection)."""
-        return self._x[2:].copy()
+        return self._x[2:4].copy()
+
+    @property
+    def acceleration_w_mps2(self) -> FloatArray:
+        """(2,) current acceleration estimate in ENU, m/s^2 (zero without its state)."""
+        if self._x.shape[0] < 6:
+            return np.zeros(2)
+        return self._x[4:6].copy()
+
+    def velocity_at_w_mps(self, t_s: float) -> FloatArray:
+        """(2,) velocity predicted at ``t_s`` (the state's plus its acceleration), m/s."""
+        v = self.velocity_w_mps
+        if self._t_s is None or self._x.shape[0] < 6:
+            return v
+        out: FloatArray = v + self._x[4:6] * (t_s - self._t_s)
+        return out
 
     @property
     def velocity_sigma_mps(self) -> float:
@@ -164,7 +233,10 @@ class DeckVelocityEstimator:
         if self._t_s is None:
             return None
         dt = t_s - self._t_s
-        return self._x[:2] + self._x[2:] * dt
+        p: FloatArray = self._x[:2] + self._x[2:4] * dt
+        if self._x.shape[0] == 6:
+            p = p + 0.5 * self._x[4:6] * dt * dt
+        return p
 
     def seed(self, deck_position_w_m: object, t_s: float, sigma_m: float) -> bool:
         """Set a rough deck position (e.g. from the laser trigger) before any detection.
@@ -213,7 +285,7 @@ class DeckVelocityEstimator:
         sv = positive_float(velocity_sigma_mps, "velocity_sigma_mps")
         if not self.seed(deck_position_w_m, t_s, sigma_m):
             return False
-        self._x[2:] = v
+        self._x[2:4] = v
         self._P[2, 2] = self._P[3, 3] = sv * sv
         return True
 
@@ -240,7 +312,7 @@ class DeckVelocityEstimator:
         d = np.asarray(delta_w_mps, dtype=np.float64).reshape(-1)[:2]
         if d.shape != (2,) or not np.all(np.isfinite(d)):
             return False
-        self._x[2:] += d
+        self._x[2:4] += d
         return True
 
     def innovation_d2(
@@ -266,10 +338,9 @@ class DeckVelocityEstimator:
         dt = t_s - self._t_s
         if not 0.0 < dt <= self.config.max_gap_s:
             return math.nan
-        F = turn_transition(dt, yaw_rate_radps)
-        q = self.config.accel_sigma_mps2**2
-        G = np.array([[0.5 * dt * dt, 0.0], [0.0, 0.5 * dt * dt], [dt, 0.0], [0.0, dt]])
-        P_pred = F @ self._P @ F.T + q * (G @ G.T)
+        F, Q = process_model(dt, yaw_rate_radps, self.config.accel_sigma_mps2,
+                             self.config.jerk_sigma_mps3)
+        P_pred = F @ self._P @ F.T + Q
         S = P_pred[:2, :2] + np.eye(2) * self.config.position_sigma_m**2
         innov = z - (F @ self._x)[:2]
         return float(innov @ np.linalg.solve(S, innov))
@@ -309,11 +380,10 @@ class DeckVelocityEstimator:
             self._restart_position(z, t_s)
             self.n_updates += 1
             return True
-        F = turn_transition(dt, yaw_rate_radps)
-        q = self.config.accel_sigma_mps2**2
-        G = np.array([[0.5 * dt * dt, 0.0], [0.0, 0.5 * dt * dt], [dt, 0.0], [0.0, dt]])
+        F, Q = process_model(dt, yaw_rate_radps, self.config.accel_sigma_mps2,
+                             self.config.jerk_sigma_mps3)
         x_pred = F @ self._x
-        P_pred = F @ self._P @ F.T + q * (G @ G.T)
+        P_pred = F @ self._P @ F.T + Q
         S = P_pred[:2, :2] + np.eye(2) * self.config.position_sigma_m**2
         innov = z - x_pred[:2]
         d2 = float(innov @ np.linalg.solve(S, innov))
@@ -328,7 +398,8 @@ class DeckVelocityEstimator:
         self._rejections = 0
         K = P_pred[:, :2] @ np.linalg.inv(S)
         x_new = x_pred + K @ innov
-        P_new = (np.eye(4) - K @ np.eye(2, 4)) @ P_pred
+        n = self._x.shape[0]
+        P_new = (np.eye(n) - K @ np.eye(2, n)) @ P_pred
         if not (np.all(np.isfinite(x_new)) and np.all(np.isfinite(P_new))):
             return False
         self._x = x_new

@@ -250,6 +250,7 @@ def road_fits_track(
 def predict_on_road(
     road: RoadMap, position_w_m: object, velocity_w_mps: object, dt_s: float,
     near_s_m: float | None = None, lane_offset_m: float | None = None,
+    accel_w_mps2: object = None,
 ) -> tuple[FloatArray, FloatArray]:
     """A vehicle carried ``dt_s`` along the road at its speed (positions, velocity ENU).
 
@@ -259,7 +260,9 @@ def predict_on_road(
     centreline (the map's misalignment: positions measured in a frame off the map by the UAV's
     position error) is carried along unturned. A velocity across the road (a driver's wander,
     which reverses within a fraction of a second) is not integrated into the position. The
-    velocity keeps its angle to the road and turns with it.
+    velocity keeps its angle to the road and turns with it. With ``accel_w_mps2``, its
+    component along the road changes the speed along it by ``a t`` (the arc length by
+    ``a t^2 / 2``; a braking vehicle stops, it does not reverse).
 
     Args:
         road: The map.
@@ -269,6 +272,7 @@ def predict_on_road(
         near_s_m: The vehicle's arc length if known (:func:`nearest_arc_length_m`).
         lane_offset_m: The vehicle's offset left of the centreline, metres; None: all of its
             offset from the nearest centreline point (a map without misalignment).
+        accel_w_mps2: (2,) the vehicle's acceleration now, ENU m/s^2; None: constant speed.
 
     Returns:
         ``(position_w_m, velocity_w_mps)`` after ``dt_s``, each (2,).
@@ -281,11 +285,20 @@ def predict_on_road(
     s0, lat = nearest_arc_length_m(road, p, near_s_m)
     h0 = road.heading_at_rad(s0)
     along = max(float(v[0] * math.cos(h0) + v[1] * math.sin(h0)), 0.0)
-    s1 = s0 + along * t
+    a_along = 0.0
+    if accel_w_mps2 is not None:
+        a = as_float_array(np.asarray(accel_w_mps2, dtype=np.float64).ravel()[:2],
+                           "accel_w_mps2", (2,))
+        a_along = float(a[0] * math.cos(h0) + a[1] * math.sin(h0))
+    t_move = t if a_along >= 0.0 or along + a_along * t >= 0.0 else along / -a_along
+    s1 = s0 + along * t_move + 0.5 * a_along * t_move * t_move
     h1 = road.heading_at_rad(s1)
     dh = h1 - h0
     c, sn = math.cos(dh), math.sin(dh)
     v1 = np.array([c * v[0] - sn * v[1], sn * v[0] + c * v[1]])
+    if a_along != 0.0:
+        dv = max(along + a_along * t_move, 0.0) - along
+        v1 = v1 + dv * np.array([math.cos(h1), math.sin(h1)])
     lane = lat if lane_offset_m is None else finite_float(lane_offset_m, "lane_offset_m")
     n0 = np.array([-math.sin(h0), math.cos(h0)])
     n1 = np.array([-math.sin(h1), math.cos(h1)])

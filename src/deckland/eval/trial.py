@@ -214,7 +214,15 @@ ENDLESS_ROAD_MISSION: dict[str, Any] = {
     "approach_detection": True,
     "estimator_position_sigma_m": 0.4,
     "estimator_accel_sigma_mps2": 2.5,
+    # traffic accelerates and brakes at +-0.5 m/s^2 for seconds: the deck's filter estimates
+    # the acceleration (a constant-velocity one lags by ~0.3 m/s, and its blind prediction
+    # drifts off the deck by a t^2 / 2 more)
+    "estimator_jerk_sigma_mps3": 2.0,
     "velocity_trim_gain_per_s": 1.0,
+    # the servo's integral action on the offset from the deck: at 30-60 km/h the residual
+    # compass bias (a degree or two) rotates the feed-forward by 0.2-0.5 m/s sideways, which the
+    # proportional IBVS alone holds as a steady 0.3-0.5 m offset (the blind final declines it)
+    "offset_trim_gain_per_s2": 1.0,
     # at highway speed the deck's velocity turns with the road's curves and changes with the
     # traffic while it is unseen: a larger drift margin before a blind touchdown (0.25 m/s let
     # 2 of 20 landings at 50 km/h end on the deck's edge; 0.5 turns them into safe aborts)

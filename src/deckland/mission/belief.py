@@ -54,7 +54,7 @@ from deckland.control.deck_geometry import (
 from deckland.control.estimator import INNOVATION_GATE_D2, DeckVelocityEstimator
 from deckland.control.guidance import ServoFeatures
 from deckland.control.heading import HeadingBiasConfig, HeadingBiasEstimator
-from deckland.control.intercept import curve_feed_forward_w
+from deckland.control.intercept import predict_constant_turn
 from deckland.control.response import relative_after_lag
 from deckland.control.road_map import (
     RoadMap,
@@ -78,6 +78,7 @@ __all__ = [
     "DeckTrackerLike",
     "MissionBelief",
     "plane_deck_position_w",
+    "trim_step_w",
     "valid_gimbal",
     "valid_odometry",
 ]
@@ -138,6 +139,40 @@ _APPROACH_VELOCITY_SIGMA_MPS = 0.4
 
 #: Measures the deck centre in ENU from a detection and the camera's pose (None: not measurable).
 DeckMeasurement = Callable[[DeckDetection, CameraPose], "FloatArray | None"]
+
+
+def trim_step_w(
+    trim_w_mps: FloatArray, velocity_error_w_mps: FloatArray, rel_w_m: FloatArray | None,
+    dt_s: float, velocity_gain_per_s: float, offset_gain_per_s2: float,
+) -> FloatArray:
+    """(2,) one step of the feed-forward's trim (:meth:`MissionBelief.update_velocity_trim`).
+
+    ``trim + dt * (velocity_gain * e + offset_gain * rel)``, bounded in norm by
+    :data:`_MAX_TRIM_MPS`; unchanged while ``|e| > _TRIM_MAX_ERROR_MPS`` (a transient, not a
+    steady deficit) or for non-finite inputs.
+
+    Args:
+        trim_w_mps: (2,) current trim, ENU m/s.
+        velocity_error_w_mps: (2,) deck velocity minus the UAV's, ENU m/s.
+        rel_w_m: (2,) deck centre minus the UAV, ENU metres; None: no offset term.
+        dt_s: Time step, s (negative counts as 0).
+        velocity_gain_per_s: Gain of the velocity-error term, 1/s.
+        offset_gain_per_s2: Gain of the offset term (the integral gain of a PI servo), 1/s^2.
+    """
+    e = np.asarray(velocity_error_w_mps, dtype=np.float64).reshape(-1)[:2]
+    trim = np.asarray(trim_w_mps, dtype=np.float64)
+    if not np.all(np.isfinite(e)) or float(np.hypot(*e)) > _TRIM_MAX_ERROR_MPS:
+        return trim.copy()
+    step = velocity_gain_per_s * e
+    if rel_w_m is not None and offset_gain_per_s2 > 0.0:
+        r = np.asarray(rel_w_m, dtype=np.float64).reshape(-1)[:2]
+        if np.all(np.isfinite(r)):
+            step = step + offset_gain_per_s2 * r
+    out: FloatArray = trim + max(float(dt_s), 0.0) * step
+    n = float(np.hypot(*out))
+    if not math.isfinite(n):
+        return trim.copy()
+    return out if n <= _MAX_TRIM_MPS else out * (_MAX_TRIM_MPS / n)
 
 
 @runtime_checkable
@@ -718,20 +753,31 @@ class MissionBelief:
     def _deck_velocity_ff(self) -> FloatArray | None:
         on_road = self._deck_on_road(self.config.velocity_response_tau_s)
         if on_road is not None:  # None without a map, a track, or a track off the map
-            return on_road[1]
-        if not self.config.intercept_guidance:
+            return on_road[1] + self._trim_w
+        on_turn = self._deck_on_turn(self.config.velocity_response_tau_s)
+        if on_turn is None:  # None without intercept guidance or a track
             return None
-        ff: FloatArray = curve_feed_forward_w(self.estimator.velocity_w_mps,
-                                              self.path.yaw_rate_radps,
-                                              self.config.velocity_response_tau_s)
-        return ff + self._trim_w
+        return on_turn[1] + self._trim_w
+
+    @property
+    def velocity_trim_w_mps(self) -> FloatArray:
+        """(2,) the feed-forward's trim (:meth:`update_velocity_trim`), ENU m/s."""
+        return self._trim_w.copy()
 
     def update_velocity_trim(self, active: bool, dt_s: float) -> None:
-        """Integrate the speed deficit behind the deck into the feed-forward's trim.
+        """Integrate the speed deficit and the offset from the deck into the feed-forward's trim.
 
-        While ``active`` (servoing on the deck) and ``velocity_trim_gain_per_s > 0``: the
-        trim grows by ``gain * dt * (v_deck - v_uav)`` (horizontal ENU, odometry velocity),
-        bounded by :data:`_MAX_TRIM_MPS`; otherwise it is cleared.
+        While ``active`` (servoing on the deck) and ``velocity_trim_gain_per_s > 0``, and only
+        near the speed match (``|v_deck - v_uav| <= _TRIM_MAX_ERROR_MPS``, not the catch-up's
+        transient), the trim (:func:`trim_step_w`) grows by
+        ``dt * (velocity_trim_gain * (v_deck - v_uav) + offset_trim_gain * rel)`` (horizontal
+        ENU; odometry velocity; ``rel`` the predicted deck centre minus the UAV, integrated
+        only while the deck is seen: ``since_detection <= feature_hold_s``), bounded by
+        :data:`_MAX_TRIM_MPS`; otherwise it is cleared. The offset term is the integral action
+        of a PI servo: a steady disturbance of the velocity loop (the residual compass bias
+        rotating a highway-speed feed-forward, ``v * bias``: 0.35 m/s at 36 km/h and 2 deg)
+        leaves no steady offset. The trim is added to the servo's and the blind phases'
+        feed-forward (``deck_velocity_ff_w_mps``, ``deck_road_velocity_w_mps``).
         """
         k = self.config.velocity_trim_gain_per_s
         odom = self._odom
@@ -739,11 +785,11 @@ class MissionBelief:
             self._trim_w = np.zeros(2)
             return
         e = self.estimator.velocity_w_mps - np.asarray(odom.velocity_w_mps, dtype=np.float64)[:2]
-        if not np.all(np.isfinite(e)) or float(np.hypot(*e)) > _TRIM_MAX_ERROR_MPS:
-            return  # only the steady deficit, not the catch-up's transient
-        trim = self._trim_w + k * max(float(dt_s), 0.0) * e
-        n = float(np.hypot(*trim))
-        self._trim_w = trim if n <= _MAX_TRIM_MPS else trim * (_MAX_TRIM_MPS / n)
+        rel = None
+        if self._clock_s - self._last_det_clock_s <= self.config.feature_hold_s:
+            rel = self._deck_relative_w(odom, 0.0)
+        self._trim_w = trim_step_w(self._trim_w, e, rel, dt_s, k,
+                                   self.config.offset_trim_gain_per_s2)
 
     # --- the deck on the road map (issue 11: through the curves) ----------------------------
 
@@ -769,10 +815,41 @@ class MissionBelief:
                 self._road_cache.clear()
             # the deck's lane: the centreline (its offset from the map is the map's
             # misalignment, about the UAV's GPS error, a translation)
+            a = self.estimator.acceleration_w_mps2 if self.config.estimator_jerk_sigma_mps3 \
+                is not None else None
             hit = predict_on_road(road, x, v, t_now - t_x + max(lead_s, 0.0), self._road_s_m,
-                                  lane_offset_m=0.0)
+                                  lane_offset_m=0.0, accel_w_mps2=a)
             self._road_cache[key] = hit
         return hit
+
+    def _deck_on_turn(self, lead_s: float) -> tuple[FloatArray, FloatArray] | None:
+        """The deck's (position, velocity) ``lead_s`` after the tick on its own estimated path.
+
+        Without a map (the endless road), with intercept guidance: from the filter's newest
+        state along a constant turn at the track's turn rate (:class:`DeckPathEstimator`),
+        the filter's acceleration along the velocity added (its part across the velocity is
+        the turn's own): through a blind final the deck keeps turning with the road and
+        speeding up or braking with the traffic, as it did while seen. None otherwise.
+        """
+        t_now, t_x = self._last_t_s, self.estimator.state_t_s
+        if (not self.config.intercept_guidance or t_now is None or t_x is None
+                or self.estimator.n_updates == 0):
+            return None
+        x = self.estimator.position_w_m(t_x)
+        v = self.estimator.velocity_w_mps
+        if x is None or not (np.all(np.isfinite(x)) and np.all(np.isfinite(v))):
+            return None
+        dt = t_now - t_x + max(lead_s, 0.0)
+        p, v1 = predict_constant_turn(x, v, self.path.yaw_rate_radps, dt)
+        a = self.estimator.acceleration_w_mps2
+        speed = float(np.hypot(*v))
+        if speed > 0.0 and np.all(np.isfinite(a)):
+            u = v / speed
+            a_along = float(a @ u)
+            u1 = v1 / speed
+            p = p + 0.5 * a_along * dt * dt * u1
+            v1 = v1 + a_along * dt * u1
+        return p, v1
 
     def _deck_position_now_w(self) -> FloatArray | None:
         """(2,) the deck's predicted position at the tick (on the road with a map)."""
@@ -781,12 +858,20 @@ class MissionBelief:
         on_road = self._deck_on_road(0.0)
         if on_road is not None:
             return on_road[0]
+        on_turn = self._deck_on_turn(0.0)
+        if on_turn is not None:
+            return on_turn[0]
         return self.estimator.position_w_m(self._last_t_s)
 
     def _deck_velocity_now_w(self) -> FloatArray:
         """(2,) the deck's predicted velocity at the tick (turned with the road with a map)."""
         on_road = self._deck_on_road(0.0)
-        return on_road[1] if on_road is not None else self.estimator.velocity_w_mps
+        if on_road is not None:
+            return on_road[1]
+        on_turn = self._deck_on_turn(0.0)
+        if on_turn is not None:
+            return on_turn[1]
+        return self.estimator.velocity_w_mps
 
     def _road_velocity(self) -> tuple[FloatArray | None, float | None]:
         """``(deck_road_velocity_w_mps, deck_road_heading_rad)`` of :class:`Belief`."""
@@ -803,7 +888,7 @@ class MissionBelief:
         h = road.heading_at_rad(s_ahead)
         u = np.array([math.cos(h), math.sin(h)])
         speed = max(float(ahead[1] @ u), 0.0)
-        return speed * u, wrap_angle(heading)
+        return speed * u + self._trim_w, wrap_angle(heading)
 
     def _road_turn_rate_radps(self) -> float:
         """The turn rate the road imposes on the deck's current estimate, rad/s (0: no map)."""

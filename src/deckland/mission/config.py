@@ -114,6 +114,10 @@ class MissionConfig:
         prior_sigma_mps: Standard deviation of that prior, m/s.
         estimator_accel_sigma_mps2: Estimator process noise, m/s^2.
         estimator_position_sigma_m: Estimator measurement noise, metres.
+        estimator_jerk_sigma_mps3: White-jerk noise of the estimator's acceleration state
+            (:class:`deckland.control.estimator.EstimatorConfig`): in traffic the vehicle
+            accelerates for seconds, the feed-forward and the blind prediction follow it,
+            m/s^3; None: constant velocity.
         ibvs_gain: IBVS gain lambda, 1/s.
         landing_height_m: Height of the body origin above the deck in the landing pose, m.
         landing_gimbal_pitch_rad: Gimbal pitch in the landing pose (defines s*).
@@ -226,6 +230,11 @@ class MissionConfig:
             deck's velocity minus the UAV's, integrated, at most ``_MAX_TRIM_MPS``, added to the
             feed-forward): removes the steady speed deficit of a velocity loop without an
             integrator at highway speed (drag), 1/s; 0 = off.
+        offset_trim_gain_per_s2: Integral gain of the same trim on the offset from the deck
+            (its predicted centre minus the UAV, while it is seen): the servo's integral
+            action, which removes the steady offset a constant disturbance of the velocity loop
+            leaves (at highway speed the residual compass bias rotates the feed-forward:
+            ``v * bias``), 1/s^2; 0 = off; only with ``velocity_trim_gain_per_s > 0``.
     """
 
     # [map]
@@ -271,6 +280,7 @@ class MissionConfig:
     prior_sigma_mps: float = 1.0
     estimator_accel_sigma_mps2: float = 1.0
     estimator_position_sigma_m: float = 0.15
+    estimator_jerk_sigma_mps3: float | None = None
     # [servo]
     ibvs_gain: float = 2.5
     landing_height_m: float = 0.5
@@ -346,6 +356,7 @@ class MissionConfig:
     approach_detection: bool = False
     approach_lead_s: float = 0.6
     velocity_trim_gain_per_s: float = 0.0
+    offset_trim_gain_per_s2: float = 0.0
 
     def __post_init__(self) -> None:
         hp = self.hover_point_w_m
@@ -411,9 +422,17 @@ class MissionConfig:
             "servo_vertical_gain_per_s", "touchdown_position_gain_per_s",
             "touchdown_max_correction_mps",
             "fast_descent_cone_slope", "blind_drift_mps", "approach_lead_s",
-            "velocity_trim_gain_per_s",
+            "velocity_trim_gain_per_s", "offset_trim_gain_per_s2",
         ):
             non_negative_float(getattr(self, name), name)
+        if self.estimator_jerk_sigma_mps3 is not None:
+            positive_float(self.estimator_jerk_sigma_mps3, "estimator_jerk_sigma_mps3")
+        if self.offset_trim_gain_per_s2 > 0.0 and self.velocity_trim_gain_per_s <= 0.0:
+            raise ValueError(
+                f"offset_trim_gain_per_s2: {self.offset_trim_gain_per_s2} needs"
+                f" velocity_trim_gain_per_s > 0 (the trim is off), got"
+                f" {self.velocity_trim_gain_per_s}"
+            )
         float_in_range(self.min_detection_confidence, "min_detection_confidence", 0.0, 1.0)
         if self.trigger_drop_m >= self.deck_height_m:
             raise ValueError(
@@ -514,6 +533,7 @@ class MissionConfig:
             prior_speed_mps=self.truck_speed_prior_mps if self.use_speed_prior else None,
             prior_direction_rad=self.road_direction_rad,
             prior_sigma_mps=self.prior_sigma_mps,
+            jerk_sigma_mps3=self.estimator_jerk_sigma_mps3,
         )
 
     def response_model(self) -> VelocityResponseModel:
