@@ -13,6 +13,7 @@ from deckland.control.estimator import (
     process_model,
     turn_transition,
 )
+from deckland.control.intercept import predict_constant_turn, predict_turn_accel
 from deckland.control.road_map import RoadMap, predict_on_road
 from deckland.mission.config import MissionConfig
 
@@ -131,3 +132,27 @@ def test_jerk_option_is_checked() -> None:
         MissionConfig(estimator_jerk_sigma_mps3=-1.0)
     assert MissionConfig(estimator_jerk_sigma_mps3=2.0).estimator_config().state_size == 6
     assert MissionConfig().estimator_config().state_size == 4
+
+
+def test_predict_turn_accel_closed_forms() -> None:
+    # straight, accelerating along: p + v t + a t^2 / 2, v + a t
+    p, v = predict_turn_accel([1.0, 2.0], [10.0, 0.0], [0.5, 0.0], 0.0, 2.0)
+    assert p == pytest.approx([1.0 + 20.0 + 1.0, 2.0])
+    assert v == pytest.approx([11.0, 0.0])
+    # an acceleration across the velocity is the turn's own: not integrated again
+    p, v = predict_turn_accel([0.0, 0.0], [10.0, 0.0], [0.0, 3.0], 0.0, 1.0)
+    assert p == pytest.approx([10.0, 0.0]) and v == pytest.approx([10.0, 0.0])
+    # turning at constant speed: the constant-turn closed form (a circle of radius v / w)
+    w, r = 0.05, 14.0 / 0.05
+    p, v = predict_turn_accel([0.0, 0.0], [14.0, 0.0], [0.0, 0.0], w, 1.0)
+    assert p == pytest.approx([r * math.sin(w), r * (1.0 - math.cos(w))])
+    assert v == pytest.approx(predict_constant_turn([0.0, 0.0], [14.0, 0.0], w, 1.0)[1])
+    # a 50 km/h deck entering a 300 m curve drifts 0.32 m sideways in a 1 s blind final, which
+    # a straight prediction misses
+    p_turn, _ = predict_turn_accel([0.0, 0.0], [13.9, 0.0], [0.0, 0.0], 13.9 / 300.0, 1.0)
+    assert p_turn[1] == pytest.approx(0.5 * 13.9**2 / 300.0, rel=1e-3)
+    # braking while turning: speed and arc shrink together
+    p, v = predict_turn_accel([0.0, 0.0], [10.0, 0.0], [-0.5, 0.0], w, 1.0)
+    assert float(np.hypot(*v)) == pytest.approx(9.5)
+    with pytest.raises(ValueError, match="accel_w_mps2"):
+        predict_turn_accel([0.0, 0.0], [1.0, 0.0], [math.inf, 0.0], 0.0, 1.0)

@@ -37,6 +37,7 @@ __all__ = [
     "moving_start_gap_m",
     "pn_acceleration_w",
     "predict_constant_turn",
+    "predict_turn_accel",
     "rendezvous_velocity_w",
 ]
 
@@ -250,6 +251,39 @@ def predict_constant_turn(
     # integral of R(w tau) v over [0, t] = (1/w) [[s, c - 1], [1 - c, s]] v
     dp = np.array([s * v[0] - (1.0 - c) * v[1], (1.0 - c) * v[0] + s * v[1]]) / w
     return p + dp, v_new
+
+
+def predict_turn_accel(
+    position_w_m: object, velocity_w_mps: object, accel_w_mps2: object, yaw_rate_radps: float,
+    dt_s: float,
+) -> tuple[FloatArray, FloatArray]:
+    """The deck ``dt_s`` later on a constant turn, speeding up by its along-track acceleration.
+
+    :func:`predict_constant_turn`, plus the acceleration's component along the velocity
+    (``a_t = a . v / |v|``): ``a_t dt^2 / 2`` along the final direction and ``a_t dt`` on the
+    speed (the component across the velocity is the turn's own, not counted twice). A
+    standing deck (zero speed) only turns (nothing).
+
+    Args:
+        position_w_m: (2,) position now, metres.
+        velocity_w_mps: (2,) velocity now, m/s.
+        accel_w_mps2: (2,) acceleration now, m/s^2.
+        yaw_rate_radps: Turn rate (positive counter-clockwise), rad/s.
+        dt_s: Prediction horizon, seconds.
+
+    Returns:
+        ``(position_w_m, velocity_w_mps)``, each (2,).
+    """
+    p, v1 = predict_constant_turn(position_w_m, velocity_w_mps, yaw_rate_radps, dt_s)
+    v = _vec2(velocity_w_mps, "velocity_w_mps")
+    a = _vec2(accel_w_mps2, "accel_w_mps2")
+    speed = float(np.hypot(*v))
+    if speed <= 0.0:
+        return p, v1
+    a_t = float(a @ v) / speed
+    t = float(dt_s)
+    u1 = v1 / speed
+    return p + 0.5 * a_t * t * t * u1, v1 + a_t * t * u1
 
 
 def curve_feed_forward_w(

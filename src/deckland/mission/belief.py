@@ -54,7 +54,7 @@ from deckland.control.deck_geometry import (
 from deckland.control.estimator import INNOVATION_GATE_D2, DeckVelocityEstimator
 from deckland.control.guidance import ServoFeatures
 from deckland.control.heading import HeadingBiasConfig, HeadingBiasEstimator
-from deckland.control.intercept import predict_constant_turn
+from deckland.control.intercept import predict_turn_accel
 from deckland.control.response import relative_after_lag
 from deckland.control.road_map import (
     RoadMap,
@@ -839,17 +839,11 @@ class MissionBelief:
         v = self.estimator.velocity_w_mps
         if x is None or not (np.all(np.isfinite(x)) and np.all(np.isfinite(v))):
             return None
-        dt = t_now - t_x + max(lead_s, 0.0)
-        p, v1 = predict_constant_turn(x, v, self.path.yaw_rate_radps, dt)
         a = self.estimator.acceleration_w_mps2
-        speed = float(np.hypot(*v))
-        if speed > 0.0 and np.all(np.isfinite(a)):
-            u = v / speed
-            a_along = float(a @ u)
-            u1 = v1 / speed
-            p = p + 0.5 * a_along * dt * dt * u1
-            v1 = v1 + a_along * dt * u1
-        return p, v1
+        if not np.all(np.isfinite(a)):
+            a = np.zeros(2)
+        return predict_turn_accel(x, v, a, self.path.yaw_rate_radps,
+                                  t_now - t_x + max(lead_s, 0.0))
 
     def _deck_position_now_w(self) -> FloatArray | None:
         """(2,) the deck's predicted position at the tick (on the road with a map)."""
