@@ -10,6 +10,7 @@ import pytest
 from deckland.control.estimator import (
     DeckVelocityEstimator,
     EstimatorConfig,
+    accel_displacement_factors,
     process_model,
     turn_transition,
 )
@@ -156,3 +157,54 @@ def test_predict_turn_accel_closed_forms() -> None:
     assert float(np.hypot(*v)) == pytest.approx(9.5)
     with pytest.raises(ValueError, match="accel_w_mps2"):
         predict_turn_accel([0.0, 0.0], [1.0, 0.0], [math.inf, 0.0], 0.0, 1.0)
+
+
+def test_singer_factors_integrate_a_decaying_acceleration() -> None:
+    # k_v = int_0^t e^(-s/tau) ds, k_p = int_0^t k_v(s) ds (midpoint sums of the closed form)
+    tau, t = 2.0, 1.3
+    s = (np.arange(200000) + 0.5) * (t / 200000)
+    k_v_num = float(np.sum(np.exp(-s / tau)) * (t / 200000))
+    k_p_num = float(np.sum(tau * (1.0 - np.exp(-s / tau))) * (t / 200000))
+    k_p, k_v = accel_displacement_factors(t, tau)
+    assert k_v == pytest.approx(k_v_num, rel=1e-8)
+    assert k_p == pytest.approx(k_p_num, rel=1e-8)
+    # held constant: dt^2 / 2, dt; a very long time constant tends to it
+    assert accel_displacement_factors(t, None) == pytest.approx((0.5 * t * t, t))
+    assert accel_displacement_factors(t, 1e6) == pytest.approx((0.5 * t * t, t), rel=1e-6)
+    assert accel_displacement_factors(t, 1e3) == pytest.approx(
+        (0.5 * t * t - t**3 / 6e3, t - t * t / 2e3), rel=1e-6)
+    # the transition decays the acceleration state by e^(-dt/tau)
+    F, _ = process_model(0.1, 0.0, 1.0, 1.0, tau)
+    assert F[4, 4] == pytest.approx(math.exp(-0.05)) and F[5, 5] == F[4, 4]
+    with pytest.raises(ValueError, match="accel_time_constant_s"):
+        EstimatorConfig(jerk_sigma_mps3=1.0, accel_time_constant_s=0.0)
+    with pytest.raises(ValueError, match="estimator_accel_time_constant_s"):
+        MissionConfig(estimator_accel_time_constant_s=-2.0)
+
+
+def _ramp_end_overshoot(cfg: EstimatorConfig) -> float:
+    """Largest velocity error after a 3 s ramp of 0.5 m/s^2 ends (t in [6, 9] s), m/s."""
+    rng = np.random.default_rng(1)
+    est = DeckVelocityEstimator(cfg)
+    x, v, worst = 0.0, 10.0, 0.0
+    for i in range(round(9.0 / DT_S) + 1):
+        t = i * DT_S
+        if i > 0:
+            a = 0.5 if 3.0 <= t - DT_S < 6.0 else 0.0
+            x += v * DT_S + 0.5 * a * DT_S * DT_S
+            v += a * DT_S
+        est.update(np.array([x + rng.normal(0.0, 0.05), 0.0]), t)
+        if t >= 6.0:
+            worst = max(worst, abs(float(est.velocity_w_mps[0]) - v))
+    return worst
+
+
+def test_decaying_acceleration_overshoots_less_when_the_manoeuvre_ends() -> None:
+    # a curve's centripetal acceleration (or the traffic's) ends: a held acceleration state
+    # carries it on, a decaying one (tau 2 s, the highway's) lets go
+    held = _ramp_end_overshoot(HW_CA)
+    singer = _ramp_end_overshoot(
+        EstimatorConfig(accel_sigma_mps2=2.5, position_sigma_m=0.4, prior_speed_mps=None,
+                        jerk_sigma_mps3=2.0, accel_time_constant_s=2.0))
+    assert singer < 0.7 * held
+    assert singer < 0.15

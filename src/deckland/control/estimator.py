@@ -28,6 +28,7 @@ __all__ = [
     "INNOVATION_GATE_D2",
     "DeckVelocityEstimator",
     "EstimatorConfig",
+    "accel_displacement_factors",
     "feed_forward_heading",
     "process_model",
     "turn_transition",
@@ -59,6 +60,10 @@ class EstimatorConfig:
             acceleration state (constant velocity).
         accel_prior_sigma_mps2: Initial standard deviation of that acceleration (zero mean),
             m/s^2.
+        accel_time_constant_s: The acceleration decays toward zero with this time constant
+            between measurements (Singer's manoeuvre model: a road vehicle's acceleration, a
+            curve's centripetal one as much as the traffic's, lasts seconds, not for ever),
+            s; None: held constant.
     """
 
     accel_sigma_mps2: float = 1.0
@@ -71,6 +76,7 @@ class EstimatorConfig:
     max_gap_s: float = 2.0
     jerk_sigma_mps3: float | None = None
     accel_prior_sigma_mps2: float = 0.5
+    accel_time_constant_s: float | None = None
 
     def __post_init__(self) -> None:
         positive_float(self.accel_sigma_mps2, "accel_sigma_mps2")
@@ -86,6 +92,8 @@ class EstimatorConfig:
         if self.jerk_sigma_mps3 is not None:
             positive_float(self.jerk_sigma_mps3, "jerk_sigma_mps3")
         positive_float(self.accel_prior_sigma_mps2, "accel_prior_sigma_mps2")
+        if self.accel_time_constant_s is not None:
+            positive_float(self.accel_time_constant_s, "accel_time_constant_s")
 
     @property
     def state_size(self) -> int:
@@ -135,16 +143,35 @@ def turn_transition(dt_s: float, yaw_rate_radps: float) -> FloatArray:
     return F
 
 
+def accel_displacement_factors(
+    dt_s: float, accel_time_constant_s: float | None
+) -> tuple[float, float]:
+    """``(k_p, k_v)``: over ``dt_s`` an acceleration ``a`` moves by ``k_p a``, speeds by ``k_v a``.
+
+    Held constant: ``(dt^2 / 2, dt)``; decaying with time constant ``tau`` (Singer):
+    ``(tau^2 (x - 1 + e^-x), tau (1 - e^-x))`` with ``x = dt / tau``.
+    """
+    if accel_time_constant_s is None:
+        return 0.5 * dt_s * dt_s, dt_s
+    tau = accel_time_constant_s
+    x = dt_s / tau
+    if abs(x) < 1e-3:  # the series: x - 1 + e^-x cancels
+        return tau * tau * x * x * (0.5 - x / 6.0 + x * x / 24.0), -tau * math.expm1(-x)
+    return tau * tau * (x + math.expm1(-x)), -tau * math.expm1(-x)
+
+
 def process_model(
     dt_s: float, yaw_rate_radps: float, accel_sigma_mps2: float,
-    jerk_sigma_mps3: float | None,
+    jerk_sigma_mps3: float | None, accel_time_constant_s: float | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """``(F, Q)`` of the deck's filter over ``dt_s``: transition and process noise.
 
     Constant velocity (or the coordinated turn, :func:`turn_transition`) with white
     acceleration ``accel_sigma_mps2`` on ``[px, py, vx, vy]``; with ``jerk_sigma_mps3`` the
-    state is ``[px, py, vx, vy, ax, ay]``: the acceleration (held constant, in ENU) adds
-    ``a dt^2 / 2`` to the position and ``a dt`` to the velocity, and white jerk drives it.
+    state is ``[px, py, vx, vy, ax, ay]``: the acceleration (in ENU) adds ``a dt^2 / 2`` to
+    the position and ``a dt`` to the velocity, white jerk drives it, and with
+    ``accel_time_constant_s`` it decays by ``exp(-dt / tau)`` (held over the step for the
+    position and velocity: the steps are a control period, much shorter than ``tau``).
 
     Returns:
         ``F`` (n, n) and ``Q`` (n, n) with n = 4 or 6.
@@ -158,6 +185,8 @@ def process_model(
     F[:4, :4] = F4
     F[0, 4] = F[1, 5] = 0.5 * dt_s * dt_s
     F[2, 4] = F[3, 5] = dt_s
+    if accel_time_constant_s is not None:
+        F[4, 4] = F[5, 5] = math.exp(-dt_s / accel_time_constant_s)
     Q = np.zeros((6, 6))
     Q[:4, :4] = q * (G @ G.T)
     d3, d2 = dt_s**3 / 6.0, 0.5 * dt_s * dt_s
@@ -215,7 +244,8 @@ class DeckVelocityEstimator:
         v = self.velocity_w_mps
         if self._t_s is None or self._x.shape[0] < 6:
             return v
-        out: FloatArray = v + self._x[4:6] * (t_s - self._t_s)
+        k = accel_displacement_factors(t_s - self._t_s, self.config.accel_time_constant_s)[1]
+        out: FloatArray = v + self._x[4:6] * k
         return out
 
     @property
@@ -235,7 +265,8 @@ class DeckVelocityEstimator:
         dt = t_s - self._t_s
         p: FloatArray = self._x[:2] + self._x[2:4] * dt
         if self._x.shape[0] == 6:
-            p = p + 0.5 * self._x[4:6] * dt * dt
+            p = p + accel_displacement_factors(dt, self.config.accel_time_constant_s)[0] * (
+                self._x[4:6])
         return p
 
     def seed(self, deck_position_w_m: object, t_s: float, sigma_m: float) -> bool:
@@ -339,7 +370,7 @@ class DeckVelocityEstimator:
         if not 0.0 < dt <= self.config.max_gap_s:
             return math.nan
         F, Q = process_model(dt, yaw_rate_radps, self.config.accel_sigma_mps2,
-                             self.config.jerk_sigma_mps3)
+                             self.config.jerk_sigma_mps3, self.config.accel_time_constant_s)
         P_pred = F @ self._P @ F.T + Q
         S = P_pred[:2, :2] + np.eye(2) * self.config.position_sigma_m**2
         innov = z - (F @ self._x)[:2]
@@ -381,7 +412,7 @@ class DeckVelocityEstimator:
             self.n_updates += 1
             return True
         F, Q = process_model(dt, yaw_rate_radps, self.config.accel_sigma_mps2,
-                             self.config.jerk_sigma_mps3)
+                             self.config.jerk_sigma_mps3, self.config.accel_time_constant_s)
         x_pred = F @ self._x
         P_pred = F @ self._P @ F.T + Q
         S = P_pred[:2, :2] + np.eye(2) * self.config.position_sigma_m**2

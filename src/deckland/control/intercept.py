@@ -25,6 +25,7 @@ from enum import Enum
 import numpy as np
 
 from deckland._validate import FloatArray, as_float_array, positive_float
+from deckland.control.estimator import accel_displacement_factors
 
 __all__ = [
     "Feasibility",
@@ -255,7 +256,7 @@ def predict_constant_turn(
 
 def predict_turn_accel(
     position_w_m: object, velocity_w_mps: object, accel_w_mps2: object, yaw_rate_radps: float,
-    dt_s: float,
+    dt_s: float, accel_time_constant_s: float | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """The deck ``dt_s`` later on a constant turn, speeding up by its along-track acceleration.
 
@@ -270,6 +271,8 @@ def predict_turn_accel(
         accel_w_mps2: (2,) acceleration now, m/s^2.
         yaw_rate_radps: Turn rate (positive counter-clockwise), rad/s.
         dt_s: Prediction horizon, seconds.
+        accel_time_constant_s: The acceleration decays with this time constant (Singer,
+            :func:`deckland.control.estimator.accel_displacement_factors`); None: held.
 
     Returns:
         ``(position_w_m, velocity_w_mps)``, each (2,).
@@ -281,9 +284,9 @@ def predict_turn_accel(
     if speed <= 0.0:
         return p, v1
     a_t = float(a @ v) / speed
-    t = float(dt_s)
+    k_p, k_v = accel_displacement_factors(float(dt_s), accel_time_constant_s)
     u1 = v1 / speed
-    return p + 0.5 * a_t * t * t * u1, v1 + a_t * t * u1
+    return p + k_p * a_t * u1, v1 + k_v * a_t * u1
 
 
 def curve_feed_forward_w(

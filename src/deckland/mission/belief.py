@@ -843,7 +843,8 @@ class MissionBelief:
         if not np.all(np.isfinite(a)):
             a = np.zeros(2)
         return predict_turn_accel(x, v, a, self.path.yaw_rate_radps,
-                                  t_now - t_x + max(lead_s, 0.0))
+                                  t_now - t_x + max(lead_s, 0.0),
+                                  self.estimator.config.accel_time_constant_s)
 
     def _deck_position_now_w(self) -> FloatArray | None:
         """(2,) the deck's predicted position at the tick (on the road with a map)."""

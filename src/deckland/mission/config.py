@@ -118,6 +118,9 @@ class MissionConfig:
             (:class:`deckland.control.estimator.EstimatorConfig`): in traffic the vehicle
             accelerates for seconds, the feed-forward and the blind prediction follow it,
             m/s^3; None: constant velocity.
+        estimator_accel_time_constant_s: That acceleration decays with this time constant
+            (Singer: a curve's centripetal acceleration ends with the curve, the traffic's
+            with its speed change), s; None: held constant.
         ibvs_gain: IBVS gain lambda, 1/s.
         landing_height_m: Height of the body origin above the deck in the landing pose, m.
         landing_gimbal_pitch_rad: Gimbal pitch in the landing pose (defines s*).
@@ -281,6 +284,7 @@ class MissionConfig:
     estimator_accel_sigma_mps2: float = 1.0
     estimator_position_sigma_m: float = 0.15
     estimator_jerk_sigma_mps3: float | None = None
+    estimator_accel_time_constant_s: float | None = None
     # [servo]
     ibvs_gain: float = 2.5
     landing_height_m: float = 0.5
@@ -425,8 +429,9 @@ class MissionConfig:
             "velocity_trim_gain_per_s", "offset_trim_gain_per_s2",
         ):
             non_negative_float(getattr(self, name), name)
-        if self.estimator_jerk_sigma_mps3 is not None:
-            positive_float(self.estimator_jerk_sigma_mps3, "estimator_jerk_sigma_mps3")
+        for name in ("estimator_jerk_sigma_mps3", "estimator_accel_time_constant_s"):
+            if getattr(self, name) is not None:
+                positive_float(getattr(self, name), name)
         if self.offset_trim_gain_per_s2 > 0.0 and self.velocity_trim_gain_per_s <= 0.0:
             raise ValueError(
                 f"offset_trim_gain_per_s2: {self.offset_trim_gain_per_s2} needs"
@@ -534,6 +539,7 @@ class MissionConfig:
             prior_direction_rad=self.road_direction_rad,
             prior_sigma_mps=self.prior_sigma_mps,
             jerk_sigma_mps3=self.estimator_jerk_sigma_mps3,
+            accel_time_constant_s=self.estimator_accel_time_constant_s,
         )
 
     def response_model(self) -> VelocityResponseModel:
