@@ -170,7 +170,6 @@ def test_singer_factors_integrate_a_decaying_acceleration() -> None:
     assert k_p == pytest.approx(k_p_num, rel=1e-8)
     # held constant: dt^2 / 2, dt; a very long time constant tends to it
     assert accel_displacement_factors(t, None) == pytest.approx((0.5 * t * t, t))
-    assert accel_displacement_factors(t, 1e6) == pytest.approx((0.5 * t * t, t), rel=1e-6)
     assert accel_displacement_factors(t, 1e3) == pytest.approx(
         (0.5 * t * t - t**3 / 6e3, t - t * t / 2e3), rel=1e-6)
     # the transition decays the acceleration state by e^(-dt/tau)

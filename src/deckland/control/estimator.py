@@ -155,9 +155,8 @@ def accel_displacement_factors(
         return 0.5 * dt_s * dt_s, dt_s
     tau = accel_time_constant_s
     x = dt_s / tau
-    if abs(x) < 1e-3:  # the series: x - 1 + e^-x cancels
-        return tau * tau * x * x * (0.5 - x / 6.0 + x * x / 24.0), -tau * math.expm1(-x)
-    return tau * tau * (x + math.expm1(-x)), -tau * math.expm1(-x)
+    e = math.exp(-x)
+    return tau * tau * (x - 1.0 + e), tau * (1.0 - e)
 
 
 def process_model(
