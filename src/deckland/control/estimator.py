@@ -264,8 +264,11 @@ class DeckVelocityEstimator:
         dt = t_s - self._t_s
         p: FloatArray = self._x[:2] + self._x[2:4] * dt
         if self._x.shape[0] == 6:
-            p = p + accel_displacement_factors(dt, self.config.accel_time_constant_s)[0] * (
-                self._x[4:6])
+            tau = self.config.accel_time_constant_s
+            if tau is None:
+                p = p + 0.5 * self._x[4:6] * dt * dt
+            else:
+                p = p + accel_displacement_factors(dt, tau)[0] * self._x[4:6]
         return p
 
     def seed(self, deck_position_w_m: object, t_s: float, sigma_m: float) -> bool:

@@ -284,8 +284,11 @@ def predict_turn_accel(
     if speed <= 0.0:
         return p, v1
     a_t = float(a @ v) / speed
-    k_p, k_v = accel_displacement_factors(float(dt_s), accel_time_constant_s)
+    t = float(dt_s)
     u1 = v1 / speed
+    if accel_time_constant_s is None:
+        return p + 0.5 * a_t * t * t * u1, v1 + a_t * t * u1
+    k_p, k_v = accel_displacement_factors(t, accel_time_constant_s)
     return p + k_p * a_t * u1, v1 + k_v * a_t * u1
 
 

@@ -218,8 +218,6 @@ ENDLESS_ROAD_MISSION: dict[str, Any] = {
     # the acceleration (a constant-velocity one lags by ~0.3 m/s, and its blind prediction
     # drifts off the deck by a t^2 / 2 more)
     "estimator_jerk_sigma_mps3": 2.0,
-    # ... and lets it decay within seconds: a curve's centripetal acceleration ends with it
-    "estimator_accel_time_constant_s": 2.0,
     "velocity_trim_gain_per_s": 1.0,
     # the servo's integral action on the offset from the deck: at 30-60 km/h the residual
     # compass bias (a degree or two) rotates the feed-forward by 0.2-0.5 m/s sideways, which the
