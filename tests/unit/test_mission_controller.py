@@ -781,3 +781,62 @@ def test_a_diverging_deck_track_aborts_high_up_instead_of_being_chased() -> None
     assert states[:3] == [MissionState.SERVO] * 3  # three misses are not yet a divergence
     assert MissionState.ABORT in states[3:]
     assert rig.mc.abort_reasons == (AbortReason.TRACK_DIVERGED,)
+
+
+def _drive(rig: Rig, deck: np.ndarray, ticks: int, seen: bool = True) -> np.ndarray:
+    """The deck and the UAV move along x at the truck's speed; the deck seen or not."""
+    for _ in range(ticks):
+        deck = deck + np.array([TRUCK_MPS * DT, 0.0, 0.0])
+        rig.p = rig.p + np.array([TRUCK_MPS * DT, 0.0, 0.0])
+        rig.v = np.array([TRUCK_MPS, 0.0, 0.0])
+        rig.tick(deck_rel=deck - rig.p if seen else None)
+    return deck
+
+
+def test_an_abort_on_an_endless_road_climbs_with_the_deck_and_retries_on_it() -> None:
+    rig = Rig(abort_follow_deck=True, loss_timeout_s=0.5)
+    rig.to_servo(deck_rel=(0.5, 0.0, -3.5))
+    deck = _drive(rig, rig.p + np.array([0.5, 0.0, -3.5]), 15)
+    rig.p[2] = 3.5  # 2 m above the deck: a high loss
+    deck = _drive(rig, deck, 20, seen=False)
+    assert rig.state is MissionState.ABORT and rig.mc.modes.following
+    assert rig.mc.abort_reasons == (AbortReason.DECK_LOST,)
+    _, v, g = rig.tick()
+    # climbing at the abort's rate while keeping the deck's pace (not stopping in place), the
+    # gimbal turned toward the predicted deck (ahead and below: pitched down less than 90 deg)
+    up = rig.cfg.vertical_gain_per_s * (rig.cfg.hover_height_m - rig.p[2])
+    assert v.vz_mps == pytest.approx(min(rig.cfg.abort_climb_mps, up)) and v.vz_mps > 1.0
+    assert v.vx_mps == pytest.approx(TRUCK_MPS, abs=1.0) and abs(v.vy_mps) < 0.5
+    assert 0.3 < g.pitch_rad < math.pi / 2
+    rig.p[2] = rig.cfg.hover_height_m
+    rig.pitch = g.pitch_rad
+    deck = _drive(rig, deck, 1)
+    assert rig.state is MissionState.ABORT  # one detection is not a re-acquisition
+    _drive(rig, deck, 2)
+    assert rig.state is MissionState.SERVO and rig.mc.tries == 2
+
+
+def test_an_abort_for_a_diverged_track_does_not_follow_it() -> None:
+    rig = Rig(abort_follow_deck=True)
+    rig.to_servo(deck_rel=(0.5, 0.0, -3.5))
+    deck = _drive(rig, rig.p + np.array([0.5, 0.0, -3.5]), 10)
+    for _ in range(6):  # detections 3 m off the track: a diverged track
+        deck = deck + np.array([TRUCK_MPS * DT, 0.0, 0.0])
+        rig.p = rig.p + np.array([TRUCK_MPS * DT, 0.0, 0.0])
+        rig.tick(deck_rel=deck - rig.p + np.array([0.0, 3.0, 0.0]))
+    assert rig.mc.abort_reasons == (AbortReason.TRACK_DIVERGED,)
+    # the plain abort (climb in place; at the hover height already, back to the hover point)
+    aborting = [c for st, c in rig.history if st is MissionState.ABORT]
+    assert aborting and all(c.velocity.vx_mps == 0.0 for c in aborting)
+    assert rig.state is MissionState.GOTO_HOVER and not rig.mc.modes.following
+
+
+def test_without_abort_follow_an_abort_climbs_in_place() -> None:
+    rig = Rig(loss_timeout_s=0.5)
+    rig.to_servo(deck_rel=(0.5, 0.0, -3.5))
+    deck = _drive(rig, rig.p + np.array([0.5, 0.0, -3.5]), 15)
+    rig.p[2] = 3.5
+    _drive(rig, deck, 20, seen=False)
+    assert rig.state is MissionState.ABORT and not rig.mc.modes.following
+    _, v, _ = rig.tick()
+    assert v.vx_mps == pytest.approx(0.0, abs=1e-9)

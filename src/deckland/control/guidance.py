@@ -301,6 +301,27 @@ def abort_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray:
     return track_command(v_w, belief.yaw_rad, params.yaw_rad, params.gains)
 
 
+def abort_follow_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray:
+    """Climb at ``abort_climb_mps`` to the hover height keeping pace with the deck.
+
+    Horizontally the catch-up's velocity (:func:`catch_up_velocity_w`: the deck's velocity
+    plus a correction toward it); vertically ``abort_climb_mps`` up to the hover height, then
+    held there; yaw along the deck's course (the road's direction when it is slower than
+    1 m/s). Without odometry or a deck position: :func:`abort_command`.
+    """
+    v_w = catch_up_velocity_w(belief, params)
+    p = belief.position_w_m
+    if v_w is None or p is None or belief.deck_relative_w_m is None:
+        return abort_command(belief, params)
+    out = np.array(v_w, dtype=np.float64)
+    up = params.gains.vertical_gain_per_s * (params.hover_height_m - float(p[2]))
+    out[2] = min(params.abort_climb_mps, max(up, 0.0))
+    v_deck = belief.deck_velocity_w_mps
+    yaw = (math.atan2(float(v_deck[1]), float(v_deck[0]))
+           if float(np.hypot(*v_deck)) >= 1.0 else params.road_direction_rad)
+    return track_command(out, belief.yaw_rad, yaw, params.gains)
+
+
 def catch_up_velocity_w(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray | None:
     """(3,) ENU velocity toward a point ``catch_up_standoff_m`` behind the predicted deck.
 

@@ -219,6 +219,9 @@ ENDLESS_ROAD_MISSION: dict[str, Any] = {
     # traffic while it is unseen: a larger drift margin before a blind touchdown (0.25 m/s let
     # 2 of 20 landings at 50 km/h end on the deck's edge; 0.5 turns them into safe aborts)
     "blind_drift_mps": 0.5,
+    # the vehicle never comes back to the hover point: an abort climbs with the deck and
+    # re-acquires it
+    "abort_follow_deck": True,
 }
 
 
@@ -528,11 +531,13 @@ def run_trial(
     dx, dy = _touchdown_in_deck_axes(sim) if landed else (None, None)
     attempt_time = None
     if landed and pilot.records:
-        # The landing attempt began when the mission last entered CATCH_UP (the trigger).
+        # The landing attempt began when the mission last entered CATCH_UP (the trigger), or
+        # SERVO straight from an abort that followed the deck.
         starts = [
             r["mission_t_s"]
             for prev, r in zip(pilot.records, pilot.records[1:], strict=False)
-            if r["mission_state"] == "catch_up" and prev["mission_state"] != "catch_up"
+            if (r["mission_state"] == "catch_up" and prev["mission_state"] != "catch_up")
+            or (r["mission_state"] == "servo" and prev["mission_state"] == "abort")
         ]
         if starts:
             attempt_time = touchdown - float(starts[-1])

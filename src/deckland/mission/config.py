@@ -220,6 +220,10 @@ class MissionConfig:
             seeds the deck's estimate and triggers the moving start when it is due
             (:meth:`deckland.mission.modes.ModeLogic.approach_due`); its first estimate is the
             first detection.
+        abort_follow_deck: On an abort, climb keeping pace with the deck (gimbal on it) and
+            go back to SERVO when it is re-acquired at the hover height, instead of returning
+            to the hover point (an endless road: the vehicle never passes it again); see
+            :mod:`deckland.mission.modes`.
         approach_lead_s: The moving start fires this much earlier than a rendezvous from rest
             needs (the velocity loop's lag, the estimate's noise), seconds.
         velocity_trim_gain_per_s: Integral gain of the feed-forward's trim while servoing (the
@@ -346,6 +350,7 @@ class MissionConfig:
     approach_detection: bool = False
     approach_lead_s: float = 0.6
     velocity_trim_gain_per_s: float = 0.0
+    abort_follow_deck: bool = False
 
     def __post_init__(self) -> None:
         hp = self.hover_point_w_m
@@ -360,7 +365,7 @@ class MissionConfig:
             "camera_trigger", "use_speed_prior", "servo_virtual_camera", "estimate_heading_bias",
             "precompensate_response", "compensate_latency", "intercept_guidance", "face_traffic",
             "road_map_closed", "use_road_map",
-            "approach_detection",
+            "approach_detection", "abort_follow_deck",
         ):
             if not isinstance(getattr(self, name), bool):
                 raise TypeError(f"{name}: expected a bool, got {getattr(self, name)!r}")

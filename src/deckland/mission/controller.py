@@ -280,7 +280,7 @@ class MissionController:
             observation,
             over_road=st in OVER_ROAD_STATES,
             searching=st in IDLE_STATES,
-            tracking_deck=st in ESTIMATING_STATES,
+            tracking_deck=st in ESTIMATING_STATES or self.modes.following,
             watching_road=watching,
         )
         if watching and st is MissionState.CATCH_UP and self.belief.seed_from_approach():
@@ -380,6 +380,8 @@ class MissionController:
         if st is MissionState.CATCH_UP:
             return CommandCandidates(tracker=guidance.catch_up_command(b, g))
         if st is MissionState.ABORT:
+            if self.modes.following:
+                return CommandCandidates(tracker=guidance.abort_follow_command(b, g))
             return CommandCandidates(tracker=guidance.abort_command(b, g))
         # GOTO_HOVER, WAIT_FOR_VEHICLE, FAILED
         return CommandCandidates(tracker=guidance.goto_hover_command(b, g))
@@ -390,14 +392,15 @@ class MissionController:
         st = self.state
         if st is MissionState.LANDED:
             return self._gimbal_setpoint_rad
-        if st not in GIMBAL_TRACKING_STATES:
+        following = st is MissionState.ABORT and self.modes.following
+        if st not in GIMBAL_TRACKING_STATES and not following:
             return cfg.wait_gimbal_pitch_rad
         if st is MissionState.CATCH_UP and self.belief.awaiting_first_deck():
             # the road watch's background needs a still view; and until the deck itself is
             # seen, it is looked for up the road where it comes from (the far track's
             # prediction of it is only as good as its speed)
             return cfg.wait_gimbal_pitch_rad
-        if st is not MissionState.CATCH_UP and st is not MissionState.SERVO:
+        if st is not MissionState.CATCH_UP and st is not MissionState.SERVO and not following:
             return self._gimbal_track_rad
         if b.since_detection_s <= cfg.gimbal_reacquire_s:
             return self._gimbal_track_rad

@@ -40,7 +40,14 @@ States (:class:`MissionState`) and transitions:
 * ``LANDED``: terminal, ``motors_off = True`` on every later command.
 * ``ABORT``: climb at ``abort_climb_mps`` to the hover height (without odometry: for the time
   that climb takes from the deck), then ``GOTO_HOVER`` for a retry;
-  after ``max_retries`` aborts it goes to ``FAILED`` instead.
+  after ``max_retries`` aborts it goes to ``FAILED`` instead. With ``abort_follow_deck`` (an
+  endless road, where the vehicle never comes back) and a deck track that is still good (the
+  abort was not for a diverged track, a deck too fast or a turn), the climb keeps pace with
+  the deck and the gimbal on it; at the hover height, the deck detected again in
+  ``vision_switch_detections`` consecutive frames and the handover conditions of the catch-up
+  met, -> ``SERVO`` directly (a new attempt). The follow ends (the plain abort above) when the
+  deck's track diverges, it is unseen for ``loss_timeout_s``, or the re-acquisition takes
+  longer than ``catch_up_timeout_s``.
 * ``FAILED``: terminal; the UAV returns to the hover point and holds there (never retries).
 
 The mode logic reads only the :class:`deckland.mission.belief.Belief` (and the laser trigger's
@@ -126,6 +133,20 @@ class AbortReason(Enum):
     DECK_GONE = "deck_gone"  # TOUCHDOWN: the down range went far (the deck went away)
 
 
+#: Aborts after which the deck's track is still good enough to follow (``abort_follow_deck``).
+FOLLOWABLE_ABORTS = frozenset({
+    AbortReason.CATCH_UP_TIMEOUT,
+    AbortReason.LOST_LOW,
+    AbortReason.DECK_LOST,
+    AbortReason.SERVO_TIMEOUT,
+    AbortReason.BLIND_TIMEOUT,
+    AbortReason.BLIND_OFF_DECK,
+    AbortReason.BLIND_UNCOMMITTED,
+    AbortReason.TOUCHDOWN_MISS,
+    AbortReason.TOUCHDOWN_TIMEOUT,
+    AbortReason.DECK_GONE,
+})
+
 #: States in which the camera is only watched for the vehicle (reduced detection rate).
 IDLE_STATES = frozenset({MissionState.GOTO_HOVER, MissionState.WAIT_FOR_VEHICLE})
 
@@ -200,6 +221,7 @@ class ModeLogic:
         self.tries = 0
         self.aborts = 0
         self.abort_reasons: list[AbortReason] = []
+        self.following = False
         self.first_detection_t_s: float | None = None
         self.last_trigger: LaserTriggerEvent | None = None
         self.entry_clock_s = 0.0
@@ -220,7 +242,10 @@ class ModeLogic:
         if state is not self.state:
             _LOG.info("mission: %s -> %s at clock %.3f s%s", self.state.name, state.name,
                       clock_s, f" ({reason.value})" if reason is not None else "")
+        if state is MissionState.SERVO and self.state is MissionState.ABORT:
+            self.tries += 1  # re-acquired while following the deck: a new attempt
         self.state = state
+        self.following = False
         self.entry_clock_s = clock_s
         self._uncommitted_since_s = math.inf
         if state is MissionState.WAIT_FOR_VEHICLE:
@@ -325,6 +350,38 @@ class ModeLogic:
         )
         return touching or stalled
 
+    def _abort(self, b: Belief, clock_s: float, reason: AbortReason) -> None:
+        """Enter ``ABORT`` for ``reason``; follow the deck if allowed (``abort_follow_deck``)."""
+        self.enter(MissionState.ABORT, clock_s, reason)
+        self.following = (
+            self.config.abort_follow_deck
+            and reason in FOLLOWABLE_ABORTS
+            and self.aborts <= self.config.max_retries
+            and b.deck_updates > 0
+            and not b.deck_track_diverged
+            and b.odometry is not None
+        )
+        if self.following:
+            _LOG.info("abort: climbing with the deck to re-acquire it")
+
+    def _follow_abort(self, b: Belief, clock_s: float, in_state_s: float) -> None:
+        """ABORT while following the deck: back to SERVO on it, or end the follow."""
+        cfg = self.config
+        odom = b.odometry
+        if odom is None or b.deck_track_diverged or in_state_s > cfg.catch_up_timeout_s:
+            _LOG.info("abort: the deck is no longer followed")
+            self.following = False
+            return
+        high = float(odom.position_w_m[2]) >= cfg.hover_height_m - cfg.hover_tolerance_m
+        if (
+            high
+            and b.detection_streak >= cfg.vision_switch_detections
+            and b.detection is not None
+            and deck_within(b.deck_relative_w_m, b.height_above_deck_m, cfg.vision_switch_slope)
+            and (not cfg.intercept_guidance or intercept_handover_ok(b, cfg))
+        ):
+            self.enter(MissionState.SERVO, clock_s)
+
     # --- the transitions --------------------------------------------------------------------
 
     def _transition(self, b: Belief) -> LaserTriggerEvent | None:
@@ -365,10 +422,10 @@ class ModeLogic:
                     self.enter(MissionState.SERVO, clock)
             elif cfg.intercept_guidance and not intercept_attempt_ok(b, cfg):
                 # logged: the deck is too fast to land on
-                self.enter(MissionState.ABORT, clock, AbortReason.TOO_FAST)
+                self._abort(b, clock, AbortReason.TOO_FAST)
             elif b.deck_track_diverged:
                 _LOG.warning("deck track diverged in catch-up: abort and retry")
-                self.enter(MissionState.ABORT, clock, AbortReason.TRACK_DIVERGED)
+                self._abort(b, clock, AbortReason.TRACK_DIVERGED)
             elif (
                 b.detection_streak >= cfg.vision_switch_detections
                 and b.detection is not None
@@ -377,44 +434,44 @@ class ModeLogic:
             ):
                 self.enter(MissionState.SERVO, clock)
             elif in_state_s >= cfg.catch_up_timeout_s:
-                self.enter(MissionState.ABORT, clock, AbortReason.CATCH_UP_TIMEOUT)
+                self._abort(b, clock, AbortReason.CATCH_UP_TIMEOUT)
         elif st is MissionState.SERVO:
             low = math.isfinite(h_deck) and h_deck < cfg.safe_height_m
             if landing_height and b.lost_s > cfg.low_loss_timeout_s and not self.committed(b):
                 # down at the landing height on a stale picture, the deck predicted off: the
                 # fast descent would land on its edge (a gust, a frozen camera): climb now
-                self.enter(MissionState.ABORT, clock, AbortReason.LOST_LOW)
+                self._abort(b, clock, AbortReason.LOST_LOW)
             elif landing_height:
                 self.enter(MissionState.TOUCHDOWN, clock)
             elif low and b.lost_s > cfg.low_loss_timeout_s and self.committed(b):
                 self.enter(MissionState.BLIND_FINAL, clock)
             elif b.lost_s > cfg.loss_timeout_s:
-                self.enter(MissionState.ABORT, clock, AbortReason.DECK_LOST)
+                self._abort(b, clock, AbortReason.DECK_LOST)
             elif in_state_s > cfg.servo_timeout_s:
-                self.enter(MissionState.ABORT, clock, AbortReason.SERVO_TIMEOUT)
+                self._abort(b, clock, AbortReason.SERVO_TIMEOUT)
             elif not low and self.vehicle_turning(b):
-                self.enter(MissionState.ABORT, clock, AbortReason.VEHICLE_TURNING)
+                self._abort(b, clock, AbortReason.VEHICLE_TURNING)
             elif not low and b.deck_track_diverged:
                 _LOG.warning("deck track diverged in servo: abort and retry")
-                self.enter(MissionState.ABORT, clock, AbortReason.TRACK_DIVERGED)
+                self._abort(b, clock, AbortReason.TRACK_DIVERGED)
         elif st is MissionState.BLIND_FINAL:
             if landing_height:
                 self.enter(MissionState.TOUCHDOWN, clock)
             elif b.detection is not None:
                 self.enter(MissionState.SERVO, clock)
             elif in_state_s > cfg.blind_final_duration_s:
-                self.enter(MissionState.ABORT, clock, AbortReason.BLIND_TIMEOUT)
+                self._abort(b, clock, AbortReason.BLIND_TIMEOUT)
             elif (
                 in_state_s > _BLIND_OFFSET_GRACE_S
                 and b.deck_offset_m > cfg.blind_final_max_offset_m
             ):
                 # still off the deck: do not land blind
-                self.enter(MissionState.ABORT, clock, AbortReason.BLIND_OFF_DECK)
+                self._abort(b, clock, AbortReason.BLIND_OFF_DECK)
             elif self.committed(b):
                 self._uncommitted_since_s = math.inf
             elif clock - min(self._uncommitted_since_s, clock) > cfg.commit_grace_s:
                 # not coming right: climb while high
-                self.enter(MissionState.ABORT, clock, AbortReason.BLIND_UNCOMMITTED)
+                self._abort(b, clock, AbortReason.BLIND_UNCOMMITTED)
             else:
                 self._uncommitted_since_s = min(self._uncommitted_since_s, clock)
         elif st is MissionState.TOUCHDOWN:
@@ -424,12 +481,15 @@ class ModeLogic:
                 cfg.touchdown_max_offset_m
             ):
                 # the feet would miss the deck: climb
-                self.enter(MissionState.ABORT, clock, AbortReason.TOUCHDOWN_MISS)
+                self._abort(b, clock, AbortReason.TOUCHDOWN_MISS)
             elif in_state_s > cfg.touchdown_timeout_s:
-                self.enter(MissionState.ABORT, clock, AbortReason.TOUCHDOWN_TIMEOUT)
+                self._abort(b, clock, AbortReason.TOUCHDOWN_TIMEOUT)
             elif b.far_streak >= cfg.lidar_confirm_readings:
-                self.enter(MissionState.ABORT, clock, AbortReason.DECK_GONE)
+                self._abort(b, clock, AbortReason.DECK_GONE)
         elif st is MissionState.ABORT:
+            if self.following:
+                self._follow_abort(b, clock, in_state_s)
+                return None
             odom = b.odometry
             # without odometry the climb is timed: from the deck to the hover height
             blind_climb_s = (cfg.hover_height_m - cfg.deck_plane_z_w_m) / cfg.abort_climb_mps
