@@ -60,9 +60,11 @@ def test_approach_descends_only_once_ahead_and_matched() -> None:
 
 
 def _belief(v_deck: tuple[float, float], updates: int, v_uav: tuple[float, float] | None,
-            rel: tuple[float, float] = (0.2, 0.1), h: float = 2.0) -> SimpleNamespace:
+            rel: tuple[float, float] = (0.2, 0.1), h: float = 2.0,
+            sigma: float = 0.3) -> SimpleNamespace:
     return SimpleNamespace(
         deck_velocity_w_mps=np.array(v_deck), deck_updates=updates,
+        deck_velocity_sigma_mps=sigma,
         velocity_w_mps=None if v_uav is None else np.array([*v_uav, 0.0]),
         deck_relative_w_m=np.array(rel), height_above_deck_m=h,
     )
@@ -77,6 +79,10 @@ def test_a_deck_faster_than_the_uav_is_not_attempted(caplog: pytest.LogCaptureFi
     assert not ok
     assert "22.2 m/s, faster than the UAV can fly" in caplog.text
     assert "17.0 m/s" in caplog.text
+    # the same speed on an uncertain velocity (the filter's sigma 3 m/s, a margin of 6 m/s
+    # over the 17 m/s limit) is not judged yet
+    uncertain = _belief((22.2, 0.0), 5, (0.0, 0.0), sigma=3.0)
+    assert intercept_attempt_ok(uncertain, cfg)  # type: ignore[arg-type]
 
 
 def test_handover_needs_matched_speed_and_the_deck_below() -> None:

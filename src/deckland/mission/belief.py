@@ -374,6 +374,8 @@ class Belief:
             against); None without a map or a deck track.
         approach: With ``approach_detection``, the approaching vehicle's front tracked far up
             the road while waiting (:mod:`deckland.mission.approach`); None otherwise.
+        deck_velocity_sigma_mps: Standard deviation of the deck's estimated velocity (per
+            axis, the filter's covariance), m/s.
     """
 
     t_s: float
@@ -409,6 +411,7 @@ class Belief:
     deck_road_velocity_w_mps: FloatArray | None = None
     deck_road_heading_rad: float | None = None
     approach: ApproachEstimate | None = None
+    deck_velocity_sigma_mps: float = 0.0
 
     @property
     def position_w_m(self) -> FloatArray | None:
@@ -680,6 +683,7 @@ class MissionBelief:
             deck_road_velocity_w_mps=road_v,
             deck_road_heading_rad=road_h,
             approach=None if self.road_watch is None else self.road_watch.estimate,
+            deck_velocity_sigma_mps=self.estimator.velocity_sigma_mps,
         )
 
     def _detection_row_now(self, since_detection_s: float) -> tuple[float, float] | None:

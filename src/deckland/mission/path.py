@@ -231,15 +231,18 @@ def intercept_attempt_ok(belief: Belief, config: MissionConfig) -> bool:
 
     After :data:`FEASIBILITY_MIN_UPDATES` detections, a deck whose estimated speed exceeds the
     vehicle's limit (:func:`deckland.control.intercept.intercept_feasibility`) by more than the
-    estimate's noise cannot be caught and matched: the attempt stops (the mission aborts to a
-    safe hover) and the reason is logged. (Between the limit and that margin the intercept
-    guidance itself holds position instead of chasing.)
+    estimate's noise (the larger of :data:`FEASIBILITY_NOISE_MPS`, 20 % of the speed and twice
+    the filter's velocity standard deviation) cannot be caught and matched: the attempt stops
+    (the mission aborts to a safe hover) and the reason is logged. (Between the limit and that
+    margin the intercept guidance itself holds position instead of chasing.)
     """
     if belief.deck_updates < FEASIBILITY_MIN_UPDATES:
         return True
     limits = config.intercept_limits()
     speed = float(np.hypot(*belief.deck_velocity_w_mps))
-    margin = max(FEASIBILITY_NOISE_MPS, 0.2 * speed) if math.isfinite(speed) else 0.0
+    sigma = belief.deck_velocity_sigma_mps
+    margin = max(FEASIBILITY_NOISE_MPS, 0.2 * speed,
+                 2.0 * sigma if math.isfinite(sigma) else 0.0) if math.isfinite(speed) else 0.0
     judged = dataclasses.replace(limits, max_speed_mps=limits.max_speed_mps + margin)
     feas = intercept_feasibility(belief.deck_velocity_w_mps, judged)
     if feas is Feasibility.TARGET_TOO_FAST:
