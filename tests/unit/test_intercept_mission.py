@@ -127,3 +127,33 @@ def test_memoised_paint_order_matches_a_fresh_render_close_in() -> None:
         a = memo.render(w_R_c, w_t_c, st, effects=False)
         b = Renderer(cfg, np.random.default_rng(0)).render(w_R_c, w_t_c, st, effects=False)
         np.testing.assert_array_equal(a, b)
+
+
+def _chase(yaw: float, along_m: float, updates: int) -> float:
+    """Yaw-rate command of the catch-up facing the traffic, the deck ``along_m`` ahead."""
+    from deckland.control.guidance import catch_up_command
+
+    cfg = MissionConfig(intercept_guidance=True, face_traffic=True, approach_detection=True,
+                        road_direction_rad=0.0, hover_height_m=7.0)
+    b = SimpleNamespace(
+        position_w_m=np.array([0.0, 0.0, 5.0]), velocity_w_mps=np.array([13.9, 0.0, 0.0]),
+        deck_relative_w_m=np.array([along_m, 0.0]), deck_velocity_w_mps=np.array([13.9, 0.0]),
+        deck_yaw_rate_radps=0.0, deck_updates=updates, yaw_rad=yaw,
+    )
+    cmd = catch_up_command(b, cfg.guidance_params())  # type: ignore[arg-type]
+    assert cmd is not None
+    return float(cmd[3])
+
+
+def test_facing_the_traffic_the_chase_turns_once_the_seen_deck_has_passed() -> None:
+    # facing the traffic (yaw pi), a detected deck 2 m ahead: turn to the road direction (the
+    # camera facing back cannot see it); the far track's deck 2 m ahead (+-1.5 m): not yet
+    assert abs(_chase(math.pi, 2.0, updates=10)) > 1.0
+    assert _chase(math.pi, 2.0, updates=0) == pytest.approx(0.0, abs=1e-9)
+    assert _chase(math.pi, -3.0, updates=10) == pytest.approx(0.0, abs=1e-9)
+    # turned (yaw 0.1 rad off the road), the deck drifting back to 0.5 m ahead or 3 m behind:
+    # stay turned (a small correction toward the road, not a swing round); 5 m behind: turn back
+    for along in (0.5, -3.0):
+        assert _chase(0.1, along, updates=10) == pytest.approx(_chase(0.1, 10.0, updates=10))
+        assert abs(_chase(0.1, along, updates=10)) < 0.5
+    assert abs(_chase(0.1, -5.0, updates=10)) > 1.0

@@ -39,7 +39,7 @@ from deckland.control.tracker import (
     line_velocity_w,
     track_command,
 )
-from deckland.frames import camera_from_body
+from deckland.frames import camera_from_body, wrap_angle
 
 __all__ = [
     "GuidanceBelief",
@@ -387,21 +387,34 @@ def lead_relative_position_w(
     return out
 
 
+#: Facing the traffic, the catch-up turns to the road direction once a detected deck is this
+#: far ahead, metres.
+TURN_AHEAD_SEEN_M = 1.0
+
+
 def catch_up_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray | None:
     """(4,) :func:`catch_up_velocity_w` in H, yaw along the road (None without odometry).
 
     Facing the traffic (``yaw_target_rad`` set), the UAV turns to the road direction once the
-    deck has passed it, so that the camera sees the deck ahead during the chase.
+    deck has passed it, so that the camera sees the deck ahead during the chase: once the deck
+    is ``turn_ahead_m`` ahead while its position is only the far track's, or
+    :data:`TURN_AHEAD_SEEN_M` once it has been detected (a camera facing back, pitched at
+    most straight down, cannot see a deck just ahead of the UAV). Once turned (the UAV's yaw
+    nearer the road direction than the traffic's) it stays turned until the deck is more than
+    ``turn_ahead_m`` behind: a deck that drifts back toward the UAV does not swing it round.
     """
     v_w = catch_up_velocity_w(belief, params)
     if v_w is None:
         return None
     yaw = params.yaw_rad
     rel = belief.deck_relative_w_m
-    if params.yaw_target_rad is not None and rel is not None and (
-        float(rel @ params.road_w) > params.turn_ahead_m
-    ):
-        yaw = params.road_direction_rad
+    if params.yaw_target_rad is not None and rel is not None:
+        ahead = float(rel @ params.road_w)
+        turn_at = (params.turn_ahead_m if getattr(belief, "deck_updates", 0) == 0
+                   else min(params.turn_ahead_m, TURN_AHEAD_SEEN_M))
+        turned = abs(wrap_angle(belief.yaw_rad - params.road_direction_rad)) < 0.5 * math.pi
+        if ahead > turn_at or (turned and ahead > -params.turn_ahead_m):
+            yaw = params.road_direction_rad
     return track_command(v_w, belief.yaw_rad, yaw, params.gains)
 
 
