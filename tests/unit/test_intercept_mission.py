@@ -157,3 +157,19 @@ def test_facing_the_traffic_the_chase_turns_once_the_seen_deck_has_passed() -> N
         assert _chase(0.1, along, updates=10) == pytest.approx(_chase(0.1, 10.0, updates=10))
         assert abs(_chase(0.1, along, updates=10)) < 0.5
     assert abs(_chase(0.1, -5.0, updates=10)) > 1.0
+
+
+def test_a_deck_maybe_within_the_limit_is_chased_at_the_limit() -> None:
+    from deckland.control.guidance import catchable_velocity_w
+
+    # 19.9 m/s estimated with sigma 2 m/s (a far track): may be 15.9 m/s, below the 17 m/s
+    # limit: chased along its direction just under the limit
+    v = catchable_velocity_w(np.array([19.9, 0.0]), 2.0, 17.0)
+    assert v == pytest.approx([17.0 * 0.999, 0.0])
+    d = catchable_velocity_w(np.array([0.0, -19.9]), 2.0, 17.0)
+    assert d == pytest.approx([0.0, -17.0 * 0.999])
+    # known to be too fast (sigma 0.4 m/s), or within the limit: unchanged
+    assert catchable_velocity_w(np.array([19.9, 0.0]), 0.4, 17.0) == pytest.approx([19.9, 0.0])
+    assert catchable_velocity_w(np.array([13.9, 1.0]), 2.0, 17.0) == pytest.approx([13.9, 1.0])
+    assert catchable_velocity_w(np.array([19.9, 0.0]), math.nan, 17.0) == pytest.approx(
+        [19.9, 0.0])

@@ -322,6 +322,29 @@ def abort_follow_command(belief: GuidanceBelief, params: GuidanceParams) -> Floa
     return track_command(out, belief.yaw_rad, yaw, params.gains)
 
 
+def catchable_velocity_w(
+    deck_velocity_w_mps: FloatArray, sigma_mps: float, max_speed_mps: float
+) -> FloatArray:
+    """The deck's velocity to chase: capped at the UAV's limit when it may be within it.
+
+    A deck estimated faster than ``max_speed_mps`` but by less than twice its velocity
+    standard deviation (a far track's speed, before detections refine it) may well be
+    catchable: it is chased at the limit (just under it) in its direction; a deck faster by
+    more is returned unchanged (the intercept does not chase it). ENU m/s.
+    """
+    v = np.asarray(deck_velocity_w_mps, dtype=np.float64)
+    speed = float(np.hypot(*v))
+    sigma = float(sigma_mps) if math.isfinite(float(sigma_mps)) else 0.0
+    if speed <= max_speed_mps or speed - 2.0 * sigma > max_speed_mps:
+        return v
+    out: FloatArray = v * (_CHASE_AT_LIMIT * max_speed_mps / speed)
+    return out
+
+
+#: Fraction of the speed limit a possibly-catchable deck is chased at.
+_CHASE_AT_LIMIT = 0.999
+
+
 def catch_up_velocity_w(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray | None:
     """(3,) ENU velocity toward a point ``catch_up_standoff_m`` behind the predicted deck.
 
@@ -339,8 +362,12 @@ def catch_up_velocity_w(belief: GuidanceBelief, params: GuidanceParams) -> Float
         if params.rendezvous_lead_s > 0.0 and v_uav is not None:
             rel_aim = lead_relative_position_w(rel_aim, belief.deck_velocity_w_mps,
                                                np.asarray(v_uav)[:2], params.rendezvous_lead_s)
+        v_chase = catchable_velocity_w(
+            belief.deck_velocity_w_mps, getattr(belief, "deck_velocity_sigma_mps", 0.0),
+            params.intercept.max_speed_mps,
+        )
         return intercept_catch_up_velocity_w(
-            p, rel_aim, belief.deck_velocity_w_mps,
+            p, rel_aim, v_chase,
             getattr(belief, "deck_yaw_rate_radps", 0.0), params.intercept,
             hold_height_m=params.hover_height_m,
             vertical_gain_per_s=params.gains.vertical_gain_per_s, lead_s=params.lead_s,

@@ -139,7 +139,7 @@ _APPROACH_VELOCITY_SIGMA_MPS = 2.0
 #: The seeded speed is the far track's less this, m/s: a deck estimated too fast lets the UAV
 #: outrun it before it is ever detected (it never comes into view), while one estimated too
 #: slow only passes under the UAV sooner, in view, and is chased.
-_APPROACH_SPEED_DISCOUNT_MPS = 1.5
+_APPROACH_SPEED_DISCOUNT_MPS = 3.0
 
 #: Measures the deck centre in ENU from a detection and the camera's pose (None: not measurable).
 DeckMeasurement = Callable[[DeckDetection, CameraPose], "FloatArray | None"]
