@@ -92,3 +92,23 @@ def test_bad_input_is_ignored() -> None:
         DeckPathConfig(min_samples=2)
     with pytest.raises(ValueError, match="min_span_s"):
         DeckPathConfig(window_s=0.5, min_span_s=0.6)
+
+
+def test_after_a_gap_longer_than_the_window_the_fit_starts_over() -> None:
+    # a braking deck, unseen for 2 s (it passed under the UAV): the stale quadratic would
+    # predict it 2 * 0.5 * 2^2 / 2 = 2 m off (the 2 m gate); it is re-acquired, not diverged
+    est = DeckPathEstimator(DeckPathConfig(diverge_count=2))
+    for k in range(45):
+        t = k / 30.0
+        est.update([15.0 * t - 0.5 * t * t, 0.0], t)
+    t_back = 44 / 30.0 + 2.0
+    for k in range(10):
+        t = t_back + k / 30.0
+        assert est.update([15.0 * t - 0.5 * t * t + 3.0, 0.5], t)  # 3 m off the old track
+    assert not est.diverged
+    assert est.path is None or est.path.samples <= 10
+    # within the window a jump still counts toward divergence
+    t = t_back + 10 / 30.0
+    assert not est.update([15.0 * t - 0.5 * t * t + 10.0, 0.5], t)
+    assert not est.update([15.0 * t - 0.5 * t * t + 10.0, 0.5], t + 1 / 30.0)
+    assert est.diverged

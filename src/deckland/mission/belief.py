@@ -136,10 +136,9 @@ _ROAD_WATCH_MAX_SPEED_MPS = 0.2
 #: Uncertainty of the velocity seeded from it, m/s (the far track's speed error on 30
 #: highway trials at 50 km/h: mean +0.4, standard deviation 1.7, -2.3 to +4.8 m/s).
 _APPROACH_VELOCITY_SIGMA_MPS = 2.0
-#: The seeded speed is the far track's less this, m/s: a deck estimated too fast lets the UAV
-#: outrun it before it is ever detected (it never comes into view), while one estimated too
-#: slow only passes under the UAV sooner, in view, and is chased.
-_APPROACH_SPEED_DISCOUNT_MPS = 3.0
+#: (Seeding a discounted speed, so that a deck estimated too fast is not outrun unseen, was
+#: tried: 1.5 and 3.0 m/s below the far track's landed fewer of 30 trials at 50 km/h, 3.0 m/s
+#: 2 instead of 11: a deck estimated too slow passes under the UAV and is lost from view.)
 
 #: Measures the deck centre in ENU from a detection and the camera's pose (None: not measurable).
 DeckMeasurement = Callable[[DeckDetection, CameraPose], "FloatArray | None"]
@@ -887,9 +886,8 @@ class MissionBelief:
     def seed_from_approach(self) -> bool:
         """Deck position and velocity from the vehicle's far track, before any detection.
 
-        The deck is ``front_to_deck_m`` behind the tracked front, along the road at the track's
-        speed less :data:`_APPROACH_SPEED_DISCOUNT_MPS` (at least half of it). Returns whether
-        the estimator was seeded.
+        The deck is ``front_to_deck_m`` behind the tracked front, at the track's speed along
+        the road. Returns whether the estimator was seeded.
         """
         watch = self.road_watch
         est = None if watch is None else watch.estimate
@@ -900,8 +898,8 @@ class MissionBelief:
         deck = est.front_w_m(watch.origin_w_m, cfg.road_direction_rad) - (
             cfg.front_to_deck_m * d
         )
-        speed = max(est.speed_mps - _APPROACH_SPEED_DISCOUNT_MPS, 0.5 * est.speed_mps)
-        return self.estimator.seed_state(deck, speed * d, est.t_s, _APPROACH_POSITION_SIGMA_M,
+        return self.estimator.seed_state(deck, est.velocity_w_mps(cfg.road_direction_rad),
+                                         est.t_s, _APPROACH_POSITION_SIGMA_M,
                                          _APPROACH_VELOCITY_SIGMA_MPS)
 
     def _watch_road(self, obs: Observation, odom: Odometry) -> None:

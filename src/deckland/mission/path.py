@@ -168,7 +168,8 @@ class DeckPathEstimator:
         """Add one measured deck position; returns whether it was used.
 
         A time not after the newest measurement, a non-finite position, or one beyond
-        ``gate_m`` of the prediction is not used (the latter counts toward divergence).
+        ``gate_m`` of the prediction is not used (the latter counts toward divergence). After
+        a gap longer than ``window_s`` the fit starts over from this measurement.
         """
         t = float(t_s)
         p = np.asarray(position_w_m, dtype=np.float64).ravel()[:2]
@@ -177,6 +178,10 @@ class DeckPathEstimator:
         p = as_float_array(p, "position_w_m", (2,))
         if self._buf and t <= self._buf[-1][0]:
             return False
+        if self._buf and t - self._buf[-1][0] > self.config.window_s:
+            # unseen for longer than the fit's window: its extrapolation is no prediction to
+            # judge a divergence by (a deck re-acquired after it passed under the UAV)
+            self.reset()
         pred = self.predict_w_m(t)
         if pred is not None and float(np.hypot(*(p - pred))) > self.config.gate_m:
             self._misses += 1
