@@ -173,3 +173,25 @@ def test_a_deck_maybe_within_the_limit_is_chased_at_the_limit() -> None:
     assert catchable_velocity_w(np.array([13.9, 1.0]), 2.0, 17.0) == pytest.approx([13.9, 1.0])
     assert catchable_velocity_w(np.array([19.9, 0.0]), math.nan, 17.0) == pytest.approx(
         [19.9, 0.0])
+
+
+def test_before_the_first_detection_the_catch_up_stays_slower_than_the_far_estimate() -> None:
+    from deckland.control.guidance import UNSEEN_SPEED_MARGIN_MPS, catch_up_velocity_w
+
+    cfg = MissionConfig(intercept_guidance=True, face_traffic=True, approach_detection=True,
+                        road_direction_rad=0.0, hover_height_m=7.0)
+
+    def along(updates: int) -> float:
+        b = SimpleNamespace(
+            position_w_m=np.array([0.0, 0.0, 7.0]), velocity_w_mps=np.array([14.0, 0.0, 0.0]),
+            deck_relative_w_m=np.array([3.0, 0.0]), deck_velocity_w_mps=np.array([16.8, 0.0]),
+            deck_yaw_rate_radps=0.0, deck_updates=updates, yaw_rad=math.pi,
+            deck_velocity_sigma_mps=2.0,
+        )
+        v = catch_up_velocity_w(b, cfg.guidance_params())  # type: ignore[arg-type]
+        assert v is not None
+        return float(v[0])
+
+    # the far track's 16.8 m/s may be 3 m/s too fast: unseen, at most 14.8 m/s along the road
+    assert along(0) == pytest.approx(16.8 - UNSEEN_SPEED_MARGIN_MPS)
+    assert along(5) > 16.8  # detected: the intercept closes the 3 m gap

@@ -322,6 +322,24 @@ def abort_follow_command(belief: GuidanceBelief, params: GuidanceParams) -> Floa
     return track_command(out, belief.yaw_rad, yaw, params.gains)
 
 
+#: Before the deck is first detected (its speed only the far track's, which errs by up to
+#: a few m/s), the UAV flies at most this much slower than that speed along the road, m/s: a
+#: deck estimated too fast would otherwise be outrun and never come into view behind.
+UNSEEN_SPEED_MARGIN_MPS = 2.0
+
+
+def _unseen_approach_cap(v_w: FloatArray, deck_velocity_w_mps: FloatArray,
+                         road_w: FloatArray) -> FloatArray:
+    """``v_w`` with its along-road speed at most the deck's less the unseen margin."""
+    cap = max(float(np.hypot(*deck_velocity_w_mps)) - UNSEEN_SPEED_MARGIN_MPS, 0.0)
+    along = float(v_w[:2] @ road_w)
+    if along <= cap:
+        return v_w
+    out = np.array(v_w, dtype=np.float64)
+    out[:2] -= (along - cap) * road_w
+    return out
+
+
 def catchable_velocity_w(
     deck_velocity_w_mps: FloatArray, sigma_mps: float, max_speed_mps: float
 ) -> FloatArray:
@@ -366,7 +384,7 @@ def catch_up_velocity_w(belief: GuidanceBelief, params: GuidanceParams) -> Float
             belief.deck_velocity_w_mps, getattr(belief, "deck_velocity_sigma_mps", 0.0),
             params.intercept.max_speed_mps,
         )
-        return intercept_catch_up_velocity_w(
+        out = intercept_catch_up_velocity_w(
             p, rel_aim, v_chase,
             getattr(belief, "deck_yaw_rate_radps", 0.0), params.intercept,
             hold_height_m=params.hover_height_m,
@@ -378,6 +396,9 @@ def catch_up_velocity_w(belief: GuidanceBelief, params: GuidanceParams) -> Float
             descend_behind=params.descend_behind and getattr(belief, "deck_updates", 0) > 0,
             lateral_hold_behind_m=params.lateral_hold_behind_m,
         )
+        if params.yaw_target_rad is not None and getattr(belief, "deck_updates", 0) == 0:
+            out = _unseen_approach_cap(out, v_chase, params.road_w)
+        return out
     v_deck = belief.deck_velocity_w_mps
     speed_cap = float(np.hypot(*v_deck)) + params.catch_up_speed_margin_mps
     rel = belief.deck_relative_w_m
@@ -423,10 +444,12 @@ def catch_up_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArr
     """(4,) :func:`catch_up_velocity_w` in H, yaw along the road (None without odometry).
 
     Facing the traffic (``yaw_target_rad`` set), the UAV turns to the road direction once the
-    deck has passed it, so that the camera sees the deck ahead during the chase: once the deck
-    is ``turn_ahead_m`` ahead while its position is only the far track's, or
-    :data:`TURN_AHEAD_SEEN_M` once it has been detected (a camera facing back, pitched at
-    most straight down, cannot see a deck just ahead of the UAV). Once turned (the UAV's yaw
+    deck has passed it, so that the camera sees the deck ahead during the chase: once a
+    detected deck is :data:`TURN_AHEAD_SEEN_M` ahead (a camera facing back, pitched at most
+    straight down, cannot see a deck just ahead of the UAV); never before the first detection
+    (the deck, only the far track's estimate, comes from behind, where the camera looks; the
+    catch-up then flies at most :data:`UNSEEN_SPEED_MARGIN_MPS` slower than its estimated
+    speed, so that it does arrive). Once turned (the UAV's yaw
     nearer the road direction than the traffic's) it stays turned until the deck is more than
     ``turn_ahead_m`` behind: a deck that drifts back toward the UAV does not swing it round.
     """
@@ -437,7 +460,8 @@ def catch_up_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArr
     rel = belief.deck_relative_w_m
     if params.yaw_target_rad is not None and rel is not None:
         ahead = float(rel @ params.road_w)
-        turn_at = (params.turn_ahead_m if getattr(belief, "deck_updates", 0) == 0
+        # before the first detection the deck comes from behind, where the camera looks
+        turn_at = (math.inf if getattr(belief, "deck_updates", 0) == 0
                    else min(params.turn_ahead_m, TURN_AHEAD_SEEN_M))
         turned = abs(wrap_angle(belief.yaw_rad - params.road_direction_rad)) < 0.5 * math.pi
         if ahead > turn_at or (turned and ahead > -params.turn_ahead_m):
