@@ -139,6 +139,9 @@ class MissionConfig:
             at depth ``Z``), 1/s; 0 = the paper's law unscheduled.
         servo_vertical_gain_per_s: The same for the descent, 1/s; 0 = unscheduled.
         servo_descent_max_mps: Fastest SERVO descent, m/s.
+        servo_final_descent_mps: Slowest SERVO descent below ``safe_height_m`` while the deck
+            is predicted centred at touchdown (with the endless road's low guard; see
+            :class:`deckland.control.guidance.GuidanceParams`), m/s; 0 = off.
         fast_descent_cone_slope: The descent is scheduled up only while the deck is estimated
             within ``0.3 m + slope * height above the deck``.
         blind_final_duration_s: Longest blind final before the lidar must see landing height, s.
@@ -293,6 +296,7 @@ class MissionConfig:
     servo_horizontal_gain_per_s: float = 1.0
     servo_vertical_gain_per_s: float = 1.0
     servo_descent_max_mps: float = 1.2
+    servo_final_descent_mps: float = 0.0
     fast_descent_cone_slope: float = 0.5
     # [blind_final]
     blind_final_duration_s: float = 1.5
@@ -416,7 +420,7 @@ class MissionConfig:
             "servo_vertical_gain_per_s", "touchdown_position_gain_per_s",
             "touchdown_max_correction_mps",
             "fast_descent_cone_slope", "blind_drift_mps", "approach_lead_s",
-            "velocity_trim_gain_per_s",
+            "velocity_trim_gain_per_s", "servo_final_descent_mps",
         ):
             non_negative_float(getattr(self, name), name)
         float_in_range(self.min_detection_confidence, "min_detection_confidence", 0.0, 1.0)
@@ -575,6 +579,7 @@ class MissionConfig:
             rendezvous_ahead_m=_RENDEZVOUS_AHEAD_M if self.approach_detection else 0.0,
             depth_aware_target=self.approach_detection,
             low_guard_height_m=self.safe_height_m if self.approach_detection else 0.0,
+            final_descent_mps=self.servo_final_descent_mps,
             yaw_target_rad=self.yaw_target_rad,
             deck_plane_z_w_m=self.deck_plane_z_w_m if self.intercept_guidance else None,
         )
