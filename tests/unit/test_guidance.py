@@ -12,6 +12,7 @@ from deckland._validate import FloatArray
 from deckland.control.guidance import (
     ServoFeatures,
     abort_command,
+    blind_committed,
     blind_final_command,
     catch_up_velocity_w,
     deck_within,
@@ -36,6 +37,7 @@ class FakeBelief:
     height_above_deck_m: float = math.nan
     servo_features: ServoFeatures | None = None
     lost_s: float = 0.0
+    deck_velocity_sigma_mps: float = 0.0
 
 
 PARAMS = MissionConfig().guidance_params()
@@ -149,3 +151,18 @@ def test_final_descent_keeps_descending_when_low_and_centred() -> None:
                 replace(b, height_above_deck_m=0.5)):
         np.testing.assert_array_equal(final_descent(cmd, off, p), cmd)
     np.testing.assert_array_equal(final_descent(cmd, b, replace(p, final_descent_mps=0.0)), cmd)
+
+
+def test_an_uncertain_deck_velocity_is_no_ground_for_a_blind_descent() -> None:
+    p = replace(PARAMS, commit_offset_m=0.3, blind_descent_mps=1.0, touchdown_descent_mps=1.6,
+                lidar_landing_height_m=0.6, blind_drift_mps=0.5, contact_max_offset_m=0.45,
+                blind_drift_sigma_factor=1.0)
+    b = FakeBelief(position_w_m=np.array([0.0, 0.0, 2.2]), deck_relative_w_m=np.array([0.1, 0.0]),
+                   deck_relative_velocity_w_mps=np.zeros(2), height_above_deck_m=0.7, lost_s=0.1)
+    # unseen at contact: 0.1 s + 0.1 m at 1 m/s + 0.6 m at 1.6 m/s = 0.575 s
+    # 0.1 + 0.5 * 0.575 = 0.39 m <= 0.45: committed; with sigma 1 m/s 0.1 + 0.575 > 0.45: not
+    assert blind_committed(b, p)
+    assert blind_committed(replace(b, deck_velocity_sigma_mps=0.4), p)  # below 0.5 m/s
+    assert not blind_committed(replace(b, deck_velocity_sigma_mps=1.0), p)
+    assert blind_committed(replace(b, deck_velocity_sigma_mps=1.0),
+                           replace(p, blind_drift_sigma_factor=0.0))

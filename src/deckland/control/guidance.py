@@ -198,6 +198,9 @@ class GuidanceParams:
             deck centre predicted at touchdown is within ``commit_offset_m``, SERVO descends at
             least this fast (the law's own descent slows as it nears ``Z*``: the deck then
             drifts out of view before the lidar's landing height), m/s; 0 = off.
+        blind_drift_sigma_factor: The blind commitment's drift rate is at least this times
+            the deck filter's velocity standard deviation (an uncertain velocity, e.g. a
+            vehicle accelerating, is no ground for a blind descent); 0 = off.
     """
 
     hover_point_w_m: tuple[float, float]
@@ -234,6 +237,7 @@ class GuidanceParams:
     depth_aware_target: bool = False
     low_guard_height_m: float = 0.0
     final_descent_mps: float = 0.0
+    blind_drift_sigma_factor: float = 0.0
 
     @property
     def hover_w_m(self) -> FloatArray:
@@ -687,10 +691,11 @@ def blind_committed(belief: GuidanceBelief, params: GuidanceParams) -> bool:
     The deck centre predicted at touchdown (:func:`predicted_touchdown_offset_m`) must be
     within ``commit_offset_m``, and, with ``blind_drift_mps > 0``, that offset plus the
     prediction's drift over the time the deck will have been unseen at contact
-    (``lost_s`` + :func:`blind_contact_time_s`, times ``blind_drift_mps``) within
-    ``contact_max_offset_m``: a long blind phase (a frozen or dark camera, a dropout) lands
-    wherever the deck's estimated velocity was wrong. Without odometry: False (no dead
-    reckoning). An unknown height or loss time adds no drift.
+    (``lost_s`` + :func:`blind_contact_time_s`, times ``blind_drift_mps``, or
+    ``blind_drift_sigma_factor`` times the deck filter's velocity standard deviation if that
+    is larger) within ``contact_max_offset_m``: a long blind phase (a frozen or dark camera, a
+    dropout) lands wherever the deck's estimated velocity was wrong. Without odometry: False
+    (no dead reckoning). An unknown height or loss time adds no drift.
     """
     if belief.position_w_m is None:
         return False
@@ -703,7 +708,12 @@ def blind_committed(belief: GuidanceBelief, params: GuidanceParams) -> bool:
     t_go = blind_contact_time_s(belief.height_above_deck_m, params.lidar_landing_height_m,
                                 params.blind_descent_mps, params.touchdown_descent_mps)
     unseen = (lost if math.isfinite(lost) else 0.0) + (t_go if math.isfinite(t_go) else 0.0)
-    return pred + params.blind_drift_mps * unseen <= params.contact_max_offset_m
+    drift = params.blind_drift_mps
+    if params.blind_drift_sigma_factor > 0.0:
+        sigma = float(getattr(belief, "deck_velocity_sigma_mps", 0.0))
+        if math.isfinite(sigma):
+            drift = max(drift, params.blind_drift_sigma_factor * sigma)
+    return pred + drift * unseen <= params.contact_max_offset_m
 
 
 def blind_final_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray:

@@ -219,6 +219,9 @@ ENDLESS_ROAD_MISSION: dict[str, Any] = {
     # traffic while it is unseen: a larger drift margin before a blind touchdown (0.25 m/s let
     # 2 of 20 landings at 50 km/h end on the deck's edge; 0.5 turns them into safe aborts)
     "blind_drift_mps": 0.5,
+    # ... and at least the deck filter's velocity sigma (an accelerating vehicle's velocity is
+    # known to a metre per second: no blind descent on it)
+    "blind_drift_sigma_factor": 1.0,
     # the vehicle never comes back to the hover point: an abort climbs with the deck and
     # re-acquires it
     "abort_follow_deck": True,

@@ -158,6 +158,8 @@ class MissionConfig:
             (the deck's velocity is known only to about this): the blind final descends only
             while the predicted touchdown offset plus this times the time without a detection
             at contact stays within ``touchdown_max_offset_m`` (0 = no such margin), m/s.
+        blind_drift_sigma_factor: That drift rate is at least this times the deck filter's
+            velocity standard deviation (0 = off).
         touchdown_max_offset_m: TOUCHDOWN aborts (climbs) when the predicted touchdown offset
             exceeds this (the feet would leave the deck), m.
         touchdown_position_gain_per_s: Gain steering TOUCHDOWN toward the predicted deck
@@ -306,6 +308,7 @@ class MissionConfig:
     commit_offset_m: float = 0.3
     commit_grace_s: float = 0.3
     blind_drift_mps: float = 0.25
+    blind_drift_sigma_factor: float = 0.0
     touchdown_max_offset_m: float = 0.45
     touchdown_position_gain_per_s: float = 1.0
     touchdown_max_correction_mps: float = 0.25
@@ -420,7 +423,7 @@ class MissionConfig:
             "servo_vertical_gain_per_s", "touchdown_position_gain_per_s",
             "touchdown_max_correction_mps",
             "fast_descent_cone_slope", "blind_drift_mps", "approach_lead_s",
-            "velocity_trim_gain_per_s", "servo_final_descent_mps",
+            "velocity_trim_gain_per_s", "servo_final_descent_mps", "blind_drift_sigma_factor",
         ):
             non_negative_float(getattr(self, name), name)
         float_in_range(self.min_detection_confidence, "min_detection_confidence", 0.0, 1.0)
@@ -580,6 +583,7 @@ class MissionConfig:
             depth_aware_target=self.approach_detection,
             low_guard_height_m=self.safe_height_m if self.approach_detection else 0.0,
             final_descent_mps=self.servo_final_descent_mps,
+            blind_drift_sigma_factor=self.blind_drift_sigma_factor,
             yaw_target_rad=self.yaw_target_rad,
             deck_plane_z_w_m=self.deck_plane_z_w_m if self.intercept_guidance else None,
         )
