@@ -423,7 +423,9 @@ class MissionConfig:
             "servo_vertical_gain_per_s", "touchdown_position_gain_per_s",
             "touchdown_max_correction_mps",
             "fast_descent_cone_slope", "blind_drift_mps", "approach_lead_s",
-            "velocity_trim_gain_per_s", "servo_final_descent_mps", "blind_drift_sigma_factor",
+            "velocity_trim_gain_per_s",
+            "servo_final_descent_mps",
+            "blind_drift_sigma_factor",
         ):
             non_negative_float(getattr(self, name), name)
         float_in_range(self.min_detection_confidence, "min_detection_confidence", 0.0, 1.0)
