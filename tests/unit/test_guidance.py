@@ -166,3 +166,19 @@ def test_an_uncertain_deck_velocity_is_no_ground_for_a_blind_descent() -> None:
     assert not blind_committed(replace(b, deck_velocity_sigma_mps=1.0), p)
     assert blind_committed(replace(b, deck_velocity_sigma_mps=1.0),
                            replace(p, blind_drift_sigma_factor=0.0))
+
+
+def test_no_blind_descent_while_swinging_across_the_deck() -> None:
+    p = replace(PARAMS, commit_offset_m=0.3, blind_descent_mps=1.0, touchdown_descent_mps=1.6,
+                lidar_landing_height_m=0.6, blind_drift_mps=0.0, contact_max_offset_m=0.45,
+                blind_max_relative_speed_mps=0.4)
+    # 0.2 m off, closing at 0.3 m/s (predicted 0.2 - 0.3 * 0.7 s = 0.01 m): committed; the
+    # same prediction from 0.45 m off closing at 0.6 m/s is a swing: not
+    b = FakeBelief(position_w_m=np.array([0.0, 0.0, 2.2]), deck_relative_w_m=np.array([0.2, 0.0]),
+                   deck_relative_velocity_w_mps=np.array([-0.3, 0.0]), height_above_deck_m=0.7)
+    assert blind_committed(b, p)
+    swing = replace(b, deck_relative_w_m=np.array([0.45, 0.0]),
+                    deck_relative_velocity_w_mps=np.array([-0.6, 0.0]))
+    assert predicted_touchdown_offset_m(swing, 1.0) < 0.1
+    assert not blind_committed(swing, p)
+    assert blind_committed(swing, replace(p, blind_max_relative_speed_mps=0.0))

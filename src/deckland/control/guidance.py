@@ -201,6 +201,8 @@ class GuidanceParams:
         blind_drift_sigma_factor: The blind commitment's drift rate is at least this times
             the deck filter's velocity standard deviation (an uncertain velocity, e.g. a
             vehicle accelerating, is no ground for a blind descent); 0 = off.
+        blind_max_relative_speed_mps: No blind descent while the UAV's horizontal speed
+            relative to the deck exceeds this, m/s; 0 = off.
     """
 
     hover_point_w_m: tuple[float, float]
@@ -238,6 +240,7 @@ class GuidanceParams:
     low_guard_height_m: float = 0.0
     final_descent_mps: float = 0.0
     blind_drift_sigma_factor: float = 0.0
+    blind_max_relative_speed_mps: float = 0.0
 
     @property
     def hover_w_m(self) -> FloatArray:
@@ -693,7 +696,9 @@ def blind_committed(belief: GuidanceBelief, params: GuidanceParams) -> bool:
     prediction's drift over the time the deck will have been unseen at contact
     (``lost_s`` + :func:`blind_contact_time_s`, times ``blind_drift_mps``, or
     ``blind_drift_sigma_factor`` times the deck filter's velocity standard deviation if that
-    is larger) within ``contact_max_offset_m``: a long blind phase (a frozen or dark camera, a
+    is larger) within ``contact_max_offset_m``; with ``blind_max_relative_speed_mps`` > 0 the
+    UAV must also move with the deck within that speed (one still swinging across the deck
+    lands wherever the swing ends, at that slip): a long blind phase (a frozen or dark camera, a
     dropout) lands wherever the deck's estimated velocity was wrong. Without odometry: False
     (no dead reckoning). An unknown height or loss time adds no drift.
     """
@@ -701,6 +706,11 @@ def blind_committed(belief: GuidanceBelief, params: GuidanceParams) -> bool:
         return False
     pred = predicted_touchdown_offset_m(belief, params.blind_descent_mps)
     if pred > params.commit_offset_m:
+        return False
+    rv = belief.deck_relative_velocity_w_mps
+    if params.blind_max_relative_speed_mps > 0.0 and rv is not None and (
+        float(np.hypot(*rv)) > params.blind_max_relative_speed_mps
+    ):
         return False
     if params.blind_drift_mps <= 0.0:
         return True

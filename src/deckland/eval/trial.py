@@ -222,6 +222,9 @@ ENDLESS_ROAD_MISSION: dict[str, Any] = {
     # ... and at least the deck filter's velocity sigma (an accelerating vehicle's velocity is
     # known to a metre per second: no blind descent on it)
     "blind_drift_sigma_factor": 1.0,
+    # ... and not while the UAV still swings across the deck (2 of 30 family trials committed
+    # at 0.6-0.7 m/s sideways relative to the deck, and landed on its edge)
+    "blind_max_relative_speed_mps": 0.4,
     # the vehicle never comes back to the hover point: an abort climbs with the deck and
     # re-acquires it
     "abort_follow_deck": True,

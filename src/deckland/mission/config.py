@@ -160,6 +160,8 @@ class MissionConfig:
             at contact stays within ``touchdown_max_offset_m`` (0 = no such margin), m/s.
         blind_drift_sigma_factor: That drift rate is at least this times the deck filter's
             velocity standard deviation (0 = off).
+        blind_max_relative_speed_mps: No blind descent while the UAV moves relative to the
+            deck faster than this horizontally (0 = off), m/s.
         touchdown_max_offset_m: TOUCHDOWN aborts (climbs) when the predicted touchdown offset
             exceeds this (the feet would leave the deck), m.
         touchdown_position_gain_per_s: Gain steering TOUCHDOWN toward the predicted deck
@@ -309,6 +311,7 @@ class MissionConfig:
     commit_grace_s: float = 0.3
     blind_drift_mps: float = 0.25
     blind_drift_sigma_factor: float = 0.0
+    blind_max_relative_speed_mps: float = 0.0
     touchdown_max_offset_m: float = 0.45
     touchdown_position_gain_per_s: float = 1.0
     touchdown_max_correction_mps: float = 0.25
@@ -426,6 +429,7 @@ class MissionConfig:
             "velocity_trim_gain_per_s",
             "servo_final_descent_mps",
             "blind_drift_sigma_factor",
+            "blind_max_relative_speed_mps",
         ):
             non_negative_float(getattr(self, name), name)
         float_in_range(self.min_detection_confidence, "min_detection_confidence", 0.0, 1.0)
@@ -586,6 +590,7 @@ class MissionConfig:
             low_guard_height_m=self.safe_height_m if self.approach_detection else 0.0,
             final_descent_mps=self.servo_final_descent_mps,
             blind_drift_sigma_factor=self.blind_drift_sigma_factor,
+            blind_max_relative_speed_mps=self.blind_max_relative_speed_mps,
             yaw_target_rad=self.yaw_target_rad,
             deck_plane_z_w_m=self.deck_plane_z_w_m if self.intercept_guidance else None,
         )
