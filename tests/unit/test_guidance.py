@@ -17,6 +17,7 @@ from deckland.control.guidance import (
     catch_up_velocity_w,
     deck_within,
     depth_scheduled_ibvs,
+    final_descent,
     goto_hover_command,
     predicted_touchdown_offset_m,
     touchdown_command,
@@ -132,6 +133,24 @@ def test_slower_vehicles_get_proportionally_lower_servo_gains() -> None:
     assert slow.servo_horizontal_gain_per_s == pytest.approx(
         0.5 * nominal.servo_horizontal_gain_per_s)
     assert isinstance(nominal.gains, TrackerGains)
+
+
+def test_final_descent_keeps_descending_when_low_and_centred() -> None:
+    p = replace(PARAMS, final_descent_mps=1.0, low_guard_height_m=1.5, commit_offset_m=0.3,
+                lidar_landing_height_m=0.6, blind_descent_mps=1.0)
+    cmd = np.array([4.0, 0.1, -0.25, 0.0])  # the law creeping down near Z*
+    b = FakeBelief(position_w_m=np.array([0.0, 0.0, 2.5]), deck_relative_w_m=np.array([0.1, 0.1]),
+                   deck_relative_velocity_w_mps=np.zeros(2), height_above_deck_m=0.9)
+    np.testing.assert_array_equal(final_descent(cmd, b, p), [4.0, 0.1, -1.0, 0.0])
+    # a faster descent is kept; off centre at touchdown (0.1 + 0.5 m/s * 0.9 s), high above the
+    # deck, at the lidar's landing height, or with the floor off: unchanged
+    fast = np.array([4.0, 0.1, -1.2, 0.0])
+    np.testing.assert_array_equal(final_descent(fast, b, p), fast)
+    sliding = replace(b, deck_relative_velocity_w_mps=np.array([0.0, 0.5]))
+    for off in (sliding, replace(b, height_above_deck_m=2.0),
+                replace(b, height_above_deck_m=0.5)):
+        np.testing.assert_array_equal(final_descent(cmd, off, p), cmd)
+    np.testing.assert_array_equal(final_descent(cmd, b, replace(p, final_descent_mps=0.0)), cmd)
 
 
 def test_an_uncertain_deck_velocity_is_no_ground_for_a_blind_descent() -> None:

@@ -194,6 +194,10 @@ class GuidanceParams:
             relative velocity included) is within ``commit_offset_m``: it does not reach the
             blind phase still sliding off the deck (a speed deficit at highway speed), m; 0 =
             off.
+        final_descent_mps: With the low guard, below ``low_guard_height_m`` and while the
+            deck centre predicted at touchdown is within ``commit_offset_m``, SERVO descends at
+            least this fast (the law's own descent slows as it nears ``Z*``: the deck then
+            drifts out of view before the lidar's landing height), m/s; 0 = off.
         blind_drift_sigma_factor: The blind commitment's drift rate is at least this times
             the deck filter's velocity standard deviation (an uncertain velocity, e.g. a
             vehicle accelerating, is no ground for a blind descent); 0 = off.
@@ -234,6 +238,7 @@ class GuidanceParams:
     rendezvous_ahead_m: float = 0.0
     depth_aware_target: bool = False
     low_guard_height_m: float = 0.0
+    final_descent_mps: float = 0.0
     blind_drift_sigma_factor: float = 0.0
     blind_max_relative_speed_mps: float = 0.0
 
@@ -582,7 +587,27 @@ def ibvs_servo_command(
                 params.fast_descent_cone_slope,
             )
             v = depth_scheduled_ibvs(v, ff, depth, ibvs.gain, ibvs.z_star_m, params, aligned)
+            v = final_descent(v, belief, params)
     return descent_guard(v, belief, params)
+
+
+def final_descent(command_h: FloatArray, belief: GuidanceBelief,
+                  params: GuidanceParams) -> FloatArray:
+    """At least ``final_descent_mps`` down while low and centred (see :class:`GuidanceParams`).
+
+    Low: below ``low_guard_height_m`` above the deck (and above the lidar's landing height);
+    centred: the deck centre predicted at touchdown (at ``blind_descent_mps``) within
+    ``commit_offset_m``. Otherwise ``command_h`` unchanged.
+    """
+    h = belief.height_above_deck_m
+    if not (params.final_descent_mps > 0.0 and math.isfinite(h)
+            and params.lidar_landing_height_m < h < params.low_guard_height_m):
+        return command_h
+    if predicted_touchdown_offset_m(belief, params.blind_descent_mps) > params.commit_offset_m:
+        return command_h
+    out = np.array(command_h, dtype=np.float64)
+    out[2] = min(out[2], -params.final_descent_mps)
+    return out
 
 
 def depth_aware_features(

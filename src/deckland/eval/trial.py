@@ -228,6 +228,9 @@ ENDLESS_ROAD_MISSION: dict[str, Any] = {
     # the vehicle never comes back to the hover point: an abort climbs with the deck and
     # re-acquires it
     "abort_follow_deck": True,
+    # low and centred, keep descending: the servo's own descent slows near the landing pose
+    # and at highway speed the deck drifts out of view before the lidar's landing height
+    "servo_final_descent_mps": 1.0,
 }
 
 

@@ -139,6 +139,9 @@ class MissionConfig:
             at depth ``Z``), 1/s; 0 = the paper's law unscheduled.
         servo_vertical_gain_per_s: The same for the descent, 1/s; 0 = unscheduled.
         servo_descent_max_mps: Fastest SERVO descent, m/s.
+        servo_final_descent_mps: Slowest SERVO descent below ``safe_height_m`` while the deck
+            is predicted centred at touchdown (with the endless road's low guard; see
+            :class:`deckland.control.guidance.GuidanceParams`), m/s; 0 = off.
         fast_descent_cone_slope: The descent is scheduled up only while the deck is estimated
             within ``0.3 m + slope * height above the deck``.
         blind_final_duration_s: Longest blind final before the lidar must see landing height, s.
@@ -297,6 +300,7 @@ class MissionConfig:
     servo_horizontal_gain_per_s: float = 1.0
     servo_vertical_gain_per_s: float = 1.0
     servo_descent_max_mps: float = 1.2
+    servo_final_descent_mps: float = 0.0
     fast_descent_cone_slope: float = 0.5
     # [blind_final]
     blind_final_duration_s: float = 1.5
@@ -423,6 +427,7 @@ class MissionConfig:
             "touchdown_max_correction_mps",
             "fast_descent_cone_slope", "blind_drift_mps", "approach_lead_s",
             "velocity_trim_gain_per_s",
+            "servo_final_descent_mps",
             "blind_drift_sigma_factor",
             "blind_max_relative_speed_mps",
         ):
@@ -583,6 +588,7 @@ class MissionConfig:
             rendezvous_ahead_m=_RENDEZVOUS_AHEAD_M if self.approach_detection else 0.0,
             depth_aware_target=self.approach_detection,
             low_guard_height_m=self.safe_height_m if self.approach_detection else 0.0,
+            final_descent_mps=self.servo_final_descent_mps,
             blind_drift_sigma_factor=self.blind_drift_sigma_factor,
             blind_max_relative_speed_mps=self.blind_max_relative_speed_mps,
             yaw_target_rad=self.yaw_target_rad,
