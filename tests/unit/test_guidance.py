@@ -12,10 +12,12 @@ from deckland._validate import FloatArray
 from deckland.control.guidance import (
     ServoFeatures,
     abort_command,
+    blind_committed,
     blind_final_command,
     catch_up_velocity_w,
     deck_within,
     depth_scheduled_ibvs,
+    final_descent,
     goto_hover_command,
     predicted_touchdown_offset_m,
     touchdown_command,
@@ -35,6 +37,7 @@ class FakeBelief:
     height_above_deck_m: float = math.nan
     servo_features: ServoFeatures | None = None
     lost_s: float = 0.0
+    deck_velocity_sigma_mps: float = 0.0
 
 
 PARAMS = MissionConfig().guidance_params()
@@ -130,3 +133,52 @@ def test_slower_vehicles_get_proportionally_lower_servo_gains() -> None:
     assert slow.servo_horizontal_gain_per_s == pytest.approx(
         0.5 * nominal.servo_horizontal_gain_per_s)
     assert isinstance(nominal.gains, TrackerGains)
+
+
+def test_final_descent_keeps_descending_when_low_and_centred() -> None:
+    p = replace(PARAMS, final_descent_mps=1.0, low_guard_height_m=1.5, commit_offset_m=0.3,
+                lidar_landing_height_m=0.6, blind_descent_mps=1.0)
+    cmd = np.array([4.0, 0.1, -0.25, 0.0])  # the law creeping down near Z*
+    b = FakeBelief(position_w_m=np.array([0.0, 0.0, 2.5]), deck_relative_w_m=np.array([0.1, 0.1]),
+                   deck_relative_velocity_w_mps=np.zeros(2), height_above_deck_m=0.9)
+    np.testing.assert_array_equal(final_descent(cmd, b, p), [4.0, 0.1, -1.0, 0.0])
+    # a faster descent is kept; off centre at touchdown (0.1 + 0.5 m/s * 0.9 s), high above the
+    # deck, at the lidar's landing height, or with the floor off: unchanged
+    fast = np.array([4.0, 0.1, -1.2, 0.0])
+    np.testing.assert_array_equal(final_descent(fast, b, p), fast)
+    sliding = replace(b, deck_relative_velocity_w_mps=np.array([0.0, 0.5]))
+    for off in (sliding, replace(b, height_above_deck_m=2.0),
+                replace(b, height_above_deck_m=0.5)):
+        np.testing.assert_array_equal(final_descent(cmd, off, p), cmd)
+    np.testing.assert_array_equal(final_descent(cmd, b, replace(p, final_descent_mps=0.0)), cmd)
+
+
+def test_an_uncertain_deck_velocity_is_no_ground_for_a_blind_descent() -> None:
+    p = replace(PARAMS, commit_offset_m=0.3, blind_descent_mps=1.0, touchdown_descent_mps=1.6,
+                lidar_landing_height_m=0.6, blind_drift_mps=0.5, contact_max_offset_m=0.45,
+                blind_drift_sigma_factor=1.0)
+    b = FakeBelief(position_w_m=np.array([0.0, 0.0, 2.2]), deck_relative_w_m=np.array([0.1, 0.0]),
+                   deck_relative_velocity_w_mps=np.zeros(2), height_above_deck_m=0.7, lost_s=0.1)
+    # unseen at contact: 0.1 s + 0.1 m at 1 m/s + 0.6 m at 1.6 m/s = 0.575 s
+    # 0.1 + 0.5 * 0.575 = 0.39 m <= 0.45: committed; with sigma 1 m/s 0.1 + 0.575 > 0.45: not
+    assert blind_committed(b, p)
+    assert blind_committed(replace(b, deck_velocity_sigma_mps=0.4), p)  # below 0.5 m/s
+    assert not blind_committed(replace(b, deck_velocity_sigma_mps=1.0), p)
+    assert blind_committed(replace(b, deck_velocity_sigma_mps=1.0),
+                           replace(p, blind_drift_sigma_factor=0.0))
+
+
+def test_no_blind_descent_while_swinging_across_the_deck() -> None:
+    p = replace(PARAMS, commit_offset_m=0.3, blind_descent_mps=1.0, touchdown_descent_mps=1.6,
+                lidar_landing_height_m=0.6, blind_drift_mps=0.0, contact_max_offset_m=0.45,
+                blind_max_relative_speed_mps=0.4)
+    # 0.2 m off, closing at 0.3 m/s (predicted 0.2 - 0.3 * 0.7 s = 0.01 m): committed; the
+    # same prediction from 0.45 m off closing at 0.6 m/s is a swing: not
+    b = FakeBelief(position_w_m=np.array([0.0, 0.0, 2.2]), deck_relative_w_m=np.array([0.2, 0.0]),
+                   deck_relative_velocity_w_mps=np.array([-0.3, 0.0]), height_above_deck_m=0.7)
+    assert blind_committed(b, p)
+    swing = replace(b, deck_relative_w_m=np.array([0.45, 0.0]),
+                    deck_relative_velocity_w_mps=np.array([-0.6, 0.0]))
+    assert predicted_touchdown_offset_m(swing, 1.0) < 0.1
+    assert not blind_committed(swing, p)
+    assert blind_committed(swing, replace(p, blind_max_relative_speed_mps=0.0))

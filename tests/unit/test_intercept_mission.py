@@ -60,9 +60,11 @@ def test_approach_descends_only_once_ahead_and_matched() -> None:
 
 
 def _belief(v_deck: tuple[float, float], updates: int, v_uav: tuple[float, float] | None,
-            rel: tuple[float, float] = (0.2, 0.1), h: float = 2.0) -> SimpleNamespace:
+            rel: tuple[float, float] = (0.2, 0.1), h: float = 2.0,
+            sigma: float = 0.3) -> SimpleNamespace:
     return SimpleNamespace(
         deck_velocity_w_mps=np.array(v_deck), deck_updates=updates,
+        deck_velocity_sigma_mps=sigma,
         velocity_w_mps=None if v_uav is None else np.array([*v_uav, 0.0]),
         deck_relative_w_m=np.array(rel), height_above_deck_m=h,
     )
@@ -77,6 +79,10 @@ def test_a_deck_faster_than_the_uav_is_not_attempted(caplog: pytest.LogCaptureFi
     assert not ok
     assert "22.2 m/s, faster than the UAV can fly" in caplog.text
     assert "17.0 m/s" in caplog.text
+    # the same speed on an uncertain velocity (the filter's sigma 3 m/s, a margin of 6 m/s
+    # over the 17 m/s limit) is not judged yet
+    uncertain = _belief((22.2, 0.0), 5, (0.0, 0.0), sigma=3.0)
+    assert intercept_attempt_ok(uncertain, cfg)  # type: ignore[arg-type]
 
 
 def test_handover_needs_matched_speed_and_the_deck_below() -> None:
@@ -121,3 +127,71 @@ def test_memoised_paint_order_matches_a_fresh_render_close_in() -> None:
         a = memo.render(w_R_c, w_t_c, st, effects=False)
         b = Renderer(cfg, np.random.default_rng(0)).render(w_R_c, w_t_c, st, effects=False)
         np.testing.assert_array_equal(a, b)
+
+
+def _chase(yaw: float, along_m: float, updates: int) -> float:
+    """Yaw-rate command of the catch-up facing the traffic, the deck ``along_m`` ahead."""
+    from deckland.control.guidance import catch_up_command
+
+    cfg = MissionConfig(intercept_guidance=True, face_traffic=True, approach_detection=True,
+                        road_direction_rad=0.0, hover_height_m=7.0)
+    b = SimpleNamespace(
+        position_w_m=np.array([0.0, 0.0, 5.0]), velocity_w_mps=np.array([13.9, 0.0, 0.0]),
+        deck_relative_w_m=np.array([along_m, 0.0]), deck_velocity_w_mps=np.array([13.9, 0.0]),
+        deck_yaw_rate_radps=0.0, deck_updates=updates, yaw_rad=yaw,
+    )
+    cmd = catch_up_command(b, cfg.guidance_params())  # type: ignore[arg-type]
+    assert cmd is not None
+    return float(cmd[3])
+
+
+def test_facing_the_traffic_the_chase_turns_once_the_seen_deck_has_passed() -> None:
+    # facing the traffic (yaw pi), a detected deck 2 m ahead: turn to the road direction (the
+    # camera facing back cannot see it); the far track's deck 2 m ahead (+-1.5 m): not yet
+    assert abs(_chase(math.pi, 2.0, updates=10)) > 1.0
+    assert _chase(math.pi, 2.0, updates=0) == pytest.approx(0.0, abs=1e-9)
+    assert _chase(math.pi, -3.0, updates=10) == pytest.approx(0.0, abs=1e-9)
+    # turned (yaw 0.1 rad off the road), the deck drifting back to 0.5 m ahead or 3 m behind:
+    # stay turned (a small correction toward the road, not a swing round); 5 m behind: turn back
+    for along in (0.5, -3.0):
+        assert _chase(0.1, along, updates=10) == pytest.approx(_chase(0.1, 10.0, updates=10))
+        assert abs(_chase(0.1, along, updates=10)) < 0.5
+    assert abs(_chase(0.1, -5.0, updates=10)) > 1.0
+
+
+def test_a_deck_maybe_within_the_limit_is_chased_at_the_limit() -> None:
+    from deckland.control.guidance import catchable_velocity_w
+
+    # 19.9 m/s estimated with sigma 2 m/s (a far track): may be 15.9 m/s, below the 17 m/s
+    # limit: chased along its direction just under the limit
+    v = catchable_velocity_w(np.array([19.9, 0.0]), 2.0, 17.0)
+    assert v == pytest.approx([17.0 * 0.999, 0.0])
+    d = catchable_velocity_w(np.array([0.0, -19.9]), 2.0, 17.0)
+    assert d == pytest.approx([0.0, -17.0 * 0.999])
+    # known to be too fast (sigma 0.4 m/s), or within the limit: unchanged
+    assert catchable_velocity_w(np.array([19.9, 0.0]), 0.4, 17.0) == pytest.approx([19.9, 0.0])
+    assert catchable_velocity_w(np.array([13.9, 1.0]), 2.0, 17.0) == pytest.approx([13.9, 1.0])
+    assert catchable_velocity_w(np.array([19.9, 0.0]), math.nan, 17.0) == pytest.approx(
+        [19.9, 0.0])
+
+
+def test_before_the_first_detection_the_catch_up_stays_slower_than_the_far_estimate() -> None:
+    from deckland.control.guidance import UNSEEN_SPEED_MARGIN_MPS, catch_up_velocity_w
+
+    cfg = MissionConfig(intercept_guidance=True, face_traffic=True, approach_detection=True,
+                        road_direction_rad=0.0, hover_height_m=7.0)
+
+    def along(updates: int) -> float:
+        b = SimpleNamespace(
+            position_w_m=np.array([0.0, 0.0, 7.0]), velocity_w_mps=np.array([14.0, 0.0, 0.0]),
+            deck_relative_w_m=np.array([3.0, 0.0]), deck_velocity_w_mps=np.array([16.8, 0.0]),
+            deck_yaw_rate_radps=0.0, deck_updates=updates, yaw_rad=math.pi,
+            deck_velocity_sigma_mps=2.0,
+        )
+        v = catch_up_velocity_w(b, cfg.guidance_params())  # type: ignore[arg-type]
+        assert v is not None
+        return float(v[0])
+
+    # the far track's 16.8 m/s may be 3 m/s too fast: unseen, at most 14.8 m/s along the road
+    assert along(0) == pytest.approx(16.8 - UNSEEN_SPEED_MARGIN_MPS)
+    assert along(5) > 16.8  # detected: the intercept closes the 3 m gap

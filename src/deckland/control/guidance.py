@@ -39,7 +39,7 @@ from deckland.control.tracker import (
     line_velocity_w,
     track_command,
 )
-from deckland.frames import camera_from_body
+from deckland.frames import camera_from_body, wrap_angle
 
 __all__ = [
     "GuidanceBelief",
@@ -194,6 +194,15 @@ class GuidanceParams:
             relative velocity included) is within ``commit_offset_m``: it does not reach the
             blind phase still sliding off the deck (a speed deficit at highway speed), m; 0 =
             off.
+        final_descent_mps: With the low guard, below ``low_guard_height_m`` and while the
+            deck centre predicted at touchdown is within ``commit_offset_m``, SERVO descends at
+            least this fast (the law's own descent slows as it nears ``Z*``: the deck then
+            drifts out of view before the lidar's landing height), m/s; 0 = off.
+        blind_drift_sigma_factor: The blind commitment's drift rate is at least this times
+            the deck filter's velocity standard deviation (an uncertain velocity, e.g. a
+            vehicle accelerating, is no ground for a blind descent); 0 = off.
+        blind_max_relative_speed_mps: No blind descent while the UAV's horizontal speed
+            relative to the deck exceeds this, m/s; 0 = off.
     """
 
     hover_point_w_m: tuple[float, float]
@@ -229,6 +238,9 @@ class GuidanceParams:
     rendezvous_ahead_m: float = 0.0
     depth_aware_target: bool = False
     low_guard_height_m: float = 0.0
+    final_descent_mps: float = 0.0
+    blind_drift_sigma_factor: float = 0.0
+    blind_max_relative_speed_mps: float = 0.0
 
     @property
     def hover_w_m(self) -> FloatArray:
@@ -301,6 +313,68 @@ def abort_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray:
     return track_command(v_w, belief.yaw_rad, params.yaw_rad, params.gains)
 
 
+def abort_follow_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray:
+    """Climb at ``abort_climb_mps`` to the hover height keeping pace with the deck.
+
+    Horizontally the catch-up's velocity (:func:`catch_up_velocity_w`: the deck's velocity
+    plus a correction toward it); vertically ``abort_climb_mps`` up to the hover height, then
+    held there; yaw along the deck's course (the road's direction when it is slower than
+    1 m/s). Without odometry or a deck position: :func:`abort_command`.
+    """
+    v_w = catch_up_velocity_w(belief, params)
+    p = belief.position_w_m
+    if v_w is None or p is None or belief.deck_relative_w_m is None:
+        return abort_command(belief, params)
+    out = np.array(v_w, dtype=np.float64)
+    up = params.gains.vertical_gain_per_s * (params.hover_height_m - float(p[2]))
+    out[2] = min(params.abort_climb_mps, max(up, 0.0))
+    v_deck = belief.deck_velocity_w_mps
+    yaw = (math.atan2(float(v_deck[1]), float(v_deck[0]))
+           if float(np.hypot(*v_deck)) >= 1.0 else params.road_direction_rad)
+    return track_command(out, belief.yaw_rad, yaw, params.gains)
+
+
+#: Before the deck is first detected (its speed only the far track's, which errs by up to
+#: a few m/s), the UAV flies at most this much slower than that speed along the road, m/s: a
+#: deck estimated too fast would otherwise be outrun and never come into view behind.
+UNSEEN_SPEED_MARGIN_MPS = 2.0
+
+
+def _unseen_approach_cap(v_w: FloatArray, deck_velocity_w_mps: FloatArray,
+                         road_w: FloatArray) -> FloatArray:
+    """``v_w`` with its along-road speed at most the deck's less the unseen margin."""
+    cap = max(float(np.hypot(*deck_velocity_w_mps)) - UNSEEN_SPEED_MARGIN_MPS, 0.0)
+    along = float(v_w[:2] @ road_w)
+    if along <= cap:
+        return v_w
+    out = np.array(v_w, dtype=np.float64)
+    out[:2] -= (along - cap) * road_w
+    return out
+
+
+def catchable_velocity_w(
+    deck_velocity_w_mps: FloatArray, sigma_mps: float, max_speed_mps: float
+) -> FloatArray:
+    """The deck's velocity to chase: capped at the UAV's limit when it may be within it.
+
+    A deck estimated faster than ``max_speed_mps`` but by less than twice its velocity
+    standard deviation (a far track's speed, before detections refine it) may well be
+    catchable: it is chased at the limit (just under it) in its direction; a deck faster by
+    more is returned unchanged (the intercept does not chase it). ENU m/s.
+    """
+    v = np.asarray(deck_velocity_w_mps, dtype=np.float64)
+    speed = float(np.hypot(*v))
+    sigma = float(sigma_mps) if math.isfinite(float(sigma_mps)) else 0.0
+    if speed <= max_speed_mps or speed - 2.0 * sigma > max_speed_mps:
+        return v
+    out: FloatArray = v * (_CHASE_AT_LIMIT * max_speed_mps / speed)
+    return out
+
+
+#: Fraction of the speed limit a possibly-catchable deck is chased at.
+_CHASE_AT_LIMIT = 0.999
+
+
 def catch_up_velocity_w(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray | None:
     """(3,) ENU velocity toward a point ``catch_up_standoff_m`` behind the predicted deck.
 
@@ -318,8 +392,12 @@ def catch_up_velocity_w(belief: GuidanceBelief, params: GuidanceParams) -> Float
         if params.rendezvous_lead_s > 0.0 and v_uav is not None:
             rel_aim = lead_relative_position_w(rel_aim, belief.deck_velocity_w_mps,
                                                np.asarray(v_uav)[:2], params.rendezvous_lead_s)
-        return intercept_catch_up_velocity_w(
-            p, rel_aim, belief.deck_velocity_w_mps,
+        v_chase = catchable_velocity_w(
+            belief.deck_velocity_w_mps, getattr(belief, "deck_velocity_sigma_mps", 0.0),
+            params.intercept.max_speed_mps,
+        )
+        out = intercept_catch_up_velocity_w(
+            p, rel_aim, v_chase,
             getattr(belief, "deck_yaw_rate_radps", 0.0), params.intercept,
             hold_height_m=params.hover_height_m,
             vertical_gain_per_s=params.gains.vertical_gain_per_s, lead_s=params.lead_s,
@@ -330,6 +408,9 @@ def catch_up_velocity_w(belief: GuidanceBelief, params: GuidanceParams) -> Float
             descend_behind=params.descend_behind and getattr(belief, "deck_updates", 0) > 0,
             lateral_hold_behind_m=params.lateral_hold_behind_m,
         )
+        if params.yaw_target_rad is not None and getattr(belief, "deck_updates", 0) == 0:
+            out = _unseen_approach_cap(out, v_chase, params.road_w)
+        return out
     v_deck = belief.deck_velocity_w_mps
     speed_cap = float(np.hypot(*v_deck)) + params.catch_up_speed_margin_mps
     rel = belief.deck_relative_w_m
@@ -366,21 +447,37 @@ def lead_relative_position_w(
     return out
 
 
+#: Facing the traffic, the catch-up turns to the road direction once a detected deck is this
+#: far ahead, metres.
+TURN_AHEAD_SEEN_M = 1.0
+
+
 def catch_up_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray | None:
     """(4,) :func:`catch_up_velocity_w` in H, yaw along the road (None without odometry).
 
     Facing the traffic (``yaw_target_rad`` set), the UAV turns to the road direction once the
-    deck has passed it, so that the camera sees the deck ahead during the chase.
+    deck has passed it, so that the camera sees the deck ahead during the chase: once a
+    detected deck is :data:`TURN_AHEAD_SEEN_M` ahead (a camera facing back, pitched at most
+    straight down, cannot see a deck just ahead of the UAV); never before the first detection
+    (the deck, only the far track's estimate, comes from behind, where the camera looks; the
+    catch-up then flies at most :data:`UNSEEN_SPEED_MARGIN_MPS` slower than its estimated
+    speed, so that it does arrive). Once turned (the UAV's yaw
+    nearer the road direction than the traffic's) it stays turned until the deck is more than
+    ``turn_ahead_m`` behind: a deck that drifts back toward the UAV does not swing it round.
     """
     v_w = catch_up_velocity_w(belief, params)
     if v_w is None:
         return None
     yaw = params.yaw_rad
     rel = belief.deck_relative_w_m
-    if params.yaw_target_rad is not None and rel is not None and (
-        float(rel @ params.road_w) > params.turn_ahead_m
-    ):
-        yaw = params.road_direction_rad
+    if params.yaw_target_rad is not None and rel is not None:
+        ahead = float(rel @ params.road_w)
+        # before the first detection the deck comes from behind, where the camera looks
+        turn_at = (math.inf if getattr(belief, "deck_updates", 0) == 0
+                   else min(params.turn_ahead_m, TURN_AHEAD_SEEN_M))
+        turned = abs(wrap_angle(belief.yaw_rad - params.road_direction_rad)) < 0.5 * math.pi
+        if ahead > turn_at or (turned and ahead > -params.turn_ahead_m):
+            yaw = params.road_direction_rad
     return track_command(v_w, belief.yaw_rad, yaw, params.gains)
 
 
@@ -490,7 +587,27 @@ def ibvs_servo_command(
                 params.fast_descent_cone_slope,
             )
             v = depth_scheduled_ibvs(v, ff, depth, ibvs.gain, ibvs.z_star_m, params, aligned)
+            v = final_descent(v, belief, params)
     return descent_guard(v, belief, params)
+
+
+def final_descent(command_h: FloatArray, belief: GuidanceBelief,
+                  params: GuidanceParams) -> FloatArray:
+    """At least ``final_descent_mps`` down while low and centred (see :class:`GuidanceParams`).
+
+    Low: below ``low_guard_height_m`` above the deck (and above the lidar's landing height);
+    centred: the deck centre predicted at touchdown (at ``blind_descent_mps``) within
+    ``commit_offset_m``. Otherwise ``command_h`` unchanged.
+    """
+    h = belief.height_above_deck_m
+    if not (params.final_descent_mps > 0.0 and math.isfinite(h)
+            and params.lidar_landing_height_m < h < params.low_guard_height_m):
+        return command_h
+    if predicted_touchdown_offset_m(belief, params.blind_descent_mps) > params.commit_offset_m:
+        return command_h
+    out = np.array(command_h, dtype=np.float64)
+    out[2] = min(out[2], -params.final_descent_mps)
+    return out
 
 
 def depth_aware_features(
@@ -577,15 +694,23 @@ def blind_committed(belief: GuidanceBelief, params: GuidanceParams) -> bool:
     The deck centre predicted at touchdown (:func:`predicted_touchdown_offset_m`) must be
     within ``commit_offset_m``, and, with ``blind_drift_mps > 0``, that offset plus the
     prediction's drift over the time the deck will have been unseen at contact
-    (``lost_s`` + :func:`blind_contact_time_s`, times ``blind_drift_mps``) within
-    ``contact_max_offset_m``: a long blind phase (a frozen or dark camera, a dropout) lands
-    wherever the deck's estimated velocity was wrong. Without odometry: False (no dead
-    reckoning). An unknown height or loss time adds no drift.
+    (``lost_s`` + :func:`blind_contact_time_s`, times ``blind_drift_mps``, or
+    ``blind_drift_sigma_factor`` times the deck filter's velocity standard deviation if that
+    is larger) within ``contact_max_offset_m``; with ``blind_max_relative_speed_mps`` > 0 the
+    UAV must also move with the deck within that speed (one still swinging across the deck
+    lands wherever the swing ends, at that slip): a long blind phase (a frozen or dark camera, a
+    dropout) lands wherever the deck's estimated velocity was wrong. Without odometry: False
+    (no dead reckoning). An unknown height or loss time adds no drift.
     """
     if belief.position_w_m is None:
         return False
     pred = predicted_touchdown_offset_m(belief, params.blind_descent_mps)
     if pred > params.commit_offset_m:
+        return False
+    rv = belief.deck_relative_velocity_w_mps
+    if params.blind_max_relative_speed_mps > 0.0 and rv is not None and (
+        float(np.hypot(*rv)) > params.blind_max_relative_speed_mps
+    ):
         return False
     if params.blind_drift_mps <= 0.0:
         return True
@@ -593,7 +718,12 @@ def blind_committed(belief: GuidanceBelief, params: GuidanceParams) -> bool:
     t_go = blind_contact_time_s(belief.height_above_deck_m, params.lidar_landing_height_m,
                                 params.blind_descent_mps, params.touchdown_descent_mps)
     unseen = (lost if math.isfinite(lost) else 0.0) + (t_go if math.isfinite(t_go) else 0.0)
-    return pred + params.blind_drift_mps * unseen <= params.contact_max_offset_m
+    drift = params.blind_drift_mps
+    if params.blind_drift_sigma_factor > 0.0:
+        sigma = float(getattr(belief, "deck_velocity_sigma_mps", 0.0))
+        if math.isfinite(sigma):
+            drift = max(drift, params.blind_drift_sigma_factor * sigma)
+    return pred + drift * unseen <= params.contact_max_offset_m
 
 
 def blind_final_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray:

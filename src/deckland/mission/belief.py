@@ -134,8 +134,12 @@ _MAX_TRIM_MPS = 1.0
 _TRIM_MAX_ERROR_MPS = 0.6
 #: The road watch goes on into the catch-up while the UAV is slower than this, m/s.
 _ROAD_WATCH_MAX_SPEED_MPS = 0.2
-#: Uncertainty of the velocity seeded from it, m/s.
-_APPROACH_VELOCITY_SIGMA_MPS = 0.4
+#: Uncertainty of the velocity seeded from it, m/s (the far track's speed error on 30
+#: highway trials at 50 km/h: mean +0.4, standard deviation 1.7, -2.3 to +4.8 m/s).
+_APPROACH_VELOCITY_SIGMA_MPS = 2.0
+#: (Seeding a discounted speed, so that a deck estimated too fast is not outrun unseen, was
+#: tried: 1.5 and 3.0 m/s below the far track's landed fewer of 30 trials at 50 km/h, 3.0 m/s
+#: 2 instead of 11: a deck estimated too slow passes under the UAV and is lost from view.)
 
 #: Measures the deck centre in ENU from a detection and the camera's pose (None: not measurable).
 DeckMeasurement = Callable[[DeckDetection, CameraPose], "FloatArray | None"]
@@ -409,6 +413,8 @@ class Belief:
             against); None without a map or a deck track.
         approach: With ``approach_detection``, the approaching vehicle's front tracked far up
             the road while waiting (:mod:`deckland.mission.approach`); None otherwise.
+        deck_velocity_sigma_mps: Standard deviation of the deck's estimated velocity (per
+            axis, the filter's covariance), m/s.
     """
 
     t_s: float
@@ -444,6 +450,7 @@ class Belief:
     deck_road_velocity_w_mps: FloatArray | None = None
     deck_road_heading_rad: float | None = None
     approach: ApproachEstimate | None = None
+    deck_velocity_sigma_mps: float = 0.0
 
     @property
     def position_w_m(self) -> FloatArray | None:
@@ -715,6 +722,7 @@ class MissionBelief:
             deck_road_velocity_w_mps=road_v,
             deck_road_heading_rad=road_h,
             approach=None if self.road_watch is None else self.road_watch.estimate,
+            deck_velocity_sigma_mps=self.estimator.velocity_sigma_mps,
         )
 
     def _detection_row_now(self, since_detection_s: float) -> tuple[float, float] | None:

@@ -146,6 +146,9 @@ class MissionConfig:
             at depth ``Z``), 1/s; 0 = the paper's law unscheduled.
         servo_vertical_gain_per_s: The same for the descent, 1/s; 0 = unscheduled.
         servo_descent_max_mps: Fastest SERVO descent, m/s.
+        servo_final_descent_mps: Slowest SERVO descent below ``safe_height_m`` while the deck
+            is predicted centred at touchdown (with the endless road's low guard; see
+            :class:`deckland.control.guidance.GuidanceParams`), m/s; 0 = off.
         fast_descent_cone_slope: The descent is scheduled up only while the deck is estimated
             within ``0.3 m + slope * height above the deck``.
         blind_final_duration_s: Longest blind final before the lidar must see landing height, s.
@@ -162,6 +165,10 @@ class MissionConfig:
             (the deck's velocity is known only to about this): the blind final descends only
             while the predicted touchdown offset plus this times the time without a detection
             at contact stays within ``touchdown_max_offset_m`` (0 = no such margin), m/s.
+        blind_drift_sigma_factor: That drift rate is at least this times the deck filter's
+            velocity standard deviation (0 = off).
+        blind_max_relative_speed_mps: No blind descent while the UAV moves relative to the
+            deck faster than this horizontally (0 = off), m/s.
         touchdown_max_offset_m: TOUCHDOWN aborts (climbs) when the predicted touchdown offset
             exceeds this (the feet would leave the deck), m.
         touchdown_position_gain_per_s: Gain steering TOUCHDOWN toward the predicted deck
@@ -227,6 +234,10 @@ class MissionConfig:
             seeds the deck's estimate and triggers the moving start when it is due
             (:meth:`deckland.mission.modes.ModeLogic.approach_due`); its first estimate is the
             first detection.
+        abort_follow_deck: On an abort, climb keeping pace with the deck (gimbal on it) and
+            go back to SERVO when it is re-acquired at the hover height, instead of returning
+            to the hover point (an endless road: the vehicle never passes it again); see
+            :mod:`deckland.mission.modes`.
         approach_lead_s: The moving start fires this much earlier than a rendezvous from rest
             needs (the velocity loop's lag, the estimate's noise), seconds.
         velocity_trim_gain_per_s: Integral gain of the feed-forward's trim while servoing (the
@@ -303,6 +314,7 @@ class MissionConfig:
     servo_horizontal_gain_per_s: float = 1.0
     servo_vertical_gain_per_s: float = 1.0
     servo_descent_max_mps: float = 1.2
+    servo_final_descent_mps: float = 0.0
     fast_descent_cone_slope: float = 0.5
     # [blind_final]
     blind_final_duration_s: float = 1.5
@@ -312,6 +324,8 @@ class MissionConfig:
     commit_offset_m: float = 0.3
     commit_grace_s: float = 0.3
     blind_drift_mps: float = 0.25
+    blind_drift_sigma_factor: float = 0.0
+    blind_max_relative_speed_mps: float = 0.0
     touchdown_max_offset_m: float = 0.45
     touchdown_position_gain_per_s: float = 1.0
     touchdown_max_correction_mps: float = 0.25
@@ -361,6 +375,7 @@ class MissionConfig:
     approach_lead_s: float = 0.6
     velocity_trim_gain_per_s: float = 0.0
     offset_trim_gain_per_s2: float = 0.0
+    abort_follow_deck: bool = False
 
     def __post_init__(self) -> None:
         hp = self.hover_point_w_m
@@ -375,7 +390,7 @@ class MissionConfig:
             "camera_trigger", "use_speed_prior", "servo_virtual_camera", "estimate_heading_bias",
             "precompensate_response", "compensate_latency", "intercept_guidance", "face_traffic",
             "road_map_closed", "use_road_map",
-            "approach_detection",
+            "approach_detection", "abort_follow_deck",
         ):
             if not isinstance(getattr(self, name), bool):
                 raise TypeError(f"{name}: expected a bool, got {getattr(self, name)!r}")
@@ -426,7 +441,11 @@ class MissionConfig:
             "servo_vertical_gain_per_s", "touchdown_position_gain_per_s",
             "touchdown_max_correction_mps",
             "fast_descent_cone_slope", "blind_drift_mps", "approach_lead_s",
-            "velocity_trim_gain_per_s", "offset_trim_gain_per_s2",
+            "velocity_trim_gain_per_s",
+            "offset_trim_gain_per_s2",
+            "servo_final_descent_mps",
+            "blind_drift_sigma_factor",
+            "blind_max_relative_speed_mps",
         ):
             non_negative_float(getattr(self, name), name)
         for name in ("estimator_jerk_sigma_mps3", "estimator_accel_time_constant_s"):
@@ -596,6 +615,9 @@ class MissionConfig:
             rendezvous_ahead_m=_RENDEZVOUS_AHEAD_M if self.approach_detection else 0.0,
             depth_aware_target=self.approach_detection,
             low_guard_height_m=self.safe_height_m if self.approach_detection else 0.0,
+            final_descent_mps=self.servo_final_descent_mps,
+            blind_drift_sigma_factor=self.blind_drift_sigma_factor,
+            blind_max_relative_speed_mps=self.blind_max_relative_speed_mps,
             yaw_target_rad=self.yaw_target_rad,
             deck_plane_z_w_m=self.deck_plane_z_w_m if self.intercept_guidance else None,
         )
