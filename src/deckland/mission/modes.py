@@ -307,6 +307,21 @@ class ModeLogic:
         )
         return gap <= need
 
+    def deck_acquired(self, b: Belief) -> bool:
+        """The vision switch to SERVO (from the catch-up, or an abort following the deck).
+
+        Detected in ``vision_switch_detections`` consecutive frames, estimated within
+        ``0.3 m + vision_switch_slope * height above the deck``, and with intercept guidance
+        speed-matched over it (:func:`deckland.mission.path.intercept_handover_ok`).
+        """
+        cfg = self.config
+        return (
+            b.detection_streak >= cfg.vision_switch_detections
+            and b.detection is not None
+            and deck_within(b.deck_relative_w_m, b.height_above_deck_m, cfg.vision_switch_slope)
+            and (not cfg.intercept_guidance or intercept_handover_ok(b, cfg))
+        )
+
     def vehicle_turning(self, b: Belief) -> bool:
         """The deck's estimated course is more than ``turn_abort_rad`` off the road.
 
@@ -373,13 +388,7 @@ class ModeLogic:
             self.following = False
             return
         high = float(odom.position_w_m[2]) >= cfg.hover_height_m - cfg.hover_tolerance_m
-        if (
-            high
-            and b.detection_streak >= cfg.vision_switch_detections
-            and b.detection is not None
-            and deck_within(b.deck_relative_w_m, b.height_above_deck_m, cfg.vision_switch_slope)
-            and (not cfg.intercept_guidance or intercept_handover_ok(b, cfg))
-        ):
+        if high and self.deck_acquired(b):
             self.enter(MissionState.SERVO, clock_s)
 
     # --- the transitions --------------------------------------------------------------------
@@ -426,12 +435,7 @@ class ModeLogic:
             elif b.deck_track_diverged:
                 _LOG.warning("deck track diverged in catch-up: abort and retry")
                 self._abort(b, clock, AbortReason.TRACK_DIVERGED)
-            elif (
-                b.detection_streak >= cfg.vision_switch_detections
-                and b.detection is not None
-                and deck_within(b.deck_relative_w_m, h_deck, cfg.vision_switch_slope)
-                and (not cfg.intercept_guidance or intercept_handover_ok(b, cfg))
-            ):
+            elif self.deck_acquired(b):
                 self.enter(MissionState.SERVO, clock)
             elif in_state_s >= cfg.catch_up_timeout_s:
                 self._abort(b, clock, AbortReason.CATCH_UP_TIMEOUT)
