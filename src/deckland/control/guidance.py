@@ -31,7 +31,11 @@ import numpy as np
 from deckland._validate import FloatArray
 from deckland.control.estimator import feed_forward_heading
 from deckland.control.ibvs import IbvsController
-from deckland.control.intercept import InterceptLimits, intercept_catch_up_velocity_w
+from deckland.control.intercept import (
+    SPEED_SIGMA_MARGIN,
+    InterceptLimits,
+    intercept_catch_up_velocity_w,
+)
 from deckland.control.tracker import (
     TrackerGains,
     goto_velocity_w,
@@ -352,27 +356,28 @@ def _unseen_approach_cap(v_w: FloatArray, deck_velocity_w_mps: FloatArray,
     return out
 
 
+#: Fraction of the speed limit a possibly-catchable deck is chased at.
+_CHASE_AT_LIMIT = 0.999
+
+
 def catchable_velocity_w(
     deck_velocity_w_mps: FloatArray, sigma_mps: float, max_speed_mps: float
 ) -> FloatArray:
     """The deck's velocity to chase: capped at the UAV's limit when it may be within it.
 
-    A deck estimated faster than ``max_speed_mps`` but by less than twice its velocity
-    standard deviation (a far track's speed, before detections refine it) may well be
-    catchable: it is chased at the limit (just under it) in its direction; a deck faster by
-    more is returned unchanged (the intercept does not chase it). ENU m/s.
+    A deck estimated faster than ``max_speed_mps`` but by less than
+    :data:`~deckland.control.intercept.SPEED_SIGMA_MARGIN` times its velocity standard
+    deviation (a far track's speed, before detections refine it) may well be catchable: it is
+    chased at the limit (just under it) in its direction; a deck faster by more is returned
+    unchanged (the intercept does not chase it). ENU m/s.
     """
     v = np.asarray(deck_velocity_w_mps, dtype=np.float64)
     speed = float(np.hypot(*v))
     sigma = float(sigma_mps) if math.isfinite(float(sigma_mps)) else 0.0
-    if speed <= max_speed_mps or speed - 2.0 * sigma > max_speed_mps:
+    if speed <= max_speed_mps or speed - SPEED_SIGMA_MARGIN * sigma > max_speed_mps:
         return v
     out: FloatArray = v * (_CHASE_AT_LIMIT * max_speed_mps / speed)
     return out
-
-
-#: Fraction of the speed limit a possibly-catchable deck is chased at.
-_CHASE_AT_LIMIT = 0.999
 
 
 def catch_up_velocity_w(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray | None:

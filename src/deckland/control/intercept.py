@@ -28,6 +28,7 @@ from deckland._validate import FloatArray, as_float_array, positive_float
 from deckland.control.estimator import accel_displacement_factors
 
 __all__ = [
+    "SPEED_SIGMA_MARGIN",
     "Feasibility",
     "InterceptLimits",
     "closing_speed_limit_mps",
@@ -44,6 +45,11 @@ __all__ = [
 
 #: Standard gravity, m/s^2.
 G_MPS2 = 9.80665
+
+#: A deck's speed is judged against the UAV's limit with this many standard deviations of its
+#: estimate as margin: within it, it may still be catchable (chased at the limit); beyond it,
+#: it is too fast (the attempt stops).
+SPEED_SIGMA_MARGIN = 2.0
 
 
 @dataclass(frozen=True)

@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from deckland._validate import FloatArray, as_float_array, below, finite_float, positive_float
-from deckland.control.intercept import Feasibility, intercept_feasibility
+from deckland.control.intercept import SPEED_SIGMA_MARGIN, Feasibility, intercept_feasibility
 
 if TYPE_CHECKING:
     from deckland.mission.belief import Belief
@@ -236,8 +236,9 @@ def intercept_attempt_ok(belief: Belief, config: MissionConfig) -> bool:
 
     After :data:`FEASIBILITY_MIN_UPDATES` detections, a deck whose estimated speed exceeds the
     vehicle's limit (:func:`deckland.control.intercept.intercept_feasibility`) by more than the
-    estimate's noise (the larger of :data:`FEASIBILITY_NOISE_MPS`, 20 % of the speed and twice
-    the filter's velocity standard deviation) cannot be caught and matched: the attempt stops
+    estimate's noise (the larger of :data:`FEASIBILITY_NOISE_MPS`, 20 % of the speed and
+    :data:`~deckland.control.intercept.SPEED_SIGMA_MARGIN` times the filter's velocity standard
+    deviation) cannot be caught and matched: the attempt stops
     (the mission aborts to a safe hover) and the reason is logged. (Between the limit and that
     margin the intercept guidance itself holds position instead of chasing.)
     """
@@ -246,8 +247,10 @@ def intercept_attempt_ok(belief: Belief, config: MissionConfig) -> bool:
     limits = config.intercept_limits()
     speed = float(np.hypot(*belief.deck_velocity_w_mps))
     sigma = belief.deck_velocity_sigma_mps
-    margin = max(FEASIBILITY_NOISE_MPS, 0.2 * speed,
-                 2.0 * sigma if math.isfinite(sigma) else 0.0) if math.isfinite(speed) else 0.0
+    margin = 0.0
+    if math.isfinite(speed):
+        margin = max(FEASIBILITY_NOISE_MPS, 0.2 * speed,
+                     SPEED_SIGMA_MARGIN * sigma if math.isfinite(sigma) else 0.0)
     judged = dataclasses.replace(limits, max_speed_mps=limits.max_speed_mps + margin)
     feas = intercept_feasibility(belief.deck_velocity_w_mps, judged)
     if feas is Feasibility.TARGET_TOO_FAST:
