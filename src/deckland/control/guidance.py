@@ -178,9 +178,10 @@ class GuidanceParams:
         rendezvous_lead_s: The intercept catch-up aims at the relative position predicted this
             far ahead at the current relative velocity (:func:`lead_relative_position_w`): a
             velocity loop lagging by about this starts (and brakes) in time, seconds; 0 = none.
-        turn_ahead_m: Facing the traffic, the UAV turns to the road direction only once the
-            deck is more than this ahead of it (a deck alongside is servoed on facing the
-            traffic, without a half turn that hides it), metres.
+        turn_ahead_m: Facing the traffic, the catch-up turns to the road direction once a
+            detected deck is more than this (at most :data:`TURN_AHEAD_SEEN_M`) ahead of it,
+            and turns back only once the deck is more than this behind (a deck alongside is
+            servoed on facing the traffic, without a half turn that hides it), metres.
         descend_behind: The intercept catch-up's approach descent also while the deck is still
             behind, coming up in the camera's view (the moving start facing the traffic).
         lateral_hold_behind_m: While the deck is more than this behind, the intercept
@@ -339,8 +340,8 @@ def abort_follow_command(belief: GuidanceBelief, params: GuidanceParams) -> Floa
 
 
 #: Before the deck is first detected (its speed only the far track's, which errs by up to
-#: a few m/s), the UAV flies at most this much slower than that speed along the road, m/s: a
-#: deck estimated too fast would otherwise be outrun and never come into view behind.
+#: a few m/s), the UAV's speed along the road is at most that speed less this, m/s: a deck
+#: estimated too fast would otherwise be outrun and never come into view behind.
 UNSEEN_SPEED_MARGIN_MPS = 2.0
 
 
@@ -394,6 +395,7 @@ def catch_up_velocity_w(belief: GuidanceBelief, params: GuidanceParams) -> Float
     if params.intercept is not None and belief.deck_relative_w_m is not None:
         rel_aim = belief.deck_relative_w_m + params.rendezvous_ahead_m * params.road_w
         v_uav = getattr(belief, "velocity_w_mps", None)
+        seen = getattr(belief, "deck_updates", 0) > 0
         if params.rendezvous_lead_s > 0.0 and v_uav is not None:
             rel_aim = lead_relative_position_w(rel_aim, belief.deck_velocity_w_mps,
                                                np.asarray(v_uav)[:2], params.rendezvous_lead_s)
@@ -407,13 +409,13 @@ def catch_up_velocity_w(belief: GuidanceBelief, params: GuidanceParams) -> Float
             hold_height_m=params.hover_height_m,
             vertical_gain_per_s=params.gains.vertical_gain_per_s, lead_s=params.lead_s,
             road_w=params.road_w, deck_plane_z_w_m=params.deck_plane_z_w_m,
-            uav_velocity_w_mps=getattr(belief, "velocity_w_mps", None),
+            uav_velocity_w_mps=v_uav,
             # below the far view only once the deck itself is seen: seen from low ahead, the
             # vehicle's cab hides it, and the far track's position is only as good as its speed
-            descend_behind=params.descend_behind and getattr(belief, "deck_updates", 0) > 0,
+            descend_behind=params.descend_behind and seen,
             lateral_hold_behind_m=params.lateral_hold_behind_m,
         )
-        if params.yaw_target_rad is not None and getattr(belief, "deck_updates", 0) == 0:
+        if params.yaw_target_rad is not None and not seen:
             out = _unseen_approach_cap(out, v_chase, params.road_w)
         return out
     v_deck = belief.deck_velocity_w_mps
@@ -465,10 +467,10 @@ def catch_up_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArr
     detected deck is :data:`TURN_AHEAD_SEEN_M` ahead (a camera facing back, pitched at most
     straight down, cannot see a deck just ahead of the UAV); never before the first detection
     (the deck, only the far track's estimate, comes from behind, where the camera looks; the
-    catch-up then flies at most :data:`UNSEEN_SPEED_MARGIN_MPS` slower than its estimated
-    speed, so that it does arrive). Once turned (the UAV's yaw
-    nearer the road direction than the traffic's) it stays turned until the deck is more than
-    ``turn_ahead_m`` behind: a deck that drifts back toward the UAV does not swing it round.
+    catch-up then flies :data:`UNSEEN_SPEED_MARGIN_MPS` under its estimated speed, so that it
+    does arrive). Once turned (the UAV's yaw nearer the road direction than the traffic's) it
+    stays turned until the deck is more than ``turn_ahead_m`` behind: a deck that drifts back
+    toward the UAV does not swing it round.
     """
     v_w = catch_up_velocity_w(belief, params)
     if v_w is None:
