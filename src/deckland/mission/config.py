@@ -39,8 +39,9 @@ from deckland.mission.trigger import LaserTriggerConfig
 
 __all__ = ["MissionConfig", "SwitchMode", "load_mission_config"]
 
-#: With the far track's moving start, the UAV facing the traffic turns to the road direction
-#: only once the deck is this far ahead (issue 11), metres.
+#: With the far track's moving start, the UAV facing the traffic turns back to face it only
+#: once the deck is this far behind (:attr:`GuidanceParams.turn_ahead_m`; it turns to the road
+#: direction once a detected deck is 1 m ahead), metres.
 _TURN_AHEAD_M = 4.0
 #: With the far track's moving start, no steering across the road toward a deck farther
 #: behind than this (it arrives along the road the UAV hovers over), metres.
