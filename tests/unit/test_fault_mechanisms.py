@@ -22,13 +22,13 @@ from deckland.control.guidance import (
     blind_contact_time_s,
     blind_final_command,
 )
-from deckland.mission.belief import (
+from deckland.mission.config import MissionConfig
+from deckland.mission.odometry import (
     fusable_detection,
     odometry_velocity_step_w,
     yaw_jump_is_step,
     yaw_rate_bound_radps,
 )
-from deckland.mission.config import MissionConfig
 
 
 @dataclass(frozen=True)

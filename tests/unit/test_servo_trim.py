@@ -1,4 +1,4 @@
-"""The servo's integral action (the feed-forward trim of :mod:`deckland.mission.belief`).
+"""The servo's integral action (the feed-forward trim of :mod:`deckland.mission.deck_track`).
 
 At highway speed the residual compass bias ``delta`` rotates the deck's velocity fed forward
 in the heading frame: a sideways disturbance ``v * delta`` of the velocity loop that a
@@ -15,8 +15,8 @@ import math
 import numpy as np
 import pytest
 
-from deckland.mission.belief import _MAX_TRIM_MPS, _TRIM_MAX_ERROR_MPS, trim_step_w
 from deckland.mission.config import MissionConfig
+from deckland.mission.deck_track import _MAX_TRIM_MPS, _TRIM_MAX_ERROR_MPS, trim_step_w
 
 TAU_S = 0.49  # velocity response of the simulated M100
 DT_S = 1.0 / 30.0

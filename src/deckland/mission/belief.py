@@ -6,18 +6,16 @@
 * conditions the sensors: the time stamp (a non-finite or backward stamp does not advance the
   mission clock; a forward jump advances it by at most ``max_dt_s``), the odometry (missing,
   stale, non-finite or absurd messages are dropped), the laser ranges (NaN = no return);
-* corrects the odometry: the height bias is learnt from the down lidar over the road
-  (:meth:`MissionBelief.altitude_bias_m`), the compass bias from the course flown
-  (:class:`deckland.control.heading.HeadingBiasEstimator`);
-* dead-reckons the UAV horizontally in a landing frame (the odometry velocity integrated from
-  the position it had when it left the road, :meth:`MissionBelief._dead_reckon`): the deck is
-  measured relative to the UAV, so keeping its track there removes the GPS wander (drift,
-  decimetre noise, glitches) from the deck's velocity, from the feed-forward and from the blind
-  final's prediction;
+* corrects the odometry (:class:`deckland.mission.odometry.OdometryConditioner`, the UAV's
+  own state): the height bias learnt from the down lidar over the road, the compass bias from
+  the course flown, compass and velocity-bias steps taken out, and the UAV dead-reckoned in a
+  landing frame (the deck is measured relative to the UAV, so keeping its track there removes
+  the GPS wander from the deck's velocity, the feed-forward and the blind final's prediction);
 * runs the deck detector on an arriving frame (at a reduced rate while searching), pairs the
   detection with its own frame's gimbal angles, measures the deck's position from it
-  (back-projection onto the deck plane, or an injected measurement) and feeds the deck's
-  constant-velocity Kalman filter (:class:`deckland.control.estimator.DeckVelocityEstimator`);
+  (back-projection onto the deck plane, or an injected measurement) and feeds the deck's track
+  (:class:`deckland.mission.deck_track.DeckTrack`: its velocity filter, path fit, place on the
+  road map and feed-forward trim);
 * counts the down lidar's consecutive new readings at the landing height / beyond the abort
   range;
 
@@ -53,22 +51,20 @@ from deckland.control.deck_geometry import (
 )
 from deckland.control.estimator import INNOVATION_GATE_D2, DeckVelocityEstimator
 from deckland.control.guidance import ServoFeatures
-from deckland.control.heading import HeadingBiasConfig, HeadingBiasEstimator
-from deckland.control.intercept import predict_turn_accel
+from deckland.control.heading import HeadingBiasEstimator
 from deckland.control.response import relative_after_lag
-from deckland.control.road_map import (
-    RoadMap,
-    nearest_arc_length_m,
-    predict_on_road,
-    road_fits_track,
-    road_turn_rate_radps,
-)
-from deckland.frames import body_R_camera, wrap_angle
+from deckland.frames import body_R_camera
 from deckland.messages import DeckDetection, GimbalAngles, Observation, Odometry
 from deckland.mission.approach import ApproachEstimate, RoadWatch
 from deckland.mission.compensation import LatencyCompensator
 from deckland.mission.config import MissionConfig
+from deckland.mission.deck_track import DeckTrack
 from deckland.mission.landing_pose import features_from_ellipse
+from deckland.mission.odometry import (
+    OdometryConditioner,
+    down_height_m,
+    fusable_detection,
+)
 from deckland.mission.path import DeckPathEstimator
 from deckland.mission.trigger import LaserTriggerEvent
 
@@ -78,60 +74,19 @@ __all__ = [
     "DeckTrackerLike",
     "MissionBelief",
     "plane_deck_position_w",
-    "trim_step_w",
     "valid_gimbal",
-    "valid_odometry",
 ]
 
 _LOG = logging.getLogger(__name__)
 
-#: Height-bias filter of :meth:`MissionBelief._correct_altitude`: innovation gate (m),
-#: smallest gain, and readings needed before the correction is applied.
-_ALT_BIAS_GATE_M = 1.0
-_ALT_BIAS_ALPHA = 0.02
-_ALT_BIAS_MIN_READINGS = 10
-
 #: A detector result older than this no longer vouches for the deck being in view, s.
 _MAX_RESULT_WAIT_S = 0.5
-
-#: Yaw change between two odometry stamps beyond the yaw-rate bound that is a step, radians.
-_YAW_JUMP_MARGIN_RAD = 0.05
-
-#: Memory of the yaw-rate bound of :func:`yaw_rate_bound_radps` (the vehicle's yaw response is
-#: about 0.15 s), s; and the yaw rate allowed beyond it (disturbances, the response's overshoot),
-#: rad/s.
-_YAW_BOUND_TAU_S = 0.5
-_YAW_RATE_SLACK_RADPS = 0.5
-
-#: Longest odometry gap bridged by dead reckoning, s (longer: re-anchored to the odometry).
-_MAX_DEAD_RECKONING_GAP_S = 3.0
-
-#: An odometry gap longer than this leaves the landing frame's position uncertain (the UAV's
-#: acceleration through the gap is unknown): the deck's track re-anchors its position on the
-#: next detection (its velocity is kept), s.
-_DECK_REANCHOR_GAP_S = 0.15
-
-#: A detection exposed more than this after the newest odometry stamp is not fused into the
-#: deck's track: the UAV's pose at its exposure would be extrapolated from stale odometry, s.
-_MAX_FUSE_ODOMETRY_AGE_S = 0.1
-
-#: Odometry velocity change beyond the physical acceleration bound that counts as a bias step
-#: (about 5 sigma of the difference of two velocity estimates), m/s.
-_VELOCITY_STEP_MARGIN_MPS = 0.3
 
 #: Detections a deck track needs before a contradicting one is rejected as another object.
 _MIN_TRACK_UPDATES = 5
 
-#: Odometry beyond these magnitudes is treated as corrupted (missing).
-_MAX_POSITION_M = 1e6
-_MAX_SPEED_MPS = 1e3
-
 #: Uncertainty of the deck's position seeded from the vehicle's far track, metres.
 _APPROACH_POSITION_SIGMA_M = 1.5
-#: Largest feed-forward trim (:meth:`MissionBelief.update_velocity_trim`), m/s.
-_MAX_TRIM_MPS = 1.0
-#: The trim integrates only velocity errors below this (near the speed match), m/s.
-_TRIM_MAX_ERROR_MPS = 0.6
 #: The road watch goes on into the catch-up while the UAV is slower than this, m/s.
 _ROAD_WATCH_MAX_SPEED_MPS = 0.2
 #: Uncertainty of the velocity seeded from it, m/s (the far track's speed error on 30
@@ -145,40 +100,6 @@ _APPROACH_VELOCITY_SIGMA_MPS = 2.0
 DeckMeasurement = Callable[[DeckDetection, CameraPose], "FloatArray | None"]
 
 
-def trim_step_w(
-    trim_w_mps: FloatArray, velocity_error_w_mps: FloatArray, rel_w_m: FloatArray | None,
-    dt_s: float, velocity_gain_per_s: float, offset_gain_per_s2: float,
-) -> FloatArray:
-    """(2,) one step of the feed-forward's trim (:meth:`MissionBelief.update_velocity_trim`).
-
-    ``trim + dt * (velocity_gain * e + offset_gain * rel)``, bounded in norm by
-    :data:`_MAX_TRIM_MPS`; unchanged while ``|e| > _TRIM_MAX_ERROR_MPS`` (a transient, not a
-    steady deficit) or for non-finite inputs.
-
-    Args:
-        trim_w_mps: (2,) current trim, ENU m/s.
-        velocity_error_w_mps: (2,) deck velocity minus the UAV's, ENU m/s.
-        rel_w_m: (2,) deck centre minus the UAV, ENU metres; None: no offset term.
-        dt_s: Time step, s (negative counts as 0).
-        velocity_gain_per_s: Gain of the velocity-error term, 1/s.
-        offset_gain_per_s2: Gain of the offset term (the integral gain of a PI servo), 1/s^2.
-    """
-    e = np.asarray(velocity_error_w_mps, dtype=np.float64).reshape(-1)[:2]
-    trim = np.asarray(trim_w_mps, dtype=np.float64)
-    if not np.all(np.isfinite(e)) or float(np.hypot(*e)) > _TRIM_MAX_ERROR_MPS:
-        return trim.copy()
-    step = velocity_gain_per_s * e
-    if rel_w_m is not None and offset_gain_per_s2 > 0.0:
-        r = np.asarray(rel_w_m, dtype=np.float64).reshape(-1)[:2]
-        if np.all(np.isfinite(r)):
-            step = step + offset_gain_per_s2 * r
-    out: FloatArray = trim + max(float(dt_s), 0.0) * step
-    n = float(np.hypot(*out))
-    if not math.isfinite(n):
-        return trim.copy()
-    return out if n <= _MAX_TRIM_MPS else out * (_MAX_TRIM_MPS / n)
-
-
 @runtime_checkable
 class DeckTrackerLike(Protocol):
     """What the mission needs from the deck detector/tracker (vision.DeckTracker satisfies it)."""
@@ -190,85 +111,6 @@ class DeckTrackerLike(Protocol):
     def reset(self) -> None:
         """Forget the track."""
         ...
-
-
-def valid_odometry(odom: Odometry | None, t_s: float, timeout_s: float) -> Odometry | None:
-    """``odom`` if it is well formed, finite, plausible and not older than ``timeout_s``."""
-    if odom is None:
-        return None
-    try:
-        p = np.asarray(odom.position_w_m, dtype=np.float64)
-        v = np.asarray(odom.velocity_w_mps, dtype=np.float64)
-        angles = (float(odom.roll_rad), float(odom.pitch_rad), float(odom.yaw_rad))
-        ot = float(odom.t_s)
-    except (TypeError, ValueError):
-        return None
-    if p.shape != (3,) or v.shape != (3,):
-        return None
-    if not (np.all(np.isfinite(p)) and np.all(np.isfinite(v)) and all(map(math.isfinite, angles))):
-        return None
-    if np.max(np.abs(p)) > _MAX_POSITION_M or np.max(np.abs(v)) > _MAX_SPEED_MPS:
-        return None  # physically absurd: a corrupted message
-    if not math.isfinite(ot) or (math.isfinite(t_s) and t_s - ot > timeout_s):
-        return None
-    return odom
-
-
-def yaw_rate_bound_radps(
-    bound_radps: float, commanded_radps: float, dt_s: float, max_yaw_rate_radps: float
-) -> float:
-    """Bound on the vehicle's |yaw rate| after one more yaw-rate command, rad/s.
-
-    The yaw rate follows the command through a first-order lag, so it never exceeds the largest
-    recent |command|; the bound forgets older commands with the time constant
-    :data:`_YAW_BOUND_TAU_S` (longer than the vehicle's yaw response). A non-finite command or
-    time step gives the vehicle's limit ``max_yaw_rate_radps`` (nothing is known).
-    """
-    if not (math.isfinite(commanded_radps) and math.isfinite(dt_s) and math.isfinite(bound_radps)):
-        return max_yaw_rate_radps
-    decayed = bound_radps * math.exp(-max(dt_s, 0.0) / _YAW_BOUND_TAU_S)
-    return min(max(abs(commanded_radps), decayed), max_yaw_rate_radps)
-
-
-def yaw_jump_is_step(jump_rad: float, dt_s: float, max_yaw_rate_radps: float) -> bool:
-    """Whether a yaw change between two odometry stamps is a step, not a turn.
-
-    The vehicle turns at most ``max_yaw_rate_radps`` (its limit): over ``dt_s`` its yaw changes
-    by at most that times ``dt_s``, plus :data:`_YAW_JUMP_MARGIN_RAD` for the estimate's noise;
-    a larger change is a step of the compass (or of the flight controller's heading).
-    """
-    if not (math.isfinite(jump_rad) and math.isfinite(dt_s) and dt_s > 0.0):
-        return False
-    return abs(jump_rad) > max_yaw_rate_radps * dt_s + _YAW_JUMP_MARGIN_RAD
-
-
-def odometry_velocity_step_w(
-    v_prev_w_mps: FloatArray, v_w_mps: FloatArray, dt_s: float, max_accel_mps2: float
-) -> FloatArray:
-    """(2,) the horizontal odometry velocity change no physical acceleration explains, m/s.
-
-    Between two odometry stamps ``dt_s`` apart the vehicle's velocity changes by at most
-    ``max_accel_mps2 * dt_s`` (plus :data:`_VELOCITY_STEP_MARGIN_MPS` for the estimate's
-    noise); a larger change is a step of the estimate's velocity bias (a fault, or its end),
-    returned whole. Zeros otherwise (and for a non-positive or non-finite ``dt_s``).
-    """
-    dv = np.asarray(v_w_mps, dtype=np.float64)[:2] - np.asarray(v_prev_w_mps, dtype=np.float64)[:2]
-    if not (math.isfinite(dt_s) and dt_s > 0.0) or not np.all(np.isfinite(dv)):
-        return np.zeros(2)
-    if float(np.hypot(*dv)) > max_accel_mps2 * dt_s + _VELOCITY_STEP_MARGIN_MPS:
-        return dv
-    return np.zeros(2)
-
-
-def fusable_detection(det_t_s: float, odom_t_s: float) -> bool:
-    """Whether a detection exposed at ``det_t_s`` may be fused with odometry of ``odom_t_s``.
-
-    The UAV's pose at the exposure comes from the odometry; a detection exposed more than
-    :data:`_MAX_FUSE_ODOMETRY_AGE_S` after the newest odometry stamp (an odometry dropout)
-    would be placed with a pose extrapolated from stale odometry. Non-finite stamps: False.
-    """
-    age = det_t_s - odom_t_s
-    return math.isfinite(age) and age <= _MAX_FUSE_ODOMETRY_AGE_S
 
 
 def finite_t(t: object) -> float:
@@ -315,16 +157,6 @@ def sanitized_ranges(obs: Observation) -> FloatArray:
     if r.shape != (3,):
         return np.full(3, np.nan)
     return np.where(np.isfinite(r) & (r > 0.0), r, np.nan)
-
-
-def down_height_m(ranges: FloatArray, odom: Odometry | None) -> float:
-    """Vertical distance below the down lidar (body -z), metres; NaN without a return."""
-    r = float(ranges[0])
-    if not math.isfinite(r):
-        return math.nan
-    if odom is None:
-        return r
-    return r * math.cos(float(odom.roll_rad)) * math.cos(float(odom.pitch_rad))
 
 
 def plane_deck_position_w(
@@ -507,18 +339,13 @@ class MissionBelief:
         self.tracker = tracker
         self.measure_deck: DeckMeasurement = measure_deck or self._plane_deck_position_w
         self.latency = LatencyCompensator(b_t_c_m)
-        self.estimator = DeckVelocityEstimator(config.estimator_config())
-        self.path = DeckPathEstimator()  # the deck's turn rate (issue 11's feed-forward)
-        self.road: RoadMap | None = config.road_map()
-        self.heading_bias = HeadingBiasEstimator(
-            HeadingBiasConfig(response_tau_s=config.velocity_response_tau_s)
-        )
+        self.odometry = OdometryConditioner(config)  # the UAV's own state
+        self.deck = DeckTrack(config)  # the deck's motion
         self.response_model = config.response_model()
         self._ideal_camera = dataclasses.replace(camera, distortion=(0.0, 0.0, 0.0, 0.0, 0.0))
         self._h_R_virtual = body_R_camera(
             0.0, config.landing_gimbal_pitch_rad + config.gimbal_mount_pitch_offset_rad, 0.0
         )
-        self._max_accel_mps2 = 9.81 * math.tan(config.max_tilt_rad)
         self.road_watch: RoadWatch | None = None
         if config.approach_detection:
             self.road_watch = RoadWatch(camera, config.ground_height_w_m, config.hover_point_w_m,
@@ -537,16 +364,10 @@ class MissionBelief:
         self._clear()
 
     def _clear(self) -> None:
-        self.estimator.reset()
-        self.path.reset()
-        self._road_s_m: float | None = None  # the deck's arc length on the road map
-        self._road_fits = True  # whether the deck's track fits the map (road_fits_track)
-        self._road_cache: dict[tuple[float | None, ...], tuple[FloatArray, FloatArray]] = {}
-        self.heading_bias.reset()
+        self.deck.reset()
+        self.odometry.reset()
         self.latency.reset()
         self._clock_s = 0.0
-        self._alt_bias_m = 0.0
-        self._alt_bias_n = 0
         self._idle_frames = 0
         self._last_t_s: float | None = None
         self._last_det_clock_s = -math.inf
@@ -557,23 +378,12 @@ class MissionBelief:
         self._det_streak = 0
         self._last_yaw_rad = self.config.road_direction_rad
         self._lidar_t_s: float | None = None
-        self._yaw_ref: tuple[float, float] | None = None
-        self._v_ref: tuple[float, FloatArray] | None = None
-        # nothing commanded yet: the vehicle may turn as fast as it can
-        self._yaw_rate_bound = self.config.max_yaw_rate_radps
-        self._yaw_bound_clock_s = 0.0
-        self.yaw_step_rad = 0.0
         self._last_cmd_h: FloatArray = np.zeros(4)
-        self._trim_w: FloatArray = np.zeros(2)
         self._landing_streak = 0
         self._far_streak = 0
         # this tick's conditioned inputs
         self._t_s = math.nan
         self._odom: Odometry | None = None
-        self._p_local: FloatArray | None = None
-        self._v_local: FloatArray = np.zeros(3)
-        self._t_local = -math.inf
-        self._deck_reanchor = False
         self._ranges: FloatArray = np.full(3, np.nan)
         self._laser_t_s = math.nan
         self._down_m = math.nan
@@ -600,7 +410,27 @@ class MissionBelief:
     @property
     def altitude_bias_m(self) -> float:
         """Learnt odometry height bias (odometry minus lidar height over the road), metres."""
-        return self._alt_bias_m
+        return self.odometry.altitude_bias_m
+
+    @property
+    def estimator(self) -> DeckVelocityEstimator:
+        """The deck's velocity filter (of :attr:`deck`)."""
+        return self.deck.estimator
+
+    @property
+    def path(self) -> DeckPathEstimator:
+        """The deck's path fit (of :attr:`deck`)."""
+        return self.deck.path
+
+    @property
+    def heading_bias(self) -> HeadingBiasEstimator:
+        """The compass-bias estimate (of :attr:`odometry`)."""
+        return self.odometry.heading_bias
+
+    @property
+    def yaw_step_rad(self) -> float:
+        """Compass steps absorbed in this attempt, radians (of :attr:`odometry`)."""
+        return self.odometry.yaw_step_rad
 
     # --- the tick ---------------------------------------------------------------------------
 
@@ -633,20 +463,18 @@ class MissionBelief:
                 self._clock_s += dt_s
             self._last_t_s = t_s
         self._t_s = t_s
-        odom = valid_odometry(obs.odometry, t_s, self.config.odometry_timeout_s)
         ranges = sanitized_ranges(obs)
+        odom, step = self.odometry.condition(obs.odometry, t_s, ranges, over_road=over_road,
+                                             dt_s=dt_s, last_command_h=self._last_cmd_h)
         if odom is not None:
-            odom = self._correct_altitude(odom, ranges, over_road)
-            odom = self._absorb_yaw_steps(odom, during_attempt=not over_road)
-            if self.config.estimate_heading_bias:
-                self.heading_bias.update(
-                    self._last_cmd_h[:2], odom.velocity_w_mps, float(odom.yaw_rad), dt_s
-                )
-            self._last_yaw_rad = self._yaw(odom)
-            self._absorb_velocity_steps(odom)
-            p_local = self._dead_reckon(odom, anchor=over_road)
+            self._last_yaw_rad = self.odometry.yaw(odom)
+            if np.any(step != 0.0) and self.estimator.n_updates > 0:
+                # the deck is tracked in the frame that moves at the odometry's velocity
+                _LOG.warning("odometry velocity step of %.2f m/s absorbed", float(np.hypot(*step)))
+                self.estimator.shift_velocity(step)
             self.latency.record_odometry(
-                float(odom.t_s), p_local, odom.velocity_w_mps, self._last_yaw_rad
+                float(odom.t_s), self.odometry.local_position(odom), odom.velocity_w_mps,
+                self._last_yaw_rad,
             )
         if obs.frame is not None:
             self.latency.record_frame(finite_t(obs.frame.t_s), valid_gimbal(obs.frame.gimbal))
@@ -684,8 +512,8 @@ class MissionBelief:
                     self._h_deck,
                 )
             servo = ServoFeatures(s, h_R_c, s_now)
-        deck_v_now = self._deck_velocity_now_w()
-        road_v, road_h = self._road_velocity()
+        deck_v_now = self.deck.velocity_now_w(self._last_t_s)
+        road_v, road_h = self.deck.road_velocity(self._last_t_s)
         return Belief(
             t_s=self._t_s,
             clock_s=clock,
@@ -716,7 +544,7 @@ class MissionBelief:
             far_streak=self._far_streak,
             heading_bias_rad=self.heading_bias.bias_rad,
             deck_yaw_rate_radps=self.path.yaw_rate_radps,
-            deck_velocity_ff_w_mps=self._deck_velocity_ff(),
+            deck_velocity_ff_w_mps=self.deck.velocity_ff_w(self._last_t_s),
             detection_row_now=self._detection_row_now(since),
             deck_track_diverged=self.path.diverged,
             deck_road_velocity_w_mps=road_v,
@@ -750,186 +578,32 @@ class MissionBelief:
         the bound on the vehicle's yaw rate (:func:`yaw_rate_bound_radps`).
         """
         self._last_cmd_h = np.asarray(command_h, dtype=np.float64)
-        dt = self._clock_s - self._yaw_bound_clock_s
-        self._yaw_rate_bound = yaw_rate_bound_radps(
-            self._yaw_rate_bound, float(self._last_cmd_h[3]), dt, self.config.max_yaw_rate_radps
-        )
-        self._yaw_bound_clock_s = self._clock_s
-
-    # --- requests of the mode logic ---------------------------------------------------------
-
-    def _deck_velocity_ff(self) -> FloatArray | None:
-        on_road = self._deck_on_road(self.config.velocity_response_tau_s)
-        if on_road is not None:  # None without a map, a track, or a track off the map
-            return on_road[1] + self._trim_w
-        on_turn = self._deck_on_turn(self.config.velocity_response_tau_s)
-        if on_turn is None:  # None without intercept guidance or a track
-            return None
-        return on_turn[1] + self._trim_w
-
-    @property
-    def velocity_trim_w_mps(self) -> FloatArray:
-        """(2,) the feed-forward's trim (:meth:`update_velocity_trim`), ENU m/s."""
-        return self._trim_w.copy()
+        self.odometry.record_command(float(self._last_cmd_h[3]), self._clock_s)
 
     def update_velocity_trim(self, active: bool, dt_s: float) -> None:
         """Integrate the speed deficit and the offset from the deck into the feed-forward's trim.
 
-        While ``active`` (servoing on the deck) and ``velocity_trim_gain_per_s > 0``, and only
-        near the speed match (``|v_deck - v_uav| <= _TRIM_MAX_ERROR_MPS``, not the catch-up's
-        transient), the trim (:func:`trim_step_w`) grows by
-        ``dt * (velocity_trim_gain * (v_deck - v_uav) + offset_trim_gain * rel)`` (horizontal
-        ENU; odometry velocity; ``rel`` the predicted deck centre minus the UAV, integrated
-        only while the deck is seen: ``since_detection <= feature_hold_s``), bounded by
-        :data:`_MAX_TRIM_MPS`; otherwise it is cleared. The offset term is the integral action
-        of a PI servo: a steady disturbance of the velocity loop (the residual compass bias
-        rotating a highway-speed feed-forward, ``v * bias``: 0.35 m/s at 36 km/h and 2 deg)
-        leaves no steady offset. The trim is added to the servo's and the blind phases'
-        feed-forward (``deck_velocity_ff_w_mps``, ``deck_road_velocity_w_mps``).
+        While ``active`` (servoing on the deck), with odometry and
+        ``velocity_trim_gain_per_s > 0``, the deck track's trim takes one step
+        (:meth:`deckland.mission.deck_track.DeckTrack.step_trim`; the offset term only while
+        the deck is seen: ``since_detection <= feature_hold_s``); otherwise it is cleared. The
+        trim is added to the servo's and the blind phases' feed-forward
+        (``deck_velocity_ff_w_mps``, ``deck_road_velocity_w_mps``).
         """
-        k = self.config.velocity_trim_gain_per_s
         odom = self._odom
-        if not active or k <= 0.0 or odom is None:
-            self._trim_w = np.zeros(2)
+        if not active or self.config.velocity_trim_gain_per_s <= 0.0 or odom is None:
+            self.deck.clear_trim()
             return
-        e = self.estimator.velocity_w_mps - np.asarray(odom.velocity_w_mps, dtype=np.float64)[:2]
         rel = None
         if self._clock_s - self._last_det_clock_s <= self.config.feature_hold_s:
             rel = self._deck_relative_w(odom, 0.0)
-        self._trim_w = trim_step_w(self._trim_w, e, rel, dt_s, k,
-                                   self.config.offset_trim_gain_per_s2)
+        self.deck.step_trim(np.asarray(odom.velocity_w_mps, dtype=np.float64), rel, dt_s)
 
-    # --- the deck on the road map (issue 11: through the curves) ----------------------------
-
-    def _deck_on_road(self, lead_s: float) -> tuple[FloatArray, FloatArray] | None:
-        """The deck's (position, velocity) ``lead_s`` after the tick, carried along the road.
-
-        From the filter's newest state (its measurement time) by :func:`predict_on_road`; None
-        without a map, a deck track or a tick time, or when the deck's track does not fit the
-        map (:func:`road_fits_track`).
-        """
-        road, t_now, t_x = self._fitting_road(), self._last_t_s, self.estimator.state_t_s
-        if road is None or t_now is None or t_x is None or self.estimator.n_updates == 0:
-            return None
-        x = self.estimator.position_w_m(t_x)
-        v = self.estimator.velocity_w_mps
-        if x is None or not (np.all(np.isfinite(x)) and np.all(np.isfinite(v))):
-            return None
-        # the same prediction is asked several times a tick: keep the tick's answers
-        key = (t_now, t_x, lead_s, self._road_s_m, *x.tolist(), *v.tolist())
-        hit = self._road_cache.get(key)
-        if hit is None:
-            if len(self._road_cache) > 8:
-                self._road_cache.clear()
-            # the deck's lane: the centreline (its offset from the map is the map's
-            # misalignment, about the UAV's GPS error, a translation)
-            a = self.estimator.acceleration_w_mps2 if self.config.estimator_jerk_sigma_mps3 \
-                is not None else None
-            hit = predict_on_road(road, x, v, t_now - t_x + max(lead_s, 0.0), self._road_s_m,
-                                  lane_offset_m=0.0, accel_w_mps2=a)
-            self._road_cache[key] = hit
-        return hit
-
-    def _deck_on_turn(self, lead_s: float) -> tuple[FloatArray, FloatArray] | None:
-        """The deck's (position, velocity) ``lead_s`` after the tick on its own estimated path.
-
-        Without a map (the endless road), with intercept guidance: from the filter's newest
-        state along a constant turn at the track's turn rate (:class:`DeckPathEstimator`),
-        the filter's acceleration along the velocity added (its part across the velocity is
-        the turn's own): through a blind final the deck keeps turning with the road and
-        speeding up or braking with the traffic, as it did while seen. None otherwise.
-        """
-        t_now, t_x = self._last_t_s, self.estimator.state_t_s
-        if (not self.config.intercept_guidance or t_now is None or t_x is None
-                or self.estimator.n_updates == 0):
-            return None
-        x = self.estimator.position_w_m(t_x)
-        v = self.estimator.velocity_w_mps
-        if x is None or not (np.all(np.isfinite(x)) and np.all(np.isfinite(v))):
-            return None
-        a = self.estimator.acceleration_w_mps2
-        if not np.all(np.isfinite(a)):
-            a = np.zeros(2)
-        return predict_turn_accel(x, v, a, self.path.yaw_rate_radps,
-                                  t_now - t_x + max(lead_s, 0.0),
-                                  self.estimator.config.accel_time_constant_s)
-
-    def _deck_position_now_w(self) -> FloatArray | None:
-        """(2,) the deck's predicted position at the tick (on the road with a map)."""
-        if self._last_t_s is None:
-            return None
-        on_road = self._deck_on_road(0.0)
-        if on_road is not None:
-            return on_road[0]
-        on_turn = self._deck_on_turn(0.0)
-        if on_turn is not None:
-            return on_turn[0]
-        return self.estimator.position_w_m(self._last_t_s)
-
-    def _deck_velocity_now_w(self) -> FloatArray:
-        """(2,) the deck's predicted velocity at the tick (turned with the road with a map)."""
-        on_road = self._deck_on_road(0.0)
-        if on_road is not None:
-            return on_road[1]
-        on_turn = self._deck_on_turn(0.0)
-        if on_turn is not None:
-            return on_turn[1]
-        return self.estimator.velocity_w_mps
-
-    def _road_velocity(self) -> tuple[FloatArray | None, float | None]:
-        """``(deck_road_velocity_w_mps, deck_road_heading_rad)`` of :class:`Belief`."""
-        road = self._fitting_road()
-        if road is None:
-            return None, None
-        ahead = self._deck_on_road(self.config.velocity_response_tau_s)
-        now = self._deck_on_road(0.0)
-        if ahead is None or now is None:
-            return None, None
-        s_now, _ = nearest_arc_length_m(road, now[0], self._road_s_m)
-        heading = road.heading_at_rad(s_now)
-        s_ahead, _ = nearest_arc_length_m(road, ahead[0], s_now)
-        h = road.heading_at_rad(s_ahead)
-        u = np.array([math.cos(h), math.sin(h)])
-        speed = max(float(ahead[1] @ u), 0.0)
-        return speed * u + self._trim_w, wrap_angle(heading)
-
-    def _road_turn_rate_radps(self) -> float:
-        """The turn rate the road imposes on the deck's current estimate, rad/s (0: no map)."""
-        road, t_x = self._fitting_road(), self.estimator.state_t_s
-        if road is None or t_x is None or self.estimator.n_updates == 0:
-            return 0.0
-        x = self.estimator.position_w_m(t_x)
-        if x is None:
-            return 0.0
-        return road_turn_rate_radps(road, x, self.estimator.velocity_w_mps, self._road_s_m)
-
-    def _fitting_road(self) -> RoadMap | None:
-        """The road map while the deck's track fits it (its last fusion), else None."""
-        return self.road if self._road_fits else None
-
-    def _update_road_s(self) -> None:
-        """The arc length of the deck's filtered position, searched near the previous one.
-
-        Kept from fusion to fusion so that where the road crosses itself (the figure 8's
-        crossing) the deck stays on the branch it drives on; None without a map or a track.
-        """
-        road, t_x = self.road, self.estimator.state_t_s
-        if road is None or t_x is None or self.estimator.n_updates == 0:
-            self._road_s_m = None
-            return
-        x = self.estimator.position_w_m(t_x)
-        if x is None or not np.all(np.isfinite(x)):
-            return
-        self._road_s_m, lateral_m = nearest_arc_length_m(road, x, self._road_s_m)
-        self._road_fits = road_fits_track(road, self._road_s_m, lateral_m,
-                                          self.estimator.velocity_w_mps)
+    # --- requests of the mode logic ---------------------------------------------------------
 
     def forget_deck(self) -> None:
         """Restart the deck track (a new wait for the vehicle)."""
-        self.estimator.reset()
-        self.path.reset()
-        self._road_s_m = None
-        self._road_fits = True
+        self.deck.forget()
 
     def restart_detection_streak(self) -> None:
         """Count consecutive detections from zero (a new attempt)."""
@@ -994,8 +668,8 @@ class MissionBelief:
             return
         try:
             pose = camera_pose_world(
-                self._local_position(odom), odom.roll_rad, odom.pitch_rad, self._yaw(odom),
-                self._camera_gimbal(gimbal), self.b_t_c_m,
+                self.odometry.local_position(odom), odom.roll_rad, odom.pitch_rad,
+                self.odometry.yaw(odom), self._camera_gimbal(gimbal), self.b_t_c_m,
             )
             watch.update(frame.image, t_frame, pose)
         except (ValueError, TypeError):
@@ -1010,8 +684,8 @@ class MissionBelief:
         if odom is None or self.estimator.n_updates != 0:
             return
         cfg = self.config
-        p = self._local_position(odom)
-        yaw = self._yaw(odom)
+        p = self.odometry.local_position(odom)
+        yaw = self.odometry.yaw(odom)
         h = max(float(p[2]) - cfg.deck_plane_z_w_m, 0.0)
         side = (0.0, 1.0, -1.0)[event.laser_index]
         lateral = side * h * math.tan(cfg.laser_tilt_rad)
@@ -1020,112 +694,6 @@ class MissionBelief:
         self.estimator.seed(hit - cfg.front_to_deck_m * d, self._t_s, cfg.trigger_position_sigma_m)
 
     # --- sensing ----------------------------------------------------------------------------
-
-    def _dead_reckon(self, odom: Odometry, anchor: bool) -> FloatArray:
-        """The UAV's position in the landing frame: odometry velocity integrated (trapezoid).
-
-        GPS positions wander (metre-level drift, decimetre noise per message) while the
-        odometry's velocity is smooth; the deck is measured relative to the UAV, so its track
-        is kept in a frame that moves exactly as the UAV's integrated horizontal velocity,
-        anchored to the odometry position while ``anchor`` (over the road, before an attempt).
-        The height stays the (lidar-corrected) odometry's: the back-projection's scale and the
-        height above the deck need it absolute. A repeated or older odometry stamp leaves the
-        position unchanged; a gap (an odometry dropout) is bridged with the mean of the velocities
-        on either side, up to ``_MAX_DEAD_RECKONING_GAP_S``, after which the frame is re-anchored.
-        """
-        t = float(odom.t_s)
-        p = np.asarray(odom.position_w_m, dtype=np.float64)
-        v = np.asarray(odom.velocity_w_mps, dtype=np.float64)
-        if anchor or self._p_local is None:
-            self._p_local = p.copy()
-        elif t - self._t_local > _MAX_DEAD_RECKONING_GAP_S:
-            self._p_local = p.copy()
-        elif t > self._t_local:
-            dt = t - self._t_local
-            if dt > _DECK_REANCHOR_GAP_S:
-                self._deck_reanchor = True
-            xy = self._p_local[:2] + 0.5 * (self._v_local[:2] + v[:2]) * dt
-            self._p_local = np.array([xy[0], xy[1], p[2]])
-        else:
-            self._p_local = np.array([self._p_local[0], self._p_local[1], p[2]])
-            return self._p_local
-        self._v_local, self._t_local = v, t
-        return self._p_local
-
-    def _absorb_velocity_steps(self, odom: Odometry) -> None:
-        """Carry a step of the odometry's velocity bias into the deck's track.
-
-        The deck is tracked in the landing frame, which moves at the odometry's velocity: a
-        bias step of the odometry velocity (:func:`odometry_velocity_step_w`) changes the deck's
-        velocity in that frame by the same step (else the feed-forward and the blind final's
-        prediction carry the old bias).
-        """
-        t = float(odom.t_s)
-        v = np.asarray(odom.velocity_w_mps, dtype=np.float64)
-        prev = self._v_ref
-        if prev is not None and t > prev[0]:
-            step = odometry_velocity_step_w(prev[1], v, t - prev[0], self._max_accel_mps2)
-            if np.any(step != 0.0) and self.estimator.n_updates > 0:
-                _LOG.warning("odometry velocity step of %.2f m/s absorbed", float(np.hypot(*step)))
-                self.estimator.shift_velocity(step)
-        if prev is None or t > prev[0]:
-            self._v_ref = (t, v.copy())
-
-    def _absorb_yaw_steps(self, odom: Odometry, during_attempt: bool) -> Odometry:
-        """Odometry with physically impossible yaw jumps (a compass step) taken out.
-
-        Between two odometry stamps the yaw can turn by at most the yaw rate the vehicle can have
-        (:func:`yaw_rate_bound_radps` of the recent commands, plus ``_YAW_RATE_SLACK_RADPS``, at
-        most its limit) times their interval (plus ``_YAW_JUMP_MARGIN_RAD``,
-        :func:`yaw_jump_is_step`); a larger jump is a
-        step of the compass (or of the flight controller's heading), not a turn, and is kept in
-        :attr:`yaw_step_rad` and subtracted from every later yaw, so the heading the commands
-        are rotated by stays continuous (the heading-bias estimate then learns what remains).
-        Only during a landing attempt: over the road (hovering, waiting) a heading jump (an
-        estimator's yaw reset, the compass settling after take-off) is taken as it comes, and
-        any absorbed step is given up there.
-        """
-        t, y = float(odom.t_s), float(odom.yaw_rad)
-        if not during_attempt:
-            self.yaw_step_rad = 0.0
-        elif self._yaw_ref is not None:
-            t0, y0 = self._yaw_ref
-            if t > t0:
-                jump = wrap_angle(y - y0)
-                rate = min(self._yaw_rate_bound + _YAW_RATE_SLACK_RADPS,
-                           self.config.max_yaw_rate_radps)
-                if yaw_jump_is_step(jump, t - t0, rate):
-                    self.yaw_step_rad = wrap_angle(self.yaw_step_rad + jump)
-                    _LOG.warning("compass step of %.1f deg absorbed", math.degrees(jump))
-        if self._yaw_ref is None or t > self._yaw_ref[0]:
-            self._yaw_ref = (t, y)
-        if self.yaw_step_rad == 0.0:
-            return odom
-        return dataclasses.replace(odom, yaw_rad=wrap_angle(y - self.yaw_step_rad))
-
-    def _local_position(self, odom: Odometry) -> FloatArray:
-        """(3,) the UAV's landing-frame position (the odometry's before any)."""
-        if self._p_local is None:
-            return np.asarray(odom.position_w_m, dtype=np.float64)
-        return self._p_local
-
-    def _uav_position_at_w(self, odom: Odometry, t_s: float) -> FloatArray:
-        """(2,) the UAV's landing-frame position carried from its odometry stamp to ``t_s``.
-
-        The odometry arrives late (its latency, plus up to one period of its rate): the
-        position of its stamp lags the tick by tens of milliseconds, a relative-position error
-        of the UAV's speed times that age (0.15 m at 6 m/s) against a deck predicted at the
-        tick. The age is bounded by :data:`_MAX_FUSE_ODOMETRY_AGE_S` (older: not extrapolated
-        further).
-        """
-        age = min(max(t_s - float(odom.t_s), 0.0), _MAX_FUSE_ODOMETRY_AGE_S)
-        v = np.asarray(odom.velocity_w_mps, dtype=np.float64)[:2]
-        out: FloatArray = self._local_position(odom)[:2] + v * age
-        return out
-
-    def _yaw(self, odom: Odometry) -> float:
-        """Reported yaw corrected by the estimated compass bias, radians."""
-        return float(odom.yaw_rad) - self.heading_bias.bias_rad
 
     def _lidar_over_deck(self, odom: Odometry | None, down_m: float) -> bool:
         """Whether the down lidar sees something well above the road (the deck)."""
@@ -1236,7 +804,8 @@ class MissionBelief:
         self._detection_s = s
         self._detection_gimbal = gimbal
         if deck_w is not None:
-            self._fuse_deck(deck_w, float(det.t_s))
+            self.deck.fuse(deck_w, float(det.t_s), reanchor=self.odometry.frame_shifted)
+            self.odometry.clear_frame_shift()
 
     def _inconsistent(self, deck_w: FloatArray, det_t_s: float) -> bool:
         """Whether a measured deck position contradicts an established track while low.
@@ -1249,9 +818,9 @@ class MissionBelief:
         h = self._h_deck
         if not (math.isfinite(h) and h < self.config.safe_height_m):
             return False
-        if self._deck_reanchor or self.estimator.n_updates < _MIN_TRACK_UPDATES:
+        if self.odometry.frame_shifted or self.estimator.n_updates < _MIN_TRACK_UPDATES:
             return False
-        d2 = self.estimator.innovation_d2(deck_w[:2], det_t_s, self._road_turn_rate_radps())
+        d2 = self.estimator.innovation_d2(deck_w[:2], det_t_s, self.deck.road_turn_rate_radps())
         return math.isfinite(d2) and d2 > INNOVATION_GATE_D2
 
     def _servo_features(
@@ -1292,9 +861,9 @@ class MissionBelief:
         if not fusable_detection(float(det.t_s), float(odom.t_s)):
             return None
         dt = min(max(float(det.t_s) - float(odom.t_s), -0.5), 0.5)
-        p = self._local_position(odom)
+        p = self.odometry.local_position(odom)
         p_exp = p + np.asarray(odom.velocity_w_mps, dtype=np.float64) * dt
-        yaw = self._yaw(odom)
+        yaw = self.odometry.yaw(odom)
         then = self.latency.pose_at(float(det.t_s)) if self.config.compensate_latency else None
         if then is not None:  # the UAV's own pose when the frame was exposed
             p_exp, yaw = then
@@ -1309,22 +878,6 @@ class MissionBelief:
         if deck_w is None or not np.all(np.isfinite(deck_w)):
             return None
         return np.asarray(deck_w, dtype=np.float64)
-
-    def _fuse_deck(self, deck_w: FloatArray, det_t_s: float) -> None:
-        """Feed a measured deck position to the velocity estimator (and the path fit).
-
-        After a long odometry gap (:data:`_DECK_REANCHOR_GAP_S`) the landing frame has shifted
-        by an unknown amount: the first detection re-anchors the deck's position (its velocity
-        is kept).
-        """
-        if self._deck_reanchor and self.estimator.n_updates > 0:
-            self.estimator.seed(deck_w[:2], det_t_s, self.estimator.config.position_sigma_m)
-            self.path.reset()
-        else:
-            self.estimator.update(deck_w[:2], det_t_s, self._road_turn_rate_radps())
-        self._update_road_s()
-        self._deck_reanchor = False
-        self.path.update(deck_w[:2], det_t_s)
 
     def _plane_deck_position_w(self, det: DeckDetection, pose: CameraPose) -> FloatArray | None:
         return plane_deck_position_w(self.camera, det, pose, self.config.deck_plane_z_w_m)
@@ -1371,38 +924,13 @@ class MissionBelief:
         """
         if odom is None or self._last_t_s is None:
             return None
-        deck = self._deck_position_now_w()
+        deck = self.deck.position_now_w(self._last_t_s)
         if deck is None or not np.all(np.isfinite(deck)):
             return None
-        rel = np.asarray(deck - self._uav_position_at_w(odom, self._last_t_s))
+        rel = np.asarray(deck - self.odometry.uav_position_at_w(odom, self._last_t_s))
         if horizon_s > 0.0:
-            rel = relative_after_lag(rel, self._deck_velocity_now_w(), odom.velocity_w_mps,
-                                     self._last_cmd_h, self._yaw(odom), self.response_model,
-                                     horizon_s)
+            rel = relative_after_lag(rel, self.deck.velocity_now_w(self._last_t_s),
+                                     odom.velocity_w_mps, self._last_cmd_h,
+                                     self.odometry.yaw(odom), self.response_model, horizon_s)
         return rel
 
-    def _correct_altitude(self, odom: Odometry, ranges: FloatArray, over_road: bool) -> Odometry:
-        """Odometry with its height corrected by the down lidar's view of the road.
-
-        GPS/barometric height drifts by a metre or more; the back-projection of the deck and
-        the height above it scale with that error. While the UAV flies over the road the down
-        lidar measures the height above the road, so the height bias is tracked there (a
-        low-pass filter, returns more than ``_ALT_BIAS_GATE_M`` from the current estimate, e.g.
-        the vehicle passing, are ignored) and removed from every odometry message.
-        """
-        if over_road:
-            down = down_height_m(ranges, odom)
-            if math.isfinite(down):
-                lidar_z = self.config.ground_height_w_m + down - self.config.laser_mount_z_m
-                bias = float(odom.position_w_m[2]) - lidar_z
-                if self._alt_bias_n == 0:
-                    self._alt_bias_m, self._alt_bias_n = bias, 1
-                elif abs(bias - self._alt_bias_m) < _ALT_BIAS_GATE_M:
-                    self._alt_bias_n += 1
-                    k = max(1.0 / self._alt_bias_n, _ALT_BIAS_ALPHA)
-                    self._alt_bias_m += k * (bias - self._alt_bias_m)
-        if self._alt_bias_n < _ALT_BIAS_MIN_READINGS:
-            return odom
-        p = np.asarray(odom.position_w_m, dtype=np.float64).copy()
-        p[2] -= self._alt_bias_m
-        return dataclasses.replace(odom, position_w_m=p)
