@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import logging
 import math
 from types import SimpleNamespace
@@ -9,6 +10,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from deckland.control.guidance import UNSEEN_MAX_DEFICIT_MPS, UNSEEN_SPEED_MARGIN_MPS
 from deckland.control.intercept import InterceptLimits, intercept_catch_up_velocity_w
 from deckland.mission.config import MissionConfig
 from deckland.mission.path import intercept_attempt_ok, intercept_handover_ok
@@ -176,7 +178,7 @@ def test_a_deck_maybe_within_the_limit_is_chased_at_the_limit() -> None:
 
 
 def test_before_the_first_detection_the_catch_up_stays_slower_than_the_far_estimate() -> None:
-    from deckland.control.guidance import UNSEEN_SPEED_MARGIN_MPS, catch_up_velocity_w
+    from deckland.control.guidance import catch_up_velocity_w
 
     cfg = MissionConfig(intercept_guidance=True, face_traffic=True, approach_detection=True,
                         road_direction_rad=0.0, hover_height_m=7.0)
@@ -192,6 +194,77 @@ def test_before_the_first_detection_the_catch_up_stays_slower_than_the_far_estim
         assert v is not None
         return float(v[0])
 
-    # the far track's 16.8 m/s may be 3 m/s too fast: unseen, at most 14.8 m/s along the road
-    assert along(0) == pytest.approx(16.8 - UNSEEN_SPEED_MARGIN_MPS)
+    # the far track's 16.8 m/s may be 3 m/s too fast, and its deck 3 m ahead (overdue: it
+    # should have been seen): unseen, the UAV slows to the cap's floor under the estimate
+    assert along(0) == pytest.approx(16.8 - UNSEEN_MAX_DEFICIT_MPS)
     assert along(5) > 16.8  # detected: the intercept closes the 3 m gap
+
+
+def test_unseen_speed_cap_slows_for_an_overdue_deck() -> None:
+    from deckland.control.guidance import (
+        UNSEEN_OVERDUE_GAIN_PER_S,
+        UNSEEN_VIEW_RANGE_M,
+        unseen_speed_cap_mps,
+    )
+
+    m, r, k, floor = UNSEEN_SPEED_MARGIN_MPS, UNSEEN_VIEW_RANGE_M, UNSEEN_OVERDUE_GAIN_PER_S, \
+        UNSEEN_MAX_DEFICIT_MPS
+    # far behind (not yet due in view): the margin only
+    assert unseen_speed_cap_mps(15.0, -30.0) == pytest.approx(15.0 - m)
+    assert unseen_speed_cap_mps(15.0, -r) == pytest.approx(15.0 - m)  # continuous at the edge
+    # 1.5 m overdue: the gain times that off
+    assert unseen_speed_cap_mps(15.0, -r + 1.5) == pytest.approx(15.0 - m - 1.5 * k)
+    # far overdue (predicted past the UAV): the floor under the estimate
+    assert unseen_speed_cap_mps(15.0, 40.0) == pytest.approx(15.0 - floor)
+    # never backwards, and an unknown estimate is no chase
+    assert unseen_speed_cap_mps(5.0, 40.0) == 0.0
+    assert unseen_speed_cap_mps(math.nan, 0.0) == 0.0
+    assert unseen_speed_cap_mps(15.0, math.nan) == 0.0
+    # non-increasing in the predicted position, between the floor and the margin
+    caps = [unseen_speed_cap_mps(15.0, a) for a in np.linspace(-30.0, 30.0, 121)]
+    assert all(b <= a + 1e-12 for a, b in itertools.pairwise(caps))
+    assert min(caps) == pytest.approx(15.0 - floor) and max(caps) == pytest.approx(15.0 - m)
+    # a floor smaller than the margin keeps the margin
+    assert unseen_speed_cap_mps(15.0, 40.0, max_deficit_mps=1.0) == pytest.approx(15.0 - m)
+
+
+@pytest.mark.parametrize("far_error_mps", [2.5, 3.5, 4.8])
+def test_an_overdue_deck_slows_the_uav_exponentially_until_it_closes_in(
+    far_error_mps: float,
+) -> None:
+    from deckland.control.guidance import (
+        UNSEEN_OVERDUE_GAIN_PER_S,
+        UNSEEN_VIEW_RANGE_M,
+        unseen_speed_cap_mps,
+    )
+
+    # A UAV flying at the cap (no lag) while the far track's deck, predicted at the estimate
+    # ``est``, runs on unseen: the overdue distance o grows as do/dt = est - cap = m + k o, so
+    # from o = 0 the cap is est - m exp(k t) (analytic), down to the floor est - 8 m/s. The
+    # true deck (``far_error_mps`` slower, 12 m behind when o = 0; flying at est - m the UAV
+    # outran it) closes in once the cap is under its speed: within ln((est - V) / m) / k s.
+    m, k, r = UNSEEN_SPEED_MARGIN_MPS, UNSEEN_OVERDUE_GAIN_PER_S, UNSEEN_VIEW_RANGE_M
+    true_v = 13.9
+    est = true_v + far_error_mps
+    dt = 1e-4
+    x_uav, x_pred, x_deck = 0.0, -r, -12.0
+    t_in = math.inf
+    for i in range(int(6.0 / dt)):
+        t = i * dt
+        cap = unseen_speed_cap_mps(est, x_pred - x_uav)
+        assert cap == pytest.approx(max(est - m * math.exp(k * t), est - UNSEEN_MAX_DEFICIT_MPS),
+                                    abs=0.01)
+        if x_uav - x_deck <= 9.0 and t_in == math.inf:
+            t_in = t
+        x_uav += cap * dt
+        x_pred += est * dt
+        x_deck += true_v * dt
+    # the gap in closed form: 12 + e t - m (exp(k t) - 1) / k until the cap's floor (at
+    # t_f = ln(8 / m) / k), then closing at 8 - e m/s; it is 9 m at:
+    e, floor = far_error_mps, UNSEEN_MAX_DEFICIT_MPS
+    t_f = math.log(floor / m) / k
+    gap_f = 12.0 + e * t_f - m * (math.exp(k * t_f) - 1.0) / k
+    assert gap_f > 9.0  # (these errors reach the floor before the deck is in view)
+    t_expected = t_f + (gap_f - 9.0) / (floor - e)
+    assert t_in == pytest.approx(t_expected, abs=0.01)
+    assert t_in < 3.0  # the deck in view within 3 s of being overdue

@@ -66,6 +66,7 @@ __all__ = [
     "lead_relative_position_w",
     "predicted_touchdown_offset_m",
     "touchdown_command",
+    "unseen_speed_cap_mps",
 ]
 
 
@@ -345,10 +346,65 @@ def abort_follow_command(belief: GuidanceBelief, params: GuidanceParams) -> Floa
 UNSEEN_SPEED_MARGIN_MPS = 2.0
 
 
+#: Before the first detection, the deck is *overdue* once the far track predicts it less than
+#: this behind the UAV (or ahead of it): a camera facing back sees a deck 9-10 m behind from
+#: the hover height (the far track's deck, if right, is detected before it gets this near),
+#: metres.
+UNSEEN_VIEW_RANGE_M = 6.0
+#: Each metre the unseen deck is overdue takes this off the catch-up's speed cap, (m/s)/m: a
+#: deck that should be in view and is not is slower than the far track says (its speed errs by
+#: up to +5 m/s), so the UAV slows until it comes into view, 1/s.
+UNSEEN_OVERDUE_GAIN_PER_S = 1.0
+#: ... but never more than this under the far track's speed: the far track errs by -2.3 to
+#: +4.8 m/s, so a deck overdue is still at least 3 m/s faster than the UAV slowed this far
+#: and closes in, while one met at a larger speed deficit passes under the UAV before the
+#: catch-up has matched it (the velocity loop lags; a deck just ahead is out of the view of a
+#: camera facing back), m/s.
+UNSEEN_MAX_DEFICIT_MPS = 8.0
+
+
+def unseen_speed_cap_mps(deck_speed_mps: float, deck_ahead_m: float,
+                         margin_mps: float = UNSEEN_SPEED_MARGIN_MPS,
+                         view_range_m: float = UNSEEN_VIEW_RANGE_M,
+                         overdue_gain_per_s: float = UNSEEN_OVERDUE_GAIN_PER_S,
+                         max_deficit_mps: float = UNSEEN_MAX_DEFICIT_MPS) -> float:
+    """Largest along-road speed of a catch-up that has not seen the deck yet, m/s (>= 0).
+
+    The far track's speed less ``margin_mps``, less ``overdue_gain_per_s`` times the distance
+    by which the deck is overdue: predicted ``deck_ahead_m`` along the road relative to the UAV
+    (negative: behind), it is overdue by ``max(deck_ahead_m + view_range_m, 0)`` (predicted
+    within the camera's view range behind, or past the UAV, yet not detected). Not seeing a
+    deck that should be seen says it is behind where it is predicted, hence slower than its
+    estimate: slowing lets it come into view (flying on at the estimate, faster than the deck,
+    it never would). The prediction runs on at the estimated speed while the UAV slows, so an
+    absent deck keeps lowering the cap, down to ``max_deficit_mps`` under the estimate (and
+    never below 0).
+
+    Args:
+        deck_speed_mps: The far track's (chased) speed of the deck, m/s.
+        deck_ahead_m: Predicted deck minus UAV along the road, metres.
+        margin_mps: Margin under the estimate, m/s.
+        view_range_m: Distance behind within which an unseen deck is overdue, metres.
+        overdue_gain_per_s: Speed taken off per metre overdue, 1/s.
+        max_deficit_mps: Largest reduction under ``deck_speed_mps``, m/s (at least
+            ``margin_mps`` is taken off).
+
+    Returns:
+        The cap; NaN inputs give 0 (no chase on an unknown estimate).
+    """
+    speed, ahead = float(deck_speed_mps), float(deck_ahead_m)
+    if not (math.isfinite(speed) and math.isfinite(ahead)):
+        return 0.0
+    overdue = max(ahead + view_range_m, 0.0)
+    cap = max(speed - margin_mps - overdue_gain_per_s * overdue,
+              speed - max(max_deficit_mps, margin_mps))
+    return cap if cap > 0.0 else 0.0
+
+
 def _unseen_approach_cap(v_w: FloatArray, deck_velocity_w_mps: FloatArray,
-                         road_w: FloatArray) -> FloatArray:
-    """``v_w`` with its along-road speed at most the deck's less the unseen margin."""
-    cap = max(float(np.hypot(*deck_velocity_w_mps)) - UNSEEN_SPEED_MARGIN_MPS, 0.0)
+                         road_w: FloatArray, deck_ahead_m: float) -> FloatArray:
+    """``v_w`` with its along-road speed at most :func:`unseen_speed_cap_mps`."""
+    cap = unseen_speed_cap_mps(float(np.hypot(*deck_velocity_w_mps)), deck_ahead_m)
     along = float(v_w[:2] @ road_w)
     if along <= cap:
         return v_w
@@ -416,7 +472,8 @@ def catch_up_velocity_w(belief: GuidanceBelief, params: GuidanceParams) -> Float
             lateral_hold_behind_m=params.lateral_hold_behind_m,
         )
         if params.yaw_target_rad is not None and not seen:
-            out = _unseen_approach_cap(out, v_chase, params.road_w)
+            ahead = float(belief.deck_relative_w_m @ params.road_w)
+            out = _unseen_approach_cap(out, v_chase, params.road_w, ahead)
         return out
     v_deck = belief.deck_velocity_w_mps
     speed_cap = float(np.hypot(*v_deck)) + params.catch_up_speed_margin_mps
@@ -467,10 +524,10 @@ def catch_up_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArr
     detected deck is :data:`TURN_AHEAD_SEEN_M` ahead (a camera facing back, pitched at most
     straight down, cannot see a deck just ahead of the UAV); never before the first detection
     (the deck, only the far track's estimate, comes from behind, where the camera looks; the
-    catch-up then flies :data:`UNSEEN_SPEED_MARGIN_MPS` under its estimated speed, so that it
-    does arrive). Once turned (the UAV's yaw nearer the road direction than the traffic's) it
-    stays turned until the deck is more than ``turn_ahead_m`` behind: a deck that drifts back
-    toward the UAV does not swing it round.
+    catch-up then flies under its estimated speed, :func:`unseen_speed_cap_mps`, and slower
+    still while that deck is overdue, so that it does arrive). Once turned (the UAV's yaw
+    nearer the road direction than the traffic's) it stays turned until the deck is more than
+    ``turn_ahead_m`` behind: a deck that drifts back toward the UAV does not swing it round.
     """
     v_w = catch_up_velocity_w(belief, params)
     if v_w is None:
