@@ -10,7 +10,11 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from deckland.control.guidance import UNSEEN_MAX_DEFICIT_MPS, UNSEEN_SPEED_MARGIN_MPS
+from deckland.control.guidance import (
+    DECK_SPEED_MEASURED_UPDATES,
+    UNSEEN_MAX_DEFICIT_MPS,
+    UNSEEN_SPEED_MARGIN_MPS,
+)
 from deckland.control.intercept import InterceptLimits, intercept_catch_up_velocity_w
 from deckland.mission.config import MissionConfig
 from deckland.mission.path import intercept_attempt_ok, intercept_handover_ok
@@ -197,7 +201,10 @@ def test_before_the_first_detection_the_catch_up_stays_slower_than_the_far_estim
     # the far track's 16.8 m/s may be 3 m/s too fast, and its deck 3 m ahead (overdue: it
     # should have been seen): unseen, the UAV slows to the cap's floor under the estimate
     assert along(0) == pytest.approx(16.8 - UNSEEN_MAX_DEFICIT_MPS)
-    assert along(5) > 16.8  # detected: the intercept closes the 3 m gap
+    # detected once or twice: the position measured, the speed still the far track's
+    assert along(1) == pytest.approx(along(0)) and along(2) == pytest.approx(along(0))
+    assert along(DECK_SPEED_MEASURED_UPDATES) > 16.8  # measured: the intercept closes the gap
+    assert along(5) > 16.8
 
 
 def test_unseen_speed_cap_slows_for_an_overdue_deck() -> None:

@@ -840,3 +840,20 @@ def test_without_abort_follow_an_abort_climbs_in_place() -> None:
     assert rig.state is MissionState.ABORT and not rig.mc.modes.following
     _, v, _ = rig.tick()
     assert v.vx_mps == pytest.approx(0.0, abs=1e-9)
+
+
+def test_the_far_tracks_deck_is_awaited_until_detections_measure_its_speed() -> None:
+    from deckland.control.guidance import DECK_SPEED_MEASURED_UPDATES
+
+    # the first detection replaces only the far track's position; the gimbal keeps looking up
+    # the road (and the catch-up stays under the unseen cap) until the speed is measured
+    rig = Rig(approach_detection=True)
+    belief = rig.mc.belief
+    assert belief.awaiting_first_deck()
+    assert belief.estimator.seed_state([-30.0, 0.0], [18.0, 0.0], 0.0, 1.5, 2.0)
+    assert belief.awaiting_first_deck()
+    for k in range(1, DECK_SPEED_MEASURED_UPDATES + 1):
+        t = 0.1 * k
+        assert belief.estimator.update([-30.0 + 14.0 * t, 0.0], t)
+        assert belief.awaiting_first_deck() is (k < DECK_SPEED_MEASURED_UPDATES)
+    assert not Rig().mc.belief.awaiting_first_deck()  # no road watch: nothing awaited

@@ -46,6 +46,7 @@ from deckland.control.tracker import (
 from deckland.frames import camera_from_body, wrap_angle
 
 __all__ = [
+    "DECK_SPEED_MEASURED_UPDATES",
     "GuidanceBelief",
     "GuidanceParams",
     "ServoFeatures",
@@ -340,6 +341,13 @@ def abort_follow_command(belief: GuidanceBelief, params: GuidanceParams) -> Floa
     return track_command(out, belief.yaw_rad, yaw, params.gains)
 
 
+#: Detections fused before the deck's speed counts as measured: the first only replaces the
+#: far track's position (:meth:`deckland.control.estimator.DeckVelocityEstimator.seed_state`),
+#: so until the next ones the speed is still the far track's; the catch-up stays under
+#: :func:`unseen_speed_cap_mps` till then (a deck detected once at the edge of the view and
+#: not again is overdue again, not chased at the far track's speed).
+DECK_SPEED_MEASURED_UPDATES = 3
+
 #: Before the deck is first detected (its speed only the far track's, which errs by up to
 #: a few m/s), the UAV's speed along the road is at most that speed less this, m/s: a deck
 #: estimated too fast would otherwise be outrun and never come into view behind.
@@ -451,7 +459,7 @@ def catch_up_velocity_w(belief: GuidanceBelief, params: GuidanceParams) -> Float
     if params.intercept is not None and belief.deck_relative_w_m is not None:
         rel_aim = belief.deck_relative_w_m + params.rendezvous_ahead_m * params.road_w
         v_uav = getattr(belief, "velocity_w_mps", None)
-        seen = getattr(belief, "deck_updates", 0) > 0
+        seen = getattr(belief, "deck_updates", 0) >= DECK_SPEED_MEASURED_UPDATES
         if params.rendezvous_lead_s > 0.0 and v_uav is not None:
             rel_aim = lead_relative_position_w(rel_aim, belief.deck_velocity_w_mps,
                                                np.asarray(v_uav)[:2], params.rendezvous_lead_s)

@@ -52,7 +52,7 @@ from deckland.control.deck_geometry import (
     rotate_ellipse,
 )
 from deckland.control.estimator import INNOVATION_GATE_D2, DeckVelocityEstimator
-from deckland.control.guidance import ServoFeatures
+from deckland.control.guidance import DECK_SPEED_MEASURED_UPDATES, ServoFeatures
 from deckland.control.heading import HeadingBiasConfig, HeadingBiasEstimator
 from deckland.control.intercept import predict_turn_accel
 from deckland.control.response import relative_after_lag
@@ -955,8 +955,13 @@ class MissionBelief:
                 and float(np.hypot(cmd[0], cmd[1])) < _ROAD_WATCH_MAX_SPEED_MPS)
 
     def awaiting_first_deck(self) -> bool:
-        """Whether the deck is estimated from the far track only (no detection fused yet)."""
-        return self.road_watch is not None and self.estimator.n_updates == 0
+        """Whether the deck's speed is still the far track's (too few detections fused).
+
+        Fewer than :data:`~deckland.control.guidance.DECK_SPEED_MEASURED_UPDATES`: the first
+        detection replaces only the far track's position.
+        """
+        return (self.road_watch is not None
+                and self.estimator.n_updates < DECK_SPEED_MEASURED_UPDATES)
 
     def restart_road_watch(self) -> None:
         """Forget the road's background and the vehicle's far track (a new wait)."""

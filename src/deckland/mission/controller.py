@@ -398,7 +398,7 @@ class MissionController:
         if st is MissionState.CATCH_UP and self.belief.awaiting_first_deck():
             # the road watch's background needs a still view; and until the deck itself is
             # seen, it is looked for up the road where it comes from (the far track's
-            # prediction of it is only as good as its speed)
+            # prediction of it is only as good as its speed, until detections measure it)
             return cfg.wait_gimbal_pitch_rad
         if st is not MissionState.CATCH_UP and st is not MissionState.SERVO and not following:
             return self._gimbal_track_rad
