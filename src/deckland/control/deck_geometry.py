@@ -26,6 +26,7 @@ __all__ = [
     "circle_center_px",
     "conic_from_ellipse",
     "ellipse_from_conic",
+    "lidar_body_z_w_m",
     "project_circle",
     "rotate_ellipse",
 ]
@@ -262,3 +263,29 @@ def back_project_to_plane(
         return None
     out: FloatArray = pose.w_t_c_m + s * ray_w
     return out
+
+
+def lidar_body_z_w_m(
+    deck_plane_z_w_m: float, down_m: float, laser_mount_z_m: float, vz_mps: float,
+    dt_s: float,
+) -> float:
+    """The body's ENU height from the down lidar's vertical range to the deck, metres.
+
+    The lidar (``laser_mount_z_m`` along body z, FLU: negative below the body origin) sees the
+    deck plane ``down_m`` below it: the body is at ``deck_plane_z + down - laser_mount_z``,
+    carried ``dt_s`` at ``vz_mps`` (from the reading's time to the time wanted). Over the deck
+    this is the camera height that back-projects a close detection, where a GPS height's
+    decimetres scale every measured offset (0.45 m too high at 1 m scales them by 1.5).
+    NaN for a non-finite input.
+
+    Args:
+        deck_plane_z_w_m: ENU z of the deck's surface, metres.
+        down_m: Vertical distance from the lidar down to the deck, metres.
+        laser_mount_z_m: The lidar's body-z offset (FLU), metres.
+        vz_mps: The body's vertical velocity (ENU), m/s.
+        dt_s: Time from the reading to the time wanted, seconds.
+    """
+    vals = (deck_plane_z_w_m, down_m, laser_mount_z_m, vz_mps, dt_s)
+    if not all(math.isfinite(float(x)) for x in vals):
+        return math.nan
+    return float(deck_plane_z_w_m + down_m - laser_mount_z_m + vz_mps * dt_s)

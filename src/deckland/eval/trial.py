@@ -239,6 +239,9 @@ ENDLESS_ROAD_MISSION: dict[str, Any] = {
     # low and centred, keep descending: the servo's own descent slows near the landing pose
     # and at highway speed the deck drifts out of view before the lidar's landing height
     "servo_final_descent_mps": 1.0,
+    # over the deck the lidar's height back-projects the detections (the GPS height, off by
+    # up to half a metre, scaled the measured offsets by 1.5 at a metre)
+    "lidar_backprojection": True,
 }
 
 

@@ -49,6 +49,7 @@ from deckland.control.deck_geometry import (
     back_project_to_plane,
     camera_pose_world,
     circle_center_px,
+    lidar_body_z_w_m,
     rotate_ellipse,
 )
 from deckland.control.estimator import INNOVATION_GATE_D2, DeckVelocityEstimator
@@ -1298,6 +1299,14 @@ class MissionBelief:
         then = self.latency.pose_at(float(det.t_s)) if self.config.compensate_latency else None
         if then is not None:  # the UAV's own pose when the frame was exposed
             p_exp, yaw = then
+        if self.config.lidar_backprojection and self._lidar_over_deck(odom, self._down_m):
+            # over the deck, the lidar's height, not the GPS's, scales the measured offset
+            z = lidar_body_z_w_m(self.config.deck_plane_z_w_m, self._down_m,
+                                 self.config.laser_mount_z_m, float(odom.velocity_w_mps[2]),
+                                 min(max(float(det.t_s) - self._laser_t_s, -0.2), 0.2))
+            tol = self.config.lidar_height_tolerance_m
+            if math.isfinite(z) and abs(z - float(p_exp[2])) <= tol:
+                p_exp = np.array([p_exp[0], p_exp[1], z])
         try:
             pose = camera_pose_world(
                 p_exp, odom.roll_rad, odom.pitch_rad, yaw,

@@ -122,6 +122,11 @@ class MissionConfig:
         estimator_accel_time_constant_s: That acceleration decays with this time constant
             (Singer: a curve's centripetal acceleration ends with the curve, the traffic's
             with its speed change), s; None: held constant.
+        lidar_backprojection: With the down lidar over the deck, a detection is
+            back-projected from the lidar's height above it
+            (:func:`deckland.control.deck_geometry.lidar_body_z_w_m`) instead of the
+            odometry's (within ``lidar_height_tolerance_m`` of it): the GPS height's error
+            scales every offset measured close to the deck.
         ibvs_gain: IBVS gain lambda, 1/s.
         landing_height_m: Height of the body origin above the deck in the landing pose, m.
         landing_gimbal_pitch_rad: Gimbal pitch in the landing pose (defines s*).
@@ -297,6 +302,7 @@ class MissionConfig:
     estimator_position_sigma_m: float = 0.15
     estimator_jerk_sigma_mps3: float | None = None
     estimator_accel_time_constant_s: float | None = None
+    lidar_backprojection: bool = False
     # [servo]
     ibvs_gain: float = 2.5
     landing_height_m: float = 0.5
