@@ -225,14 +225,11 @@ ENDLESS_ROAD_MISSION: dict[str, Any] = {
     "offset_trim_gain_per_s2": 1.0,
     # at highway speed the deck's velocity turns with the road's curves and changes with the
     # traffic while it is unseen: a larger drift margin before a blind touchdown (0.25 m/s let
-    # 2 of 20 landings at 50 km/h end on the deck's edge; 0.5 turned them into safe aborts,
-    # while the GPS height still scaled the close measurements, see lidar_backprojection;
-    # with the lidar's height 0.3 m/s and 0.75 sigma: 50 km/h, 40 trials, the same 32 landed,
-    # 2 more on the first try, median 4.89 s instead of 5.19 s, no crash)
-    "blind_drift_mps": 0.3,
-    # ... and at least this times the deck filter's velocity sigma (an accelerating vehicle's
-    # velocity is known to a metre per second: no blind descent on it)
-    "blind_drift_sigma_factor": 0.75,
+    # 2 of 20 landings at 50 km/h end on the deck's edge; 0.5 turns them into safe aborts)
+    "blind_drift_mps": 0.5,
+    # ... and at least the deck filter's velocity sigma (an accelerating vehicle's velocity is
+    # known to a metre per second: no blind descent on it)
+    "blind_drift_sigma_factor": 1.0,
     # ... and not while the UAV still swings across the deck (2 of 30 family trials committed
     # at 0.6-0.7 m/s sideways relative to the deck, and landed on its edge)
     "blind_max_relative_speed_mps": 0.4,
