@@ -26,6 +26,7 @@ __all__ = [
     "circle_center_px",
     "conic_from_ellipse",
     "ellipse_from_conic",
+    "ellipse_leaves_frame",
     "lidar_body_z_w_m",
     "project_circle",
     "rotate_ellipse",
@@ -289,3 +290,33 @@ def lidar_body_z_w_m(
     if not all(math.isfinite(float(x)) for x in vals):
         return math.nan
     return float(deck_plane_z_w_m + down_m - laser_mount_z_m + vz_mps * dt_s)
+
+
+def ellipse_leaves_frame(
+    center_px: object, axes_px: object, angle_deg: float, width_px: float, height_px: float
+) -> bool:
+    """Whether an ellipse reaches beyond the image ``[0, width] x [0, height]`` (pixels).
+
+    The ellipse's axis-aligned half-extents are ``sqrt(a^2 cos^2 t + b^2 sin^2 t)`` and
+    ``sqrt(a^2 sin^2 t + b^2 cos^2 t)`` (``a, b`` the semi-axes, ``t`` the angle): a ring that
+    leaves the frame was fitted to the arcs inside it only. Non-finite input: True (not to be
+    trusted).
+
+    Args:
+        center_px: (2,) centre, pixels (the camera model's convention).
+        axes_px: (2,) full axis lengths (OpenCV RotatedRect ``(width, height)``), pixels.
+        angle_deg: RotatedRect angle, degrees.
+        width_px: Image width, pixels.
+        height_px: Image height, pixels.
+    """
+    c = np.asarray(center_px, dtype=np.float64).reshape(-1)[:2]
+    ax = np.asarray(axes_px, dtype=np.float64).reshape(-1)[:2]
+    if not (np.all(np.isfinite(c)) and np.all(np.isfinite(ax)) and math.isfinite(angle_deg)):
+        return True
+    a, b = 0.5 * float(ax[0]), 0.5 * float(ax[1])
+    t = math.radians(angle_deg)
+    ct, st = math.cos(t), math.sin(t)
+    hx = math.sqrt(a * a * ct * ct + b * b * st * st)
+    hy = math.sqrt(a * a * st * st + b * b * ct * ct)
+    return bool(c[0] - hx < 0.0 or c[0] + hx > width_px or c[1] - hy < 0.0
+                or c[1] + hy > height_px)

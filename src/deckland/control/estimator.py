@@ -379,7 +379,8 @@ class DeckVelocityEstimator:
         return float(innov @ np.linalg.solve(S, innov))
 
     def update(
-        self, deck_position_w_m: object, t_s: float, yaw_rate_radps: float = 0.0
+        self, deck_position_w_m: object, t_s: float, yaw_rate_radps: float = 0.0,
+        sigma_scale: float = 1.0,
     ) -> bool:
         """Fuse one back-projected deck position.
 
@@ -388,6 +389,9 @@ class DeckVelocityEstimator:
             t_s: Exposure time of the image, seconds.
             yaw_rate_radps: The deck's turn rate since the previous measurement (0: constant
                 velocity; from the road map: a coordinated turn), rad/s.
+            sigma_scale: This measurement's standard deviation in units of
+                ``position_sigma_m`` (>= 1 for a less reliable one; non-finite or below 1
+                counts as 1).
 
         Returns:
             True if the measurement was used; False if rejected (non-finite, out of order,
@@ -417,7 +421,8 @@ class DeckVelocityEstimator:
                              self.config.jerk_sigma_mps3, self.config.accel_time_constant_s)
         x_pred = F @ self._x
         P_pred = F @ self._P @ F.T + Q
-        S = P_pred[:2, :2] + np.eye(2) * self.config.position_sigma_m**2
+        k = sigma_scale if math.isfinite(sigma_scale) and sigma_scale > 1.0 else 1.0
+        S = P_pred[:2, :2] + np.eye(2) * (k * self.config.position_sigma_m)**2
         innov = z - x_pred[:2]
         d2 = float(innov @ np.linalg.solve(S, innov))
         if d2 > _CHI2_2DOF_999:

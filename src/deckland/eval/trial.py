@@ -242,6 +242,9 @@ ENDLESS_ROAD_MISSION: dict[str, Any] = {
     # over the deck the lidar's height back-projects the detections (the GPS height, off by
     # up to half a metre, scaled the measured offsets by 1.5 at a metre)
     "lidar_backprojection": True,
+    # a ring that leaves the frame (below about 1 m) is fitted to its inner arcs only: its
+    # centre drifts; its detections count with three times the filter's position sigma
+    "cut_ring_sigma_scale": 3.0,
 }
 
 

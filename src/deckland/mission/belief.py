@@ -47,6 +47,7 @@ from deckland.control.deck_geometry import (
     back_project_to_plane,
     camera_pose_world,
     circle_center_px,
+    ellipse_leaves_frame,
     lidar_body_z_w_m,
     rotate_ellipse,
 )
@@ -810,7 +811,14 @@ class MissionBelief:
         self._detection_s = s
         self._detection_gimbal = gimbal
         if deck_w is not None:
-            self.deck.fuse(deck_w, float(det.t_s), reanchor=self.odometry.frame_shifted)
+            scale = 1.0
+            if self.config.cut_ring_sigma_scale > 1.0 and ellipse_leaves_frame(
+                det.center_px, det.axes_px, det.angle_deg, self.camera.width_px,
+                self.camera.height_px,
+            ):
+                scale = self.config.cut_ring_sigma_scale
+            self.deck.fuse(deck_w, float(det.t_s), reanchor=self.odometry.frame_shifted,
+                           sigma_scale=scale)
             self.odometry.clear_frame_shift()
 
     def _inconsistent(self, deck_w: FloatArray, det_t_s: float) -> bool:

@@ -127,6 +127,10 @@ class MissionConfig:
             (:func:`deckland.control.deck_geometry.lidar_body_z_w_m`) instead of the
             odometry's (within ``lidar_height_tolerance_m`` of it): the GPS height's error
             scales every offset measured close to the deck.
+        cut_ring_sigma_scale: A detection whose ring leaves the frame
+            (:func:`deckland.control.deck_geometry.ellipse_leaves_frame`: fitted to the arcs
+            inside it, its centre biased by a slowly changing amount) is fused into the deck's
+            track with this times ``estimator_position_sigma_m`` (1: like any other).
         ibvs_gain: IBVS gain lambda, 1/s.
         landing_height_m: Height of the body origin above the deck in the landing pose, m.
         landing_gimbal_pitch_rad: Gimbal pitch in the landing pose (defines s*).
@@ -303,6 +307,7 @@ class MissionConfig:
     estimator_jerk_sigma_mps3: float | None = None
     estimator_accel_time_constant_s: float | None = None
     lidar_backprojection: bool = False
+    cut_ring_sigma_scale: float = 1.0
     # [servo]
     ibvs_gain: float = 2.5
     landing_height_m: float = 0.5
@@ -433,6 +438,7 @@ class MissionConfig:
             "blind_descent_mps", "lidar_landing_height_m", "touchdown_descent_mps",
             "commit_offset_m", "touchdown_max_offset_m", "commit_grace_s",
             "lidar_height_tolerance_m",
+            "cut_ring_sigma_scale",
             "contact_range_m", "contact_vz_mps", "touchdown_timeout_s",
             "touchdown_abort_range_m", "abort_climb_mps", "max_horizontal_speed_mps",
             "max_vertical_speed_mps", "max_yaw_rate_radps", "odometry_timeout_s", "max_dt_s",
@@ -463,6 +469,10 @@ class MissionConfig:
                 f"offset_trim_gain_per_s2: {self.offset_trim_gain_per_s2} needs"
                 f" velocity_trim_gain_per_s > 0 (the trim is off), got"
                 f" {self.velocity_trim_gain_per_s}"
+            )
+        if self.cut_ring_sigma_scale < 1.0:
+            raise ValueError(
+                f"cut_ring_sigma_scale: must be >= 1, got {self.cut_ring_sigma_scale}"
             )
         float_in_range(self.min_detection_confidence, "min_detection_confidence", 0.0, 1.0)
         if self.trigger_drop_m >= self.deck_height_m:

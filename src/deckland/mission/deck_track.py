@@ -104,19 +104,21 @@ class DeckTrack:
         self._road_s_m: float | None = None  # the deck's arc length on the road map
         self._road_fits = True  # whether the deck's track fits the map (road_fits_track)
 
-    def fuse(self, deck_w: FloatArray, det_t_s: float, reanchor: bool) -> None:
+    def fuse(self, deck_w: FloatArray, det_t_s: float, reanchor: bool,
+             sigma_scale: float = 1.0) -> None:
         """Feed a measured deck position to the velocity estimator (and the path fit).
 
         With ``reanchor`` (after a long odometry gap the landing frame has shifted by an
         unknown amount, :attr:`deckland.mission.odometry.OdometryConditioner.frame_shifted`)
         an established track's position is re-seeded at the measurement (its velocity is
-        kept).
+        kept). ``sigma_scale``: the measurement's standard deviation in units of the filter's
+        (:meth:`deckland.control.estimator.DeckVelocityEstimator.update`).
         """
         if reanchor and self.estimator.n_updates > 0:
             self.estimator.seed(deck_w[:2], det_t_s, self.estimator.config.position_sigma_m)
             self.path.reset()
         else:
-            self.estimator.update(deck_w[:2], det_t_s, self.road_turn_rate_radps())
+            self.estimator.update(deck_w[:2], det_t_s, self.road_turn_rate_radps(), sigma_scale)
         self._update_road_s()
         self.path.update(deck_w[:2], det_t_s)
 
