@@ -1,0 +1,67 @@
+"""Detections whose ring leaves the frame: the geometric test and their weight in the filter.
+
+Oracles: the axis-aligned extents of an ellipse (analytic), and a filter whose measurement
+sigma is scaled equals one configured with the scaled sigma.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from deckland.control.deck_geometry import ellipse_leaves_frame
+from deckland.control.estimator import DeckVelocityEstimator, EstimatorConfig
+from deckland.mission.config import MissionConfig
+
+
+def test_circle_inside_and_beyond_each_border() -> None:
+    assert not ellipse_leaves_frame((320, 180), (200, 200), 0.0, 640, 360)
+    assert not ellipse_leaves_frame((320, 180), (360, 360), 0.0, 640, 360)  # touches, not beyond
+    assert ellipse_leaves_frame((320, 180), (362, 362), 0.0, 640, 360)
+    assert ellipse_leaves_frame((50, 180), (102, 60), 0.0, 640, 360)  # left
+    assert ellipse_leaves_frame((600, 180), (82, 60), 0.0, 640, 360)  # right
+    assert ellipse_leaves_frame((320, 20), (60, 42), 0.0, 640, 360)  # top
+    assert ellipse_leaves_frame((320, 340), (60, 42), 0.0, 640, 360)  # bottom
+
+
+def test_rotated_ellipse_extent_is_the_analytic_one() -> None:
+    # semi-axes 150 and 50 at 30 deg: half-height sqrt(150^2 sin^2 + 50^2 cos^2) = 90.14 px
+    hy = math.sqrt(150**2 * 0.25 + 50**2 * 0.75)
+    assert not ellipse_leaves_frame((320, hy + 0.01), (300, 100), 30.0, 640, 360)
+    assert ellipse_leaves_frame((320, hy - 0.01), (300, 100), 30.0, 640, 360)
+    # the same ellipse unrotated is only 50 px high
+    assert not ellipse_leaves_frame((320, 51), (300, 100), 0.0, 640, 360)
+    assert ellipse_leaves_frame((320, 180), (np.nan, 100), 0.0, 640, 360)
+
+
+def test_scaled_sigma_equals_a_filter_with_that_sigma() -> None:
+    base = EstimatorConfig(position_sigma_m=0.15)
+    scaled = dataclasses.replace(base, position_sigma_m=0.45)
+    a, b = DeckVelocityEstimator(base), DeckVelocityEstimator(scaled)
+    rng = np.random.default_rng(3)
+    for k in range(12):
+        z = np.array([4.0 * k / 30.0, 0.2]) + rng.normal(0.0, 0.05, 2)
+        if k < 6:  # the same first half
+            a.update(z, k / 30.0)
+            b.update(z, k / 30.0)
+            b._P = a._P.copy()  # align the two states for the comparison
+            b._x = a._x.copy()
+        else:
+            a.update(z, k / 30.0, sigma_scale=3.0)
+            b.update(z, k / 30.0)
+            assert a.velocity_w_mps == pytest.approx(b.velocity_w_mps, abs=1e-12)
+    # below 1 or non-finite counts as 1
+    c, d = DeckVelocityEstimator(base), DeckVelocityEstimator(base)
+    for k in range(5):
+        z = np.array([k / 30.0, 0.0])
+        c.update(z, k / 30.0, sigma_scale=0.2)
+        d.update(z, k / 30.0, sigma_scale=math.nan)
+    assert c.velocity_w_mps == pytest.approx(d.velocity_w_mps, abs=0.0)
+
+
+def test_config_refuses_a_scale_below_one() -> None:
+    with pytest.raises(ValueError, match="cut_ring_sigma_scale"):
+        MissionConfig(cut_ring_sigma_scale=0.5)
