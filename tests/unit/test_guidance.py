@@ -151,6 +151,15 @@ def test_final_descent_keeps_descending_when_low_and_centred() -> None:
                 replace(b, height_above_deck_m=0.5)):
         np.testing.assert_array_equal(final_descent(cmd, off, p), cmd)
     np.testing.assert_array_equal(final_descent(cmd, b, replace(p, final_descent_mps=0.0)), cmd)
+    # the forced descent is a blind descent begun early: a deck velocity known only to
+    # 1.2 m/s drifts 0.1 + 1.2 * (0.3 s to the landing height + the touchdown) past the edge
+    drifting = replace(p, blind_drift_mps=0.25, blind_drift_sigma_factor=1.0,
+                       contact_max_offset_m=0.45, touchdown_descent_mps=1.6)
+    assert blind_committed(b, drifting)
+    np.testing.assert_array_equal(final_descent(cmd, b, drifting), [4.0, 0.1, -1.0, 0.0])
+    unsure = replace(b, deck_velocity_sigma_mps=1.2)
+    assert not blind_committed(unsure, drifting)
+    np.testing.assert_array_equal(final_descent(cmd, unsure, drifting), cmd)
 
 
 def test_an_uncertain_deck_velocity_is_no_ground_for_a_blind_descent() -> None:

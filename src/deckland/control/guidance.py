@@ -665,17 +665,20 @@ def ibvs_servo_command(
 
 def final_descent(command_h: FloatArray, belief: GuidanceBelief,
                   params: GuidanceParams) -> FloatArray:
-    """At least ``final_descent_mps`` down while low and centred (see :class:`GuidanceParams`).
+    """At least ``final_descent_mps`` down while low and committed (see :class:`GuidanceParams`).
 
     Low: below ``low_guard_height_m`` above the deck (and above the lidar's landing height);
-    centred: the deck centre predicted at touchdown (at ``blind_descent_mps``) within
-    ``commit_offset_m``. Otherwise ``command_h`` unchanged.
+    committed: a blind descent from here is expected to end on the deck
+    (:func:`blind_committed`: the deck centre predicted at touchdown within
+    ``commit_offset_m``, with the prediction's drift and the relative speed within their
+    bounds): the forced descent is the blind final's, begun while the deck is still seen.
+    Otherwise ``command_h`` unchanged.
     """
     h = belief.height_above_deck_m
     if not (params.final_descent_mps > 0.0 and math.isfinite(h)
             and params.lidar_landing_height_m < h < params.low_guard_height_m):
         return command_h
-    if predicted_touchdown_offset_m(belief, params.blind_descent_mps) > params.commit_offset_m:
+    if not blind_committed(belief, params):
         return command_h
     out = np.array(command_h, dtype=np.float64)
     out[2] = min(out[2], -params.final_descent_mps)
