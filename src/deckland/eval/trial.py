@@ -454,7 +454,11 @@ def make_mission(
     if method is Method.PBVS:
         from deckland.baselines.pbvs import PbvsMissionController
 
-        return PbvsMissionController(setup.mission, know.camera, know.b_t_c_m, tracker), tracker
+        # the baseline's pose-based final approach leans on every close detection: de-weighting
+        # the cut rings (IBVS: 0 crashes in 80 highway trials) gave it 8 crashes in 20 at
+        # 50 km/h, against 4 without
+        cfg = dataclasses.replace(setup.mission, cut_ring_sigma_scale=1.0)
+        return PbvsMissionController(cfg, know.camera, know.b_t_c_m, tracker), tracker
     raise ValueError(f"method: unknown landing method {method!r}")
 
 
