@@ -130,14 +130,8 @@ class DeckTrack:
         On the road map with one, else along the deck's own turn with intercept guidance;
         None otherwise (the feed-forward is then the filter's velocity).
         """
-        lead = self.config.velocity_response_tau_s
-        on_road = self.on_road(t_now_s, lead)
-        if on_road is not None:  # None without a map, a track, or a track off the map
-            return on_road[1] + self._trim_w
-        on_turn = self.on_turn(t_now_s, lead)
-        if on_turn is None:  # None without intercept guidance or a track
-            return None
-        return on_turn[1] + self._trim_w
+        ahead = self.predicted(t_now_s, self.config.velocity_response_tau_s)
+        return None if ahead is None else ahead[1] + self._trim_w
 
     @property
     def trim_w_mps(self) -> FloatArray:
@@ -226,27 +220,28 @@ class DeckTrack:
                                   t_now - t_x + max(lead_s, 0.0),
                                   self.estimator.config.accel_time_constant_s)
 
+    def predicted(
+        self, t_now_s: float | None, lead_s: float
+    ) -> tuple[FloatArray, FloatArray] | None:
+        """The deck's (position, velocity) ``lead_s`` after the tick on its predicted path.
+
+        On the road map (:meth:`on_road`: with a map and a track that fits it), else along its
+        own turn (:meth:`on_turn`: with intercept guidance and a track); None otherwise.
+        """
+        on_road = self.on_road(t_now_s, lead_s)
+        return on_road if on_road is not None else self.on_turn(t_now_s, lead_s)
+
     def position_now_w(self, t_now_s: float | None) -> FloatArray | None:
         """(2,) the deck's predicted position at the tick (on the road with a map)."""
         if t_now_s is None:
             return None
-        on_road = self.on_road(t_now_s, 0.0)
-        if on_road is not None:
-            return on_road[0]
-        on_turn = self.on_turn(t_now_s, 0.0)
-        if on_turn is not None:
-            return on_turn[0]
-        return self.estimator.position_w_m(t_now_s)
+        now = self.predicted(t_now_s, 0.0)
+        return now[0] if now is not None else self.estimator.position_w_m(t_now_s)
 
     def velocity_now_w(self, t_now_s: float | None) -> FloatArray:
         """(2,) the deck's predicted velocity at the tick (turned with the road with a map)."""
-        on_road = self.on_road(t_now_s, 0.0)
-        if on_road is not None:
-            return on_road[1]
-        on_turn = self.on_turn(t_now_s, 0.0)
-        if on_turn is not None:
-            return on_turn[1]
-        return self.estimator.velocity_w_mps
+        now = self.predicted(t_now_s, 0.0)
+        return now[1] if now is not None else self.estimator.velocity_w_mps
 
     def road_velocity(self, t_now_s: float | None) -> tuple[FloatArray | None, float | None]:
         """``(deck_road_velocity_w_mps, deck_road_heading_rad)`` of :class:`Belief`."""
