@@ -43,7 +43,9 @@ def test_external_autopilot_proxy(tmp_path: Path) -> None:
                      log_path=tmp_path / "autopilot.log"), \
          sim_vehicle("--external-autopilot", f"tcp:127.0.0.1:{ap_port}", "--mavlink",
                      f"tcpin:127.0.0.1:{port}", "--camera-url", cam_url, "--duration-s", "80",
-                     log_path=tmp_path / "proxy.log"):
+                     # no truck: it starts once the climb ends and, passing under the UAV,
+                     # would make the down range below the truck's roof (or none) by chance
+                     "--no-truck", log_path=tmp_path / "proxy.log"):
         time.sleep(2.0)  # let the autopilot listen before the proxy connects
         c = Client(connect(port))
         hb = c.wait_for("HEARTBEAT", lambda m: m.get_srcComponent() == 1, 30.0)
