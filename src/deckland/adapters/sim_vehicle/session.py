@@ -87,7 +87,7 @@ def run_session(setup: TrialSetup, seed: int, opts: SessionOptions,
             from deckland.adapters.sim_vehicle.proxy import ExternalAutopilotProxy
 
             world = VehicleWorld(setup, seed, None, start=StartMode.GROUND, frame_sink=sink,
-                                 frame_wanted=wanted)
+                                 frame_wanted=wanted, truck_present=opts.truck)
             if camera is not None:
                 camera.start()
             proxy = ExternalAutopilotProxy(world, link, opts.external_autopilot_url,
