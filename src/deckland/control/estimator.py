@@ -106,7 +106,8 @@ class EstimatorConfig:
         if self.prior_speed_mps is None:
             return np.zeros(2)
         d = self.prior_direction_rad
-        return self.prior_speed_mps * np.array([math.cos(d), math.sin(d)])
+        out: FloatArray = self.prior_speed_mps * np.array([math.cos(d), math.sin(d)])
+        return out
 
 
 def feed_forward_heading(velocity_w_mps: FloatArray, yaw_rad: float) -> FloatArray:

@@ -179,10 +179,11 @@ class _Canvas:
         h, w = self.base.shape
         v = cv2.resize(self.value, (w, h), interpolation=cv2.INTER_AREA)
         a = cv2.resize(self.alpha, (w, h), interpolation=cv2.INTER_AREA)
-        self.base = self.base * (1.0 - a) + v * a
+        base: FloatImage = self.base * (1.0 - a) + v * a
+        self.base = base
         self.value[:] = 0.0
         self.alpha[:] = 0.0
-        return self.base
+        return base
 
 
 def _finish(rng: np.random.Generator, img: FloatImage) -> NDArray[np.uint8]:

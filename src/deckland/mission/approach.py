@@ -128,9 +128,10 @@ class ApproachEstimate:
 
     def velocity_w_mps(self, road_direction_rad: float) -> FloatArray:
         """(2,) ENU velocity (along the road at :attr:`speed_mps`)."""
-        return self.speed_mps * np.array(
+        out: FloatArray = self.speed_mps * np.array(
             [math.cos(road_direction_rad), math.sin(road_direction_rad)]
         )
+        return out
 
 
 class VehicleApproachTracker:
