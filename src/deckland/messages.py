@@ -169,6 +169,9 @@ class DeckDetection:
             by the image border for all of it to be seen (the detector then also caps the
             confidence, see :mod:`deckland.vision.pattern`). Detections made without a pattern
             check (tests, replayed logs) default to True.
+        arc_fit: True when the tracker fitted the ring to its visible arc at close range
+            (:mod:`deckland.vision.ring_arc`: the ring cut by the image border, its last shape
+            moved and scaled onto its edge), whether the contour search found it or not.
     """
 
     t_s: float
@@ -179,6 +182,7 @@ class DeckDetection:
     features_px: FloatArray
     gimbal: GimbalAngles | None = None
     verified: bool = True
+    arc_fit: bool = False
 
     def __post_init__(self) -> None:
         as_float_array(self.center_px, "center_px", (2,))
@@ -188,6 +192,8 @@ class DeckDetection:
         finite_float(self.confidence, "confidence")
         if not isinstance(self.verified, bool | np.bool_):
             raise TypeError(f"verified: expected a bool, got {type(self.verified).__name__}")
+        if not isinstance(self.arc_fit, bool | np.bool_):
+            raise TypeError(f"arc_fit: expected a bool, got {type(self.arc_fit).__name__}")
 
     def in_camera_pixels(self) -> DeckDetection:
         """This detection in :mod:`deckland.camera`'s pixel convention (shifted by +0.5 px)."""

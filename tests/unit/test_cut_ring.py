@@ -53,13 +53,38 @@ def test_scaled_sigma_equals_a_filter_with_that_sigma() -> None:
             a.update(z, k / 30.0, sigma_scale=3.0)
             b.update(z, k / 30.0)
             assert a.velocity_w_mps == pytest.approx(b.velocity_w_mps, abs=1e-12)
-    # below 1 or non-finite counts as 1
+    # below 1: a more precise measurement, the filter with that sigma
+    fine = dataclasses.replace(base, position_sigma_m=0.03)
+    e, f = DeckVelocityEstimator(base), DeckVelocityEstimator(fine)
+    for k in range(8):
+        z = np.array([4.0 * k / 30.0, 0.1 * k]) + rng.normal(0.0, 0.01, 2)
+        if k == 0:
+            e.update(z, 0.0)
+            f.update(z, 0.0)
+            f._P, f._x = e._P.copy(), e._x.copy()
+            continue
+        e.update(z, k / 30.0, sigma_scale=0.2)
+        f.update(z, k / 30.0)
+        assert e.velocity_w_mps == pytest.approx(f.velocity_w_mps, abs=1e-12)
+    # not positive or non-finite counts as 1
     c, d = DeckVelocityEstimator(base), DeckVelocityEstimator(base)
     for k in range(5):
         z = np.array([k / 30.0, 0.0])
-        c.update(z, k / 30.0, sigma_scale=0.2)
+        c.update(z, k / 30.0, sigma_scale=0.0)
         d.update(z, k / 30.0, sigma_scale=math.nan)
     assert c.velocity_w_mps == pytest.approx(d.velocity_w_mps, abs=0.0)
+
+
+def test_height_sigma_scale() -> None:
+    from deckland.mission.belief import height_sigma_scale
+
+    assert height_sigma_scale(1.5, 3.0) == pytest.approx(0.5)
+    assert height_sigma_scale(0.3, 3.0) == pytest.approx(0.2)  # the floor
+    assert height_sigma_scale(5.0, 3.0) == 1.0
+    assert height_sigma_scale(math.nan, 3.0) == 1.0
+    assert height_sigma_scale(1.0, 0.0) == 1.0  # off
+    with pytest.raises(ValueError, match="estimator_sigma_height_m"):
+        MissionConfig(estimator_sigma_height_m=-1.0)
 
 
 def test_config_refuses_a_scale_below_one() -> None:

@@ -391,8 +391,8 @@ class DeckVelocityEstimator:
             yaw_rate_radps: The deck's turn rate since the previous measurement (0: constant
                 velocity; from the road map: a coordinated turn), rad/s.
             sigma_scale: This measurement's standard deviation in units of
-                ``position_sigma_m`` (>= 1 for a less reliable one; non-finite or below 1
-                counts as 1).
+                ``position_sigma_m`` (above 1 for a less reliable one, below 1 for a more
+                precise one, e.g. close range; non-finite or not positive counts as 1).
 
         Returns:
             True if the measurement was used; False if rejected (non-finite, out of order,
@@ -422,7 +422,7 @@ class DeckVelocityEstimator:
                              self.config.jerk_sigma_mps3, self.config.accel_time_constant_s)
         x_pred = F @ self._x
         P_pred = F @ self._P @ F.T + Q
-        k = sigma_scale if math.isfinite(sigma_scale) and sigma_scale > 1.0 else 1.0
+        k = sigma_scale if math.isfinite(sigma_scale) and sigma_scale > 0.0 else 1.0
         S = P_pred[:2, :2] + np.eye(2) * (k * self.config.position_sigma_m)**2
         innov = z - x_pred[:2]
         d2 = float(innov @ np.linalg.solve(S, innov))

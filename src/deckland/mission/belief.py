@@ -79,7 +79,24 @@ __all__ = [
     "valid_gimbal",
 ]
 
+#: Smallest factor of the deck filter's position sigma at close range
+#: (``estimator_sigma_height_m``).
+_MIN_HEIGHT_SIGMA_SCALE = 0.2
+
 _LOG = logging.getLogger(__name__)
+
+
+def height_sigma_scale(height_m: float, ref_height_m: float) -> float:
+    """Factor of the deck filter's position sigma at ``height_m`` above the deck.
+
+    The back-projection's error grows with the range: close over the deck a detection fixes
+    the deck to centimetres (and the filter then follows its velocity through a curve or a
+    sway). ``height / ref`` below ``ref_height_m``, at least :data:`_MIN_HEIGHT_SIGMA_SCALE`;
+    1 above it, for an unknown height, or with ``ref_height_m`` 0 (off).
+    """
+    if not (ref_height_m > 0.0 and math.isfinite(height_m)):
+        return 1.0
+    return min(max(height_m / ref_height_m, _MIN_HEIGHT_SIGMA_SCALE), 1.0)
 
 #: A detector result older than this no longer vouches for the deck being in view, s.
 _MAX_RESULT_WAIT_S = 0.5
@@ -812,11 +829,13 @@ class MissionBelief:
         self._detection_gimbal = gimbal
         if deck_w is not None:
             scale = 1.0
-            if self.config.cut_ring_sigma_scale > 1.0 and ellipse_leaves_frame(
-                det.center_px, det.axes_px, det.angle_deg, self.camera.width_px,
-                self.camera.height_px,
+            # (a ring fitted to its arc keeps the last ring's shape: it does not drift)
+            if self.config.cut_ring_sigma_scale > 1.0 and not det.arc_fit and (
+                ellipse_leaves_frame(det.center_px, det.axes_px, det.angle_deg,
+                                     self.camera.width_px, self.camera.height_px)
             ):
                 scale = self.config.cut_ring_sigma_scale
+            scale *= height_sigma_scale(self._h_deck, self.config.estimator_sigma_height_m)
             self.deck.fuse(deck_w, float(det.t_s), reanchor=self.odometry.frame_shifted,
                            sigma_scale=scale)
             self.odometry.clear_frame_shift()

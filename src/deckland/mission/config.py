@@ -159,6 +159,10 @@ class MissionConfig:
         servo_final_descent_mps: Slowest SERVO descent below ``safe_height_m`` while the deck
             is predicted centred at touchdown (with the endless road's low guard; see
             :class:`deckland.control.guidance.GuidanceParams`), m/s; 0 = off.
+        estimator_sigma_height_m: Below this height above the deck the deck filter's position
+            sigma shrinks in proportion to the height (to a fifth of it at most): the
+            back-projection's error grows with the range, and close over the deck a lagging
+            velocity slides the deck away in a curve, m; 0 = a constant sigma.
         fast_descent_cone_slope: The descent is scheduled up only while the deck is estimated
             within ``0.3 m + slope * height above the deck``.
         blind_final_duration_s: Longest blind final before the lidar must see landing height, s.
@@ -327,6 +331,7 @@ class MissionConfig:
     servo_vertical_gain_per_s: float = 1.0
     servo_descent_max_mps: float = 1.2
     servo_final_descent_mps: float = 0.0
+    estimator_sigma_height_m: float = 0.0
     fast_descent_cone_slope: float = 0.5
     # [blind_final]
     blind_final_duration_s: float = 1.5
@@ -457,6 +462,7 @@ class MissionConfig:
             "velocity_trim_gain_per_s",
             "offset_trim_gain_per_s2",
             "servo_final_descent_mps",
+            "estimator_sigma_height_m",
             "blind_drift_sigma_factor",
             "blind_max_relative_speed_mps",
         ):

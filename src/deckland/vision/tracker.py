@@ -20,6 +20,16 @@ the frame), then by the window search again. Each frame thus runs one search of 
 found a few frames later instead of every frame costing the whole search, and one that the
 first pass finds is found at most one frame later than by the whole search on every frame.
 
+At close range the ring is continued from its visible arc: when the window search finds nothing
+and the ellipse predicted from the track is large (minor axis at least
+``continuation_min_minor_px``) and cut by the image border, :func:`fit_ring_arc` moves and
+scales the predicted ellipse (the last detection's shape, grown as predicted) onto the ring's
+outer edge; the result is an unverified detection of confidence ``continuation_confidence``
+(:attr:`SearchMode.ARC`). Below about a metre the contour search loses a ring of which only
+arcs remain, while the arc still fixes the centre to a few pixels. A cut ring the contour search
+does find there is refitted the same way, its own fit one more hypothesis (the contour fit of a
+ring cut by the border drifts by tens of pixels). Both have ``arc_fit`` True.
+
 A wrong lock does not last: in its window search the tracker also takes a candidate that shows
 every part of the deck pattern but fails its verification (a shadow across the cross, or a
 look-alike; such a detection has ``verified`` False), and drops the track when that happens in
@@ -34,6 +44,7 @@ the deck is lost).
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import functools
 import math
@@ -49,9 +60,22 @@ from deckland._validate import (
     positive_int,
 )
 from deckland.messages import DeckDetection
-from deckland.vision.detector import DeckDetector, RotatedRect, as_gray_image, make_detection
+from deckland.vision.detector import (
+    DeckDetector,
+    Found,
+    RotatedRect,
+    as_gray_image,
+    make_detection,
+)
 from deckland.vision.features import Ellipse, FeatureOrderer
 from deckland.vision.pattern import visible_parts
+from deckland.vision.ring_arc import (
+    RingArcParams,
+    edge_points,
+    extends_beyond_frame,
+    fit_ring_arc,
+    guess_box_px,
+)
 
 
 def search_scale(minor_px: float, downscale: int, coarse: bool = False) -> int:
@@ -66,6 +90,10 @@ def search_scale(minor_px: float, downscale: int, coarse: bool = False) -> int:
     if minor_px < 160.0 or not coarse:
         return downscale
     return 2 * downscale
+
+
+#: Sizes of the continuation's hypotheses at the last ring's place, relative to it.
+_CONTINUATION_GROWTH = (1.0, 1.08, 1.16, 1.25)
 
 
 #: Horizontal bands (with overlap) in which a later threshold pass searches, one per frame.
@@ -131,6 +159,7 @@ class SearchMode(enum.Enum):
     NONE = "none"
     ROI = "roi"
     FULL = "full"
+    ARC = "arc"  # the ring continued from its visible arc
 
 
 @dataclass(frozen=True)
@@ -163,6 +192,12 @@ class DeckTracker:
         max_failed_frames: The track is dropped after this many consecutive frames whose
             window search found only a candidate failing the pattern's verification (1 drops
             it at the first such frame).
+        continuation_min_minor_px: The ring is continued from its arc (module docstring) only
+            when the predicted ellipse's minor axis is at least this, pixels; 0 = never.
+        continuation_confidence: Confidence of a continued ring (unverified).
+        ring_arc: Parameters of the arc fit (default :class:`RingArcParams`).
+        refine_cut_rings: A ring the window search found cut by the border (at the same
+            close range) is refitted to its arc too (the contour fit of a cut ring drifts).
     """
 
     def __init__(
@@ -175,8 +210,20 @@ class DeckTracker:
         coarse_large_decks: bool = True,
         frame_shape_px: tuple[int, int] | None = None,
         max_failed_frames: int = 3,
+        continuation_min_minor_px: float = 200.0,
+        continuation_confidence: float = 0.6,
+        ring_arc: RingArcParams | None = None,
+        refine_cut_rings: bool = True,
     ) -> None:
         self.max_failed_frames = positive_int(max_failed_frames, "max_failed_frames")
+        self.continuation_min_minor_px = non_negative_float(
+            continuation_min_minor_px, "continuation_min_minor_px")
+        self.continuation_confidence = float_in_range(
+            continuation_confidence, "continuation_confidence", 0.0, 1.0)
+        self.ring_arc = ring_arc if ring_arc is not None else RingArcParams()
+        self.refine_cut_rings = bool(refine_cut_rings)
+        self._last_ellipse: Ellipse | None = None
+        self._arc_fitted = False
         self._failed_frames = 0
         self.detector = detector if detector is not None else DeckDetector()
         self.lost_timeout_s = non_negative_float(lost_timeout_s, "lost_timeout_s")
@@ -200,6 +247,7 @@ class DeckTracker:
     def reset(self) -> None:
         """Forget every previous detection (the next update searches the full frame)."""
         self._history.clear()
+        self._last_ellipse = None
         self._last_t_s = None
         self._orderer.reset()
         self._stage = 0
@@ -254,6 +302,72 @@ class DeckTracker:
         parts = visible_parts(rect, shape_px, self.detector.params)
         return parts.square and parts.cross
 
+    def _arc_fit(self, gray: np.ndarray, t_s: float, found: Ellipse | None) -> Ellipse | None:
+        """The ring fitted to its visible arc (module docstring), or None.
+
+        Hypotheses: ``found`` (a cut ring the contour search fitted), the track's prediction,
+        and the last ring where it was, as large and larger (descending, the ring grows; the
+        prediction extrapolates the noisy fits of a cut ring, its size often too small); the
+        accepted fit of best support, if its centre is in view (an arc alone is no deck).
+        """
+        last = self._last_ellipse
+        pred = self.predict(t_s)
+        if last is None or pred is None or self.continuation_min_minor_px <= 0.0:
+            return None
+        (cx, cy), (minor, major) = pred
+        if minor < self.continuation_min_minor_px:
+            return None
+        shape = (int(gray.shape[0]), int(gray.shape[1]))
+        grow = major / max(last.axes_px)
+        guesses = [] if found is None else [found]
+        guesses.append(Ellipse((float(cx), float(cy)), (float(last.axes_px[0] * grow),
+                                                        float(last.axes_px[1] * grow)),
+                               last.angle_deg))
+        guesses += [Ellipse(last.center_px, (last.axes_px[0] * k, last.axes_px[1] * k),
+                            last.angle_deg) for k in _CONTINUATION_GROWTH]
+        guesses = [g for g in guesses if extends_beyond_frame(g, shape)]
+        if not guesses:
+            return None
+        boxes = np.array([guess_box_px(g, self.ring_arc) for g in guesses])
+        box = (int(boxes[:, 0].min()), int(boxes[:, 1].min()), int(boxes[:, 2].max()),
+               int(boxes[:, 3].max()))
+        points = edge_points(gray, box, self.ring_arc)
+        best = None
+        for g in guesses:
+            fit = fit_ring_arc(gray, g, self.ring_arc, points)
+            if fit is not None and (best is None or (fit.support, -fit.rms_px) > (
+                    best.support, -best.rms_px)):
+                best = fit
+        if best is None:
+            return None
+        bx, by = best.ellipse.center_px
+        if not (0.0 <= bx <= shape[1] - 1 and 0.0 <= by <= shape[0] - 1):
+            return None
+        return best.ellipse
+
+    def _fit_arc_or_continue(self, gray: np.ndarray, t_s: float, det: Found | None
+                             ) -> Found | None:
+        """A cut ring the window search found, refitted to its arc; none found, continued.
+
+        Sets :attr:`_arc_fitted` when the returned ring comes from its arc.
+        """
+        if det is None:
+            e = self._arc_fit(gray, t_s, None)
+            if e is None:
+                return None
+            self.last_mode = SearchMode.ARC
+            self._arc_fitted = True
+            return self.continuation_confidence, (e.center_px, e.axes_px, e.angle_deg), False
+        found = Ellipse.from_rotated_rect(det[1])
+        shape = (int(gray.shape[0]), int(gray.shape[1]))
+        if not (self.refine_cut_rings and extends_beyond_frame(found, shape)):
+            return det
+        e = self._arc_fit(gray, t_s, found)
+        if e is None:
+            return det
+        self._arc_fitted = True
+        return det[0], (e.center_px, e.axes_px, e.angle_deg), det[2]
+
     def update(self, image: np.ndarray, t_s: float) -> DeckDetection | None:
         """Detect the deck in a new frame.
 
@@ -289,6 +403,7 @@ class DeckTracker:
             self._stage = 0
             self._failed_frames = 0
         self._last_t_s = t
+        self._arc_fitted = False
         hgt, wid = gray.shape
         det = None
         # After a failed window search, this frame searches the whole frame instead (one
@@ -320,6 +435,8 @@ class DeckTracker:
                     roi = None
             elif det is not None:
                 self._failed_frames = 0
+            if self._history:
+                det = self._fit_arc_or_continue(gray, t, det)
             area = (window[2] - window[0]) * (window[3] - window[1])
             # A window covering much of the frame is searched again rather than the frame.
             self._full_next = det is None and area < self.large_roi_fraction * wid * hgt
@@ -338,7 +455,11 @@ class DeckTracker:
         if det is None:
             return None
         ell = Ellipse.from_rotated_rect(det[1])
+        self._last_ellipse = ell
         (cx, cy), (w, h) = ell.center_px, ell.axes_px
         self._history.append(_Track(t, (cx, cy), (min(w, h), max(w, h))))
         del self._history[:-2]
-        return make_detection(det, t, self._orderer.features_px(ell))
+        out = make_detection(det, t, self._orderer.features_px(ell))
+        if self._arc_fitted:
+            out = dataclasses.replace(out, arc_fit=True)
+        return out

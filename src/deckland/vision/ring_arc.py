@@ -1,0 +1,275 @@
+"""The deck's ring continued from its visible arc, at close range (issue 11, the last metre).
+
+Below about a metre the deck's outer circle no longer fits in the frame: the contour search
+(:mod:`deckland.vision.detector`) fits ellipses to closed or broken rings and loses a ring of
+which only an arc or two remain. The tracker still knows the ring's shape from its last
+detections; :func:`fit_ring_arc` moves (and, given enough arc, scales) that predicted ellipse
+onto the image's edge points of the ring's outer boundary:
+
+* edge points: the image gradient (Sobel) above ``min_gradient``, within a band around the
+  predicted ellipse, whose gradient points outward along the ellipse's normal (the ring is
+  black inside, the deck white outside: the inner edge of the ring, the cross and most shadow
+  edges have the other polarity or the wrong direction);
+* robust Gauss-Newton on the points' first-order (Sampson) distances to the ellipse, Huber
+  weights, the band narrowed after the first iterations, on the centre and the size, the size
+  held to the prediction by a prior (``scale_prior_sigma``: a short arc alone fixes the centre
+  only along its normal once the size is free);
+* accepted when the inliers cover at least ``min_support`` of the predicted boundary inside
+  the image and span at least ``min_arc_deg``, with an RMS distance within ``max_rms_px`` and
+  a move within ``max_shift`` of the minor semi-axis.
+
+Pure function of the pixels and the prediction; the prediction comes from the tracker's own
+history (no ground truth).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from deckland.vision.features import Ellipse
+
+__all__ = [
+    "EdgePoints",
+    "RingArcFit",
+    "RingArcParams",
+    "edge_points",
+    "extends_beyond_frame",
+    "fit_ring_arc",
+    "guess_box_px",
+]
+
+
+@dataclass(frozen=True)
+class RingArcParams:
+    """Parameters of :func:`fit_ring_arc`.
+
+    Attributes:
+        band_frac: Initial search band around the predicted ellipse, fraction of its minor
+            semi-axis (both sides).
+        final_band_px: Band of the last iterations, pixels.
+        min_gradient: Smallest Sobel gradient magnitude of an edge point (3x3, 8-bit image).
+        min_polarity: Smallest cosine between the gradient and the ellipse's outward normal.
+        huber_px: Huber threshold of the robust weights, pixels.
+        iterations: Gauss-Newton iterations.
+        min_support: Share of the fitted boundary inside the image with an inlier.
+        min_arc_deg: Smallest angular span of the inliers around the centre, degrees.
+        scale_prior_sigma: Standard deviation of the prediction's size (relative): the size's
+            prior in the fit, against distances of unit (pixel) standard deviation.
+        max_scale_step: Largest relative change of the size from the prediction.
+        max_shift: Largest move of the centre, fraction of the minor semi-axis.
+        max_rms_px: Largest RMS distance of the inliers, pixels.
+        stride_px: Edge points are taken on this pixel grid (cost).
+    """
+
+    band_frac: float = 0.12
+    final_band_px: float = 4.0
+    min_gradient: float = 60.0
+    min_polarity: float = 0.8
+    huber_px: float = 1.5
+    iterations: int = 8
+    min_support: float = 0.7
+    min_arc_deg: float = 60.0
+    scale_prior_sigma: float = 0.03
+    max_scale_step: float = 0.12
+    max_shift: float = 0.25
+    max_rms_px: float = 2.5
+    stride_px: int = 2
+
+
+@dataclass(frozen=True)
+class RingArcFit:
+    """The ring continued from its arc.
+
+    Attributes:
+        ellipse: The fitted outer ellipse (OpenCV RotatedRect convention, pixels).
+        support: Share of the boundary inside the image with an inlier (2-degree bins).
+        arc_deg: Angular span of the inliers around the centre, degrees.
+        rms_px: RMS distance of the inliers to the ellipse, pixels.
+    """
+
+    ellipse: Ellipse
+    support: float
+    arc_deg: float
+    rms_px: float
+
+
+def extends_beyond_frame(ell: Ellipse, shape_px: tuple[int, int], margin_px: float = 0.0
+                         ) -> bool:
+    """Whether part of the ellipse lies outside the image (by more than ``margin_px``)."""
+    h, w = shape_px
+    pts = _boundary(ell, 72)
+    return bool(
+        (pts[:, 0] < -margin_px).any() or (pts[:, 0] > w - 1 + margin_px).any()
+        or (pts[:, 1] < -margin_px).any() or (pts[:, 1] > h - 1 + margin_px).any()
+    )
+
+
+def _boundary(ell: Ellipse, n: int) -> np.ndarray:
+    a, b = 0.5 * ell.axes_px[0], 0.5 * ell.axes_px[1]
+    th = math.radians(ell.angle_deg)
+    c, s = math.cos(th), math.sin(th)
+    phi = np.linspace(0.0, 2.0 * math.pi, n, endpoint=False)
+    x, y = a * np.cos(phi), b * np.sin(phi)
+    return np.stack([ell.center_px[0] + c * x - s * y, ell.center_px[1] + s * x + c * y], axis=1)
+
+
+def _arc_span_deg(angles: np.ndarray) -> float:
+    """Angular span of a set of angles (radians): 360 minus the largest gap, degrees."""
+    if angles.size < 2:
+        return 0.0
+    a = np.sort(np.mod(angles, 2.0 * math.pi))
+    gaps = np.diff(np.concatenate([a, a[:1] + 2.0 * math.pi]))
+    return float(math.degrees(2.0 * math.pi - float(gaps.max())))
+
+
+def _geometry(px: np.ndarray, py: np.ndarray, cx: float, cy: float, a: float, b: float,
+              ct: float, st: float) -> tuple[np.ndarray, ...]:
+    """Per point: (ex, ey) in the ellipse's axes, q, grad q in the image, |grad q|, distance."""
+    dx, dy = px - cx, py - cy
+    ex, ey = ct * dx + st * dy, -st * dx + ct * dy
+    q = (ex / a) ** 2 + (ey / b) ** 2
+    nx_e, ny_e = ex / (a * a), ey / (b * b)
+    gqx, gqy = 2.0 * (ct * nx_e - st * ny_e), 2.0 * (st * nx_e + ct * ny_e)
+    gq = np.hypot(gqx, gqy) + 1e-12
+    return ex, ey, q, gqx, gqy, gq, (q - 1.0) / gq  # Sampson distance, px (+ outside)
+
+
+@dataclass(frozen=True)
+class EdgePoints:
+    """Image edge points on a pixel grid: positions and unit gradient directions.
+
+    Attributes:
+        x_px: (N,) column of each point, pixels.
+        y_px: (N,) row, pixels.
+        ux: (N,) gradient direction's x component (toward the brighter side).
+        uy: (N,) its y component.
+    """
+
+    x_px: np.ndarray
+    y_px: np.ndarray
+    ux: np.ndarray
+    uy: np.ndarray
+
+
+def edge_points(gray: np.ndarray, box_px: tuple[int, int, int, int],
+                params: RingArcParams | None = None) -> EdgePoints:
+    """Edge points (Sobel magnitude at least ``min_gradient``) of ``gray[y0:y1, x0:x1]``.
+
+    Args:
+        gray: (H, W) uint8 grayscale frame.
+        box_px: (x0, y0, x1, y1) window, pixels (clipped to the image less a 1-pixel rim).
+        params: Parameters (``min_gradient``, ``stride_px``).
+    """
+    p = params if params is not None else RingArcParams()
+    hgt, wid = gray.shape
+    x0, y0 = max(1, int(box_px[0])), max(1, int(box_px[1]))
+    x1, y1 = min(wid - 1, int(box_px[2])), min(hgt - 1, int(box_px[3]))
+    if x1 - x0 < 8 or y1 - y0 < 8:
+        e = np.zeros(0)
+        return EdgePoints(e, e, e, e)
+    roi = gray[y0 - 1:y1 + 1, x0 - 1:x1 + 1]
+    gx = cv2.Sobel(roi, cv2.CV_32F, 1, 0, ksize=3)[1:-1, 1:-1]
+    gy = cv2.Sobel(roi, cv2.CV_32F, 0, 1, ksize=3)[1:-1, 1:-1]
+    k = max(1, int(p.stride_px))
+    gxs, gys = gx[::k, ::k], gy[::k, ::k]
+    mag = np.hypot(gxs, gys)
+    iy, ix = np.nonzero(mag >= p.min_gradient)
+    m = mag[iy, ix]
+    return EdgePoints((x0 + ix * k).astype(np.float64), (y0 + iy * k).astype(np.float64),
+                      (gxs[iy, ix] / m).astype(np.float64), (gys[iy, ix] / m).astype(np.float64))
+
+
+def guess_box_px(guess: Ellipse, params: RingArcParams | None = None
+                 ) -> tuple[int, int, int, int]:
+    """(x0, y0, x1, y1) window holding the band around ``guess`` (unclipped), pixels."""
+    p = params if params is not None else RingArcParams()
+    reach = 0.5 * max(guess.axes_px) * (1.0 + p.band_frac) + 2.0
+    cx, cy = guess.center_px
+    return int(cx - reach), int(cy - reach), int(cx + reach) + 1, int(cy + reach) + 1
+
+
+def fit_ring_arc(gray: np.ndarray, guess: Ellipse, params: RingArcParams | None = None,
+                 points: EdgePoints | None = None) -> RingArcFit | None:
+    """Move (and scale) the predicted outer ellipse ``guess`` onto the ring's visible arc.
+
+    Args:
+        gray: (H, W) uint8 grayscale frame.
+        guess: The predicted outer ellipse of the ring (pixels).
+        params: Fit parameters (default :class:`RingArcParams`).
+        points: The frame's edge points around ``guess`` (:func:`edge_points`), if already
+            computed (several guesses on one frame).
+
+    Returns:
+        The fit, or None when the edges do not support it (module docstring).
+    """
+    p = params if params is not None else RingArcParams()
+    hgt, wid = gray.shape
+    a0, b0 = 0.5 * guess.axes_px[0], 0.5 * guess.axes_px[1]
+    minor = min(a0, b0)
+    if minor < 8.0:
+        return None
+    th = math.radians(guess.angle_deg)
+    ct, st = math.cos(th), math.sin(th)
+    cx0, cy0 = guess.center_px
+    pts = points if points is not None else edge_points(gray, guess_box_px(guess, p), p)
+    if pts.x_px.size < 16:
+        return None
+    px, py, ux, uy = pts.x_px, pts.y_px, pts.ux, pts.uy
+    cx, cy, scale = float(cx0), float(cy0), 1.0
+    band = p.band_frac * minor
+    for it in range(max(1, p.iterations)):
+        a, b = a0 * scale, b0 * scale
+        ex, ey, q, gqx, gqy, gq, dist = _geometry(px, py, cx, cy, a, b, ct, st)
+        polarity = (ux * gqx + uy * gqy) / gq
+        sel = (np.abs(dist) <= band) & (polarity >= p.min_polarity)
+        if int(sel.sum()) < 12:
+            return None
+        d = dist[sel]
+        w_in = np.where(np.abs(d) <= p.huber_px, 1.0, p.huber_px / np.maximum(np.abs(d), 1e-12))
+        # Jacobian of the distance: d(dist)/d(c) = -grad_q / |grad_q|; d(dist)/d(s) = -2q/(s|gq|)
+        jx, jy = -gqx[sel] / gq[sel], -gqy[sel] / gq[sel]
+        # the size: fitted always, held near the prediction by its prior (a short arc fixes
+        # the centre only along its normal once the size is free)
+        J = np.stack([jx, jy, -2.0 * q[sel] / (scale * gq[sel])], axis=1)
+        sw = np.sqrt(w_in)
+        A = np.vstack([J * sw[:, None], [[0.0, 0.0, 1.0 / p.scale_prior_sigma]]])
+        rhs = np.concatenate([-d * sw, [-(scale - 1.0) / p.scale_prior_sigma]])
+        try:
+            step, *_ = np.linalg.lstsq(A, rhs, rcond=None)
+        except np.linalg.LinAlgError:
+            return None
+        cx += float(step[0])
+        cy += float(step[1])
+        scale = min(max(scale + float(step[2]), 1.0 - p.max_scale_step), 1.0 + p.max_scale_step)
+        if it >= 1:
+            band = max(p.final_band_px, 0.5 * band)
+        if math.hypot(cx - cx0, cy - cy0) > p.max_shift * minor:
+            return None
+    a, b = a0 * scale, b0 * scale
+    fitted = Ellipse((cx, cy), (2.0 * a, 2.0 * b), float(guess.angle_deg))
+    ex, ey, q, gqx, gqy, gq, dist = _geometry(px, py, cx, cy, a, b, ct, st)
+    polarity = (ux * gqx + uy * gqy) / gq
+    inl = (np.abs(dist) <= p.final_band_px) & (polarity >= p.min_polarity)
+    if int(inl.sum()) < 12:
+        return None
+    rms = float(np.sqrt(np.mean(dist[inl] ** 2)))
+    ang = np.arctan2(ey[inl] / b, ex[inl] / a)
+    arc = _arc_span_deg(ang)
+    # support: the share of the boundary inside the image (in 2-degree bins of the ellipse's
+    # parameter) with an inlier
+    n_bins = 180
+    rim = _boundary(fitted, n_bins)
+    inside = (rim[:, 0] >= 0) & (rim[:, 0] <= wid - 1) & (rim[:, 1] >= 0) & (rim[:, 1] <= hgt - 1)
+    if not inside.any():
+        return None
+    bins = np.floor(np.mod(ang, 2.0 * math.pi) / (2.0 * math.pi) * n_bins).astype(int) % n_bins
+    hit = np.zeros(n_bins, bool)
+    hit[bins] = True
+    support = float((hit & inside).sum()) / float(inside.sum())
+    if support < p.min_support or arc < p.min_arc_deg or rms > p.max_rms_px:
+        return None
+    return RingArcFit(fitted, support, arc, rms)

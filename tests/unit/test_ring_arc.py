@@ -1,0 +1,158 @@
+"""The ring continued from its visible arc (deckland.vision.ring_arc), on analytic rings."""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from deckland.sim.deck import DeckGeometry, deck_texture
+from deckland.vision.features import Ellipse
+from deckland.vision.ring_arc import RingArcParams, extends_beyond_frame, fit_ring_arc
+from deckland.vision.tracker import DeckTracker, SearchMode
+
+SHAPE = (360, 640)
+
+
+def ring_image(ell: Ellipse, inner_ratio: float = 0.8, ss: int = 4) -> np.ndarray:
+    """White deck, black ring between ``ell`` and ``inner_ratio`` of it (4x4 supersampled)."""
+    h, w = SHAPE
+    ys, xs = np.mgrid[0:h * ss, 0:w * ss]
+    x = (xs + 0.5) / ss - 0.5  # pixel centres at integer coordinates
+    y = (ys + 0.5) / ss - 0.5
+    th = math.radians(ell.angle_deg)
+    dx, dy = x - ell.center_px[0], y - ell.center_px[1]
+    ex, ey = math.cos(th) * dx + math.sin(th) * dy, -math.sin(th) * dx + math.cos(th) * dy
+    q = (ex / (0.5 * ell.axes_px[0])) ** 2 + (ey / (0.5 * ell.axes_px[1])) ** 2
+    ring = (q <= 1.0) & (q > inner_ratio**2)
+    big = np.where(ring, 30.0, 250.0).astype(np.float32)
+    return cv2.resize(big, (w, h), interpolation=cv2.INTER_AREA).round().astype(np.uint8)
+
+
+TRUE = Ellipse((470.0, 200.0), (520.0, 470.0), 12.0)  # cut by the right, top and bottom
+
+
+def test_extends_beyond_frame() -> None:
+    assert extends_beyond_frame(TRUE, SHAPE)
+    assert not extends_beyond_frame(Ellipse((320.0, 180.0), (200.0, 150.0), 0.0), SHAPE)
+
+
+@pytest.mark.parametrize("shift, grow", [((12.0, -9.0), 1.03), ((-15.0, 6.0), 0.97),
+                                         ((0.0, 0.0), 1.0)])
+def test_fit_recovers_the_centre_from_a_perturbed_guess(
+        shift: tuple[float, float], grow: float) -> None:
+    img = ring_image(TRUE)
+    guess = Ellipse((TRUE.center_px[0] + shift[0], TRUE.center_px[1] + shift[1]),
+                    (TRUE.axes_px[0] * grow, TRUE.axes_px[1] * grow), TRUE.angle_deg)
+    fit = fit_ring_arc(img, guess)
+    assert fit is not None
+    err = math.hypot(fit.ellipse.center_px[0] - TRUE.center_px[0],
+                     fit.ellipse.center_px[1] - TRUE.center_px[1])
+    assert err < 1.0
+    assert fit.ellipse.axes_px[0] == pytest.approx(TRUE.axes_px[0], rel=0.01)
+    assert fit.support >= 0.9 and fit.rms_px < 1.0 and fit.arc_deg > 60.0
+
+
+def test_no_fit_without_a_ring() -> None:
+    blank = np.full(SHAPE, 120, np.uint8)
+    assert fit_ring_arc(blank, TRUE) is None
+    # a straight black-white edge where the ring's arc is predicted: no ellipse fits it
+    edge = np.full(SHAPE, 250, np.uint8)
+    edge[:, 300:] = 30
+    assert fit_ring_arc(edge, TRUE) is None
+    # the ring's inner edge has the other polarity: a guess on it (0.8 of the ring) finds
+    # nothing within its band
+    inner = Ellipse(TRUE.center_px, (TRUE.axes_px[0] * 0.8, TRUE.axes_px[1] * 0.8),
+                    TRUE.angle_deg)
+    assert fit_ring_arc(ring_image(TRUE), inner, RingArcParams(band_frac=0.05)) is None
+
+
+def test_a_guess_too_far_off_is_refused() -> None:
+    img = ring_image(TRUE)
+    far = Ellipse((TRUE.center_px[0] - 150.0, TRUE.center_px[1]), TRUE.axes_px, TRUE.angle_deg)
+    assert fit_ring_arc(img, far) is None
+
+
+def deck_image(center_px: tuple[float, float], ring_diameter_px: float, angle_deg: float
+               ) -> tuple[np.ndarray, Ellipse]:
+    """The simulator's deck pattern seen straight down (a similarity), and its outer circle."""
+    geo = DeckGeometry()
+    px_per_m = 400.0
+    tex = deck_texture(geo, px_per_m, white=250, black=30)
+    c_tex = 0.5 * (tex.shape[1] - 1)  # the deck centre (texel centres at integer indices)
+    s = ring_diameter_px / (geo.circle_outer_diameter_m * px_per_m)
+    th = math.radians(angle_deg)
+    rot = s * np.array([[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]])
+    t = np.asarray(center_px) - rot @ np.array([c_tex, c_tex])
+    M = np.hstack([rot, t[:, None]])
+    img = cv2.warpAffine(tex, M, (SHAPE[1], SHAPE[0]), flags=cv2.INTER_LINEAR,
+                         borderMode=cv2.BORDER_CONSTANT, borderValue=90)
+    return img, Ellipse((float(center_px[0]), float(center_px[1])),
+                        (ring_diameter_px, ring_diameter_px), 0.0)
+
+
+def test_tracker_continues_a_ring_cut_by_the_border() -> None:
+    """The deck growing and sliding out of the frame (a descent): the contour search finds it
+    while it fits, then the tracker continues it from its arc (SearchMode.ARC) to a pixel."""
+    tracker = DeckTracker()
+    modes, errs = [], []
+    for i in range(16):
+        img, ell = deck_image((320.0 + 6.0 * i, 180.0 + 1.5 * i), 150.0 + 25.0 * i, 10.0)
+        det = tracker.update(img, i / 30.0)
+        modes.append(tracker.last_mode)
+        errs.append(math.inf if det is None else math.hypot(
+            det.center_px[0] - ell.center_px[0], det.center_px[1] - ell.center_px[1]))
+        if tracker.last_mode is SearchMode.ARC:
+            assert det is not None and not det.verified and det.arc_fit
+            assert det.confidence == tracker.continuation_confidence
+
+    assert modes[0] is not SearchMode.ARC  # found whole at first
+    assert SearchMode.ARC in modes  # continued once cut
+    assert max(errs[1:]) < 1.5
+    # off: the same frames lose the ring
+    off = DeckTracker(continuation_min_minor_px=0.0)
+    lost = 0
+    for i in range(16):
+        img, _ = deck_image((320.0 + 6.0 * i, 180.0 + 1.5 * i), 150.0 + 25.0 * i, 10.0)
+        lost += off.update(img, i / 30.0) is None
+    assert lost > 0
+
+
+def test_no_continuation_once_the_centre_leaves_the_view() -> None:
+    """The deck sliding sideways out of the frame at close range, the contour search blinded
+    after the first frame: the ring is continued from its arc while its centre is in view,
+    then lost (an arc alone, its centre outside the image, is no deck)."""
+    from deckland.vision.detector import DeckDetector
+
+    class FirstFrameOnly(DeckDetector):
+        calls = 0
+
+        def find_in_roi(self, *args, **kwargs):  # type: ignore[no-untyped-def]
+            FirstFrameOnly.calls += 1
+            return super().find_in_roi(*args, **kwargs) if FirstFrameOnly.calls == 1 else None
+
+    tracker = DeckTracker(detector=FirstFrameOnly())
+    inside, outside = [], []
+    for i in range(24):
+        cx = 320.0 + 16.0 * i
+        img, _ = deck_image((cx, 180.0), 420.0, 10.0)
+        det = tracker.update(img, i / 30.0)
+        if i == 0:
+            assert det is not None and not det.arc_fit
+            continue
+        if cx < SHAPE[1] - 30.0:
+            inside.append(det is not None and det.arc_fit and abs(det.center_px[0] - cx) < 2.0)
+        elif cx > SHAPE[1] + 10.0:
+            outside.append(det is not None)
+    assert inside and all(inside)
+    assert outside and not any(outside)
+
+
+def test_arc_fit_flag_is_a_bool() -> None:
+    from deckland.messages import DeckDetection
+
+    with pytest.raises(TypeError, match="arc_fit"):
+        DeckDetection(0.0, np.zeros(2), np.ones(2), 0.0, 0.5, np.zeros((5, 2)),
+                      arc_fit="yes")  # type: ignore[arg-type]
