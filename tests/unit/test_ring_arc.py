@@ -156,3 +156,21 @@ def test_arc_fit_flag_is_a_bool() -> None:
     with pytest.raises(TypeError, match="arc_fit"):
         DeckDetection(0.0, np.zeros(2), np.ones(2), 0.0, 0.5, np.zeros((5, 2)),
                       arc_fit="yes")  # type: ignore[arg-type]
+
+
+def test_band_support_ranks_the_true_ring_first() -> None:
+    from deckland.vision.ring_arc import band_support, edge_points, guess_box_px
+
+    img = ring_image(TRUE)
+    near = Ellipse((TRUE.center_px[0] + 5.0, TRUE.center_px[1]), TRUE.axes_px, TRUE.angle_deg)
+    small = Ellipse(TRUE.center_px, (TRUE.axes_px[0] * 0.7, TRUE.axes_px[1] * 0.7),
+                    TRUE.angle_deg)
+    pts = edge_points(img, guess_box_px(TRUE))
+    s_true, s_near, s_small = (band_support(pts, g) for g in (TRUE, near, small))
+    assert s_true >= s_near > s_small
+    assert s_small < 0.2 * s_true  # the ring's inner edge (0.8 of it) has the other polarity
+    # the fit is the same whether it extracts its own edge points or is handed them (the
+    # grid of its own window)
+    a = fit_ring_arc(img, near)
+    b = fit_ring_arc(img, near, points=edge_points(img, guess_box_px(near)))
+    assert a is not None and b is not None and a.ellipse == b.ellipse

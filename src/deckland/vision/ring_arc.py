@@ -36,6 +36,7 @@ __all__ = [
     "EdgePoints",
     "RingArcFit",
     "RingArcParams",
+    "band_support",
     "edge_points",
     "extends_beyond_frame",
     "fit_ring_arc",
@@ -63,6 +64,8 @@ class RingArcParams:
         max_shift: Largest move of the centre, fraction of the minor semi-axis.
         max_rms_px: Largest RMS distance of the inliers, pixels.
         stride_px: Edge points are taken on this pixel grid (cost).
+        converged_px: The iterations stop once the band is final and the centre moves less
+            than this (and the size less than 1e-4), pixels.
     """
 
     band_frac: float = 0.12
@@ -78,6 +81,7 @@ class RingArcParams:
     max_shift: float = 0.25
     max_rms_px: float = 2.5
     stride_px: int = 2
+    converged_px: float = 0.02
 
 
 @dataclass(frozen=True)
@@ -172,10 +176,10 @@ def edge_points(gray: np.ndarray, box_px: tuple[int, int, int, int],
         e = np.zeros(0)
         return EdgePoints(e, e, e, e)
     roi = gray[y0 - 1:y1 + 1, x0 - 1:x1 + 1]
-    gx = cv2.Sobel(roi, cv2.CV_32F, 1, 0, ksize=3)[1:-1, 1:-1]
-    gy = cv2.Sobel(roi, cv2.CV_32F, 0, 1, ksize=3)[1:-1, 1:-1]
+    gx16, gy16 = cv2.spatialGradient(roi, ksize=3)  # 3x3 Sobel, both directions in one pass
     k = max(1, int(p.stride_px))
-    gxs, gys = gx[::k, ::k], gy[::k, ::k]
+    gxs = gx16[1:-1:k, 1:-1:k].astype(np.float32)
+    gys = gy16[1:-1:k, 1:-1:k].astype(np.float32)
     mag = np.hypot(gxs, gys)
     iy, ix = np.nonzero(mag >= p.min_gradient)
     m = mag[iy, ix]
@@ -190,6 +194,43 @@ def guess_box_px(guess: Ellipse, params: RingArcParams | None = None
     reach = 0.5 * max(guess.axes_px) * (1.0 + p.band_frac) + 2.0
     cx, cy = guess.center_px
     return int(cx - reach), int(cy - reach), int(cx + reach) + 1, int(cy + reach) + 1
+
+
+def _near_guess(pts: EdgePoints, guess: Ellipse, p: RingArcParams
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The edge points that can ever lie in the fit's band around ``guess``.
+
+    The centre moves at most ``max_shift`` of the minor semi-axis and the size
+    ``max_scale_step``: a point farther than their sum and the initial band (in normalized
+    radius, with a 1.5x margin) is never selected.
+    """
+    a0, b0 = 0.5 * guess.axes_px[0], 0.5 * guess.axes_px[1]
+    th = math.radians(guess.angle_deg)
+    ct, st = math.cos(th), math.sin(th)
+    dx, dy = pts.x_px - guess.center_px[0], pts.y_px - guess.center_px[1]
+    rho = np.sqrt(((ct * dx + st * dy) / a0) ** 2 + ((-st * dx + ct * dy) / b0) ** 2)
+    reach = 1.5 * (p.band_frac + p.max_shift + p.max_scale_step) * max(a0, b0) / min(a0, b0)
+    near = np.abs(rho - 1.0) <= reach
+    return pts.x_px[near], pts.y_px[near], pts.ux[near], pts.uy[near]
+
+
+def band_support(points: EdgePoints, guess: Ellipse, params: RingArcParams | None = None
+                 ) -> int:
+    """Edge points in the initial band around ``guess`` with the outer edge's polarity.
+
+    A cheap score to rank hypotheses before fitting (the count the fit's first iteration
+    selects).
+    """
+    p = params if params is not None else RingArcParams()
+    a0, b0 = 0.5 * guess.axes_px[0], 0.5 * guess.axes_px[1]
+    if min(a0, b0) < 8.0:
+        return 0
+    th = math.radians(guess.angle_deg)
+    px, py, ux, uy = _near_guess(points, guess, p)
+    _, _, _, gqx, gqy, gq, dist = _geometry(px, py, guess.center_px[0], guess.center_px[1],
+                                            a0, b0, math.cos(th), math.sin(th))
+    polarity = (ux * gqx + uy * gqy) / gq
+    return int(((np.abs(dist) <= p.band_frac * min(a0, b0)) & (polarity >= p.min_polarity)).sum())
 
 
 def fit_ring_arc(gray: np.ndarray, guess: Ellipse, params: RingArcParams | None = None,
@@ -218,7 +259,9 @@ def fit_ring_arc(gray: np.ndarray, guess: Ellipse, params: RingArcParams | None 
     pts = points if points is not None else edge_points(gray, guess_box_px(guess, p), p)
     if pts.x_px.size < 16:
         return None
-    px, py, ux, uy = pts.x_px, pts.y_px, pts.ux, pts.uy
+    px, py, ux, uy = _near_guess(pts, guess, p)
+    if px.size < 16:
+        return None
     cx, cy, scale = float(cx0), float(cy0), 1.0
     band = p.band_frac * minor
     for it in range(max(1, p.iterations)):
@@ -245,10 +288,14 @@ def fit_ring_arc(gray: np.ndarray, guess: Ellipse, params: RingArcParams | None 
         cx += float(step[0])
         cy += float(step[1])
         scale = min(max(scale + float(step[2]), 1.0 - p.max_scale_step), 1.0 + p.max_scale_step)
+        converged = (band <= p.final_band_px and math.hypot(step[0], step[1]) < p.converged_px
+                     and abs(float(step[2])) < 1e-4)
         if it >= 1:
             band = max(p.final_band_px, 0.5 * band)
         if math.hypot(cx - cx0, cy - cy0) > p.max_shift * minor:
             return None
+        if converged:
+            break
     a, b = a0 * scale, b0 * scale
     fitted = Ellipse((cx, cy), (2.0 * a, 2.0 * b), float(guess.angle_deg))
     ex, ey, q, gqx, gqy, gq, dist = _geometry(px, py, cx, cy, a, b, ct, st)

@@ -71,6 +71,7 @@ from deckland.vision.features import Ellipse, FeatureOrderer
 from deckland.vision.pattern import visible_parts
 from deckland.vision.ring_arc import (
     RingArcParams,
+    band_support,
     edge_points,
     extends_beyond_frame,
     fit_ring_arc,
@@ -94,6 +95,8 @@ def search_scale(minor_px: float, downscale: int, coarse: bool = False) -> int:
 
 #: Sizes of the continuation's hypotheses at the last ring's place, relative to it.
 _CONTINUATION_GROWTH = (1.0, 1.08, 1.16, 1.25)
+#: Hypotheses fitted per frame (the best supported by the edges' first count).
+_ARC_FITS = 2
 
 
 #: Horizontal bands (with overlap) in which a later threshold pass searches, one per frame.
@@ -332,6 +335,12 @@ class DeckTracker:
         box = (int(boxes[:, 0].min()), int(boxes[:, 1].min()), int(boxes[:, 2].max()),
                int(boxes[:, 3].max()))
         points = edge_points(gray, box, self.ring_arc)
+        if len(guesses) > _ARC_FITS:
+            # only the hypotheses best supported by the edges are fitted (each fit costs
+            # about a millisecond)
+            score = [band_support(points, g, self.ring_arc) for g in guesses]
+            keep = sorted(range(len(guesses)), key=lambda i: -score[i])[:_ARC_FITS]
+            guesses = [guesses[i] for i in sorted(keep)]
         best = None
         for g in guesses:
             fit = fit_ring_arc(gray, g, self.ring_arc, points)
