@@ -195,8 +195,9 @@ class DeckTracker:
         max_failed_frames: The track is dropped after this many consecutive frames whose
             window search found only a candidate failing the pattern's verification (1 drops
             it at the first such frame).
-        continuation_min_minor_px: The ring is continued from its arc (module docstring) only
-            when the predicted ellipse's minor axis is at least this, pixels; 0 = never.
+        continuation_min_minor_px: The ring is fitted to its arc (continued or refitted,
+            module docstring) only when the predicted ellipse's minor axis is at least this,
+            pixels; 0 = never.
         continuation_confidence: Confidence of a continued ring (unverified).
         ring_arc: Parameters of the arc fit (default :class:`RingArcParams`).
         refine_cut_rings: A ring the window search found cut by the border (at the same
