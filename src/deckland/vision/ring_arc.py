@@ -101,14 +101,13 @@ class RingArcFit:
     rms_px: float
 
 
-def extends_beyond_frame(ell: Ellipse, shape_px: tuple[int, int], margin_px: float = 0.0
-                         ) -> bool:
-    """Whether part of the ellipse lies outside the image (by more than ``margin_px``)."""
+def extends_beyond_frame(ell: Ellipse, shape_px: tuple[int, int]) -> bool:
+    """Whether part of the ellipse (72 points of its boundary) lies outside the image."""
     h, w = shape_px
     pts = _boundary(ell, 72)
     return bool(
-        (pts[:, 0] < -margin_px).any() or (pts[:, 0] > w - 1 + margin_px).any()
-        or (pts[:, 1] < -margin_px).any() or (pts[:, 1] > h - 1 + margin_px).any()
+        (pts[:, 0] < 0.0).any() or (pts[:, 0] > w - 1).any()
+        or (pts[:, 1] < 0.0).any() or (pts[:, 1] > h - 1).any()
     )
 
 
@@ -140,6 +139,15 @@ def _geometry(px: np.ndarray, py: np.ndarray, cx: float, cy: float, a: float, b:
     gqx, gqy = 2.0 * (ct * nx_e - st * ny_e), 2.0 * (st * nx_e + ct * ny_e)
     gq = np.hypot(gqx, gqy) + 1e-12
     return ex, ey, q, gqx, gqy, gq, (q - 1.0) / gq  # Sampson distance, px (+ outside)
+
+
+def _outer_edge(ux: np.ndarray, uy: np.ndarray, gqx: np.ndarray, gqy: np.ndarray,
+                gq: np.ndarray, dist: np.ndarray, band_px: float, min_polarity: float
+                ) -> np.ndarray:
+    """Points within ``band_px`` of the ellipse whose gradient points outward along its normal."""
+    polarity = (ux * gqx + uy * gqy) / gq
+    mask: np.ndarray = (np.abs(dist) <= band_px) & (polarity >= min_polarity)
+    return mask
 
 
 @dataclass(frozen=True)
@@ -229,8 +237,8 @@ def band_support(points: EdgePoints, guess: Ellipse, params: RingArcParams | Non
     px, py, ux, uy = _near_guess(points, guess, p)
     _, _, _, gqx, gqy, gq, dist = _geometry(px, py, guess.center_px[0], guess.center_px[1],
                                             a0, b0, math.cos(th), math.sin(th))
-    polarity = (ux * gqx + uy * gqy) / gq
-    return int(((np.abs(dist) <= p.band_frac * min(a0, b0)) & (polarity >= p.min_polarity)).sum())
+    return int(_outer_edge(ux, uy, gqx, gqy, gq, dist, p.band_frac * min(a0, b0),
+                           p.min_polarity).sum())
 
 
 def fit_ring_arc(gray: np.ndarray, guess: Ellipse, params: RingArcParams | None = None,
@@ -267,8 +275,7 @@ def fit_ring_arc(gray: np.ndarray, guess: Ellipse, params: RingArcParams | None 
     for it in range(max(1, p.iterations)):
         a, b = a0 * scale, b0 * scale
         ex, ey, q, gqx, gqy, gq, dist = _geometry(px, py, cx, cy, a, b, ct, st)
-        polarity = (ux * gqx + uy * gqy) / gq
-        sel = (np.abs(dist) <= band) & (polarity >= p.min_polarity)
+        sel = _outer_edge(ux, uy, gqx, gqy, gq, dist, band, p.min_polarity)
         if int(sel.sum()) < 12:
             return None
         d = dist[sel]
@@ -299,8 +306,7 @@ def fit_ring_arc(gray: np.ndarray, guess: Ellipse, params: RingArcParams | None 
     a, b = a0 * scale, b0 * scale
     fitted = Ellipse((cx, cy), (2.0 * a, 2.0 * b), float(guess.angle_deg))
     ex, ey, q, gqx, gqy, gq, dist = _geometry(px, py, cx, cy, a, b, ct, st)
-    polarity = (ux * gqx + uy * gqy) / gq
-    inl = (np.abs(dist) <= p.final_band_px) & (polarity >= p.min_polarity)
+    inl = _outer_edge(ux, uy, gqx, gqy, gq, dist, p.final_band_px, p.min_polarity)
     if int(inl.sum()) < 12:
         return None
     rms = float(np.sqrt(np.mean(dist[inl] ** 2)))
