@@ -150,6 +150,23 @@ def _outer_edge(ux: np.ndarray, uy: np.ndarray, gqx: np.ndarray, gqy: np.ndarray
     return mask
 
 
+def _solve_sym3(sxx: float, sxy: float, sxs: float, syy: float, sys_: float, sss: float,
+                rhs: tuple[float, float, float]) -> tuple[float, float, float] | None:
+    """The solution of a symmetric 3x3 system (Cramer's rule), or None if it is singular."""
+    c00 = syy * sss - sys_ * sys_
+    c01 = sxs * sys_ - sxy * sss
+    c02 = sxy * sys_ - sxs * syy
+    det = sxx * c00 + sxy * c01 + sxs * c02
+    if not math.isfinite(det) or abs(det) < 1e-300:
+        return None
+    c11 = sxx * sss - sxs * sxs
+    c12 = sxy * sxs - sxx * sys_
+    c22 = sxx * syy - sxy * sxy
+    r0, r1, r2 = rhs
+    return ((c00 * r0 + c01 * r1 + c02 * r2) / det, (c01 * r0 + c11 * r1 + c12 * r2) / det,
+            (c02 * r0 + c12 * r1 + c22 * r2) / det)
+
+
 @dataclass(frozen=True)
 class EdgePoints:
     """Image edge points on a pixel grid: positions and unit gradient directions.
@@ -186,13 +203,15 @@ def edge_points(gray: np.ndarray, box_px: tuple[int, int, int, int],
     roi = gray[y0 - 1:y1 + 1, x0 - 1:x1 + 1]
     gx16, gy16 = cv2.spatialGradient(roi, ksize=3)  # 3x3 Sobel, both directions in one pass
     k = max(1, int(p.stride_px))
-    gxs = gx16[1:-1:k, 1:-1:k].astype(np.float32)
-    gys = gy16[1:-1:k, 1:-1:k].astype(np.float32)
-    mag = np.hypot(gxs, gys)
+    gx, gy = gx16[1:-1:k, 1:-1:k], gy16[1:-1:k, 1:-1:k]
+    # the magnitude threshold in float32 is exact: the squared integer gradients are exact in
+    # float32 and the square root correctly rounded
+    mag = cv2.magnitude(gx.astype(np.float32), gy.astype(np.float32))
     iy, ix = np.nonzero(mag >= p.min_gradient)
-    m = mag[iy, ix]
+    gxs, gys = gx[iy, ix].astype(np.float32), gy[iy, ix].astype(np.float32)
+    m = np.hypot(gxs, gys)
     return EdgePoints((x0 + ix * k).astype(np.float64), (y0 + iy * k).astype(np.float64),
-                      (gxs[iy, ix] / m).astype(np.float64), (gys[iy, ix] / m).astype(np.float64))
+                      (gxs / m).astype(np.float64), (gys / m).astype(np.float64))
 
 
 def guess_box_px(guess: Ellipse, params: RingArcParams | None = None
@@ -204,22 +223,33 @@ def guess_box_px(guess: Ellipse, params: RingArcParams | None = None
     return int(cx - reach), int(cy - reach), int(cx + reach) + 1, int(cy + reach) + 1
 
 
-def _near_guess(pts: EdgePoints, guess: Ellipse, p: RingArcParams
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The edge points that can ever lie in the fit's band around ``guess``.
+def _near_guess(pts: EdgePoints, guess: Ellipse, reach: float
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The edge points within ``reach`` of ``guess``'s boundary in normalized radius.
 
-    The centre moves at most ``max_shift`` of the minor semi-axis and the size
-    ``max_scale_step``: a point farther than their sum and the initial band (in normalized
-    radius, with a 1.5x margin) is never selected.
+    Returns:
+        Their x, y, ux, uy and normalized radius (1 on ``guess``).
     """
     a0, b0 = 0.5 * guess.axes_px[0], 0.5 * guess.axes_px[1]
     th = math.radians(guess.angle_deg)
     ct, st = math.cos(th), math.sin(th)
     dx, dy = pts.x_px - guess.center_px[0], pts.y_px - guess.center_px[1]
     rho = np.sqrt(((ct * dx + st * dy) / a0) ** 2 + ((-st * dx + ct * dy) / b0) ** 2)
-    reach = 1.5 * (p.band_frac + p.max_shift + p.max_scale_step) * max(a0, b0) / min(a0, b0)
     near = np.abs(rho - 1.0) <= reach
-    return pts.x_px[near], pts.y_px[near], pts.ux[near], pts.uy[near]
+    return pts.x_px[near], pts.y_px[near], pts.ux[near], pts.uy[near], rho[near]
+
+
+def _band_reach(band_px: float, shift_px: float, minor_px: float) -> float:
+    """Bound on ``|rho0 - s|`` of the points within ``band_px`` of the guess moved and scaled.
+
+    ``rho0`` is a point's normalized radius for the guess (minor semi-axis ``minor_px``),
+    ``s`` the scale and ``shift_px`` the centre's move. A point at normalized radius rho of an
+    ellipse has a Sampson distance of at least ``|rho - 1| * minor / 2``
+    (``|rho - 1| * minor`` inside), so one within the band has
+    ``|rho - 1| <= 2 * band / (s * minor)``; and ``|s * rho - rho0| <= shift / minor``.
+    The bound holds with a relative margin of 1e-6 (the distances' 1e-12 regularization).
+    """
+    return (2.0 * band_px + shift_px) / minor_px * (1.0 + 1e-6) + 1e-9
 
 
 def band_support(points: EdgePoints, guess: Ellipse, params: RingArcParams | None = None
@@ -234,7 +264,8 @@ def band_support(points: EdgePoints, guess: Ellipse, params: RingArcParams | Non
     if min(a0, b0) < 8.0:
         return 0
     th = math.radians(guess.angle_deg)
-    px, py, ux, uy = _near_guess(points, guess, p)
+    px, py, ux, uy, _ = _near_guess(points, guess, _band_reach(p.band_frac * min(a0, b0), 0.0,
+                                                           min(a0, b0)))
     _, _, _, gqx, gqy, gq, dist = _geometry(px, py, guess.center_px[0], guess.center_px[1],
                                             a0, b0, math.cos(th), math.sin(th))
     return int(_outer_edge(ux, uy, gqx, gqy, gq, dist, p.band_frac * min(a0, b0),
@@ -267,36 +298,50 @@ def fit_ring_arc(gray: np.ndarray, guess: Ellipse, params: RingArcParams | None 
     pts = points if points is not None else edge_points(gray, guess_box_px(guess, p), p)
     if pts.x_px.size < 16:
         return None
-    px, py, ux, uy = _near_guess(pts, guess, p)
-    if px.size < 16:
+    # the centre moves at most max_shift of the minor semi-axis and the size max_scale_step:
+    # a point farther than their sum and the initial band (in normalized radius, with a 1.5x
+    # margin) is never selected
+    px_n, py_n, ux_n, uy_n, rho_n = _near_guess(
+        pts, guess, 1.5 * (p.band_frac + p.max_shift + p.max_scale_step) * max(a0, b0) / minor)
+    if px_n.size < 16:
         return None
+
+    def working_set(band_px: float) -> tuple[np.ndarray, ...]:
+        # the points that can lie within band_px of the ellipse now (_band_reach): cost only
+        reach = _band_reach(band_px, math.hypot(cx - cx0, cy - cy0), minor)
+        w = np.abs(rho_n - scale) <= reach
+        return px_n[w], py_n[w], ux_n[w], uy_n[w]
+
     cx, cy, scale = float(cx0), float(cy0), 1.0
     band = p.band_frac * minor
     for it in range(max(1, p.iterations)):
         a, b = a0 * scale, b0 * scale
+        px, py, ux, uy = working_set(band)
         ex, ey, q, gqx, gqy, gq, dist = _geometry(px, py, cx, cy, a, b, ct, st)
         sel = _outer_edge(ux, uy, gqx, gqy, gq, dist, band, p.min_polarity)
         if int(sel.sum()) < 12:
             return None
-        d = dist[sel]
-        w_in = np.where(np.abs(d) <= p.huber_px, 1.0, p.huber_px / np.maximum(np.abs(d), 1e-12))
+        d, g = dist[sel], gq[sel]
+        ad = np.abs(d)
+        w_in = np.where(ad <= p.huber_px, 1.0, p.huber_px / np.maximum(ad, 1e-12))
         # Jacobian of the distance: d(dist)/d(c) = -grad_q / |grad_q|; d(dist)/d(s) = -2q/(s|gq|)
-        jx, jy = -gqx[sel] / gq[sel], -gqy[sel] / gq[sel]
         # the size: fitted always, held near the prediction by its prior (a short arc fixes
-        # the centre only along its normal once the size is free)
-        J = np.stack([jx, jy, -2.0 * q[sel] / (scale * gq[sel])], axis=1)
-        sw = np.sqrt(w_in)
-        A = np.vstack([J * sw[:, None], [[0.0, 0.0, 1.0 / p.scale_prior_sigma]]])
-        rhs = np.concatenate([-d * sw, [-(scale - 1.0) / p.scale_prior_sigma]])
-        try:
-            step, *_ = np.linalg.lstsq(A, rhs, rcond=None)
-        except np.linalg.LinAlgError:
+        # the centre only along its normal once the size is free); weighted least squares by
+        # its 3x3 normal equations (the prior keeps them well conditioned)
+        jx, jy, js = gqx[sel] / g, gqy[sel] / g, 2.0 * q[sel] / (scale * g)  # -d(dist)
+        wx, wy, ws = w_in * jx, w_in * jy, w_in * js
+        prior = 1.0 / p.scale_prior_sigma ** 2
+        step = _solve_sym3(
+            float(wx @ jx), float(wx @ jy), float(wx @ js), float(wy @ jy), float(wy @ js),
+            float(ws @ js) + prior,
+            (float(wx @ d), float(wy @ d), float(ws @ d) - (scale - 1.0) * prior))
+        if step is None:
             return None
-        cx += float(step[0])
-        cy += float(step[1])
-        scale = min(max(scale + float(step[2]), 1.0 - p.max_scale_step), 1.0 + p.max_scale_step)
+        cx += step[0]
+        cy += step[1]
+        scale = min(max(scale + step[2], 1.0 - p.max_scale_step), 1.0 + p.max_scale_step)
         converged = (band <= p.final_band_px and math.hypot(step[0], step[1]) < p.converged_px
-                     and abs(float(step[2])) < 1e-4)
+                     and abs(step[2]) < 1e-4)
         if it >= 1:
             band = max(p.final_band_px, 0.5 * band)
         if math.hypot(cx - cx0, cy - cy0) > p.max_shift * minor:
@@ -305,6 +350,7 @@ def fit_ring_arc(gray: np.ndarray, guess: Ellipse, params: RingArcParams | None 
             break
     a, b = a0 * scale, b0 * scale
     fitted = Ellipse((cx, cy), (2.0 * a, 2.0 * b), float(guess.angle_deg))
+    px, py, ux, uy = working_set(p.final_band_px)
     ex, ey, q, gqx, gqy, gq, dist = _geometry(px, py, cx, cy, a, b, ct, st)
     inl = _outer_edge(ux, uy, gqx, gqy, gq, dist, p.final_band_px, p.min_polarity)
     if int(inl.sum()) < 12:
