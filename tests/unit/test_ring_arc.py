@@ -10,7 +10,16 @@ import pytest
 
 from deckland.sim.deck import DeckGeometry, deck_texture
 from deckland.vision.features import Ellipse
-from deckland.vision.ring_arc import RingArcParams, extends_beyond_frame, fit_ring_arc
+from deckland.vision.ring_arc import (
+    EdgePoints,
+    RingArcParams,
+    _solve_sym3,
+    band_support,
+    edge_points,
+    extends_beyond_frame,
+    fit_ring_arc,
+    guess_box_px,
+)
 from deckland.vision.tracker import DeckTracker, SearchMode
 
 SHAPE = (360, 640)
@@ -159,8 +168,6 @@ def test_arc_fit_flag_is_a_bool() -> None:
 
 
 def test_band_support_ranks_the_true_ring_first() -> None:
-    from deckland.vision.ring_arc import band_support, edge_points, guess_box_px
-
     img = ring_image(TRUE)
     near = Ellipse((TRUE.center_px[0] + 5.0, TRUE.center_px[1]), TRUE.axes_px, TRUE.angle_deg)
     small = Ellipse(TRUE.center_px, (TRUE.axes_px[0] * 0.7, TRUE.axes_px[1] * 0.7),
@@ -174,3 +181,61 @@ def test_band_support_ranks_the_true_ring_first() -> None:
     a = fit_ring_arc(img, near)
     b = fit_ring_arc(img, near, points=edge_points(img, guess_box_px(near)))
     assert a is not None and b is not None and a.ellipse == b.ellipse
+
+
+def _sampson_band_count(pts: EdgePoints, guess: Ellipse, band_px: float,
+                        min_polarity: float) -> int:
+    """Brute force over every point: Sampson distance within the band, outward gradient."""
+    a, b = 0.5 * guess.axes_px[0], 0.5 * guess.axes_px[1]
+    th = math.radians(guess.angle_deg)
+    ct, st = math.cos(th), math.sin(th)
+    dx, dy = pts.x_px - guess.center_px[0], pts.y_px - guess.center_px[1]
+    ex, ey = ct * dx + st * dy, -st * dx + ct * dy
+    q = (ex / a) ** 2 + (ey / b) ** 2
+    gx_e, gy_e = 2.0 * ex / a**2, 2.0 * ey / b**2
+    gx, gy = ct * gx_e - st * gy_e, st * gx_e + ct * gy_e
+    g = np.hypot(gx, gy)
+    dist = (q - 1.0) / g
+    pol = (pts.ux * gx + pts.uy * gy) / g
+    return int(((np.abs(dist) <= band_px) & (pol >= min_polarity)).sum())
+
+
+@pytest.mark.parametrize("aspect, angle", [(1.0, 0.0), (0.6, 30.0), (0.3, -70.0)])
+def test_band_support_prefilter_is_exact(aspect: float, angle: float) -> None:
+    # points spread over the whole plane with random gradient directions: the prefilter on
+    # the normalized radius (2 * band_frac) must never drop a point of the band
+    rng = np.random.default_rng(7)
+    n = 40000
+    phi = rng.uniform(0.0, 2.0 * math.pi, n)
+    pts = EdgePoints(rng.uniform(-200.0, 840.0, n), rng.uniform(-200.0, 560.0, n),
+                     np.cos(phi), np.sin(phi))
+    guess = Ellipse((320.0, 180.0), (400.0, 400.0 * aspect), angle)
+    p = RingArcParams(min_polarity=-1.0)  # every direction counts: the band alone
+    band = p.band_frac * 0.5 * min(guess.axes_px)
+    assert band_support(pts, guess, p) == _sampson_band_count(pts, guess, band, -1.0)
+    assert band_support(pts, guess) == _sampson_band_count(pts, guess, band, 0.8)
+
+
+def test_symmetric_solve_matches_numpy() -> None:
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        a = rng.normal(size=(3, 3))
+        m = a @ a.T + 0.1 * np.eye(3)
+        r = rng.normal(size=3)
+        got = _solve_sym3(m[0, 0], m[0, 1], m[0, 2], m[1, 1], m[1, 2], m[2, 2],
+                          (float(r[0]), float(r[1]), float(r[2])))
+        assert got is not None
+        np.testing.assert_allclose(got, np.linalg.solve(m, r), rtol=1e-9, atol=1e-9)
+    assert _solve_sym3(1.0, 1.0, 0.0, 1.0, 0.0, 0.0, (1.0, 0.0, 0.0)) is None
+
+
+def test_edge_points_threshold_matches_the_float_magnitude() -> None:
+    img = ring_image(TRUE)
+    img = cv2.add(img, np.random.default_rng(1).integers(0, 40, img.shape, np.uint8))
+    p = RingArcParams()
+    pts = edge_points(img, (0, 0, SHAPE[1], SHAPE[0]), p)
+    gx, gy = cv2.spatialGradient(img, ksize=3)
+    k = p.stride_px
+    mag = np.hypot(gx.astype(np.float64), gy.astype(np.float64))[1:-1:k, 1:-1:k]
+    assert pts.x_px.size == int((mag >= p.min_gradient).sum()) > 100
+    np.testing.assert_allclose(np.hypot(pts.ux, pts.uy), 1.0, atol=1e-6)
