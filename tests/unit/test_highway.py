@@ -107,6 +107,32 @@ def test_truck_never_exceeds_the_curve_limit() -> None:
     assert max(speeds) ** 2 / 18.0 <= 3.0 + 1e-9
 
 
+def test_truck_velocity_is_the_derivative_of_its_position() -> None:
+    # the figure 8 (curves of 18 m) at 20 km/h, the default wander: the state's velocity is the
+    # finite difference of its position to rounding (the wander's lag, the curves' normal)
+    cfg = load_sim_config(truck__speed_mps=20.0 / 3.6)
+    tr = Track.from_config(cfg.world)
+    truck = Truck(cfg.truck, tr, np.random.default_rng(5))
+    dt = cfg.physics_dt_s
+    pos, vel, lateral = [], [], []
+    for _ in range(int(60.0 / dt)):
+        truck.step(dt)
+        st = truck.state
+        pos.append(st.position_w_m[:2].copy())
+        vel.append(st.velocity_w_mps[:2].copy())
+        p_c, h = tr.point_at(st.s_m)
+        lateral.append(float(np.dot(st.position_w_m[:2] - p_c, [-math.sin(h), math.cos(h)])))
+    p, v = np.array(pos), np.array(vel)
+    fd = np.diff(p, axis=0) / dt
+    err = np.hypot(*(fd - v[1:]).T)
+    assert float(np.percentile(err, 99.9)) < 0.01  # m/s
+    assert float(err.max()) < 0.05  # where a curve begins or ends (the curvature steps)
+    # a steered truck: lateral velocity of centimetres per second, not a white noise
+    lat_rate = np.diff(np.array(lateral)) / dt
+    assert 0.02 < float(np.std(lat_rate)) < 0.2
+    assert float(np.std(lateral)) == pytest.approx(cfg.truck.lateral_wander_m, rel=0.6)
+
+
 def test_traffic_profile_accelerates_within_bounds_and_is_seeded() -> None:
     cfg = load_sim_config("configs/highway.toml").truck
 

@@ -160,6 +160,12 @@ class TruckConfig:
     traffic profile instead: new target speeds drawn in ``[traffic_min_speed_mps,
     traffic_max_speed_mps]`` about every ``traffic_hold_s`` seconds, reached by accelerating or
     braking at ``traffic_accel_mps2``.
+
+    Lateral wander: the driver's intended offset from the centreline is an Ornstein-Uhlenbeck
+    process (``lateral_wander_m`` standard deviation, ``lateral_wander_tau_s``); the truck
+    follows it as a first-order lag of ``lateral_response_tau_s``, so that its lateral
+    velocity is the derivative of its lateral position (about 0.08 m/s standard deviation at
+    the defaults) and its lateral acceleration stays that of a steered vehicle.
     """
 
     SECTION: typing.ClassVar[str] = "truck"
@@ -168,6 +174,7 @@ class TruckConfig:
     speed_variation_tau_s: float = 8.0
     lateral_wander_m: float = 0.15
     lateral_wander_tau_s: float = 6.0
+    lateral_response_tau_s: float = 0.5
     start_s_m: float = 0.0
     length_m: float = 3.6
     width_m: float = 1.5
@@ -202,6 +209,7 @@ class TruckConfig:
         _pos(self, "speed_variation_tau_s")
         _nonneg(self, "lateral_wander_m")
         _pos(self, "lateral_wander_tau_s")
+        _pos(self, "lateral_response_tau_s")
         _nonneg(self, "start_s_m")
         for n in ("length_m", "width_m", "chassis_top_m", "cab_length_m", "cab_top_m",
                   "deck_thickness_m"):

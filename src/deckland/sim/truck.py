@@ -185,7 +185,9 @@ class Truck:
     Speed varies slowly (Ornstein-Uhlenbeck, relative ``speed_variation_frac``) about the
     nominal speed (``speed_mps``, or a :class:`TrafficProfile` when ``traffic_accel_mps2 > 0``)
     and never exceeds the track's curve limit (:func:`curve_limited_speed_mps`); the driver
-    wanders laterally (OU, ``lateral_wander_m``).
+    wanders laterally: an OU intended offset (``lateral_wander_m``) that the truck follows with
+    a first-order lag (``lateral_response_tau_s``); the state's lateral velocity is the exact
+    derivative of its lateral position (constant over each step).
 
     Args:
         cfg: Truck parameters.
@@ -200,8 +202,9 @@ class Truck:
         self._s = cfg.start_s_m
         self._t = 0.0
         self._speed_x = 0.0  # OU state, unit variance
-        self._lat_x = 0.0
-        self._lat_prev = 0.0
+        self._lat_x = 0.0  # OU state of the driver's intended offset, unit variance
+        self._lat_m = 0.0  # the truck's lateral offset from the centreline, metres
+        self._lat_rate = 0.0  # its rate over the last step, m/s
         self._noise = rng.standard_normal((4096, 2))
         self._k = 0
         self.speed_limit_mps = curve_limited_speed_mps(cfg, track)
@@ -216,18 +219,20 @@ class Truck:
     def state(self) -> TruckState:
         """Current truth state (built lazily after each step)."""
         if self._state is None:
-            self._state = self._make_state(self._lat_prev)
+            self._state = self._make_state(self._lat_rate)
         return self._state
 
     def _make_state(self, lat_rate: float) -> TruckState:
-        cfg = self.cfg
         speed = self._speed()
         p, h = self.track.point_at(self._s)
-        lat = cfg.lateral_wander_m * self._lat_x
+        lat = self._lat_m
         nx, ny = -math.sin(h), math.cos(h)
-        yaw_rate = speed * self.track.curvature_at(self._s)
+        kappa = self.track.curvature_at(self._s)
+        yaw_rate = speed * kappa
         heading = h + (math.atan2(lat_rate, speed) if speed > 0.1 else 0.0)
-        vel = np.array([speed * math.cos(h) + lat_rate * nx, speed * math.sin(h) + lat_rate * ny,
+        # d/dt (p(s) + lat n(s)) = v (1 - kappa lat) t + lat_rate n (dn/ds = -kappa t)
+        v_t = speed * (1.0 - kappa * lat)
+        vel = np.array([v_t * math.cos(h) + lat_rate * nx, v_t * math.sin(h) + lat_rate * ny,
                         0.0])
         return TruckState(self._t, self._s % self.track.length_m,
                           np.array([p[0] + lat * nx, p[1] + lat * ny, 0.0]), heading, vel,
@@ -244,11 +249,13 @@ class Truck:
         a1 = dt_s / cfg.speed_variation_tau_s
         self._speed_x += -a1 * self._speed_x + math.sqrt(2.0 * a1) * n1
         a2 = dt_s / cfg.lateral_wander_tau_s
-        lat_old = cfg.lateral_wander_m * self._lat_x
         self._lat_x += -a2 * self._lat_x + math.sqrt(2.0 * a2) * n2
-        lat_rate = (cfg.lateral_wander_m * self._lat_x - lat_old) / dt_s
-        # smooth the white-noise derivative (a driver does not jerk the wheel)
-        self._lat_prev += 0.02 * (lat_rate - self._lat_prev)
+        # the truck follows the intended offset with a lag (a driver does not jerk the wheel):
+        # the lateral velocity is the position's derivative, not the OU's white-noise one
+        intended = cfg.lateral_wander_m * self._lat_x
+        step = (intended - self._lat_m) * min(1.0, dt_s / cfg.lateral_response_tau_s)
+        self._lat_m += step
+        self._lat_rate = step / dt_s
         if self._traffic is not None:
             self._nominal_mps = self._traffic.step(dt_s)
         self._s += self._speed() * dt_s
