@@ -227,6 +227,47 @@ def test_low_guard_holds_the_descent_while_the_deck_slides_off() -> None:
     assert descent_guard(cmd, B(), params)[2] == -1.0
 
 
+def test_low_cone_holds_the_descent_beside_the_deck() -> None:
+    from deckland.control.guidance import deck_within, descent_guard
+    from deckland.mission.config import MissionConfig
+
+    cfg = MissionConfig()
+    params = cfg.guidance_params()  # the figure 8's: no low guard, the low cone on
+    assert params.low_guard_height_m == 0.0
+    assert params.low_cone_height_m == cfg.safe_height_m == 1.5
+    assert params.low_cone_radius_m == cfg.low_descent_radius_m == 0.45
+
+    class B:
+        position_w_m = np.zeros(3)
+        yaw_rad = 0.0
+        deck_velocity_w_mps = np.array([6.0, 0.0])
+        deck_relative_w_m = np.array([0.0, 0.6])
+        deck_relative_lagged_w_m = np.array([0.0, 0.6])  # 0.6 m beside the deck
+        deck_relative_velocity_w_mps = np.array([0.0, 0.0])
+        height_above_deck_m = 1.2
+        servo_features = None
+        lost_s = 0.0
+
+    cmd = np.array([6.0, 0.0, -0.8, 0.0])
+    # the cone alone (0.3 + 1.2 * 1.2 = 1.74 m) would let it descend; the low cone does not
+    assert deck_within(B.deck_relative_lagged_w_m, B.height_above_deck_m,
+                       params.descent_cone_slope)
+    assert descent_guard(cmd, B(), params)[2] == 0.0
+    B.deck_relative_lagged_w_m = np.array([0.0, 0.4])  # within 0.45 m: descends
+    assert descent_guard(cmd, B(), params)[2] == -0.8
+    B.deck_relative_lagged_w_m = np.array([0.0, 0.6])
+    B.height_above_deck_m = 1.6  # above safe_height_m: the cone alone decides
+    assert descent_guard(cmd, B(), params)[2] == -0.8
+    off = MissionConfig(low_descent_radius_m=0.0).guidance_params()
+    B.height_above_deck_m = 1.2
+    assert off.low_cone_height_m == 0.0
+    assert descent_guard(cmd, B(), off)[2] == -0.8
+    climb = np.array([6.0, 0.0, 0.5, 0.0])  # a climb is never held
+    assert descent_guard(climb, B(), params)[2] == 0.5
+    with pytest.raises(ValueError, match="low_descent_radius_m"):
+        MissionConfig(low_descent_radius_m=-0.1)
+
+
 def test_background_learns_at_the_still_and_the_moving_rate() -> None:
     """The running background: (1 - a) b + a f where nothing moves, a tenth of a where
     something does (closed form, no blur, no downscale)."""

@@ -201,6 +201,10 @@ class GuidanceParams:
             relative velocity included) is within ``commit_offset_m``: it does not reach the
             blind phase still sliding off the deck (a speed deficit at highway speed), m; 0 =
             off.
+        low_cone_height_m: Below this height above the deck SERVO descends only while the
+            deck (after the vehicle's extra response lag) is within ``low_cone_radius_m``
+            horizontally, whatever the descent cone allows, m; 0 = off.
+        low_cone_radius_m: That radius, m.
         final_descent_mps: With the low guard, below ``low_guard_height_m`` and while the
             deck centre predicted at touchdown is within ``commit_offset_m``, SERVO descends at
             least this fast (the law's own descent slows as it nears ``Z*``: the deck then
@@ -245,6 +249,8 @@ class GuidanceParams:
     rendezvous_ahead_m: float = 0.0
     depth_aware_target: bool = False
     low_guard_height_m: float = 0.0
+    low_cone_height_m: float = 0.0
+    low_cone_radius_m: float = math.inf
     final_descent_mps: float = 0.0
     blind_drift_sigma_factor: float = 0.0
     blind_max_relative_speed_mps: float = 0.0
@@ -559,17 +565,21 @@ def descent_guard(
     """No descent while the deck is estimated outside the descent cone.
 
     The cone is judged on the relative position predicted after the vehicle's extra response
-    lag (:attr:`GuidanceBelief.deck_relative_lagged_w_m`).
+    lag (:attr:`GuidanceBelief.deck_relative_lagged_w_m`); below ``low_cone_height_m`` its
+    radius is at most ``low_cone_radius_m``, and below ``low_guard_height_m`` the deck centre
+    predicted at touchdown must be within ``commit_offset_m``.
     """
     h = belief.height_above_deck_m
+    rel = belief.deck_relative_lagged_w_m
     low_ok = not (
         params.low_guard_height_m > 0.0 and math.isfinite(h) and h < params.low_guard_height_m
         and predicted_touchdown_offset_m(belief, params.blind_descent_mps)
         > params.commit_offset_m
+    ) and not (
+        rel is not None and math.isfinite(h) and h < params.low_cone_height_m
+        and float(np.hypot(*rel)) > params.low_cone_radius_m
     )
-    if command_h[2] >= 0.0 or (low_ok and deck_within(
-        belief.deck_relative_lagged_w_m, belief.height_above_deck_m, params.descent_cone_slope
-    )):
+    if command_h[2] >= 0.0 or (low_ok and deck_within(rel, h, params.descent_cone_slope)):
         return command_h
     out = command_h.copy()
     out[2] = 0.0

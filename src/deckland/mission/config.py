@@ -165,6 +165,10 @@ class MissionConfig:
             velocity slides the deck away in a curve, m; 0 = a constant sigma.
         fast_descent_cone_slope: The descent is scheduled up only while the deck is estimated
             within ``0.3 m + slope * height above the deck``.
+        low_descent_radius_m: Below ``safe_height_m`` above the deck SERVO descends only while
+            the deck is estimated within this horizontally (after the vehicle's response
+            lag), whatever the descent cone allows there: the cone's 2 m at 1.5 m let a UAV
+            held 0.6 m beside the deck in a curve descend onto its edge, m; 0 = off.
         blind_final_duration_s: Longest blind final before the lidar must see landing height, s.
         blind_final_max_offset_m: The blind final aborts (climbs) when the predicted horizontal
             distance to the deck centre exceeds this: landing blind off the deck is a crash.
@@ -333,6 +337,7 @@ class MissionConfig:
     servo_final_descent_mps: float = 0.0
     estimator_sigma_height_m: float = 0.0
     fast_descent_cone_slope: float = 0.5
+    low_descent_radius_m: float = 0.45
     # [blind_final]
     blind_final_duration_s: float = 1.5
     blind_final_max_offset_m: float = 0.6
@@ -465,6 +470,7 @@ class MissionConfig:
             "estimator_sigma_height_m",
             "blind_drift_sigma_factor",
             "blind_max_relative_speed_mps",
+            "low_descent_radius_m",
         ):
             non_negative_float(getattr(self, name), name)
         for name in ("estimator_jerk_sigma_mps3", "estimator_accel_time_constant_s"):
@@ -638,6 +644,8 @@ class MissionConfig:
             rendezvous_ahead_m=_RENDEZVOUS_AHEAD_M if self.approach_detection else 0.0,
             depth_aware_target=self.approach_detection,
             low_guard_height_m=self.safe_height_m if self.approach_detection else 0.0,
+            low_cone_height_m=self.safe_height_m if self.low_descent_radius_m > 0.0 else 0.0,
+            low_cone_radius_m=self.low_descent_radius_m,
             final_descent_mps=self.servo_final_descent_mps,
             blind_drift_sigma_factor=self.blind_drift_sigma_factor,
             blind_max_relative_speed_mps=self.blind_max_relative_speed_mps,
