@@ -13,7 +13,7 @@ from deckland.sim.config import load_sim_config
 def test_slow_autopilot_lands_on_the_first_try(response: str) -> None:
     """Three seeds with each autopilot's slower velocity response: every one lands on its first
     try, within the limits, in a median of at most 6 s (issue 11's median target) and none
-    over 7 s (ArduPilot's seed 1 takes 6.5-6.6 s: one trial alone sits at the bound)."""
+    over 7 s (ArduPilot's seed 1 takes 6.5-6.8 s: one trial alone sits at the bound)."""
     setup = build_setup(load_sim_config(multirotor__velocity_response=response))
     # the mission is given the preset's step figures (63 % rise time, settled gain)
     assert setup.mission.velocity_response_tau_s > 0.8
