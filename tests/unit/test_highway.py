@@ -133,6 +133,12 @@ def test_truck_velocity_is_the_derivative_of_its_position() -> None:
     assert float(np.std(lateral)) == pytest.approx(cfg.truck.lateral_wander_m, rel=0.6)
 
 
+@pytest.mark.parametrize("value", [0.0, -0.5, math.nan])
+def test_truck_lateral_response_must_be_positive(value: float) -> None:
+    with pytest.raises(ValueError, match=r"truck\.lateral_response_tau_s"):
+        load_sim_config(truck__lateral_response_tau_s=value)
+
+
 def test_traffic_profile_accelerates_within_bounds_and_is_seeded() -> None:
     cfg = load_sim_config("configs/highway.toml").truck
 
