@@ -1038,7 +1038,7 @@ Found = tuple[float, RotatedRect, bool]
 
 
 def make_detection(
-    found: Found, t_s: float, features_px: np.ndarray | None = None
+    found: Found, t_s: float, features_px: np.ndarray | None = None, arc_fit: bool = False
 ) -> DeckDetection:
     """The :class:`~deckland.messages.DeckDetection` of a search result.
 
@@ -1047,6 +1047,7 @@ def make_detection(
         t_s: Exposure time stamp, seconds.
         features_px: (5, 2) features, pixels; default the memoryless
             :func:`~deckland.vision.features.ellipse_features_px`.
+        arc_fit: Whether the ring was fitted to its visible arc (the tracker's close range).
     """
     conf, rect, verified = found
     ell = Ellipse.from_rotated_rect(rect)
@@ -1058,6 +1059,7 @@ def make_detection(
         confidence=min(max(float(conf), 0.0), 1.0),
         features_px=ellipse_features_px(ell) if features_px is None else features_px,
         verified=verified,
+        arc_fit=arc_fit,
     )
 
 

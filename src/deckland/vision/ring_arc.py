@@ -314,6 +314,7 @@ def fit_ring_arc(gray: np.ndarray, guess: Ellipse, params: RingArcParams | None 
 
     cx, cy, scale = float(cx0), float(cy0), 1.0
     band = p.band_frac * minor
+    prior = 1.0 / p.scale_prior_sigma ** 2
     for it in range(max(1, p.iterations)):
         a, b = a0 * scale, b0 * scale
         px, py, ux, uy = working_set(band)
@@ -330,7 +331,6 @@ def fit_ring_arc(gray: np.ndarray, guess: Ellipse, params: RingArcParams | None 
         # its 3x3 normal equations (the prior keeps them well conditioned)
         jx, jy, js = gqx[sel] / g, gqy[sel] / g, 2.0 * q[sel] / (scale * g)  # -d(dist)
         wx, wy, ws = w_in * jx, w_in * jy, w_in * js
-        prior = 1.0 / p.scale_prior_sigma ** 2
         step = _solve_sym3(
             float(wx @ jx), float(wx @ jy), float(wx @ js), float(wy @ jy), float(wy @ js),
             float(ws @ js) + prior,

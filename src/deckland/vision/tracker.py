@@ -44,7 +44,6 @@ the deck is lost).
 
 from __future__ import annotations
 
-import dataclasses
 import enum
 import functools
 import math
@@ -469,7 +468,4 @@ class DeckTracker:
         (cx, cy), (w, h) = ell.center_px, ell.axes_px
         self._history.append(_Track(t, (cx, cy), (min(w, h), max(w, h))))
         del self._history[:-2]
-        out = make_detection(det, t, self._orderer.features_px(ell))
-        if self._arc_fitted:
-            out = dataclasses.replace(out, arc_fit=True)
-        return out
+        return make_detection(det, t, self._orderer.features_px(ell), arc_fit=self._arc_fitted)
