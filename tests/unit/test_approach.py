@@ -216,6 +216,8 @@ def test_low_guard_holds_the_descent_while_the_deck_slides_off() -> None:
         height_above_deck_m = 1.0
         servo_features = None
         lost_s = 0.0
+        landing_curve_change_per_m = 0.0
+        landing_curvature_per_m = 0.0
 
     cmd = np.array([14.0, 0.0, -1.0, 0.0])
     # predicted offset 0.1 + 0.5 * min(1.0 / 1.0, 1) = 0.6 > 0.3: no descent
@@ -247,6 +249,8 @@ def test_low_cone_holds_the_descent_beside_the_deck() -> None:
         height_above_deck_m = 1.2
         servo_features = None
         lost_s = 0.0
+        landing_curve_change_per_m = 0.0
+        landing_curvature_per_m = 0.0
 
     cmd = np.array([6.0, 0.0, -0.8, 0.0])
     # the cone alone (0.3 + 1.2 * 1.2 = 1.74 m) would let it descend; the low cone does not

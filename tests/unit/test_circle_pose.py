@@ -3,8 +3,8 @@ import math
 import numpy as np
 import pytest
 
-from deckland.baselines.circle_pose import circle_center_from_ellipse
 from deckland.camera import PinholeCamera
+from deckland.control.circle_pose import circle_center_from_ellipse
 from deckland.control.deck_geometry import CameraPose, project_circle
 from deckland.frames import body_R_camera, rot_z
 

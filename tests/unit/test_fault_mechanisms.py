@@ -42,6 +42,8 @@ class BlindBelief:
     height_above_deck_m: float = 1.0
     servo_features: ServoFeatures | None = None
     lost_s: float = 0.0
+    landing_curve_change_per_m: float = 0.0
+    landing_curvature_per_m: float = 0.0
 
 
 PARAMS = replace(

@@ -15,8 +15,10 @@ from deckland.control.guidance import (
     blind_committed,
     blind_final_command,
     catch_up_velocity_w,
+    curve_hold,
     deck_within,
     depth_scheduled_ibvs,
+    descent_guard,
     final_descent,
     goto_hover_command,
     predicted_touchdown_offset_m,
@@ -38,6 +40,8 @@ class FakeBelief:
     servo_features: ServoFeatures | None = None
     lost_s: float = 0.0
     deck_velocity_sigma_mps: float = 0.0
+    landing_curve_change_per_m: float = 0.0
+    landing_curvature_per_m: float = 0.0
 
 
 PARAMS = MissionConfig().guidance_params()
@@ -191,3 +195,36 @@ def test_no_blind_descent_while_swinging_across_the_deck() -> None:
     assert predicted_touchdown_offset_m(swing, 1.0) < 0.1
     assert not blind_committed(swing, p)
     assert blind_committed(swing, replace(p, blind_max_relative_speed_mps=0.0))
+
+
+def test_curve_hold_stops_the_descent_at_the_safe_height_and_climbs_back_to_it() -> None:
+    """While the landing would cross a change of the road's curvature, SERVO descends at most
+    ``servo_vertical_gain_per_s`` x (height - safe height): it settles at the safe height, and
+    below it climbs back (at most 0.5 m/s); a climb is never held; no blind commitment."""
+    cfg = MissionConfig()
+    assert cfg.curve_hold_per_m == 0.02 and cfg.safe_height_m == 1.5
+    p = cfg.guidance_params()
+    assert p.curve_hold_height_m == 1.5 and p.servo_vertical_gain_per_s == 1.0
+    centred = FakeBelief(position_w_m=np.array([0.0, 0.0, 3.0]),
+                         deck_relative_w_m=np.zeros(2), deck_relative_lagged_w_m=np.zeros(2),
+                         deck_relative_velocity_w_mps=np.zeros(2), height_above_deck_m=3.0)
+    cmd = np.array([6.0, 0.1, -1.2, 0.0])
+    curve = replace(centred, landing_curve_change_per_m=1.0 / 18.0)
+    assert not curve_hold(centred, p) and curve_hold(curve, p)
+    np.testing.assert_array_equal(descent_guard(cmd, centred, p), cmd)
+    for h, vz in ((3.0, -1.2), (1.9, -0.4), (1.5, 0.0), (1.3, 0.2), (0.6, 0.5)):
+        out = descent_guard(cmd, replace(curve, height_above_deck_m=h), p)
+        assert out[2] == pytest.approx(vz, abs=1e-12), h
+        np.testing.assert_array_equal(out[[0, 1, 3]], cmd[[0, 1, 3]])
+    climb = np.array([6.0, 0.0, 0.3, 0.0])
+    np.testing.assert_array_equal(descent_guard(climb, replace(curve, height_above_deck_m=0.6),
+                                                p), climb)
+    # the threshold, and the check off
+    assert not curve_hold(replace(curve, landing_curve_change_per_m=0.019), p)
+    assert not curve_hold(replace(curve, landing_curve_change_per_m=math.nan), p)
+    off = MissionConfig(curve_hold_per_m=0.0).guidance_params()
+    assert off.curve_hold_height_m == 0.0 and not curve_hold(curve, off)
+    # a blind descent is not committed to across the curve's entry
+    low = replace(centred, height_above_deck_m=1.0, position_w_m=np.array([0.0, 0.0, 2.5]))
+    assert blind_committed(low, p)
+    assert not blind_committed(replace(low, landing_curve_change_per_m=1.0 / 18.0), p)

@@ -81,3 +81,16 @@ def test_invalid_toml_is_a_value_error(tmp_path: Path) -> None:
     p.write_text("[map\nhover_height_m = 5", encoding="utf-8")
     with pytest.raises(ValueError, match="invalid TOML"):
         load_mission_config(p)
+
+
+def test_optional_numbers_are_read_from_toml(tmp_path: Path) -> None:
+    """A field that may be None (off) is set in TOML as a number (TOML has no null); a
+    non-number there names the key."""
+    p = tmp_path / "m.toml"
+    p.write_text("[estimator]\nestimator_jerk_sigma_mps3 = 2\n", encoding="utf-8")
+    assert load_mission_config(p).estimator_jerk_sigma_mps3 == 2.0
+    assert MissionConfig().estimator_jerk_sigma_mps3 is None
+    with pytest.raises(TypeError, match="estimator_jerk_sigma_mps3"):
+        MissionConfig.from_mapping({"estimator_jerk_sigma_mps3": "fast"})
+    with pytest.raises(ValueError, match="estimator_jerk_sigma_mps3"):
+        MissionConfig.from_mapping({"estimator_jerk_sigma_mps3": -1.0})

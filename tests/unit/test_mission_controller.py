@@ -9,6 +9,7 @@ import pytest
 
 from deckland.camera import PinholeCamera
 from deckland.control.deck_geometry import camera_pose_world, project_circle
+from deckland.control.guidance import predicted_touchdown_offset_m
 from deckland.messages import (
     CameraFrame,
     Command,
@@ -371,8 +372,19 @@ def test_blind_final_holds_height_until_the_relative_velocity_is_matched() -> No
     assert rig.history[-1][1].velocity.vz_mps > 0.0
 
 
+def _settle_low(rig: Rig, ticks: int = 20) -> None:
+    """1 m above the centred deck, the lidar over it, for ``ticks`` frames: the rig moves the
+    UAV by jumps, and the deck's estimate (latency-compensated, filtered) needs frames to
+    follow one (what a real descent never asks)."""
+    rig.p[2] = 1.5 + 1.0
+    rig.v[:2] = rig.mc.estimator.velocity_w_mps
+    rig.tick(deck_rel=np.array([0.0, 0.0, -1.0]), ranges=np.array([0.9, 1.1, 1.1]), n=ticks)
+
+
 def test_touchdown_aborts_when_the_feet_would_miss_the_deck() -> None:
-    rig = Rig()
+    # the rig drops the UAV 2.9 m in a tick: its deck estimate needs a few frames to follow,
+    # and the entry check (test_touchdown_starts_only_over_the_deck) is opened wide here
+    rig = Rig(commit_offset_m=5.0)
     rig.to_servo()
     _slide(rig, rig.mc.estimator.velocity_w_mps, ticks=10, deck_rel=np.array([0.5, 0.0, -3.5]))
     rig.p[2] = 1.5 + 0.6
@@ -391,6 +403,8 @@ def test_touchdown_aborts_when_the_feet_would_miss_the_deck() -> None:
 def test_lidar_landing_height_from_servo_directly() -> None:
     rig = Rig()
     rig.to_servo()
+    _settle_low(rig)
+    assert rig.state is MissionState.SERVO
     rig.p[2] = 1.5 + 0.6
     rig.tick(deck_rel=np.array([0.0, 0.0, -0.6]), ranges=np.array([0.5, 0.6, 0.6]), n=2)
     assert rig.state is MissionState.TOUCHDOWN
@@ -617,9 +631,8 @@ def test_laser_spikes_high_above_the_deck_do_not_start_touchdown() -> None:
 def test_a_laser_stuck_at_contact_range_is_no_contact_while_descending() -> None:
     rig = Rig()
     rig.to_servo()
-    _slide(rig, rig.mc.estimator.velocity_w_mps, ticks=10, deck_rel=np.array([0.5, 0.0, -3.5]))
+    _settle_low(rig)
     rig.p[2] = 1.5 + 0.6
-    rig.v[:2] = rig.mc.estimator.velocity_w_mps
     rig.tick(deck_rel=np.array([0.0, 0.0, -0.6]), ranges=np.array([0.5, 0.6, 0.6]), n=2)
     assert rig.state is MissionState.TOUCHDOWN
     rig.v[2] = -1.5  # still descending fast, the laser stuck at 0.1 m
@@ -857,3 +870,77 @@ def test_the_far_tracks_deck_is_awaited_until_detections_measure_its_speed() -> 
         assert belief.estimator.update([-30.0 + 14.0 * t, 0.0], t)
         assert belief.awaiting_first_deck() is (k < DECK_SPEED_MEASURED_UPDATES)
     assert not Rig().mc.belief.awaiting_first_deck()  # no road watch: nothing awaited
+
+
+def test_no_touchdown_while_the_landing_would_cross_a_curve_entry() -> None:
+    """With a road map whose arc begins 3.5 m ahead of the deck, the lidar's landing height
+    does not start TOUCHDOWN (the landing would cross the curve's entry): SERVO climbs back
+    toward the safe height instead; the same rig on a straight map touches down."""
+    straight = [(float(x), 0.0) for x in np.arange(-40.0, 4.0, 1.0)]
+    th = np.linspace(0.0, 0.5 * math.pi, 29)
+    arc = [(4.0 + 18.0 * math.sin(a), 18.0 - 18.0 * math.cos(a)) for a in th]
+    for road, touches in ((tuple(straight + arc), False),
+                          (tuple(straight + [(float(x), 0.0) for x in range(4, 60)]), True)):
+        # (the rig's UAV and deck do not move: the entry check on the predicted offset is
+        # opened wide, test_touchdown_starts_only_over_the_deck tests it)
+        rig = Rig(road_map_w_m=road, road_map_closed=False, commit_offset_m=5.0)
+        rig.to_servo()
+        rig.p[2] = 1.5 + 0.6
+        _, v, _ = rig.tick(deck_rel=np.array([0.0, 0.0, -0.6]),
+                           ranges=np.array([0.5, 0.6, 0.6]), n=2)
+        assert (rig.state is MissionState.TOUCHDOWN) is touches
+        b = rig.mc.belief.estimate()
+        if touches:
+            assert b.landing_curve_change_per_m < 1e-3
+        else:
+            assert rig.state is MissionState.SERVO
+            assert b.landing_curve_change_per_m == pytest.approx(1.0 / 18.0, rel=0.02)
+            assert 0.0 < v.vz_mps <= 0.5 + 1e-9
+
+
+def test_touchdown_starts_only_over_the_deck() -> None:
+    """At the lidar's landing height the fast descent starts only with the deck centre
+    predicted within commit_offset_m at contact. Here the deck appeared 0.5 m off in the last
+    frames (the filter sees it slide away): predicted 0.45-0.85 m off. Beyond
+    touchdown_max_offset_m (0.45) it climbs (TOUCHDOWN_MISS, as TOUCHDOWN would); with that
+    bound opened, SERVO holds correcting; with the entry bound opened, TOUCHDOWN starts."""
+    for overrides, want in (({}, MissionState.ABORT),
+                            ({"touchdown_max_offset_m": 2.0}, MissionState.SERVO),
+                            ({"commit_offset_m": 2.0, "touchdown_max_offset_m": 2.0},
+                             MissionState.TOUCHDOWN)):
+        rig = Rig(**overrides)
+        rig.to_servo()
+        _slide(rig, rig.mc.estimator.velocity_w_mps, ticks=10,
+               deck_rel=np.array([0.5, 0.0, -3.5]))
+        rig.p[2] = 1.5 + 0.6
+        rig.v[:2] = rig.mc.estimator.velocity_w_mps
+        rig.tick(deck_rel=np.array([0.0, 0.0, -0.6]), ranges=np.array([0.5, 0.6, 0.6]), n=4)
+        b = rig.mc.belief.estimate()
+        assert 0.45 < predicted_touchdown_offset_m(b, rig.cfg.touchdown_descent_mps) < 2.0
+        states = [st for st, _ in rig.history[-3:]]
+        assert want in states, (overrides, states)
+        if want is MissionState.ABORT:
+            assert rig.mc.abort_reasons == (AbortReason.TOUCHDOWN_MISS,)
+        if want is MissionState.SERVO:
+            assert set(states) == {MissionState.SERVO}
+
+
+
+@pytest.mark.parametrize("ring", [True, False])
+def test_off_the_deck_the_rings_size_corrects_the_gps_height(ring: bool) -> None:
+    """The GPS height 0.4 m high and the lidar off the deck (on the road): the ring's apparent
+    size gives the height above the deck (3.5 m) and scales the measured offset; without it
+    the odometry's 3.9 m does, 11 % too long."""
+    rig = Rig(ring_size_height=ring, use_speed_prior=False)
+    rig.gps_error = np.array([0.0, 0.0, 0.4])
+    rig.to_servo(deck_rel=(0.6, 0.0, -3.5))
+    rig.tick(deck_rel=np.array([0.6, 0.0, -3.5]), n=10)
+    b = rig.mc.belief.estimate()
+    assert not b.lidar_over_deck
+    want_h = 3.5 if ring else 3.9
+    assert b.height_above_deck_m == pytest.approx(want_h, abs=0.03)
+    assert b.deck_relative_w_m is not None
+    # the camera sits 0.10 m ahead of the body: the measured offset from it scales with
+    # the height used (0.5 m at 3.5 m; 0.5 x 3.9 / 3.5 at 3.9 m), plus that 0.10 m
+    want_x = 0.6 if ring else 0.1 + 0.5 * 3.9 / 3.5
+    assert b.deck_relative_w_m[0] == pytest.approx(want_x, abs=0.03)

@@ -15,6 +15,7 @@ from deckland.control.estimator import (
 from deckland.control.intercept import predict_constant_turn
 from deckland.control.road_map import (
     RoadMap,
+    curvature_spread_per_m,
     nearest_arc_length_m,
     predict_on_road,
     road_fits_track,
@@ -151,9 +152,12 @@ def test_coordinated_turn_filter_tracks_a_circle_without_lag() -> None:
     assert course == pytest.approx(w * 89 / 30.0, abs=0.03)
 
 
-def test_blind_and_touchdown_feed_the_road_velocity_and_cap_the_correction() -> None:
-    """The blind final and touchdown feed forward the road-aligned deck velocity when the
-    belief offers one, and their correction toward the deck centre is at most
+def test_blind_and_touchdown_feed_the_road_velocity_on_a_straight_and_cap_the_correction() -> None:
+    """On a straight the blind final and touchdown feed forward the deck's speed in the road's
+    direction (``deck_road_velocity_w_mps``: no velocity across the road carried blind); in a
+    curve the servo's feed-forward, the deck's filtered velocity carried along the road
+    (``deck_velocity_ff_w_mps``: the road's direction at the deck's GPS-shifted place is off
+    by e / R there); their correction toward the deck centre is at most
     ``touchdown_max_correction_mps`` (it is slip at contact)."""
     from dataclasses import dataclass, field, replace
 
@@ -171,18 +175,28 @@ def test_blind_and_touchdown_feed_the_road_velocity_and_cap_the_correction() -> 
         servo_features: None = None
         lost_s: float = 0.0
         deck_road_velocity_w_mps: np.ndarray | None = None
+        deck_velocity_ff_w_mps: np.ndarray | None = None
+        landing_curve_change_per_m: float = 0.0
+        landing_curvature_per_m: float = 0.0
 
     params = replace(MissionConfig().guidance_params(), touchdown_position_gain_per_s=1.0,
                      touchdown_max_correction_mps=0.25)
+    assert params.curve_hold_per_m == 0.02
     b = Belief()
     # no road velocity: the filter's velocity, correction 1/s x 0.6 m capped at 0.25 m/s
     np.testing.assert_allclose(touchdown_command(b, params)[:2], [4.0, 0.3 + 0.25], atol=1e-12)
-    road = replace(b, deck_road_velocity_w_mps=np.array([4.05, 0.0]))
+    road = replace(b, deck_road_velocity_w_mps=np.array([4.05, 0.0]),
+                   deck_velocity_ff_w_mps=np.array([3.9, 0.5]))
     np.testing.assert_allclose(touchdown_command(road, params)[:2], [4.05, 0.25], atol=1e-12)
     uncapped = replace(params, touchdown_max_correction_mps=math.inf)
     np.testing.assert_allclose(touchdown_command(road, uncapped)[:2], [4.05, 0.6], atol=1e-12)
     blind = blind_final_command(road, replace(params, blind_position_gain_per_s=1.0))
     np.testing.assert_allclose(blind[:2], [4.05, 0.25], atol=1e-12)
+    # in the figure 8's curves (1 / 18 m): the velocity carried along the road
+    curve = replace(road, landing_curvature_per_m=1.0 / 18.0)
+    np.testing.assert_allclose(touchdown_command(curve, params)[:2], [3.9, 0.75], atol=1e-12)
+    blind = blind_final_command(curve, replace(params, blind_position_gain_per_s=1.0))
+    np.testing.assert_allclose(blind[:2], [3.9, 0.75], atol=1e-12)
 
 
 def test_trial_hands_the_figure_8_map_to_the_mission() -> None:
@@ -227,3 +241,93 @@ def test_a_track_off_the_map_or_against_it_does_not_fit() -> None:
     assert not road_fits_track(road, s_far, lat_far, np.array([6.0, 0.0]))
     assert not road_fits_track(road, s, math.nan, np.array([6.0, 0.0]))
     assert not road_fits_track(road, s, lat, np.array([math.inf, 0.0]))
+
+
+def straight_then_arc_map(closed: bool = False) -> RoadMap:
+    """30 m east along y = 0, then a left arc of radius R_M for a quarter turn (1 m points)."""
+    straight = np.column_stack([np.arange(0.0, 30.0, 1.0), np.zeros(30)])
+    n = round(0.5 * math.pi * R_M)
+    th = np.linspace(0.0, 0.5 * math.pi, n + 1)
+    arc = np.column_stack([30.0 + R_M * np.sin(th), R_M - R_M * np.cos(th)])
+    return RoadMap.from_polyline(np.vstack([straight, arc]), closed=closed)
+
+
+def test_curvature_spread_is_zero_on_a_straight_or_an_arc_and_1_over_r_across_its_entry() -> None:
+    road = straight_then_arc_map()
+    assert curvature_spread_per_m(road, 2.0, 25.0) == pytest.approx(0.0, abs=1e-12)
+    # inside the arc the 1 m chords turn by 2 asin(1 / 2R) / 1 m: the same at every vertex
+    assert curvature_spread_per_m(road, 33.0, 55.0) == pytest.approx(0.0, abs=1e-3)
+    # across the entry at s = 30 m: the whole 1 / R (the joint itself turns half a chord)
+    for lo, hi in ((25.0, 35.0), (29.5, 30.5), (20.0, 50.0)):
+        assert curvature_spread_per_m(road, lo, hi) == pytest.approx(1.0 / R_M, rel=2e-3)
+    # a window ending on the last straight segment does not see it (29 m to 30 m is straight)
+    assert curvature_spread_per_m(road, 10.0, 28.4) == pytest.approx(0.0, abs=1e-12)
+    # beyond an open road's ends the window is clipped, not wrapped
+    assert curvature_spread_per_m(road, -20.0, 5.0) == pytest.approx(0.0, abs=1e-12)
+    with pytest.raises(ValueError, match="s_hi_m"):
+        curvature_spread_per_m(road, 10.0, 5.0)
+    with pytest.raises(ValueError, match="s_lo_m"):
+        curvature_spread_per_m(road, math.nan, 5.0)
+
+
+def test_curvature_spread_wraps_a_loop() -> None:
+    """On a loop the window runs on past the join, over as many laps as it covers; a circle
+    has the same curvature everywhere, the figure 8 changes it at each of its four joints."""
+    circle = circle_map()
+    length = circle.length_m
+    assert curvature_spread_per_m(circle, length - 5.0, length + 5.0) == pytest.approx(
+        0.0, abs=1e-6)
+    assert curvature_spread_per_m(circle, -3.0 * length, 2.0 * length) == pytest.approx(
+        0.0, abs=1e-6)
+    from deckland.eval.trial import build_setup
+    from deckland.sim.config import load_sim_config
+    from deckland.sim.world import SegmentKind, Track
+
+    track = Track.from_config(load_sim_config().world)
+    road = build_setup(load_sim_config()).mission.road_map()
+    assert road is not None
+    joints = [seg.s0_m for seg in track.segments[1:]]
+    kinds = [seg.kind for seg in track.segments]
+    assert kinds[1] is SegmentKind.ARC and kinds[2] is SegmentKind.STRAIGHT
+    for s0 in joints:
+        assert curvature_spread_per_m(road, s0 - 2.0, s0 + 2.0) == pytest.approx(
+            1.0 / R_M, rel=0.02)
+        # the same joint a lap later
+        assert curvature_spread_per_m(road, s0 + road.length_m - 2.0,
+                                      s0 + road.length_m + 2.0) == pytest.approx(1.0 / R_M,
+                                                                                 rel=0.02)
+    mid_straight = 0.5 * (joints[1] + joints[2])
+    assert curvature_spread_per_m(road, mid_straight - 5.0, mid_straight + 5.0) < 1e-3
+    # across the loop's join (the end of the last straight into the first): no change
+    assert curvature_spread_per_m(road, road.length_m - 5.0, road.length_m + 5.0) < 1e-3
+
+
+def test_deck_track_sees_the_curve_its_landing_would_cross() -> None:
+    """The deck's track on the map: the curvature change over its next ``ahead_s`` at its
+    speed, ``margin_m`` either side. Deck at 6 m/s east on the straight of
+    :func:`straight_then_arc_map`, 1.2 s landing: from 10 m the window [7, 20.2] m is
+    straight; from 20 m, [17, 30.2] m reaches the arc's entry; a 3 m margin shifts it."""
+    from deckland.mission.deck_track import DeckTrack
+
+    pts = straight_then_arc_map().points_w_m
+    cfg = MissionConfig(road_map_w_m=tuple((float(x), float(y)) for x, y in pts),
+                        road_map_closed=False)
+    for x0, margin, crosses in ((10.0, 3.0, False), (20.0, 3.0, True), (20.0, 0.5, False),
+                                (28.0, 0.5, True)):
+        track = DeckTrack(cfg)
+        assert track.road_curvature_spread_per_m(0.0, 1.2, margin) == 0.0  # no track yet
+        for k in range(10):
+            t = 0.1 * k
+            track.fuse(np.array([x0 - 6.0 * (0.9 - t), 0.0, 1.5]), t, reanchor=False)
+        got = track.road_curvature_spread_per_m(0.9, 1.2, margin)
+        k_min, k_max = track.road_curvature_bounds_per_m(0.9, 1.2, margin)
+        assert got == pytest.approx(k_max - k_min, abs=1e-15)
+        if crosses:
+            assert got == pytest.approx(1.0 / R_M, rel=0.01)
+            assert k_min == pytest.approx(0.0, abs=1e-9)  # the straight, then the left arc
+        else:
+            assert got == pytest.approx(0.0, abs=1e-9) and k_max == pytest.approx(0.0, abs=1e-9)
+    # without a map: 0
+    bare = DeckTrack(MissionConfig())
+    bare.fuse(np.array([0.0, 0.0, 1.5]), 0.0, reanchor=False)
+    assert bare.road_curvature_spread_per_m(0.1, 1.2, 3.0) == 0.0

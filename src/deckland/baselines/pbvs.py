@@ -2,7 +2,7 @@
 
 After Tzoumanikas et al. (2018) and Bähnemann et al. (2017): the deck's 3-D position is
 computed from its ellipse, the known circle size and the camera's attitude
-(:func:`deckland.baselines.circle_pose.circle_center_from_ellipse`), a constant-velocity Kalman
+(:func:`deckland.control.circle_pose.circle_center_from_ellipse`), a constant-velocity Kalman
 filter tracks the vehicle's motion, and a velocity tracker with the vehicle's velocity as
 feed-forward holds the UAV over the deck; it descends only while it is aligned.
 
@@ -19,9 +19,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from deckland._validate import FloatArray, non_negative_float, positive_float
-from deckland.baselines.circle_pose import circle_center_from_ellipse
 from deckland.camera import PinholeCamera
 from deckland.control import guidance
+from deckland.control.circle_pose import circle_center_from_ellipse
 from deckland.control.deck_geometry import CameraPose
 from deckland.control.tracker import heading_from_world
 from deckland.frames import wrap_angle

@@ -56,6 +56,7 @@ __all__ = [
     "blind_feed_forward",
     "blind_final_command",
     "catch_up_command",
+    "curve_hold",
     "deck_within",
     "depth_aware_features",
     "depth_scheduled_ibvs",
@@ -133,6 +134,23 @@ class GuidanceBelief(Protocol):
     @property
     def lost_s(self) -> float:
         """Time the deck has been lost, s (0 while it is seen; inf if never seen)."""
+        ...
+
+    @property
+    def landing_curvature_per_m(self) -> float:
+        """The road's largest absolute curvature where the deck drives while landing, 1/m.
+
+        0 without a road map.
+        """
+        ...
+
+    @property
+    def landing_curve_change_per_m(self) -> float:
+        """Change of the road's curvature where the deck drives while the UAV lands, 1/m.
+
+        0 without a road map (see
+        :meth:`deckland.mission.deck_track.DeckTrack.road_curvature_spread_per_m`).
+        """
         ...
 
 
@@ -214,6 +232,13 @@ class GuidanceParams:
             vehicle accelerating, is no ground for a blind descent); 0 = off.
         blind_max_relative_speed_mps: No blind descent while the UAV's horizontal speed
             relative to the deck exceeds this, m/s; 0 = off.
+        curve_hold_height_m: While the road's curvature changes where the deck drives
+            during the rest of the landing (:attr:`GuidanceBelief.landing_curve_change_per_m`
+            above ``curve_hold_per_m``), SERVO descends no lower than this height above the
+            deck (it climbs back to it), and no blind descent or touchdown starts: the deck's
+            predicted path through a curve's entry or exit is only as good as the map's
+            alignment, m; 0 = off.
+        curve_hold_per_m: That threshold on the change of curvature, 1/m.
     """
 
     hover_point_w_m: tuple[float, float]
@@ -254,6 +279,8 @@ class GuidanceParams:
     final_descent_mps: float = 0.0
     blind_drift_sigma_factor: float = 0.0
     blind_max_relative_speed_mps: float = 0.0
+    curve_hold_height_m: float = 0.0
+    curve_hold_per_m: float = math.inf
 
     @property
     def hover_w_m(self) -> FloatArray:
@@ -281,16 +308,23 @@ def feed_forward(belief: GuidanceBelief) -> FloatArray:
     return feed_forward_heading(belief.deck_velocity_w_mps if v is None else v, belief.yaw_rad)
 
 
-def blind_feed_forward(belief: GuidanceBelief) -> FloatArray:
+def blind_feed_forward(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray:
     """(4,) the feed-forward of the blind final and touchdown, heading frame, m/s.
 
-    A belief with a road map offers ``deck_road_velocity_w_mps``: the deck's speed along the
-    road, in the road's direction where the deck will be (its velocity across the road, a
-    driver's wander that changes within a fraction of a second, is not carried blind to the
-    contact); it is used then, else :func:`feed_forward`.
+    Where the road is straight (:attr:`GuidanceBelief.landing_curvature_per_m` at most
+    ``curve_hold_per_m``) and the belief offers ``deck_road_velocity_w_mps``: the deck's speed
+    along the road in the road's direction (its velocity across the road, a driver's wander
+    or an odometry velocity error, is not carried blind to the contact). In a curve, the
+    servo's (:func:`feed_forward`: the deck's filtered velocity carried along the road,
+    keeping its angle to it): the deck's position is measured in the odometry frame, off the
+    map by the GPS error along the road, and in a curve of radius ``R`` that error ``e``
+    turns the road's direction at the predicted place by ``e / R`` (6 deg, 0.7 m/s at
+    24 km/h, for 2 m on the figure 8's 18 m curves), while the filter's velocity is measured.
+    Without a road velocity, :func:`feed_forward`.
     """
     v = getattr(belief, "deck_road_velocity_w_mps", None)
-    if v is None:
+    curved = float(belief.landing_curvature_per_m) > params.curve_hold_per_m
+    if v is None or curved:
         return feed_forward(belief)
     return feed_forward_heading(v, belief.yaw_rad)
 
@@ -559,17 +593,40 @@ def catch_up_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArr
     return track_command(v_w, belief.yaw_rad, yaw, params.gains)
 
 
+def curve_hold(belief: GuidanceBelief, params: GuidanceParams) -> bool:
+    """Whether the landing waits for the deck to pass a change of the road's curvature.
+
+    True while :attr:`GuidanceBelief.landing_curve_change_per_m` exceeds ``curve_hold_per_m``
+    with ``curve_hold_height_m`` set (see :class:`GuidanceParams`).
+    """
+    change = float(belief.landing_curve_change_per_m)
+    return (params.curve_hold_height_m > 0.0 and math.isfinite(change)
+            and change > params.curve_hold_per_m)
+
+
 def descent_guard(
     command_h: FloatArray, belief: GuidanceBelief, params: GuidanceParams
 ) -> FloatArray:
-    """No descent while the deck is estimated outside the descent cone.
+    """No descent while the deck is estimated outside the descent cone, or a curve comes.
 
     The cone is judged on the relative position predicted after the vehicle's extra response
     lag (:attr:`GuidanceBelief.deck_relative_lagged_w_m`); below ``low_cone_height_m`` its
     radius is at most ``low_cone_radius_m``, and below ``low_guard_height_m`` the deck centre
-    predicted at touchdown must be within ``commit_offset_m``.
+    predicted at touchdown must be within ``commit_offset_m``. While the landing would cross
+    a change of the road's curvature (:func:`curve_hold`) the descent is limited to
+    ``servo_vertical_gain_per_s`` times the height above ``curve_hold_height_m`` (a UAV below
+    it climbs back, at most ``_CURVE_HOLD_CLIMB_MPS``).
     """
     h = belief.height_above_deck_m
+    if command_h[2] < 0.0 and math.isfinite(h) and curve_hold(belief, params):
+        gain = params.servo_vertical_gain_per_s if params.servo_vertical_gain_per_s > 0.0 \
+            else 1.0
+        floor_mps = min(gain * (params.curve_hold_height_m - h), _CURVE_HOLD_CLIMB_MPS)
+        if floor_mps > command_h[2]:
+            command_h = command_h.copy()
+            command_h[2] = floor_mps
+            if floor_mps >= 0.0:
+                return command_h
     rel = belief.deck_relative_lagged_w_m
     low_ok = not (
         params.low_guard_height_m > 0.0 and math.isfinite(h) and h < params.low_guard_height_m
@@ -585,6 +642,9 @@ def descent_guard(
     out[2] = 0.0
     return out
 
+
+#: Fastest climb back to ``curve_hold_height_m`` (:func:`descent_guard`), m/s.
+_CURVE_HOLD_CLIMB_MPS = 0.5
 
 #: Largest factor a depth schedule multiplies the IBVS correction by.
 _MAX_SCHEDULE = 10.0
@@ -787,7 +847,7 @@ def blind_committed(belief: GuidanceBelief, params: GuidanceParams) -> bool:
     dropout) lands wherever the deck's estimated velocity was wrong. Without odometry: False
     (no dead reckoning). An unknown height or loss time adds no drift.
     """
-    if belief.position_w_m is None:
+    if belief.position_w_m is None or curve_hold(belief, params):
         return False
     pred = predicted_touchdown_offset_m(belief, params.blind_descent_mps)
     if pred > params.commit_offset_m:
@@ -821,7 +881,7 @@ def blind_final_command(belief: GuidanceBelief, params: GuidanceParams) -> Float
     otherwise it holds its height while it corrects (the mode logic aborts if that does not
     come right).
     """
-    out = blind_feed_forward(belief) + blind_correction_h(
+    out = blind_feed_forward(belief, params) + blind_correction_h(
         belief, params.blind_position_gain_per_s, params.touchdown_max_correction_mps
     )
     if blind_committed(belief, params):
@@ -831,7 +891,7 @@ def blind_final_command(belief: GuidanceBelief, params: GuidanceParams) -> Float
 
 def touchdown_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray:
     """The deck's velocity + a correction toward its centre, descending fast."""
-    out: FloatArray = blind_feed_forward(belief) + blind_correction_h(
+    out: FloatArray = blind_feed_forward(belief, params) + blind_correction_h(
         belief, params.touchdown_position_gain_per_s, params.touchdown_max_correction_mps
     )
     out[2] -= params.touchdown_descent_mps

@@ -30,6 +30,8 @@ from deckland._validate import FloatArray, as_float_array, finite_float
 
 __all__ = [
     "RoadMap",
+    "curvature_bounds_per_m",
+    "curvature_spread_per_m",
     "nearest_arc_length_m",
     "predict_on_road",
     "road_fits_track",
@@ -147,6 +149,29 @@ class RoadMap:
         turn = float(self.heading_rad[-2] - self.heading_rad[0])
         return round(turn / (2.0 * math.pi)) * 2.0 * math.pi
 
+    @property
+    def vertex_curvature_per_m(self) -> FloatArray:
+        """(N - 1,) curvature at the vertices ``s_m[:-1]``, 1/m: the turn over the half segments.
+
+        Vertex ``i`` turns from segment ``i - 1`` to segment ``i``; the first vertex is the
+        loop's join on a closed road (the last segment into the first), 0 on an open one.
+        Cached: the map is immutable.
+        """
+        cached = self.__dict__.get("_vertex_curvature")
+        if cached is None:
+            seg = np.diff(self.s_m)
+            h = self.heading_rad[:-1]
+            turn = np.diff(h)
+            k = turn / np.maximum(0.5 * (seg[:-1] + seg[1:]), _MIN_SEGMENT_M)
+            join = 0.0
+            if self.closed and seg.shape[0] >= 2:
+                join = (h[0] + self.turn_per_lap_rad - h[-1]) / max(
+                    0.5 * (seg[0] + seg[-1]), _MIN_SEGMENT_M)
+            cached = np.concatenate([[join], k])
+            object.__setattr__(self, "_vertex_curvature", cached)
+        out: FloatArray = cached
+        return out
+
     def curvature_at_per_m(self, s_m: float, window_m: float = 1.0) -> float:
         """Signed curvature of the road at ``s_m`` (positive: a left turn), 1/m.
 
@@ -155,6 +180,52 @@ class RoadMap:
         s = finite_float(s_m, "s_m")
         w = max(finite_float(window_m, "window_m"), 1e-3)
         return (self.heading_at_rad(s + 0.5 * w) - self.heading_at_rad(s - 0.5 * w)) / w
+
+
+def curvature_bounds_per_m(road: RoadMap, s_lo_m: float, s_hi_m: float) -> tuple[float, float]:
+    """``(smallest, largest)`` curvature of the road between two arc lengths, 1/m.
+
+    Over the map's vertices in ``[s_lo_m, s_hi_m]`` and the vertex either side of it (the
+    window's ends lie on the segments they bracket; :attr:`RoadMap.vertex_curvature_per_m`).
+    On a loop the window wraps; on an open road it is clipped to the road.
+
+    Args:
+        road: The map.
+        s_lo_m: Start of the window, metres.
+        s_hi_m: End of the window (>= ``s_lo_m``), metres.
+
+    Raises:
+        ValueError: Non-finite bounds, or ``s_hi_m < s_lo_m``.
+    """
+    lo, hi = finite_float(s_lo_m, "s_lo_m"), finite_float(s_hi_m, "s_hi_m")
+    if hi < lo:
+        raise ValueError(f"s_hi_m: {hi} is below s_lo_m {lo}")
+    k_v, s_v = road.vertex_curvature_per_m, road.s_m[:-1]
+    if road.closed:
+        # the vertices of every lap the window touches, and a lap either side
+        length = road.length_m
+        laps = np.arange(math.floor(lo / length) - 1, math.floor(hi / length) + 2)
+        s_v = (s_v[None, :] + laps[:, None] * length).ravel()
+        k_v = np.tile(k_v, laps.shape[0])
+    # the vertices in the window and the one either side of it (the window's ends lie on the
+    # segments they bracket)
+    i_lo = max(int(np.searchsorted(s_v, lo, side="right")) - 1, 0)
+    i_hi = min(int(np.searchsorted(s_v, hi, side="left")), s_v.shape[0] - 1)
+    ks = k_v[i_lo:i_hi + 1]
+    return float(ks.min()), float(ks.max())
+
+
+def curvature_spread_per_m(road: RoadMap, s_lo_m: float, s_hi_m: float) -> float:
+    """How much the road's curvature changes between two arc lengths, 1/m.
+
+    The largest minus the smallest of :func:`curvature_bounds_per_m`: 0 along a straight or a
+    constant arc, ``1 / R`` across the entry or the exit of an arc of radius ``R``.
+
+    Raises:
+        ValueError: Non-finite bounds, or ``s_hi_m < s_lo_m``.
+    """
+    k_min, k_max = curvature_bounds_per_m(road, s_lo_m, s_hi_m)
+    return k_max - k_min
 
 
 def nearest_arc_length_m(

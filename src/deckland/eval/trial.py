@@ -239,9 +239,6 @@ ENDLESS_ROAD_MISSION: dict[str, Any] = {
     # low and centred, keep descending: the servo's own descent slows near the landing pose
     # and at highway speed the deck drifts out of view before the lidar's landing height
     "servo_final_descent_mps": 1.0,
-    # over the deck the lidar's height back-projects the detections (the GPS height, off by
-    # up to half a metre, scaled the measured offsets by 1.5 at a metre)
-    "lidar_backprojection": True,
     # a ring that leaves the frame (below about 1 m) is fitted to its inner arcs only: its
     # centre drifts; its detections count with three times the filter's position sigma
     "cut_ring_sigma_scale": 3.0,

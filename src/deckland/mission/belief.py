@@ -42,6 +42,7 @@ import numpy as np
 
 from deckland._validate import FloatArray
 from deckland.camera import PinholeCamera
+from deckland.control.circle_pose import circle_center_from_ellipse
 from deckland.control.deck_geometry import (
     CameraPose,
     back_project_to_plane,
@@ -52,7 +53,11 @@ from deckland.control.deck_geometry import (
     rotate_ellipse,
 )
 from deckland.control.estimator import INNOVATION_GATE_D2, DeckVelocityEstimator
-from deckland.control.guidance import DECK_SPEED_MEASURED_UPDATES, ServoFeatures
+from deckland.control.guidance import (
+    DECK_SPEED_MEASURED_UPDATES,
+    ServoFeatures,
+    blind_contact_time_s,
+)
 from deckland.control.heading import HeadingBiasEstimator
 from deckland.control.response import relative_after_lag
 from deckland.frames import body_R_camera
@@ -266,6 +271,14 @@ class Belief:
             the road while waiting (:mod:`deckland.mission.approach`); None otherwise.
         deck_velocity_sigma_mps: Standard deviation of the deck's estimated velocity (per
             axis, the filter's covariance), m/s.
+        landing_curve_change_per_m: With a road map, how much the road's curvature changes
+            where the deck drives during the rest of the landing (from the lower of the
+            height above the deck and ``safe_height_m``: the blind descent and touchdown at
+            the deck's speed), ``curve_margin_m`` before and after
+            (:meth:`deckland.mission.deck_track.DeckTrack.road_curvature_spread_per_m`), 1/m;
+            0 without a map or a track.
+        landing_curvature_per_m: The road's largest curvature (absolute) over the same
+            stretch, 1/m; 0 without a map or a track.
     """
 
     t_s: float
@@ -302,6 +315,8 @@ class Belief:
     deck_road_heading_rad: float | None = None
     approach: ApproachEstimate | None = None
     deck_velocity_sigma_mps: float = 0.0
+    landing_curve_change_per_m: float = 0.0
+    landing_curvature_per_m: float = 0.0
 
     @property
     def position_w_m(self) -> FloatArray | None:
@@ -407,6 +422,8 @@ class MissionBelief:
         self._laser_t_s = math.nan
         self._down_m = math.nan
         self._h_deck = math.nan
+        # off the deck, the odometry height's error the ring's size measured (m, mission clock)
+        self._ring_height: tuple[float, float] | None = None
         self._detection: DeckDetection | None = None
         self._detection_s: FloatArray | None = None
         self._detection_gimbal: GimbalAngles | None = None
@@ -533,6 +550,7 @@ class MissionBelief:
             servo = ServoFeatures(s, h_R_c, s_now)
         deck_v_now = self.deck.velocity_now_w(self._last_t_s)
         road_v, road_h = self.deck.road_velocity(self._last_t_s)
+        k_min, k_max = self._landing_curvature_bounds()
         return Belief(
             t_s=self._t_s,
             clock_s=clock,
@@ -570,7 +588,28 @@ class MissionBelief:
             deck_road_heading_rad=road_h,
             approach=None if self.road_watch is None else self.road_watch.estimate,
             deck_velocity_sigma_mps=self.estimator.velocity_sigma_mps,
+            landing_curve_change_per_m=k_max - k_min,
+            landing_curvature_per_m=max(abs(k_min), abs(k_max)),
         )
+
+    def _landing_curvature_bounds(self) -> tuple[float, float]:
+        """The road's smallest and largest curvature where the deck drives while the UAV lands.
+
+        From the lower of the height above the deck and ``safe_height_m`` (the blind descent's
+        and touchdown's times at the deck's speed), ``curve_margin_m`` before and after
+        (:meth:`deckland.mission.deck_track.DeckTrack.road_curvature_bounds_per_m`), 1/m;
+        ``(0, 0)`` without a map or with ``curve_hold_per_m`` 0.
+        """
+        cfg = self.config
+        if cfg.curve_hold_per_m <= 0.0 or self.deck.road is None:
+            return 0.0, 0.0
+        h = self._h_deck
+        h = cfg.safe_height_m if not math.isfinite(h) else min(h, cfg.safe_height_m)
+        t_go = blind_contact_time_s(h, cfg.lidar_landing_height_m, cfg.blind_descent_mps,
+                                    cfg.touchdown_descent_mps)
+        if not math.isfinite(t_go):
+            return 0.0, 0.0
+        return self.deck.road_curvature_bounds_per_m(self._last_t_s, t_go, cfg.curve_margin_m)
 
     def _detection_row_now(self, since_detection_s: float) -> tuple[float, float] | None:
         """The newest detection's centre row propagated to the tick, and its frame's pitch.
@@ -731,11 +770,20 @@ class MissionBelief:
         return down_m < above_ground - 0.5 * self.config.deck_height_m
 
     def _height_above_deck_m(self, odom: Odometry | None, down_m: float) -> float:
+        """Height above the deck, m: the lidar's, else the ring's, else the odometry's.
+
+        The ring's (``ring_size_height``): the odometry's corrected by the error the ring's
+        size measured, while that is at most ``feature_hold_s`` old.
+        """
         if self._lidar_over_deck(odom, down_m):
             return down_m
         if odom is None:
             return math.nan
-        return float(odom.position_w_m[2]) - self.config.deck_plane_z_w_m
+        h = float(odom.position_w_m[2]) - self.config.deck_plane_z_w_m
+        ring = self._ring_height
+        if ring is not None and self._clock_s - ring[1] <= self.config.feature_hold_s:
+            return h + ring[0]
+        return h
 
     def _camera_gimbal(self, gimbal: GimbalAngles) -> GimbalAngles:
         """Angles of the optical axis (reported gimbal angles + the mount pitch offset)."""
@@ -900,7 +948,14 @@ class MissionBelief:
         then = self.latency.pose_at(float(det.t_s)) if self.config.compensate_latency else None
         if then is not None:  # the UAV's own pose when the frame was exposed
             p_exp, yaw = then
-        if self.config.lidar_backprojection and self._lidar_over_deck(odom, self._down_m):
+        over = self._lidar_over_deck(odom, self._down_m)
+        if self.config.ring_size_height and not over:
+            z = self._ring_body_z_w_m(det, gimbal, odom, p_exp, yaw)
+            if math.isfinite(z):
+                # kept as the odometry height's error, which drifts slowly (the UAV may not)
+                self._ring_height = (z - float(p_exp[2]), self._clock_s)
+                p_exp = np.array([p_exp[0], p_exp[1], z])
+        if self.config.lidar_backprojection and over:
             # over the deck, the lidar's height, not the GPS's, scales the measured offset
             z = lidar_body_z_w_m(self.config.deck_plane_z_w_m, self._down_m,
                                  self.config.laser_mount_z_m, float(odom.velocity_w_mps[2]),
@@ -919,6 +974,41 @@ class MissionBelief:
         if deck_w is None or not np.all(np.isfinite(deck_w)):
             return None
         return np.asarray(deck_w, dtype=np.float64)
+
+    def _ring_body_z_w_m(
+        self, det: DeckDetection, gimbal: GimbalAngles, odom: Odometry, p_exp: FloatArray,
+        yaw: float,
+    ) -> float:
+        """The body's ENU z at the exposure from the ring's apparent size; NaN if not usable.
+
+        The ring's outer diameter is known: its image and the camera's attitude give the
+        ring's centre relative to the camera, height included
+        (:func:`deckland.control.circle_pose.circle_center_from_ellipse`), whatever the GPS
+        height. Not for a ring cut by the frame's border and not continued from its arc (its
+        fitted size is not the ring's), nor farther than ``lidar_height_tolerance_m`` from the
+        odometry's height (a wrong fit).
+        """
+        if not det.arc_fit and ellipse_leaves_frame(
+            det.center_px, det.axes_px, det.angle_deg, self.camera.width_px,
+            self.camera.height_px,
+        ):
+            return math.nan
+        try:
+            pose = camera_pose_world(p_exp, odom.roll_rad, odom.pitch_rad, yaw,
+                                     self._camera_gimbal(gimbal), self.b_t_c_m)
+            rel = circle_center_from_ellipse(
+                self.camera, pose.w_R_c, det.center_px, det.axes_px, det.angle_deg,
+                0.5 * self.config.deck_circle_diameter_m,
+            )
+        except ValueError:
+            return math.nan
+        if rel is None or not np.all(np.isfinite(rel)) or rel[2] >= 0.0:
+            return math.nan
+        # the body sits where the camera sits above the ring, plus the camera's offset
+        z = self.config.deck_plane_z_w_m + float(p_exp[2]) - float(pose.w_t_c_m[2] + rel[2])
+        if abs(z - float(p_exp[2])) > self.config.lidar_height_tolerance_m:
+            return math.nan
+        return z
 
     def _plane_deck_position_w(self, det: DeckDetection, pose: CameraPose) -> FloatArray | None:
         return plane_deck_position_w(self.camera, det, pose, self.config.deck_plane_z_w_m)

@@ -126,7 +126,14 @@ class MissionConfig:
             back-projected from the lidar's height above it
             (:func:`deckland.control.deck_geometry.lidar_body_z_w_m`) instead of the
             odometry's (within ``lidar_height_tolerance_m`` of it): the GPS height's error
-            scales every offset measured close to the deck.
+            (0.3-0.4 m in a figure-8 curve) scales every offset measured close to the deck.
+        ring_size_height: With the down lidar off the deck (tilted in a curve, or the UAV
+            beside the deck), a detection whose whole ring is fitted is back-projected from
+            the height its ring's apparent size gives
+            (:func:`deckland.control.circle_pose.circle_center_from_ellipse`, the ring's known
+            diameter), within ``lidar_height_tolerance_m`` of the odometry's, and that height
+            is the height above the deck for ``feature_hold_s``: off the deck the GPS height
+            is the only other one.
         cut_ring_sigma_scale: A detection whose ring leaves the frame
             (:func:`deckland.control.deck_geometry.ellipse_leaves_frame`: fitted to the arcs
             inside it, its centre biased by a slowly changing amount) is fused into the deck's
@@ -169,6 +176,14 @@ class MissionConfig:
             the deck is estimated within this horizontally (after the vehicle's response
             lag), whatever the descent cone allows there: the cone's 2 m at 1.5 m let a UAV
             held 0.6 m beside the deck in a curve descend onto its edge, m; 0 = off.
+        curve_hold_per_m: With a road map: while the road's curvature changes by more than
+            this where the deck drives during the rest of the landing (from the safe height:
+            the blind descent's and touchdown's times at the deck's speed, plus
+            ``curve_margin_m`` before and after), SERVO holds at ``safe_height_m`` and no
+            blind descent or touchdown starts: a curve's entry or exit is where the predicted
+            path is only as good as the map's alignment, 1/m; 0 = off.
+        curve_margin_m: The map's misalignment along the road that margin allows for: the
+            deck is measured in the odometry frame, off the map by the GPS error, m.
         blind_final_duration_s: Longest blind final before the lidar must see landing height, s.
         blind_final_max_offset_m: The blind final aborts (climbs) when the predicted horizontal
             distance to the deck centre exceeds this: landing blind off the deck is a crash.
@@ -314,7 +329,8 @@ class MissionConfig:
     estimator_position_sigma_m: float = 0.15
     estimator_jerk_sigma_mps3: float | None = None
     estimator_accel_time_constant_s: float | None = None
-    lidar_backprojection: bool = False
+    lidar_backprojection: bool = True
+    ring_size_height: bool = True
     cut_ring_sigma_scale: float = 1.0
     # [servo]
     ibvs_gain: float = 2.5
@@ -338,6 +354,8 @@ class MissionConfig:
     estimator_sigma_height_m: float = 0.0
     fast_descent_cone_slope: float = 0.5
     low_descent_radius_m: float = 0.45
+    curve_hold_per_m: float = 0.02
+    curve_margin_m: float = 3.0
     # [blind_final]
     blind_final_duration_s: float = 1.5
     blind_final_max_offset_m: float = 0.6
@@ -412,7 +430,8 @@ class MissionConfig:
             "camera_trigger", "use_speed_prior", "servo_virtual_camera", "estimate_heading_bias",
             "precompensate_response", "compensate_latency", "intercept_guidance", "face_traffic",
             "road_map_closed", "use_road_map",
-            "approach_detection", "abort_follow_deck",
+            "approach_detection", "abort_follow_deck", "lidar_backprojection",
+            "ring_size_height",
         ):
             if not isinstance(getattr(self, name), bool):
                 raise TypeError(f"{name}: expected a bool, got {getattr(self, name)!r}")
@@ -471,6 +490,8 @@ class MissionConfig:
             "blind_drift_sigma_factor",
             "blind_max_relative_speed_mps",
             "low_descent_radius_m",
+            "curve_hold_per_m",
+            "curve_margin_m",
         ):
             non_negative_float(getattr(self, name), name)
         for name in ("estimator_jerk_sigma_mps3", "estimator_accel_time_constant_s"):
@@ -646,6 +667,8 @@ class MissionConfig:
             low_guard_height_m=self.safe_height_m if self.approach_detection else 0.0,
             low_cone_height_m=self.safe_height_m if self.low_descent_radius_m > 0.0 else 0.0,
             low_cone_radius_m=self.low_descent_radius_m,
+            curve_hold_height_m=self.safe_height_m if self.curve_hold_per_m > 0.0 else 0.0,
+            curve_hold_per_m=self.curve_hold_per_m,
             final_descent_mps=self.servo_final_descent_mps,
             blind_drift_sigma_factor=self.blind_drift_sigma_factor,
             blind_max_relative_speed_mps=self.blind_max_relative_speed_mps,
@@ -732,7 +755,8 @@ def _coerce(hint: Any, value: Any, label: str) -> Any:
         if isinstance(value, bool) or not isinstance(value, int):
             raise TypeError(f"{label}: expected an integer, got {value!r}")
         return value
-    if hint is float:
+    if hint is float or hint == float | None:
+        # TOML has no null: an optional number that is set is a number
         return _number(value, label)
     if hint is SwitchMode:
         try:

@@ -23,6 +23,7 @@ from deckland.control.estimator import DeckVelocityEstimator
 from deckland.control.intercept import predict_turn_accel
 from deckland.control.road_map import (
     RoadMap,
+    curvature_bounds_per_m,
     nearest_arc_length_m,
     predict_on_road,
     road_fits_track,
@@ -259,6 +260,39 @@ class DeckTrack:
         u = np.array([math.cos(h), math.sin(h)])
         speed = max(float(ahead[1] @ u), 0.0)
         return speed * u + self._trim_w, wrap_angle(heading)
+
+    def road_curvature_bounds_per_m(
+        self, t_now_s: float | None, ahead_s: float, margin_m: float
+    ) -> tuple[float, float]:
+        """``(smallest, largest)`` curvature of the road where the deck drives next, 1/m.
+
+        Over the road from ``margin_m`` behind the deck's estimated arc length at ``t_now_s`` to
+        ``margin_m`` beyond where it will be ``ahead_s`` later at its estimated speed
+        (:func:`deckland.control.road_map.curvature_bounds_per_m`). The margin is the map's
+        misalignment along the road: the deck's position is measured in the odometry frame,
+        off the map by the GPS error, so where a curve begins is known only to about that.
+        ``(0, 0)`` without a map that fits the track, or before a track.
+        """
+        road, t_x, s_x = self._fitting_road(), self.estimator.state_t_s, self._road_s_m
+        if road is None or t_x is None or s_x is None or t_now_s is None:
+            return 0.0, 0.0
+        speed = float(np.hypot(*self.estimator.velocity_w_mps))
+        if not math.isfinite(speed):
+            return 0.0, 0.0
+        s_now = s_x + speed * max(t_now_s - t_x, 0.0)
+        margin = max(margin_m, 0.0)
+        return curvature_bounds_per_m(road, s_now - margin,
+                                      s_now + speed * max(ahead_s, 0.0) + margin)
+
+    def road_curvature_spread_per_m(
+        self, t_now_s: float | None, ahead_s: float, margin_m: float
+    ) -> float:
+        """How much the road's curvature changes where the deck drives next, 1/m (0: no map).
+
+        The spread of :meth:`road_curvature_bounds_per_m`.
+        """
+        k_min, k_max = self.road_curvature_bounds_per_m(t_now_s, ahead_s, margin_m)
+        return k_max - k_min
 
     def road_turn_rate_radps(self) -> float:
         """The turn rate the road imposes on the deck's current estimate, rad/s (0: no map)."""

@@ -15,11 +15,14 @@ States (:class:`MissionState`) and transitions:
 * ``SERVO`` (IBVS with constant ``L(s*, Z*)`` + the estimated vehicle velocity as feed-forward;
   the gimbal keeps the deck centre at ``s*``'s row): -> ``TOUCHDOWN`` when the down lidar reads
   at most ``lidar_landing_height_m`` over the deck in ``lidar_confirm_readings`` consecutive
-  readings (-> ``ABORT`` instead if the deck is lost then and a blind descent is not
-  committed); deck lost below ``safe_height_m`` (height above the deck) for
-  ``low_loss_timeout_s`` -> ``BLIND_FINAL`` if committed (the deck centre predicted at
-  touchdown within ``commit_offset_m``; else it holds height, steering toward the predicted
-  deck); lost for ``loss_timeout_s``, longer than
+  readings and the deck centre is predicted at contact within ``commit_offset_m`` (-> ``ABORT``
+  instead if it is predicted beyond ``touchdown_max_offset_m``, or if the deck is lost then
+  and a blind descent is not committed; in between SERVO holds); not while the road's
+  curvature changes where the deck drives during the landing (``curve_hold_per_m``: SERVO
+  holds at ``safe_height_m``, and no blind final starts either); deck lost below
+  ``safe_height_m`` (height above the deck) for ``low_loss_timeout_s`` -> ``BLIND_FINAL`` if
+  committed (the deck centre predicted at touchdown within ``commit_offset_m``; else it holds
+  height, steering toward the predicted deck); lost for ``loss_timeout_s``, longer than
   ``servo_timeout_s`` in SERVO, the vehicle turning by more than ``turn_abort_rad`` while
   high, or the deck's track diverging while high (also in CATCH_UP) -> ``ABORT``. While the
   deck is briefly lost the UAV keeps the vehicle's velocity at constant height.
@@ -66,6 +69,7 @@ import numpy as np
 
 from deckland.control.guidance import (
     blind_committed,
+    curve_hold,
     deck_within,
     predicted_touchdown_offset_m,
 )
@@ -445,8 +449,17 @@ class ModeLogic:
                 # down at the landing height on a stale picture, the deck predicted off: the
                 # fast descent would land on its edge (a gust, a frozen camera): climb now
                 self._abort(b, clock, AbortReason.LOST_LOW)
-            elif landing_height:
-                self.enter(MissionState.TOUCHDOWN, clock)
+            elif landing_height and not curve_hold(b, self._guidance) and (
+                (pto := predicted_touchdown_offset_m(b, cfg.touchdown_descent_mps))
+                <= cfg.commit_offset_m or pto > cfg.touchdown_max_offset_m
+            ):
+                # the fast descent starts only over the deck (the centre predicted within
+                # commit_offset_m at contact); with the feet predicted off it, climb as
+                # TOUCHDOWN would; in between SERVO holds correcting at this height
+                if pto <= cfg.commit_offset_m:
+                    self.enter(MissionState.TOUCHDOWN, clock)
+                else:
+                    self._abort(b, clock, AbortReason.TOUCHDOWN_MISS)
             elif low and b.lost_s > cfg.low_loss_timeout_s and self.committed(b):
                 self.enter(MissionState.BLIND_FINAL, clock)
             elif b.lost_s > cfg.loss_timeout_s:
