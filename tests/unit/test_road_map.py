@@ -315,13 +315,12 @@ def test_deck_track_sees_the_curve_its_landing_would_cross() -> None:
     for x0, margin, crosses in ((10.0, 3.0, False), (20.0, 3.0, True), (20.0, 0.5, False),
                                 (28.0, 0.5, True)):
         track = DeckTrack(cfg)
-        assert track.road_curvature_spread_per_m(0.0, 1.2, margin) == 0.0  # no track yet
+        assert track.road_curvature_bounds_per_m(0.0, 1.2, margin) == (0.0, 0.0)  # no track
         for k in range(10):
             t = 0.1 * k
             track.fuse(np.array([x0 - 6.0 * (0.9 - t), 0.0, 1.5]), t, reanchor=False)
-        got = track.road_curvature_spread_per_m(0.9, 1.2, margin)
         k_min, k_max = track.road_curvature_bounds_per_m(0.9, 1.2, margin)
-        assert got == pytest.approx(k_max - k_min, abs=1e-15)
+        got = k_max - k_min
         if crosses:
             assert got == pytest.approx(1.0 / R_M, rel=0.01)
             assert k_min == pytest.approx(0.0, abs=1e-9)  # the straight, then the left arc
@@ -330,4 +329,4 @@ def test_deck_track_sees_the_curve_its_landing_would_cross() -> None:
     # without a map: 0
     bare = DeckTrack(MissionConfig())
     bare.fuse(np.array([0.0, 0.0, 1.5]), 0.0, reanchor=False)
-    assert bare.road_curvature_spread_per_m(0.1, 1.2, 3.0) == 0.0
+    assert bare.road_curvature_bounds_per_m(0.1, 1.2, 3.0) == (0.0, 0.0)

@@ -149,7 +149,7 @@ class GuidanceBelief(Protocol):
         """Change of the road's curvature where the deck drives while the UAV lands, 1/m.
 
         0 without a road map (see
-        :meth:`deckland.mission.deck_track.DeckTrack.road_curvature_spread_per_m`).
+        :meth:`deckland.mission.deck_track.DeckTrack.road_curvature_bounds_per_m`).
         """
         ...
 

@@ -275,7 +275,7 @@ class Belief:
             where the deck drives during the rest of the landing (from the lower of the
             height above the deck and ``safe_height_m``: the blind descent and touchdown at
             the deck's speed), ``curve_margin_m`` before and after
-            (:meth:`deckland.mission.deck_track.DeckTrack.road_curvature_spread_per_m`), 1/m;
+            (:meth:`deckland.mission.deck_track.DeckTrack.road_curvature_bounds_per_m`), 1/m;
             0 without a map or a track.
         landing_curvature_per_m: The road's largest curvature (absolute) over the same
             stretch, 1/m; 0 without a map or a track.

@@ -284,16 +284,6 @@ class DeckTrack:
         return curvature_bounds_per_m(road, s_now - margin,
                                       s_now + speed * max(ahead_s, 0.0) + margin)
 
-    def road_curvature_spread_per_m(
-        self, t_now_s: float | None, ahead_s: float, margin_m: float
-    ) -> float:
-        """How much the road's curvature changes where the deck drives next, 1/m (0: no map).
-
-        The spread of :meth:`road_curvature_bounds_per_m`.
-        """
-        k_min, k_max = self.road_curvature_bounds_per_m(t_now_s, ahead_s, margin_m)
-        return k_max - k_min
-
     def road_turn_rate_radps(self) -> float:
         """The turn rate the road imposes on the deck's current estimate, rad/s (0: no map)."""
         road, t_x = self._fitting_road(), self.estimator.state_t_s
