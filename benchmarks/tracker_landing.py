@@ -10,7 +10,11 @@ order and each ``update`` is timed with ``time.thread_time`` (CPU time of this t
 tracker's result depends only on the images and time stamps it is given, so the replay times
 exactly what the mission ran (on the frames the recording's tracker version led the UAV to see).
 The height of the camera above the deck at each frame (simulator truth, used for the breakdown
-only) is interpolated from the tick records.
+only) is interpolated from the tick records, and each frame's true outer ring ellipse (the
+renderer's exact projection, :meth:`~deckland.sim.render.Renderer.deck_outer_ellipse_px`) is
+kept with it: the replay reports, per height band, the detections' centre error against it
+(as a share of the ring's true major axis, frames whose true centre is in the image), for the
+replayed tracker and for the recording's. Speed-ups are checked there against accuracy.
 
 Real dev sequences: the frames of ``../shared/data/mbzirc_deck`` in order, 30 Hz time stamps.
 
@@ -31,13 +35,14 @@ from __future__ import annotations
 
 import argparse
 import cProfile
+import hashlib
 import io
 import itertools
 import math
 import pstats
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
@@ -50,13 +55,15 @@ from deckland.messages import DeckDetection
 from deckland.mission.controller import MissionController, MissionPilot
 from deckland.sim.config import load_sim_config
 from deckland.sim.knowledge import static_knowledge
+from deckland.sim.render import FrameJob, Renderer
 from deckland.sim.runner import run_simulation
 from deckland.vision import DeckTracker
 
 DEFAULT_CACHE = Path("/tmp/deckland_tracker_landing")
 #: Version of the cache layout (bump when the recording changes).
-CACHE_VERSION = 1
+CACHE_VERSION = 2
 HEIGHT_BANDS_M = (0.0, 1.0, 2.0, 4.0, 8.0, math.inf)
+ACCURACY_BANDS_M = ((0.0, 0.6), (0.6, 1.0), (1.0, 2.0), (2.0, math.inf))
 
 
 class _Recorder:
@@ -108,14 +115,36 @@ def trial_setup(family: str, seed: int) -> TrialSetup:
     return build_setup(load_sim_config(**sample_scenario(family, seed).sim_overrides()))
 
 
+def _digest(image: np.ndarray) -> str:
+    return hashlib.blake2b(np.ascontiguousarray(image).tobytes(), digest_size=16).hexdigest()
+
+
 def record(family: str, seed: int, path: Path) -> None:
-    """Fly one trial and save the tracker's calls to ``path`` (npz)."""
+    """Fly one trial and save the tracker's calls to ``path`` (npz), with truth labels."""
     setup = trial_setup(family, seed)
     know = static_knowledge(setup.sim)
     rec = _Recorder(DeckTracker())
     mission = MissionController(setup.mission, know.camera, know.b_t_c_m, rec)
     rec.mission = mission
-    sim = run_simulation(setup.sim, MissionPilot(mission), seed, default_duration_s(setup))
+    truth: dict[str, tuple[float, ...]] = {}
+    draw0 = Renderer.draw
+
+    def draw(self: Renderer, job: FrameJob) -> np.ndarray:
+        img = draw0(self, job)
+        if job.truck is not None:
+            lab = self.deck_outer_ellipse_px(job.w_R_c, job.w_t_c_m, job.truck)
+            if lab is not None:  # the renderer's pixel centres are at +0.5, the detector's at 0
+                (cx, cy), (ax, ay), _ = lab
+                truth[_digest(img)] = (float(cx) - 0.5, float(cy) - 0.5, max(ax, ay))
+        return img
+
+    Renderer.draw = draw  # type: ignore[method-assign]
+    try:
+        sim = run_simulation(setup.sim, MissionPilot(mission), seed, default_duration_s(setup))
+    finally:
+        Renderer.draw = draw0  # type: ignore[method-assign]
+    nan3 = (math.nan, math.nan, math.nan)
+    labels = np.array([truth.get(_digest(im), nan3) for im in rec.images]).reshape(-1, 3)
     tick_t = np.array([r.t_s for r in sim.ticks])
     height = np.array([r.uav_z_m - r.deck_z_m for r in sim.ticks])
     frame_h = np.interp(np.array(rec.t_s), tick_t, height) if rec.t_s else np.zeros(0)
@@ -130,6 +159,7 @@ def record(family: str, seed: int, path: Path) -> None:
         reset_before=np.array(rec.reset_before, dtype=bool),
         height_m=frame_h,
         results=np.array(rec.results).reshape(-1, 7),
+        truth=labels,
         outcome=np.array(sim.outcome.value),
     )
     tmp.replace(path)
@@ -144,6 +174,20 @@ class Timed:
     heights_m: list[float]
     sources: list[str]
     frames: list[tuple[str, int]]
+    #: Per frame whose true ring centre is in the image (else NaN): the replayed and the
+    #: recorded detection's centre error over the true major axis (inf: no detection).
+    errors: list[float] = field(default_factory=list)
+    recorded_errors: list[float] = field(default_factory=list)
+
+
+def _relative_error(center_px: tuple[float, float] | None, truth: np.ndarray,
+                    shape: tuple[int, ...]) -> float:
+    cx, cy, major = (float(v) for v in truth)
+    if not (math.isfinite(cx) and 0.0 <= cx <= shape[1] - 1 and 0.0 <= cy <= shape[0] - 1):
+        return math.nan
+    if center_px is None:
+        return math.inf
+    return math.hypot(center_px[0] - cx, center_px[1] - cy) / major
 
 
 def replay(data: dict[str, np.ndarray], name: str, out: Timed) -> None:
@@ -155,8 +199,14 @@ def replay(data: dict[str, np.ndarray], name: str, out: Timed) -> None:
             tracker.reset()
         img = images[i]
         c0 = time.thread_time()
-        tracker.update(img, float(t_s[i]))
+        det = tracker.update(img, float(t_s[i]))
         out.ms.append(1e3 * (time.thread_time() - c0))
+        row = data["results"][i]
+        out.errors.append(_relative_error(
+            None if det is None else (float(det.center_px[0]), float(det.center_px[1])),
+            data["truth"][i], img.shape))
+        out.recorded_errors.append(_relative_error(
+            (float(row[1]), float(row[2])) if row[0] > 0 else None, data["truth"][i], img.shape))
         out.states.append(str(data["states"][i]))
         out.heights_m.append(float(data["height_m"][i]))
         out.sources.append(name)
@@ -198,6 +248,23 @@ def summarise(title: str, t: Timed, canny: float) -> None:
         for lo, hi in itertools.pairwise(HEIGHT_BANDS_M):
             sel = (hh >= lo) & (hh < hi)
             print(_line(f"height {lo:.0f}-{hi:.0f} m", ms[sel], canny))
+    if t.errors:
+        print("  centre error / true major axis, frames with the true centre in view "
+              "(replayed tracker | the recording's):")
+        err, rec = np.array(t.errors), np.array(t.recorded_errors)
+        for lo, hi in ACCURACY_BANDS_M:
+            sel = (hh >= lo) & (hh < hi) & np.isfinite(hh) & ~np.isnan(err)
+            print(f"    {lo:.1f}-{hi:.1f} m {sel.sum():5d} frames: "
+                  f"{_accuracy(err[sel])} | {_accuracy(rec[sel])}")
+
+
+def _accuracy(err: np.ndarray) -> str:
+    found = err[np.isfinite(err)]
+    if found.size == 0:
+        return f"detected 0/{err.size}"
+    p50, p90 = np.percentile(found, [50, 90])
+    return (f"detected {found.size}/{err.size}, p50 {100 * p50:.2f}% p90 {100 * p90:.2f}% "
+            f"max {100 * found.max():.1f}%")
 
 
 def main() -> int:

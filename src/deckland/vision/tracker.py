@@ -22,13 +22,18 @@ first pass finds is found at most one frame later than by the whole search on ev
 
 At close range the ring is continued from its visible arc: when the window search finds nothing
 and the ellipse predicted from the track is large (minor axis at least
-``continuation_min_minor_px``) and cut by the image border, :func:`fit_ring_arc` moves and
-scales the predicted ellipse (the last detection's shape, grown as predicted) onto the ring's
-outer edge; the result is an unverified detection of confidence ``continuation_confidence``
-(:attr:`SearchMode.ARC`). Below about a metre the contour search loses a ring of which only
-arcs remain, while the arc still fixes the centre to a few pixels. A cut ring the contour search
-does find there is refitted the same way, its own fit one more hypothesis (the contour fit of a
-ring cut by the border drifts by tens of pixels). Both have ``arc_fit`` True.
+``continuation_min_minor_px``) and cut by the image border, the next frames run, instead of the
+window search, :func:`fit_ring_arc`, which moves and scales the predicted ellipse (the last
+detection's shape, grown as predicted) onto the ring's outer edge; the result is an unverified
+detection of confidence ``continuation_confidence`` (:attr:`SearchMode.ARC`). The continuation
+goes on while it fits; the frame after one that fails runs the window search again. Below about
+a metre the contour search loses a ring of which only arcs remain, while the arc still fixes
+the centre to a few pixels. A cut ring the contour search does find there is refitted the same
+way in the same frame, from its own fit and the track's prediction (the contour fit of a ring
+cut by the border drifts by tens of pixels). Both have ``arc_fit`` True. A frame thus runs the
+window search (with at most a refit of two hypotheses) or the continuation, never both: the
+frame whose window search first fails on the cut ring gives no detection, and the continuation
+takes over in the next one.
 
 A wrong lock does not last: in its window search the tracker also takes a candidate that shows
 every part of the deck pattern but fails its verification (a shadow across the cross, or a
@@ -235,6 +240,7 @@ class DeckTracker:
         self.large_roi_fraction = float_in_range(large_roi_fraction, "large_roi_fraction", 0.0, 1.0)
         self._stage = 0
         self._full_next = False
+        self._arc_next = False
         self.coarse_large_decks = bool(coarse_large_decks)
         self.frame_shape_px: tuple[int, int] | None = None
         if frame_shape_px is not None:
@@ -256,6 +262,7 @@ class DeckTracker:
         self._stage = 0
         self._failed_frames = 0
         self._full_next = False
+        self._arc_next = False
         self.last_mode = SearchMode.NONE
         self.last_roi = None
 
@@ -305,30 +312,37 @@ class DeckTracker:
         parts = visible_parts(rect, shape_px, self.detector.params)
         return parts.square and parts.cross
 
-    def _arc_fit(self, gray: np.ndarray, t_s: float, found: Ellipse | None) -> Ellipse | None:
-        """The ring fitted to its visible arc (module docstring), or None.
-
-        Hypotheses: ``found`` (a cut ring the contour search fitted), the track's prediction,
-        and the last ring where it was, as large and larger (descending, the ring grows; the
-        prediction extrapolates the noisy fits of a cut ring, its size often too small); the
-        accepted fit of best support, if its centre is in view (an arc alone is no deck).
-        """
+    def _arc_guesses(self, t_s: float, found: Ellipse | None, shape_px: tuple[int, int]
+                     ) -> list[Ellipse]:
+        """Hypotheses of :meth:`_arc_fit` cut by the border; [] when it does not apply."""
         last = self._last_ellipse
         pred = self.predict(t_s)
         if last is None or pred is None or self.continuation_min_minor_px <= 0.0:
-            return None
+            return []
         (cx, cy), (minor, major) = pred
         if minor < self.continuation_min_minor_px:
-            return None
-        shape = (int(gray.shape[0]), int(gray.shape[1]))
+            return []
         grow = major / max(last.axes_px)
         guesses = [] if found is None else [found]
         guesses.append(Ellipse((float(cx), float(cy)), (float(last.axes_px[0] * grow),
                                                         float(last.axes_px[1] * grow)),
                                last.angle_deg))
-        guesses += [Ellipse(last.center_px, (last.axes_px[0] * k, last.axes_px[1] * k),
-                            last.angle_deg) for k in _CONTINUATION_GROWTH]
-        guesses = [g for g in guesses if extends_beyond_frame(g, shape)]
+        if found is None:
+            guesses += [Ellipse(last.center_px, (last.axes_px[0] * k, last.axes_px[1] * k),
+                                last.angle_deg) for k in _CONTINUATION_GROWTH]
+        return [g for g in guesses if extends_beyond_frame(g, shape_px)]
+
+    def _arc_fit(self, gray: np.ndarray, t_s: float, found: Ellipse | None) -> Ellipse | None:
+        """The ring fitted to its visible arc (module docstring), or None.
+
+        Hypotheses: ``found`` (a cut ring the contour search fitted) and the track's
+        prediction; or, continuing the ring without a contour fit, the prediction and the
+        last ring where it was, as large and larger (descending, the ring grows; the
+        prediction extrapolates the noisy fits of a cut ring, its size often too small). The
+        accepted fit of best support, if its centre is in view (an arc alone is no deck).
+        """
+        shape = (int(gray.shape[0]), int(gray.shape[1]))
+        guesses = self._arc_guesses(t_s, found, shape)
         if not guesses:
             return None
         boxes = np.array([guess_box_px(g, self.ring_arc) for g in guesses])
@@ -354,6 +368,23 @@ class DeckTracker:
             return None
         return best.ellipse
 
+    def _continue(self, gray: np.ndarray, t_s: float) -> Found | None:
+        """The ring continued from its arc alone (no window search in this frame), or None.
+
+        Sets :attr:`_arc_next` when it succeeds (the next frame continues again).
+        """
+        self.last_mode = SearchMode.ARC
+        e = self._arc_fit(gray, t_s, None)
+        self._arc_next = e is not None
+        if e is None:
+            return None
+        self._arc_fitted = True
+        return self.continuation_confidence, (e.center_px, e.axes_px, e.angle_deg), False
+
+    def _continuation_applies(self, t_s: float, shape_px: tuple[int, int]) -> bool:
+        """Whether the ring predicted at ``t_s`` is large enough and cut by the border."""
+        return bool(self._arc_guesses(t_s, None, shape_px))
+
     def _fit_arc_or_continue(self, gray: np.ndarray, t_s: float, det: Found | None
                              ) -> Found | None:
         """A cut ring the window search found, refitted to its arc; none found, continued.
@@ -361,12 +392,11 @@ class DeckTracker:
         Sets :attr:`_arc_fitted` when the returned ring comes from its arc.
         """
         if det is None:
-            e = self._arc_fit(gray, t_s, None)
-            if e is None:
-                return None
-            self.last_mode = SearchMode.ARC
-            self._arc_fitted = True
-            return self.continuation_confidence, (e.center_px, e.axes_px, e.angle_deg), False
+            # the continuation runs in the next frame, instead of its window search (one
+            # search per frame)
+            self._arc_next = self._continuation_applies(t_s, (int(gray.shape[0]),
+                                                              int(gray.shape[1])))
+            return None
         found = Ellipse.from_rotated_rect(det[1])
         shape = (int(gray.shape[0]), int(gray.shape[1]))
         if not (self.refine_cut_rings and extends_beyond_frame(found, shape)):
@@ -415,6 +445,14 @@ class DeckTracker:
         self._arc_fitted = False
         hgt, wid = gray.shape
         det = None
+        if self._arc_next and self._history:
+            # The ring was continued from its arc (or the window search failed on a large cut
+            # ring) in the last frame: continue it again, without a window search.
+            self._full_next = False
+            self.last_roi = None
+            det = self._continue(gray, t)
+            return None if det is None else self._accept(det, t)
+        self._arc_next = False
         # After a failed window search, this frame searches the whole frame instead (one
         # search per frame); the next one tries the window again.
         roi = None if self._full_next else self._roi(t, wid, hgt)
@@ -463,6 +501,10 @@ class DeckTracker:
             self.last_mode = SearchMode.FULL
         if det is None:
             return None
+        return self._accept(det, t)
+
+    def _accept(self, det: Found, t: float) -> DeckDetection:
+        """Record ``det`` (found at ``t``) in the track; the detection."""
         ell = Ellipse.from_rotated_rect(det[1])
         self._last_ellipse = ell
         (cx, cy), (w, h) = ell.center_px, ell.axes_px
