@@ -16,8 +16,10 @@
   (back-projection onto the deck plane, or an injected measurement) and feeds the deck's track
   (:class:`deckland.mission.deck_track.DeckTrack`: its velocity filter, path fit, place on the
   road map and feed-forward trim);
-* counts the down lidar's consecutive new readings at the landing height / beyond the abort
-  range;
+* estimates the height above the deck and counts the down lidar's consecutive new readings at
+  the landing height / beyond the abort range
+  (:class:`deckland.mission.deck_height.DeckHeightEstimator`: the lidar's height over the
+  deck, the ring's apparent size's off it; either back-projects the detections);
 
 and returns a frozen :class:`Belief`: the deck's predicted position, velocity and relative
 position (also after the vehicle's response lag), the height above the deck, the servo
@@ -42,14 +44,12 @@ import numpy as np
 
 from deckland._validate import FloatArray
 from deckland.camera import PinholeCamera
-from deckland.control.circle_pose import circle_center_from_ellipse
 from deckland.control.deck_geometry import (
     CameraPose,
     back_project_to_plane,
     camera_pose_world,
     circle_center_px,
     ellipse_leaves_frame,
-    lidar_body_z_w_m,
     rotate_ellipse,
 )
 from deckland.control.estimator import INNOVATION_GATE_D2, DeckVelocityEstimator
@@ -65,11 +65,11 @@ from deckland.messages import DeckDetection, GimbalAngles, Observation, Odometry
 from deckland.mission.approach import ApproachEstimate, RoadWatch
 from deckland.mission.compensation import LatencyCompensator
 from deckland.mission.config import MissionConfig
+from deckland.mission.deck_height import DeckHeightEstimator
 from deckland.mission.deck_track import DeckTrack
 from deckland.mission.landing_pose import features_from_ellipse
 from deckland.mission.odometry import (
     OdometryConditioner,
-    down_height_m,
     fusable_detection,
 )
 from deckland.mission.path import DeckPathEstimator
@@ -375,6 +375,7 @@ class MissionBelief:
         self.latency = LatencyCompensator(b_t_c_m)
         self.odometry = OdometryConditioner(config)  # the UAV's own state
         self.deck = DeckTrack(config)  # the deck's motion
+        self.height = DeckHeightEstimator(config, camera, b_t_c_m)  # the height above it
         self.response_model = config.response_model()
         self._ideal_camera = dataclasses.replace(camera, distortion=(0.0, 0.0, 0.0, 0.0, 0.0))
         self._h_R_virtual = body_R_camera(
@@ -400,6 +401,7 @@ class MissionBelief:
     def _clear(self) -> None:
         self.deck.reset()
         self.odometry.reset()
+        self.height.reset()
         self.latency.reset()
         self._clock_s = 0.0
         self._idle_frames = 0
@@ -411,19 +413,11 @@ class MissionBelief:
         self._servo: tuple[FloatArray, FloatArray] | None = None
         self._det_streak = 0
         self._last_yaw_rad = self.config.road_direction_rad
-        self._lidar_t_s: float | None = None
         self._last_cmd_h: FloatArray = np.zeros(4)
-        self._landing_streak = 0
-        self._far_streak = 0
         # this tick's conditioned inputs
         self._t_s = math.nan
         self._odom: Odometry | None = None
         self._ranges: FloatArray = np.full(3, np.nan)
-        self._laser_t_s = math.nan
-        self._down_m = math.nan
-        self._h_deck = math.nan
-        # off the deck, the odometry height's error the ring's size measured (m, mission clock)
-        self._ring_height: tuple[float, float] | None = None
         self._detection: DeckDetection | None = None
         self._detection_s: FloatArray | None = None
         self._detection_gimbal: GimbalAngles | None = None
@@ -516,13 +510,11 @@ class MissionBelief:
             self.latency.record_frame(finite_t(obs.frame.t_s), valid_gimbal(obs.frame.gimbal))
         self._odom = odom
         self._ranges = ranges
-        self._laser_t_s = finite_t(obs.laser_t_s)
-        self._down_m = down_height_m(ranges, odom)
+        self.height.sense(ranges, odom, finite_t(obs.laser_t_s))
         self._detect(obs, odom, searching, tracking_deck)
         if watching_road and odom is not None and obs.frame is not None:
             self._watch_road(obs, odom)
-        self._h_deck = self._height_above_deck_m(odom, self._down_m)
-        self._update_lidar_streaks(odom, self._down_m)
+        self.height.update(odom, self._clock_s)
         return self.estimate()
 
     def estimate(self) -> Belief:
@@ -545,7 +537,7 @@ class MissionBelief:
             ):
                 s_now = self.latency.propagate(
                     s, h_R_c, float(det.t_s), self._last_t_s, self.estimator.velocity_w_mps,
-                    self._h_deck,
+                    self.height.height_above_deck_m,
                 )
             servo = ServoFeatures(s, h_R_c, s_now)
         deck_v_now = self.deck.velocity_now_w(self._last_t_s)
@@ -557,10 +549,10 @@ class MissionBelief:
             odometry=odom,
             yaw_rad=self._last_yaw_rad,
             ranges_m=self._ranges,
-            laser_t_s=self._laser_t_s,
-            down_m=self._down_m,
-            lidar_over_deck=self._lidar_over_deck(odom, self._down_m),
-            height_above_deck_m=self._h_deck,
+            laser_t_s=self.height.laser_t_s,
+            down_m=self.height.down_m,
+            lidar_over_deck=self.height.lidar_over_deck,
+            height_above_deck_m=self.height.height_above_deck_m,
             detection=self._detection,
             detection_s=self._detection_s,
             detection_gimbal=self._detection_gimbal,
@@ -577,8 +569,8 @@ class MissionBelief:
             ),
             servo=servo,
             servo_fresh=fresh,
-            landing_streak=self._landing_streak,
-            far_streak=self._far_streak,
+            landing_streak=self.height.landing_streak,
+            far_streak=self.height.far_streak,
             heading_bias_rad=self.heading_bias.bias_rad,
             deck_yaw_rate_radps=self.path.yaw_rate_radps,
             deck_velocity_ff_w_mps=self.deck.velocity_ff_w(self._last_t_s),
@@ -603,7 +595,7 @@ class MissionBelief:
         cfg = self.config
         if cfg.curve_hold_per_m <= 0.0 or self.deck.road is None:
             return 0.0, 0.0
-        h = self._h_deck
+        h = self.height.height_above_deck_m
         h = cfg.safe_height_m if not math.isfinite(h) else min(h, cfg.safe_height_m)
         t_go = blind_contact_time_s(h, cfg.lidar_landing_height_m, cfg.blind_descent_mps,
                                     cfg.touchdown_descent_mps)
@@ -625,7 +617,7 @@ class MissionBelief:
             return None
         s, h_R_c, t_cap, gimbal = ref
         s_now = self.latency.propagate(s, h_R_c, t_cap, now, self.estimator.velocity_w_mps,
-                                       self._h_deck)
+                                       self.height.height_above_deck_m)
         y = float(s_now[0, 1])
         return (y, float(gimbal.pitch_rad)) if math.isfinite(y) else None
 
@@ -758,33 +750,6 @@ class MissionBelief:
 
     # --- sensing ----------------------------------------------------------------------------
 
-    def _lidar_over_deck(self, odom: Odometry | None, down_m: float) -> bool:
-        """Whether the down lidar sees something well above the road (the deck)."""
-        if not math.isfinite(down_m):
-            return False
-        if odom is None:
-            return down_m < self.config.hover_height_m - self.config.ground_height_w_m - (
-                self.config.trigger_drop_m
-            )
-        above_ground = float(odom.position_w_m[2]) - self.config.ground_height_w_m
-        return down_m < above_ground - 0.5 * self.config.deck_height_m
-
-    def _height_above_deck_m(self, odom: Odometry | None, down_m: float) -> float:
-        """Height above the deck, m: the lidar's, else the ring's, else the odometry's.
-
-        The ring's (``ring_size_height``): the odometry's corrected by the error the ring's
-        size measured, while that is at most ``feature_hold_s`` old.
-        """
-        if self._lidar_over_deck(odom, down_m):
-            return down_m
-        if odom is None:
-            return math.nan
-        h = float(odom.position_w_m[2]) - self.config.deck_plane_z_w_m
-        ring = self._ring_height
-        if ring is not None and self._clock_s - ring[1] <= self.config.feature_hold_s:
-            return h + ring[0]
-        return h
-
     def _camera_gimbal(self, gimbal: GimbalAngles) -> GimbalAngles:
         """Angles of the optical axis (reported gimbal angles + the mount pitch offset)."""
         return GimbalAngles(
@@ -883,7 +848,8 @@ class MissionBelief:
                                      self.camera.width_px, self.camera.height_px)
             ):
                 scale = self.config.cut_ring_sigma_scale
-            scale *= height_sigma_scale(self._h_deck, self.config.estimator_sigma_height_m)
+            scale *= height_sigma_scale(self.height.height_above_deck_m,
+                                        self.config.estimator_sigma_height_m)
             self.deck.fuse(deck_w, float(det.t_s), reanchor=self.odometry.frame_shifted,
                            sigma_scale=scale)
             self.odometry.clear_frame_shift()
@@ -896,7 +862,7 @@ class MissionBelief:
         outside the estimator's innovation gate is not the deck being tracked. Higher up it is
         left to the estimator (which restarts its track after repeated outliers).
         """
-        h = self._h_deck
+        h = self.height.height_above_deck_m
         if not (math.isfinite(h) and h < self.config.safe_height_m):
             return False
         if self.odometry.frame_shifted or self.estimator.n_updates < _MIN_TRACK_UPDATES:
@@ -948,21 +914,9 @@ class MissionBelief:
         then = self.latency.pose_at(float(det.t_s)) if self.config.compensate_latency else None
         if then is not None:  # the UAV's own pose when the frame was exposed
             p_exp, yaw = then
-        over = self._lidar_over_deck(odom, self._down_m)
-        if self.config.ring_size_height and not over:
-            z = self._ring_body_z_w_m(det, gimbal, odom, p_exp, yaw)
-            if math.isfinite(z):
-                # kept as the odometry height's error, which drifts slowly (the UAV may not)
-                self._ring_height = (z - float(p_exp[2]), self._clock_s)
-                p_exp = np.array([p_exp[0], p_exp[1], z])
-        if self.config.lidar_backprojection and over:
-            # over the deck, the lidar's height, not the GPS's, scales the measured offset
-            z = lidar_body_z_w_m(self.config.deck_plane_z_w_m, self._down_m,
-                                 self.config.laser_mount_z_m, float(odom.velocity_w_mps[2]),
-                                 min(max(float(det.t_s) - self._laser_t_s, -0.2), 0.2))
-            tol = self.config.lidar_height_tolerance_m
-            if math.isfinite(z) and abs(z - float(p_exp[2])) <= tol:
-                p_exp = np.array([p_exp[0], p_exp[1], z])
+        z = self.height.exposure_body_z_w_m(det, self._camera_gimbal(gimbal), odom, p_exp, yaw,
+                                            self._clock_s)
+        p_exp = np.array([p_exp[0], p_exp[1], z])
         try:
             pose = camera_pose_world(
                 p_exp, odom.roll_rad, odom.pitch_rad, yaw,
@@ -975,41 +929,6 @@ class MissionBelief:
             return None
         return np.asarray(deck_w, dtype=np.float64)
 
-    def _ring_body_z_w_m(
-        self, det: DeckDetection, gimbal: GimbalAngles, odom: Odometry, p_exp: FloatArray,
-        yaw: float,
-    ) -> float:
-        """The body's ENU z at the exposure from the ring's apparent size; NaN if not usable.
-
-        The ring's outer diameter is known: its image and the camera's attitude give the
-        ring's centre relative to the camera, height included
-        (:func:`deckland.control.circle_pose.circle_center_from_ellipse`), whatever the GPS
-        height. Not for a ring cut by the frame's border and not continued from its arc (its
-        fitted size is not the ring's), nor farther than ``lidar_height_tolerance_m`` from the
-        odometry's height (a wrong fit).
-        """
-        if not det.arc_fit and ellipse_leaves_frame(
-            det.center_px, det.axes_px, det.angle_deg, self.camera.width_px,
-            self.camera.height_px,
-        ):
-            return math.nan
-        try:
-            pose = camera_pose_world(p_exp, odom.roll_rad, odom.pitch_rad, yaw,
-                                     self._camera_gimbal(gimbal), self.b_t_c_m)
-            rel = circle_center_from_ellipse(
-                self.camera, pose.w_R_c, det.center_px, det.axes_px, det.angle_deg,
-                0.5 * self.config.deck_circle_diameter_m,
-            )
-        except ValueError:
-            return math.nan
-        if rel is None or not np.all(np.isfinite(rel)) or rel[2] >= 0.0:
-            return math.nan
-        # the body sits where the camera sits above the ring, plus the camera's offset
-        z = self.config.deck_plane_z_w_m + float(p_exp[2]) - float(pose.w_t_c_m[2] + rel[2])
-        if abs(z - float(p_exp[2])) > self.config.lidar_height_tolerance_m:
-            return math.nan
-        return z
-
     def _plane_deck_position_w(self, det: DeckDetection, pose: CameraPose) -> FloatArray | None:
         return plane_deck_position_w(self.camera, det, pose, self.config.deck_plane_z_w_m)
 
@@ -1018,34 +937,6 @@ class MissionBelief:
         if self._result_detected and clock - self._result_clock_s <= _MAX_RESULT_WAIT_S:
             return 0.0
         return clock - self._last_det_clock_s
-
-    def _update_lidar_streaks(self, odom: Odometry | None, down_m: float) -> None:
-        """Count consecutive *new* down-lidar readings at landing height / beyond abort range.
-
-        One spurious short return must not start TOUCHDOWN, so both need
-        ``lidar_confirm_readings`` consecutive readings; dropouts (NaN) are neutral.
-        """
-        t_l = self._laser_t_s
-        if not math.isfinite(t_l) or (self._lidar_t_s is not None and t_l == self._lidar_t_s):
-            return
-        self._lidar_t_s = t_l
-        if not math.isfinite(down_m):
-            return
-        cfg = self.config
-        # a reading the odometry's height above the deck contradicts (a spike, a stuck laser)
-        # does not count toward the landing height
-        consistent = odom is None or abs(
-            down_m - (float(odom.position_w_m[2]) - cfg.deck_plane_z_w_m)
-        ) <= cfg.lidar_height_tolerance_m
-        if (
-            self._lidar_over_deck(odom, down_m)
-            and down_m <= cfg.lidar_landing_height_m
-            and consistent
-        ):
-            self._landing_streak += 1
-        else:
-            self._landing_streak = 0
-        self._far_streak = self._far_streak + 1 if down_m > cfg.touchdown_abort_range_m else 0
 
     def _deck_relative_w(self, odom: Odometry | None, horizon_s: float) -> FloatArray | None:
         """(2,) predicted deck position minus the UAV's, ENU metres (None if unknown).
