@@ -125,15 +125,15 @@ def test_tracker_continues_a_ring_cut_by_the_border() -> None:
         if tracker.last_mode is SearchMode.ARC:
             assert det is not None and not det.verified and det.arc_fit
             assert det.confidence == tracker.continuation_confidence
-            assert len(modes) - 1 not in searches  # the continuation runs without a search
 
     assert modes[0] is not SearchMode.ARC  # found whole at first
     first_arc = modes.index(SearchMode.ARC)  # continued once cut
-    # the frame whose window search first fails on the cut ring gives nothing; the
-    # continuation takes over in the next one
-    assert [i for i, e in enumerate(errs) if math.isinf(e)] == [first_arc - 1]
     assert modes[first_arc:] == [SearchMode.ARC] * (16 - first_arc)
-    assert max(e for e in errs[1:] if math.isfinite(e)) < 1.5
+    # the frame whose window search first fails on the cut ring continues it from the
+    # track's prediction; the next ones continue it without a window search
+    assert first_arc in searches
+    assert not any(i in searches for i in range(first_arc + 1, 16))
+    assert max(errs[1:]) < 1.5
     # off: the same frames lose the ring
     off = DeckTracker(continuation_min_minor_px=0.0)
     lost = 0
@@ -145,8 +145,8 @@ def test_tracker_continues_a_ring_cut_by_the_border() -> None:
 
 def test_no_continuation_once_the_centre_leaves_the_view() -> None:
     """The deck sliding sideways out of the frame at close range, the contour search blinded
-    after the first frame: the ring is continued from its arc (from the frame after the
-    window search's failure) while its centre is in view, then lost (an arc alone, its
+    after the first frame: the ring is continued from its arc while its centre is in view,
+    then lost (an arc alone, its
     centre outside the image, is no deck)."""
     from deckland.vision.detector import DeckDetector
 
@@ -165,9 +165,6 @@ def test_no_continuation_once_the_centre_leaves_the_view() -> None:
         det = tracker.update(img, i / 30.0)
         if i == 0:
             assert det is not None and not det.arc_fit
-            continue
-        if i == 1:  # the window search failed: the continuation starts in the next frame
-            assert det is None and tracker.last_mode is SearchMode.ROI
             continue
         if cx < SHAPE[1] - 30.0:
             inside.append(det is not None and det.arc_fit and abs(det.center_px[0] - cx) < 2.0)

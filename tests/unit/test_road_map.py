@@ -330,3 +330,33 @@ def test_deck_track_sees_the_curve_its_landing_would_cross() -> None:
     bare = DeckTrack(MissionConfig())
     bare.fuse(np.array([0.0, 0.0, 1.5]), 0.0, reanchor=False)
     assert bare.road_curvature_bounds_per_m(0.1, 1.2, 3.0) == (0.0, 0.0)
+
+
+def test_feed_forward_leads_the_deck_on_the_map_by_the_response_time_and_the_extra_lead() -> None:
+    """On the 18 m circle, the servo's feed-forward is the deck's velocity on the map
+    ``velocity_response_tau_s + feed_forward_lead_s`` after the tick: each 0.15 s of extra lead
+    turns it by ``0.15 v / R`` further into the curve (a turning set-point lags by the whole
+    chain's mean delay: latency, attitude, velocity loop)."""
+    from deckland.mission.deck_track import DeckTrack
+
+    pts = circle_map().points_w_m
+    speed = 6.0
+    got = {}
+    for lead in (0.0, 0.15):
+        cfg = MissionConfig(road_map_w_m=tuple((float(x), float(y)) for x, y in pts),
+                            road_map_closed=True, feed_forward_lead_s=lead)
+        track = DeckTrack(cfg)
+        for k in range(20):
+            a = speed * 0.1 * k / R_M
+            track.fuse(np.array([R_M * math.sin(a), -R_M * math.cos(a), 1.5]), 0.1 * k,
+                       reanchor=False)
+        ff = track.velocity_ff_w(1.9)
+        now = track.velocity_now_w(1.9)
+        assert ff is not None
+        got[lead] = math.atan2(ff[1], ff[0]) - math.atan2(now[1], now[0])
+        v = float(np.hypot(*now))
+        assert got[lead] == pytest.approx((cfg.velocity_response_tau_s + lead) * v / R_M,
+                                          rel=0.02)
+    assert got[0.15] - got[0.0] == pytest.approx(0.15 * speed / R_M, rel=0.05)
+    with pytest.raises(ValueError, match="feed_forward_lead_s"):
+        MissionConfig(feed_forward_lead_s=-0.1)

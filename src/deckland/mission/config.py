@@ -229,6 +229,13 @@ class MissionConfig:
             SITLs: PX4 0.95, ArduPilot 0.86).
         velocity_response_gain: Steady-state velocity per unit set-point of that response (PX4:
             about 0.94), in (0.5, 1.5].
+        feed_forward_lead_s: Lead of the road-map feed-forward beyond
+            ``velocity_response_tau_s``, s: with a road map, the servo feeds forward the deck's
+            velocity this much later than the response time on the map's road.
+            A velocity loop follows a turning set-point with the mean delay of its whole chain
+            (command latency, attitude loop, then the velocity loop), more than its step's 63 %
+            rise time; in the figure 8's curves (2.2 m/s^2 at 23 km/h) each 0.1 s missing leaves
+            0.2 m/s of feed-forward deficit, held off by an offset outward of the curve.
         guidance_response_tau_s: Velocity response time constant the guidance gains were tuned
             for, s; with ``precompensate_response`` every horizontal command is shaped so that
             the vehicle responds with it (:mod:`deckland.control.response`).
@@ -387,6 +394,7 @@ class MissionConfig:
     # [response]
     velocity_response_tau_s: float = 0.49
     velocity_response_gain: float = 1.0
+    feed_forward_lead_s: float = 0.15
     guidance_response_tau_s: float = 0.49
     precompensate_response: bool = True
     compensate_latency: bool = True
@@ -492,6 +500,7 @@ class MissionConfig:
             "low_descent_radius_m",
             "curve_hold_per_m",
             "curve_margin_m",
+            "feed_forward_lead_s",
         ):
             non_negative_float(getattr(self, name), name)
         for name in ("estimator_jerk_sigma_mps3", "estimator_accel_time_constant_s"):

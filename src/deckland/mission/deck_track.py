@@ -128,10 +128,17 @@ class DeckTrack:
     def velocity_ff_w(self, t_now_s: float | None) -> FloatArray | None:
         """(2,) the deck's velocity after the vehicle's response lag, trimmed (ENU m/s).
 
+        The lag is ``velocity_response_tau_s``, plus ``feed_forward_lead_s`` on the road map
+        (its curves are known; the deck's own estimated turn is not led further: its noise
+        would be).
+
         On the road map with one, else along the deck's own turn with intercept guidance;
         None otherwise (the feed-forward is then the filter's velocity).
         """
-        ahead = self.predicted(t_now_s, self.config.velocity_response_tau_s)
+        tau = self.config.velocity_response_tau_s
+        ahead = self.on_road(t_now_s, tau + self.config.feed_forward_lead_s)
+        if ahead is None:
+            ahead = self.on_turn(t_now_s, tau)
         return None if ahead is None else ahead[1] + self._trim_w
 
     @property

@@ -22,18 +22,19 @@ first pass finds is found at most one frame later than by the whole search on ev
 
 At close range the ring is continued from its visible arc: when the window search finds nothing
 and the ellipse predicted from the track is large (minor axis at least
-``continuation_min_minor_px``) and cut by the image border, the next frames run, instead of the
-window search, :func:`fit_ring_arc`, which moves and scales the predicted ellipse (the last
-detection's shape, grown as predicted) onto the ring's outer edge; the result is an unverified
-detection of confidence ``continuation_confidence`` (:attr:`SearchMode.ARC`). The continuation
-goes on while it fits; the frame after one that fails runs the window search again. Below about
-a metre the contour search loses a ring of which only arcs remain, while the arc still fixes
-the centre to a few pixels. A cut ring the contour search does find there is refitted the same
-way in the same frame, from its own fit and the track's prediction (the contour fit of a ring
-cut by the border drifts by tens of pixels). Both have ``arc_fit`` True. A frame thus runs the
-window search (with at most a refit of two hypotheses) or the continuation, never both: the
-frame whose window search first fails on the cut ring gives no detection, and the continuation
-takes over in the next one.
+``continuation_min_minor_px``) and cut by the image border, :func:`fit_ring_arc` moves and
+scales the predicted ellipse (the last detection's shape, grown as predicted) onto the ring's
+outer edge, in that frame on one hypothesis and in the next frames, instead of their window
+search, on several; the result is an unverified detection of confidence
+``continuation_confidence`` (:attr:`SearchMode.ARC`). The continuation goes on while it fits;
+the frame after one that fails runs the window search again. Below about a metre the contour
+search loses a ring of which only arcs remain, while the arc still fixes the centre to a few
+pixels. A cut ring the contour search does find there is refitted the same way in the same
+frame, from its own fit and the track's prediction (the contour fit of a ring cut by the border
+drifts by tens of pixels). Both have ``arc_fit`` True. A frame thus runs the window search (with
+at most a refit of two hypotheses) or the continuation of every hypothesis, never both: the
+frame whose window search first fails on the cut ring continues it from the track's prediction
+alone (one fit), and the continuation of every hypothesis takes over in the next frames.
 
 A wrong lock does not last: in its window search the tracker also takes a candidate that shows
 every part of the deck pattern but fails its verification (a shadow across the cross, or a
@@ -312,8 +313,8 @@ class DeckTracker:
         parts = visible_parts(rect, shape_px, self.detector.params)
         return parts.square and parts.cross
 
-    def _arc_guesses(self, t_s: float, found: Ellipse | None, shape_px: tuple[int, int]
-                     ) -> list[Ellipse]:
+    def _arc_guesses(self, t_s: float, found: Ellipse | None, shape_px: tuple[int, int],
+                     prediction_only: bool = False) -> list[Ellipse]:
         """Hypotheses of :meth:`_arc_fit` cut by the border; [] when it does not apply."""
         last = self._last_ellipse
         pred = self.predict(t_s)
@@ -327,12 +328,13 @@ class DeckTracker:
         guesses.append(Ellipse((float(cx), float(cy)), (float(last.axes_px[0] * grow),
                                                         float(last.axes_px[1] * grow)),
                                last.angle_deg))
-        if found is None:
+        if found is None and not prediction_only:
             guesses += [Ellipse(last.center_px, (last.axes_px[0] * k, last.axes_px[1] * k),
                                 last.angle_deg) for k in _CONTINUATION_GROWTH]
         return [g for g in guesses if extends_beyond_frame(g, shape_px)]
 
-    def _arc_fit(self, gray: np.ndarray, t_s: float, found: Ellipse | None) -> Ellipse | None:
+    def _arc_fit(self, gray: np.ndarray, t_s: float, found: Ellipse | None,
+                 prediction_only: bool = False) -> Ellipse | None:
         """The ring fitted to its visible arc (module docstring), or None.
 
         Hypotheses: ``found`` (a cut ring the contour search fitted) and the track's
@@ -342,7 +344,7 @@ class DeckTracker:
         accepted fit of best support, if its centre is in view (an arc alone is no deck).
         """
         shape = (int(gray.shape[0]), int(gray.shape[1]))
-        guesses = self._arc_guesses(t_s, found, shape)
+        guesses = self._arc_guesses(t_s, found, shape, prediction_only)
         if not guesses:
             return None
         boxes = np.array([guess_box_px(g, self.ring_arc) for g in guesses])
@@ -392,11 +394,17 @@ class DeckTracker:
         Sets :attr:`_arc_fitted` when the returned ring comes from its arc.
         """
         if det is None:
-            # the continuation runs in the next frame, instead of its window search (one
-            # search per frame)
+            # the window search cost this frame most of its budget: the ring is continued from
+            # the track's prediction alone (one fit) here, from every hypothesis in the next
+            # frames, without their window search
             self._arc_next = self._continuation_applies(t_s, (int(gray.shape[0]),
                                                               int(gray.shape[1])))
-            return None
+            e = self._arc_fit(gray, t_s, None, prediction_only=True) if self._arc_next else None
+            if e is None:
+                return None
+            self.last_mode = SearchMode.ARC
+            self._arc_fitted = True
+            return self.continuation_confidence, (e.center_px, e.axes_px, e.angle_deg), False
         found = Ellipse.from_rotated_rect(det[1])
         shape = (int(gray.shape[0]), int(gray.shape[1]))
         if not (self.refine_cut_rings and extends_beyond_frame(found, shape)):
