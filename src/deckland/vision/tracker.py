@@ -370,16 +370,16 @@ class DeckTracker:
             return None
         return best.ellipse
 
-    def _continue(self, gray: np.ndarray, t_s: float) -> Found | None:
-        """The ring continued from its arc alone (no window search in this frame), or None.
+    def _continue(self, gray: np.ndarray, t_s: float, prediction_only: bool = False
+                  ) -> Found | None:
+        """The ring continued from its arc alone (no contour fit), or None.
 
-        Sets :attr:`_arc_next` when it succeeds (the next frame continues again).
+        Sets :attr:`last_mode` (:attr:`SearchMode.ARC`) and :attr:`_arc_fitted` when it fits.
         """
-        self.last_mode = SearchMode.ARC
-        e = self._arc_fit(gray, t_s, None)
-        self._arc_next = e is not None
+        e = self._arc_fit(gray, t_s, None, prediction_only)
         if e is None:
             return None
+        self.last_mode = SearchMode.ARC
         self._arc_fitted = True
         return self.continuation_confidence, (e.center_px, e.axes_px, e.angle_deg), False
 
@@ -399,12 +399,7 @@ class DeckTracker:
             # frames, without their window search
             self._arc_next = self._continuation_applies(t_s, (int(gray.shape[0]),
                                                               int(gray.shape[1])))
-            e = self._arc_fit(gray, t_s, None, prediction_only=True) if self._arc_next else None
-            if e is None:
-                return None
-            self.last_mode = SearchMode.ARC
-            self._arc_fitted = True
-            return self.continuation_confidence, (e.center_px, e.axes_px, e.angle_deg), False
+            return self._continue(gray, t_s, prediction_only=True) if self._arc_next else None
         found = Ellipse.from_rotated_rect(det[1])
         shape = (int(gray.shape[0]), int(gray.shape[1]))
         if not (self.refine_cut_rings and extends_beyond_frame(found, shape)):
@@ -458,7 +453,9 @@ class DeckTracker:
             # ring) in the last frame: continue it again, without a window search.
             self._full_next = False
             self.last_roi = None
+            self.last_mode = SearchMode.ARC
             det = self._continue(gray, t)
+            self._arc_next = det is not None
             return None if det is None else self._accept(det, t)
         self._arc_next = False
         # After a failed window search, this frame searches the whole frame instead (one
