@@ -394,7 +394,7 @@ class MissionConfig:
     # [response]
     velocity_response_tau_s: float = 0.49
     velocity_response_gain: float = 1.0
-    feed_forward_lead_s: float = 0.15
+    feed_forward_lead_s: float = 0.1
     guidance_response_tau_s: float = 0.49
     precompensate_response: bool = True
     compensate_latency: bool = True
