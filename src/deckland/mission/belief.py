@@ -914,14 +914,11 @@ class MissionBelief:
         then = self.latency.pose_at(float(det.t_s)) if self.config.compensate_latency else None
         if then is not None:  # the UAV's own pose when the frame was exposed
             p_exp, yaw = then
-        z = self.height.exposure_body_z_w_m(det, self._camera_gimbal(gimbal), odom, p_exp, yaw,
-                                            self._clock_s)
+        cg = self._camera_gimbal(gimbal)
+        z = self.height.exposure_body_z_w_m(det, cg, odom, p_exp, yaw, self._clock_s)
         p_exp = np.array([p_exp[0], p_exp[1], z])
         try:
-            pose = camera_pose_world(
-                p_exp, odom.roll_rad, odom.pitch_rad, yaw,
-                self._camera_gimbal(gimbal), self.b_t_c_m,
-            )
+            pose = camera_pose_world(p_exp, odom.roll_rad, odom.pitch_rad, yaw, cg, self.b_t_c_m)
             deck_w = self.measure_deck(det, pose)
         except ValueError:
             return None
