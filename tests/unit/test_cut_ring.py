@@ -1,7 +1,8 @@
 """Detections whose ring leaves the frame: the geometric test and their weight in the filter.
 
-Oracles: the axis-aligned extents of an ellipse (analytic), and a filter whose measurement
-sigma is scaled equals one configured with the scaled sigma.
+Oracles: the axis-aligned extents of an ellipse (analytic), a filter whose measurement
+sigma is scaled equals one configured with the scaled sigma, and the steady-state lag of a
+constant-velocity Kalman filter behind a constant deceleration (its continuous-time limit).
 """
 
 from __future__ import annotations
@@ -90,3 +91,36 @@ def test_height_sigma_scale() -> None:
 def test_config_refuses_a_scale_below_one() -> None:
     with pytest.raises(ValueError, match="cut_ring_sigma_scale"):
         MissionConfig(cut_ring_sigma_scale=0.5)
+
+
+def test_default_close_range_sigma_follows_a_braking_deck() -> None:
+    """The default mission's deck filter lags a braking deck as the steady-state filter does.
+
+    A constant-velocity Kalman filter on positions (white acceleration ``sigma_a``, position
+    sigma ``sigma_p``) follows a constant deceleration ``a`` with a steady velocity error of
+    ``sqrt(2) a / omega``, ``omega = sqrt(sigma_a / sigma_p)`` (its continuous-time limit: the
+    30 Hz filter is within a few percent). Close over the deck the default
+    ``estimator_sigma_height_m`` shrinks the sigma to a fifth at 0.6 m: the lag falls by
+    ``sqrt(5)`` (0.55 -> 0.24 m/s at 1 m/s^2), the figure 8's braking truck at touchdown.
+    """
+    from deckland.mission.belief import height_sigma_scale
+
+    cfg = MissionConfig(use_speed_prior=False)
+    ec = cfg.estimator_config()
+    accel, v0, dt = -1.0, 6.0, 1.0 / 30.0
+    lags = {}
+    for height in (5.0, 0.6):
+        scale = height_sigma_scale(height, cfg.estimator_sigma_height_m)
+        est = DeckVelocityEstimator(ec)
+        t_brake = 0.0
+        for k in range(12 * 30):  # 2 s at constant speed, then 10 s of braking
+            t = k * dt
+            t_brake = max(t - 2.0, 0.0)
+            x = v0 * t + 0.5 * accel * t_brake**2
+            assert est.update(np.array([x, 0.0]), t, sigma_scale=scale)
+        lag = float(est.velocity_w_mps[0]) - (v0 + accel * t_brake)
+        omega = math.sqrt(ec.accel_sigma_mps2 / (scale * ec.position_sigma_m))
+        assert lag == pytest.approx(-math.sqrt(2.0) * accel / omega, rel=0.1)
+        lags[height] = lag
+    assert lags[0.6] / lags[5.0] == pytest.approx(math.sqrt(0.2), rel=0.1)
+

@@ -616,7 +616,9 @@ def test_repeated_or_backward_frame_stamps_are_not_new_pictures() -> None:
 def test_laser_spikes_high_above_the_deck_do_not_start_touchdown() -> None:
     # 1.7 m above the deck the down laser reads 0.48 m twice in a row (spikes): the odometry's
     # height above the deck contradicts them, so TOUCHDOWN does not start ...
-    rig = Rig()
+    # (the rig's deck stands still: no 15 km/h prior, whose error the deck filter would still
+    # be shedding when the close-range detections, weighted at a fifth of the sigma, arrive)
+    rig = Rig(use_speed_prior=False)
     rig.to_servo()
     rig.p[2] = 1.5 + 1.7
     spike = np.array([0.48, 1.9, 1.9])

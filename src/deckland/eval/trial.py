@@ -242,10 +242,6 @@ ENDLESS_ROAD_MISSION: dict[str, Any] = {
     # a ring that leaves the frame (below about 1 m) is fitted to its inner arcs only: its
     # centre drifts; its detections count with three times the filter's position sigma
     "cut_ring_sigma_scale": 3.0,
-    # ... and close over the deck the filter's sigma shrinks with the height (a fifth of it at
-    # 0.6 m): the back-projection is then good to centimetres, and a filter that trusts it less
-    # lags the deck's sway and the curves' entry by half a metre per second at touchdown
-    "estimator_sigma_height_m": 3.0,
 }
 
 

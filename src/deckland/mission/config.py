@@ -169,7 +169,10 @@ class MissionConfig:
         estimator_sigma_height_m: Below this height above the deck the deck filter's position
             sigma shrinks in proportion to the height (to a fifth of it at most): the
             back-projection's error grows with the range, and close over the deck a lagging
-            velocity slides the deck away in a curve, m; 0 = a constant sigma.
+            velocity slides the deck away in a curve or while the vehicle speeds up (on the
+            figure 8 a filter with a constant sigma lagged a 1 m/s^2 speed-up by 0.3-0.4 m/s
+            in the last half second and the UAV touched down on the deck's edge), m; 0 = a
+            constant sigma.
         fast_descent_cone_slope: The descent is scheduled up only while the deck is estimated
             within ``0.3 m + slope * height above the deck``.
         low_descent_radius_m: Below ``safe_height_m`` above the deck SERVO descends only while
@@ -358,7 +361,7 @@ class MissionConfig:
     servo_vertical_gain_per_s: float = 1.0
     servo_descent_max_mps: float = 1.2
     servo_final_descent_mps: float = 0.0
-    estimator_sigma_height_m: float = 0.0
+    estimator_sigma_height_m: float = 3.0
     fast_descent_cone_slope: float = 0.5
     low_descent_radius_m: float = 0.45
     curve_hold_per_m: float = 0.02
