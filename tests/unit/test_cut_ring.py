@@ -123,4 +123,3 @@ def test_default_close_range_sigma_follows_a_braking_deck() -> None:
         assert lag == pytest.approx(-math.sqrt(2.0) * accel / omega, rel=0.1)
         lags[height] = lag
     assert lags[0.6] / lags[5.0] == pytest.approx(math.sqrt(0.2), rel=0.1)
-
