@@ -946,3 +946,29 @@ def test_off_the_deck_the_rings_size_corrects_the_gps_height(ring: bool) -> None
     # the height used (0.5 m at 3.5 m; 0.5 x 3.9 / 3.5 at 3.9 m), plus that 0.10 m
     want_x = 0.6 if ring else 0.1 + 0.5 * 3.9 / 3.5
     assert b.deck_relative_w_m[0] == pytest.approx(want_x, abs=0.03)
+
+
+def test_the_down_lidars_spot_is_placed_on_the_tracked_deck() -> None:
+    """1 m above a deck tracked 0.5 m ahead (east) of the UAV: level, the down lidar's spot is
+    0.5 m behind the deck's centre, on it; pitched 17 deg nose down the beam swings 0.3 m
+    further back, past the 1.5 m deck's edge (less the margin): off the deck; nose up it
+    swings toward the centre."""
+    rig = Rig()
+    rig.to_servo()
+    rig.p[2] = 1.5 + 1.0
+    rig.v[:2] = rig.mc.estimator.velocity_w_mps
+    rig.tick(deck_rel=np.array([0.5, 0.0, -1.0]), ranges=np.array([0.9, 1.1, 1.1]), n=20)
+    belief = rig.mc.belief
+    rel = belief.estimate().deck_relative_w_m
+    assert rel is not None and rel[0] == pytest.approx(0.5, abs=0.05)
+    r = np.array([1.0, 1.1, 1.1])
+
+    def off(pitch_deg: float) -> bool:
+        odom = Odometry(rig.t - DT, rig.p.copy(), rig.v.copy(), 0.0, math.radians(pitch_deg),
+                        0.0)
+        return belief._lidar_spot_off_deck(r, odom)
+
+    assert not off(0.0)
+    assert off(17.0)
+    assert not off(-17.0)
+    assert not belief._lidar_spot_off_deck(np.array([math.nan, 1.1, 1.1]), None)

@@ -125,6 +125,8 @@ def test_tracker_continues_a_ring_cut_by_the_border() -> None:
         if tracker.last_mode is SearchMode.ARC:
             assert det is not None and not det.verified and det.arc_fit
             assert det.confidence == tracker.continuation_confidence
+        if det is not None and det.arc_fit:  # continued or refitted: at least that confidence
+            assert det.confidence >= tracker.continuation_confidence
 
     assert modes[0] is not SearchMode.ARC  # found whole at first
     first_arc = modes.index(SearchMode.ARC)  # continued once cut
@@ -143,35 +145,72 @@ def test_tracker_continues_a_ring_cut_by_the_border() -> None:
     assert lost > 0
 
 
-def test_no_continuation_once_the_centre_leaves_the_view() -> None:
-    """The deck sliding sideways out of the frame at close range, the contour search blinded
-    after the first frame: the ring is continued from its arc while its centre is in view,
-    then lost (an arc alone, its
-    centre outside the image, is no deck)."""
+def test_a_refitted_cut_ring_has_at_least_the_continuation_confidence() -> None:
+    """A cut ring the contour search finds unverified at a low confidence (0.3) and the
+    tracker refits to its arc is as well supported as a continued one: its confidence is
+    raised to ``continuation_confidence``; a whole ring keeps the contour's confidence."""
     from deckland.vision.detector import DeckDetector
 
-    class FirstFrameOnly(DeckDetector):
-        calls = 0
-
+    class LowConfidence(DeckDetector):
         def find_in_roi(self, *args, **kwargs):  # type: ignore[no-untyped-def]
-            FirstFrameOnly.calls += 1
-            return super().find_in_roi(*args, **kwargs) if FirstFrameOnly.calls == 1 else None
+            found = super().find_in_roi(*args, **kwargs)
+            return None if found is None else (0.3, *tuple(found[1:]))
 
-    tracker = DeckTracker(detector=FirstFrameOnly())
-    inside, outside = [], []
-    for i in range(24):
-        cx = 320.0 + 16.0 * i
-        img, _ = deck_image((cx, 180.0), 420.0, 10.0)
+    tracker = DeckTracker(detector=LowConfidence())
+    refitted, whole = [], []
+    for i in range(12):
+        img, _ = deck_image((320.0 + 6.0 * i, 180.0 + 1.5 * i), 150.0 + 25.0 * i, 10.0)
         det = tracker.update(img, i / 30.0)
-        if i == 0:
-            assert det is not None and not det.arc_fit
+        if det is None or tracker.last_mode is not SearchMode.ROI:
             continue
-        if cx < SHAPE[1] - 30.0:
-            inside.append(det is not None and det.arc_fit and abs(det.center_px[0] - cx) < 2.0)
-        elif cx > SHAPE[1] + 10.0:
-            outside.append(det is not None)
-    assert inside and all(inside)
-    assert outside and not any(outside)
+        (refitted if det.arc_fit else whole).append(det.confidence)
+    assert refitted and all(c == tracker.continuation_confidence for c in refitted)
+    assert whole and all(c <= 0.3 for c in whole)
+
+
+def test_continuation_follows_the_centre_out_of_the_view_then_stops() -> None:
+    """The deck sliding sideways out of the frame at close range, the contour search blinded
+    after the first frame: the ring is continued from its arc while its centre is in view and
+    on, out of the image, while the arc still fixes it (within ``continuation_center_margin``
+    semi-minor axes of the border), then lost (an arc alone, farther out, is no deck); with
+    the margin 0 it is lost as soon as its centre leaves the image."""
+    from deckland.vision.detector import DeckDetector
+
+    def slide(margin: float) -> tuple[list[float], list[float], list[bool]]:
+        class FirstFrameOnly(DeckDetector):
+            calls = 0
+
+            def find_in_roi(self, *args, **kwargs):  # type: ignore[no-untyped-def]
+                FirstFrameOnly.calls += 1
+                return (super().find_in_roi(*args, **kwargs) if FirstFrameOnly.calls == 1
+                        else None)
+
+        tracker = DeckTracker(detector=FirstFrameOnly(), continuation_center_margin=margin)
+        inside, out_near, out_far = [], [], []
+        for i in range(42):
+            cx = 320.0 + 16.0 * i
+            img, _ = deck_image((cx, 180.0), 420.0, 10.0)
+            det = tracker.update(img, i / 30.0)
+            if i == 0:
+                assert det is not None and not det.arc_fit
+                continue
+            err = math.inf if det is None or not det.arc_fit else abs(det.center_px[0] - cx)
+            if cx < SHAPE[1] - 30.0:
+                inside.append(err)
+            elif SHAPE[1] + 10.0 < cx < SHAPE[1] + 60.0:
+                out_near.append(err)
+            elif cx > SHAPE[1] + 0.5 * 420.0 * margin + 10.0:
+                out_far.append(det is not None)
+        return inside, out_near, out_far
+
+    inside, out_near, out_far = slide(1.0)
+    assert inside and max(inside) < 2.0
+    assert out_near and max(out_near) < 3.0  # the centre 10-60 px outside: still to 3 px
+    assert out_far and not any(out_far)
+    inside, out_near, out_far = slide(0.0)
+    assert inside and max(inside) < 2.0
+    assert out_near and all(e == math.inf for e in out_near)
+    assert out_far and not any(out_far)
 
 
 def test_arc_fit_flag_is_a_bool() -> None:

@@ -25,6 +25,7 @@ __all__ = [
     "camera_pose_world",
     "circle_center_px",
     "conic_from_ellipse",
+    "down_lidar_spot_deck_m",
     "ellipse_from_conic",
     "ellipse_leaves_frame",
     "lidar_body_z_w_m",
@@ -290,6 +291,43 @@ def lidar_body_z_w_m(
     if not all(math.isfinite(float(x)) for x in vals):
         return math.nan
     return float(deck_plane_z_w_m + down_m - laser_mount_z_m + vz_mps * dt_s)
+
+
+def down_lidar_spot_deck_m(
+    range_m: float,
+    roll_rad: float,
+    pitch_rad: float,
+    yaw_rad: float,
+    deck_relative_w_m: object,
+    deck_heading_rad: float,
+) -> FloatArray:
+    """Where the body-fixed down lidar's beam meets the deck's plane, in the deck's frame.
+
+    The beam is the body's -z axis (FLU): tilted with the UAV, it meets the plane ``range_m``
+    along it, ``range_m * (w_R_b @ [0, 0, -1])[:2]`` from the lidar horizontally (the lidar's
+    small offset from the body origin neglected).
+
+    Args:
+        range_m: The down lidar's range, metres.
+        roll_rad: Body roll, radians.
+        pitch_rad: Body pitch, radians (positive: nose down, the beam swings backward).
+        yaw_rad: Body yaw (ENU, 0 = east), radians.
+        deck_relative_w_m: (2,) or (3,) the deck centre minus the UAV, ENU metres.
+        deck_heading_rad: The deck's (the vehicle's) heading, ENU radians.
+
+    Returns:
+        (2,) the spot from the deck's centre, metres: along the vehicle's heading, and to its
+        left.
+    """
+    rel = np.asarray(deck_relative_w_m, dtype=np.float64).ravel()
+    if rel.shape[0] not in (2, 3) or not np.all(np.isfinite(rel)):
+        raise ValueError(f"deck_relative_w_m: expected 2 or 3 finite values, got {rel!r}")
+    beam_h = heading_R_body(finite_float(roll_rad, "roll_rad"),
+                            finite_float(pitch_rad, "pitch_rad")) @ np.array([0.0, 0.0, -1.0])
+    beam_w = rot_z(finite_float(yaw_rad, "yaw_rad")) @ beam_h
+    spot = finite_float(range_m, "range_m") * beam_w[:2] - rel[:2]
+    c, s = math.cos(finite_float(deck_heading_rad, "deck_heading_rad")), math.sin(deck_heading_rad)
+    return np.array([c * spot[0] + s * spot[1], -s * spot[0] + c * spot[1]])
 
 
 def ellipse_leaves_frame(

@@ -49,6 +49,7 @@ from deckland.control.deck_geometry import (
     back_project_to_plane,
     camera_pose_world,
     circle_center_px,
+    down_lidar_spot_deck_m,
     ellipse_leaves_frame,
     rotate_ellipse,
 )
@@ -510,7 +511,8 @@ class MissionBelief:
             self.latency.record_frame(finite_t(obs.frame.t_s), valid_gimbal(obs.frame.gimbal))
         self._odom = odom
         self._ranges = ranges
-        self.height.sense(ranges, odom, finite_t(obs.laser_t_s))
+        self.height.sense(ranges, odom, finite_t(obs.laser_t_s),
+                          self._lidar_spot_off_deck(ranges, odom))
         self._detect(obs, odom, searching, tracking_deck)
         if watching_road and odom is not None and obs.frame is not None:
             self._watch_road(obs, odom)
@@ -934,6 +936,29 @@ class MissionBelief:
         if self._result_detected and clock - self._result_clock_s <= _MAX_RESULT_WAIT_S:
             return 0.0
         return clock - self._last_det_clock_s
+
+    def _lidar_spot_off_deck(self, ranges: FloatArray, odom: Odometry | None) -> bool:
+        """Whether the down lidar's spot lies beyond the deck's edge on the deck's track.
+
+        The body-fixed laser, tilted with the UAV, meets the deck's plane ``range`` along its
+        beam; with the deck's estimated position and heading (its velocity's, or the road's)
+        that point is placed on the deck. Beyond the square's edge (less
+        ``lidar_spot_margin_m``) the range reaches the truck's lower parts or the road: it is
+        not the height above the deck. False without a deck track or a range.
+        """
+        cfg = self.config
+        r = float(ranges[0])
+        if odom is None or not math.isfinite(r) or self.estimator.n_updates < _MIN_TRACK_UPDATES:
+            return False
+        rel = self._deck_relative_w(odom, 0.0)
+        if rel is None:
+            return False
+        v = self.deck.velocity_now_w(self._last_t_s)
+        psi = (math.atan2(float(v[1]), float(v[0])) if float(np.hypot(v[0], v[1])) > 0.5
+               else cfg.road_direction_rad)
+        along, across = down_lidar_spot_deck_m(r, float(odom.roll_rad), float(odom.pitch_rad),
+                                               self.odometry.yaw(odom), rel, psi)
+        return bool(max(abs(along), abs(across)) > 0.5 * cfg.deck_side_m - cfg.lidar_spot_margin_m)
 
     def _deck_relative_w(self, odom: Odometry | None, horizon_s: float) -> FloatArray | None:
         """(2,) predicted deck position minus the UAV's, ENU metres (None if unknown).

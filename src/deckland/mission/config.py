@@ -209,6 +209,12 @@ class MissionConfig:
             exceeds this (the feet would leave the deck), m.
         touchdown_position_gain_per_s: Gain steering TOUCHDOWN toward the predicted deck
             centre, 1/s.
+        lidar_hold_s: While the down lidar's spot lies beyond the deck's edge (the UAV tilted
+            beside the deck: the beam reaches the truck's lower parts), the height above the
+            deck is the lidar's last one over it, carried by the odometry's vertical velocity,
+            for at most this long, s.
+        lidar_spot_margin_m: The spot counts as beyond the edge this far inside it, m.
+        deck_side_m: Side of the deck's square, metres (MBZIRC 2017: 1.5).
         touchdown_max_correction_mps: Largest horizontal speed TOUCHDOWN's and the blind
             final's correction toward the predicted deck centre may add to the feed-forward,
             m/s: the correction is a velocity relative to the deck at contact (slip), so it is
@@ -216,8 +222,10 @@ class MissionConfig:
         lidar_landing_height_m: Down-lidar range (over the deck) that starts TOUCHDOWN, metres.
         lidar_confirm_readings: Consecutive new down-lidar readings needed for the landing
             height (and for the TOUCHDOWN abort range): rejects single spurious returns.
-        lidar_height_tolerance_m: A landing-height reading counts only within this of the
-            odometry's height above the deck (rejects spikes and a stuck laser), metres.
+        lidar_height_tolerance_m: A landing-height reading counts, and the lidar's height
+            back-projects the detections, only within this of the odometry's height above the
+            deck corrected by the lidar's bias measured over the deck (rejects spikes and a
+            stuck laser; the bias follows the GPS height's drift), metres.
         touchdown_descent_mps: Fast descent speed in TOUCHDOWN, m/s.
         contact_range_m: Down-lidar range at contact (lidar height above the skids), metres.
         contact_vz_mps: |vertical speed| below which a stalled descent means contact, m/s.
@@ -379,6 +387,9 @@ class MissionConfig:
     touchdown_max_offset_m: float = 0.45
     touchdown_position_gain_per_s: float = 1.0
     touchdown_max_correction_mps: float = 0.25
+    lidar_hold_s: float = 1.0
+    lidar_spot_margin_m: float = 0.05
+    deck_side_m: float = 1.5
     # [touchdown]
     lidar_landing_height_m: float = 0.6
     lidar_confirm_readings: int = 2
@@ -477,7 +488,7 @@ class MissionConfig:
             "blind_final_max_offset_m", "blind_position_gain_per_s",
             "blind_descent_mps", "lidar_landing_height_m", "touchdown_descent_mps",
             "commit_offset_m", "touchdown_max_offset_m", "commit_grace_s",
-            "lidar_height_tolerance_m",
+            "lidar_height_tolerance_m", "lidar_hold_s", "deck_side_m",
             "cut_ring_sigma_scale",
             "contact_range_m", "contact_vz_mps", "touchdown_timeout_s",
             "touchdown_abort_range_m", "abort_climb_mps", "max_horizontal_speed_mps",
@@ -504,6 +515,7 @@ class MissionConfig:
             "curve_hold_per_m",
             "curve_margin_m",
             "feed_forward_lead_s",
+            "lidar_spot_margin_m",
         ):
             non_negative_float(getattr(self, name), name)
         for name in ("estimator_jerk_sigma_mps3", "estimator_accel_time_constant_s"):

@@ -17,6 +17,13 @@
   ``feature_hold_s`` old) and the lidar's streaks: consecutive *new* readings at the landing
   height (consistent with the odometry's height) and beyond the abort range.
 
+The belief tells :meth:`~DeckHeightEstimator.sense` when the down lidar's spot falls beyond
+the deck's edge (the UAV tilted beside the deck: the body-fixed beam then reaches the cab's
+roof or the chassis, 0.15-0.5 m below the deck, and reads that much too long). The range is
+then no height above the deck: for up to ``lidar_hold_s`` the lidar's last height over it,
+carried by the odometry's vertical velocity, stands in for it, for the height and for the
+detections' back-projection.
+
 The detection's own sigma and consistency gates read :attr:`height_above_deck_m` before
 :meth:`update`, i.e. the last tick's height.
 """
@@ -36,6 +43,9 @@ from deckland.mission.config import MissionConfig
 from deckland.mission.odometry import down_height_m
 
 __all__ = ["DeckHeightEstimator"]
+
+#: Weight of a new consistent reading in the lidar's bias average (30 Hz: about 0.3 s).
+_BIAS_GAIN = 0.1
 
 
 class DeckHeightEstimator:
@@ -63,20 +73,34 @@ class DeckHeightEstimator:
         self.landing_streak = 0
         self.far_streak = 0
         self._lidar_t_s: float | None = None
+        self.spot_off_deck = False
+        # the odometry height's error over the deck, as the lidar measures it (lidar body z
+        # minus the odometry's, an average of the consistent readings), m; None: not yet
+        self._lidar_bias_m: float | None = None
+        self._bias_t_s = math.nan
+        # the down lidar's last height over the deck, carried by the odometry's vertical
+        # velocity while its spot is off the deck (m, odometry time s, mission clock s)
+        self._held: tuple[float, float, float] | None = None
         # off the deck, the odometry height's error the ring's size measured (m, mission clock)
         self._ring_height: tuple[float, float] | None = None
 
-    def sense(self, ranges: FloatArray, odom: Odometry | None, laser_t_s: float) -> None:
-        """This tick's lidar: the down range (m, NaN: none) and its time stamp (s, NaN: none)."""
+    def sense(self, ranges: FloatArray, odom: Odometry | None, laser_t_s: float,
+              spot_off_deck: bool = False) -> None:
+        """This tick's lidar: the down range (m, NaN: none) and its time stamp (s, NaN: none).
+
+        ``spot_off_deck``: the belief places the down lidar's spot beyond the deck's edge (the
+        UAV tilted beside it: the range reaches the truck's lower parts or the road).
+        """
         self._odom = odom
         self.laser_t_s = laser_t_s
         self.down_m = down_height_m(ranges, odom)
+        self.spot_off_deck = bool(spot_off_deck)
 
     @property
     def lidar_over_deck(self) -> bool:
         """Whether the down lidar sees something well above the road (the deck)."""
         down_m, odom, cfg = self.down_m, self._odom, self.config
-        if not math.isfinite(down_m):
+        if not math.isfinite(down_m) or self.spot_off_deck:
             return False
         if odom is None:
             return down_m < cfg.hover_height_m - cfg.ground_height_w_m - cfg.trigger_drop_m
@@ -103,6 +127,9 @@ class DeckHeightEstimator:
         """
         cfg = self.config
         z_odom = float(p_exp[2])
+        held = self._held_height_m(clock_s)
+        if math.isfinite(held):  # the lidar's spot off the deck: its last height, carried
+            return cfg.deck_plane_z_w_m + held - cfg.laser_mount_z_m
         over = self.lidar_over_deck
         z_out = z_odom
         if cfg.ring_size_height and not over:
@@ -116,9 +143,25 @@ class DeckHeightEstimator:
             z = lidar_body_z_w_m(cfg.deck_plane_z_w_m, self.down_m, cfg.laser_mount_z_m,
                                  float(odom.velocity_w_mps[2]),
                                  min(max(float(det.t_s) - self.laser_t_s, -0.2), 0.2))
-            if math.isfinite(z) and abs(z - z_odom) <= cfg.lidar_height_tolerance_m:
+            if math.isfinite(z) and self._consistent_body_z(z, z_odom):
                 z_out = z
         return z_out
+
+    def _consistent_body_z(self, z_m: float, z_odom_m: float) -> bool:
+        """Whether a body z the lidar gives agrees with the odometry's (corrected).
+
+        Within ``lidar_height_tolerance_m`` of the odometry's once corrected by the lidar's
+        measured bias over the deck: the GPS height drifts by tenths of a metre within a
+        landing, and uncorrected, a drift past the tolerance would reject every true reading
+        and hand the back-projection to the drifted height.
+        """
+        bias = self._lidar_bias_m or 0.0
+        return abs(z_m - (z_odom_m + bias)) <= self.config.lidar_height_tolerance_m
+
+    def _lidar_body_z_m(self) -> float:
+        """The body's ENU z this tick's down range gives over the deck, metres."""
+        cfg = self.config
+        return float(cfg.deck_plane_z_w_m + self.down_m - cfg.laser_mount_z_m)
 
     def _ring_body_z_w_m(
         self, det: DeckDetection, camera_gimbal: GimbalAngles, odom: Odometry,
@@ -151,7 +194,7 @@ class DeckHeightEstimator:
             return math.nan
         # the body sits where the camera sits above the ring, plus the camera's offset
         z = cfg.deck_plane_z_w_m + float(p_exp[2]) - float(pose.w_t_c_m[2] + rel[2])
-        if abs(z - float(p_exp[2])) > cfg.lidar_height_tolerance_m:
+        if not self._consistent_body_z(z, float(p_exp[2])):
             return math.nan
         return z
 
@@ -162,9 +205,31 @@ class DeckHeightEstimator:
         self._update_lidar_streaks(odom)
 
     def _height_above_deck_m(self, odom: Odometry | None, clock_s: float) -> float:
-        """Height above the deck, m: the lidar's, else the ring's, else the odometry's."""
+        """Height above the deck, m: the lidar's, else the ring's, else the odometry's.
+
+        While the lidar's spot is off the deck, its last height over the deck, carried.
+        """
         if self.lidar_over_deck:
+            if odom is not None and self._consistent_body_z(self._lidar_body_z_m(),
+                                                            float(odom.position_w_m[2])):
+                # (a spurious short return the odometry contradicts is neither held nor
+                # averaged into the bias)
+                self._held = (self.down_m, float(odom.t_s), clock_s)
+                if math.isfinite(self.laser_t_s) and self.laser_t_s != self._bias_t_s:
+                    e = self._lidar_body_z_m() - float(odom.position_w_m[2])
+                    b = self._lidar_bias_m
+                    self._lidar_bias_m = e if b is None else b + _BIAS_GAIN * (e - b)
+                    self._bias_t_s = self.laser_t_s
             return self.down_m
+        held = self._held
+        if self.spot_off_deck and held is not None and odom is not None:
+            dt = float(odom.t_s) - held[1]
+            if 0.0 <= dt <= 0.5:
+                self._held = (held[0] + float(odom.velocity_w_mps[2]) * dt, float(odom.t_s),
+                              held[2])
+        h = self._held_height_m(clock_s)
+        if math.isfinite(h):
+            return h
         if odom is None:
             return math.nan
         h = float(odom.position_w_m[2]) - self.config.deck_plane_z_w_m
@@ -172,6 +237,17 @@ class DeckHeightEstimator:
         if ring is not None and clock_s - ring[1] <= self.config.feature_hold_s:
             return h + ring[0]
         return h
+
+    def _held_height_m(self, clock_s: float) -> float:
+        """The lidar's last height over the deck, carried, m (NaN: none).
+
+        Only while its spot is off the deck and that height is at most ``lidar_hold_s`` old.
+        """
+        held = self._held
+        if not self.spot_off_deck or held is None or not (
+                clock_s - held[2] <= self.config.lidar_hold_s):
+            return math.nan
+        return held[0]
 
     def _update_lidar_streaks(self, odom: Odometry | None) -> None:
         """Count consecutive *new* down-lidar readings at landing height / beyond abort range.
@@ -189,9 +265,8 @@ class DeckHeightEstimator:
         cfg = self.config
         # a reading the odometry's height above the deck contradicts (a spike, a stuck laser)
         # does not count toward the landing height
-        consistent = odom is None or abs(
-            down_m - (float(odom.position_w_m[2]) - cfg.deck_plane_z_w_m)
-        ) <= cfg.lidar_height_tolerance_m
+        consistent = odom is None or self._consistent_body_z(self._lidar_body_z_m(),
+                                                             float(odom.position_w_m[2]))
         if self.lidar_over_deck and down_m <= cfg.lidar_landing_height_m and consistent:
             self.landing_streak += 1
         else:

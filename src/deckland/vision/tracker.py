@@ -35,6 +35,12 @@ drifts by tens of pixels). Both have ``arc_fit`` True. A frame thus runs the win
 at most a refit of two hypotheses) or the continuation of every hypothesis, never both: the
 frame whose window search first fails on the cut ring continues it from the track's prediction
 alone (one fit), and the continuation of every hypothesis takes over in the next frames.
+A refitted cut ring has at least ``continuation_confidence`` (its contour fit's, capped for an
+unverified pattern, is often lower: such a ring is as well supported as a continued one). The
+fitted ring's centre may lie outside the image by up to ``continuation_center_margin`` of its
+semi-minor axis: a ring the UAV descends on 0.3-0.5 m off its centre leaves the frame centre
+first, while an arc of 60-150 degrees of it still fixes the centre to a few pixels (the ring's
+size held to the track's prediction); farther out the arc is too short to be the deck's.
 
 A wrong lock does not last: in its window search the tracker also takes a candidate that shows
 every part of the deck pattern but fails its verification (a shadow across the cross, or a
@@ -203,7 +209,10 @@ class DeckTracker:
         continuation_min_minor_px: The ring is fitted to its arc (continued or refitted,
             module docstring) only when the predicted ellipse's minor axis is at least this,
             pixels; 0 = never.
-        continuation_confidence: Confidence of a continued ring (unverified).
+        continuation_confidence: Confidence of a continued ring (unverified), and the least
+            confidence of a refitted one.
+        continuation_center_margin: The fitted ring's centre may lie outside the image by up
+            to this share of its semi-minor axis (0 = it must be in view).
         ring_arc: Parameters of the arc fit (default :class:`RingArcParams`).
         refine_cut_rings: A ring the window search found cut by the border (at the same
             close range) is refitted to its arc too (the contour fit of a cut ring drifts).
@@ -221,6 +230,7 @@ class DeckTracker:
         max_failed_frames: int = 3,
         continuation_min_minor_px: float = 200.0,
         continuation_confidence: float = 0.6,
+        continuation_center_margin: float = 1.0,
         ring_arc: RingArcParams | None = None,
         refine_cut_rings: bool = True,
     ) -> None:
@@ -229,6 +239,8 @@ class DeckTracker:
             continuation_min_minor_px, "continuation_min_minor_px")
         self.continuation_confidence = float_in_range(
             continuation_confidence, "continuation_confidence", 0.0, 1.0)
+        self.continuation_center_margin = float_in_range(
+            continuation_center_margin, "continuation_center_margin", 0.0, 2.0)
         self.ring_arc = ring_arc if ring_arc is not None else RingArcParams()
         self.refine_cut_rings = bool(refine_cut_rings)
         self._last_ellipse: Ellipse | None = None
@@ -341,7 +353,8 @@ class DeckTracker:
         prediction; or, continuing the ring without a contour fit, the prediction and the
         last ring where it was, as large and larger (descending, the ring grows; the
         prediction extrapolates the noisy fits of a cut ring, its size often too small). The
-        accepted fit of best support, if its centre is in view (an arc alone is no deck).
+        accepted fit of best support, if its centre is in view or within
+        ``continuation_center_margin`` semi-minor axes of it (farther, an arc alone is no deck).
         """
         shape = (int(gray.shape[0]), int(gray.shape[1]))
         guesses = self._arc_guesses(t_s, found, shape, prediction_only)
@@ -366,7 +379,8 @@ class DeckTracker:
         if best is None:
             return None
         bx, by = best.ellipse.center_px
-        if not (0.0 <= bx <= shape[1] - 1 and 0.0 <= by <= shape[0] - 1):
+        m = self.continuation_center_margin * 0.5 * min(best.ellipse.axes_px)
+        if not (-m <= bx <= shape[1] - 1 + m and -m <= by <= shape[0] - 1 + m):
             return None
         return best.ellipse
 
@@ -408,7 +422,8 @@ class DeckTracker:
         if e is None:
             return det
         self._arc_fitted = True
-        return det[0], (e.center_px, e.axes_px, e.angle_deg), det[2]
+        conf = max(det[0], self.continuation_confidence)
+        return conf, (e.center_px, e.axes_px, e.angle_deg), det[2]
 
     def update(self, image: np.ndarray, t_s: float) -> DeckDetection | None:
         """Detect the deck in a new frame.
