@@ -116,12 +116,13 @@ def test_spot_off_the_deck_carries_the_last_lidar_height() -> None:
     det_z = h.exposure_body_z_w_m(None, None, odom, np.array([0.0, 0.0, z0]), 0.0,  # type: ignore[arg-type]
                                   0.3)
     assert det_z == pytest.approx(CFG.deck_plane_z_w_m + 1.1 - 0.15 - CFG.laser_mount_z_m)
-    # longer than lidar_hold_s off the deck: the odometry's height above the deck plane
+    # longer than lidar_hold_s off the deck: the odometry's, corrected by the lidar's bias
+    # (0 here: the GPS agreed with the lidar), as the lidar's height (the lidar 0.1 m below)
     t = 0.3 + CFG.lidar_hold_s + 0.05
     odom = Odometry(t, np.array([0.0, 0.0, z0 - 0.15]), np.zeros(3), 0.0, 0.3, 0.0)
     h.sense(ranges(1.35), odom, t, spot_off_deck=True)
     h.update(odom, t)
-    assert h.height_above_deck_m == pytest.approx(1.2 - 0.15)
+    assert h.height_above_deck_m == pytest.approx(1.2 - 0.15 + CFG.laser_mount_z_m)
     # back on the deck (level again): the lidar's
     odom = Odometry(t + 0.05, np.array([0.0, 0.0, z0 - 0.15]), np.zeros(3), 0.0, 0.0, 0.0)
     h.sense(ranges(0.9), odom, t + 0.05)

@@ -972,3 +972,8 @@ def test_the_down_lidars_spot_is_placed_on_the_tracked_deck() -> None:
     assert off(17.0)
     assert not off(-17.0)
     assert not belief._lidar_spot_off_deck(np.array([math.nan, 1.1, 1.1]), None)
+    # from lidar_spot_max_height_m up the spot is not placed (the deck's estimate is coarser)
+    rig.p[2] = 1.5 + 2.0
+    rig.tick(deck_rel=np.array([0.5, 0.0, -2.0]), ranges=np.array([1.9, 2.2, 2.2]), n=3)
+    assert belief.height.height_above_deck_m > rig.cfg.lidar_spot_max_height_m
+    assert not off(17.0)

@@ -12,7 +12,7 @@ Laws (Keipour et al., Sensors 2022, Sections 3.2-3.5):
 * :func:`goto_hover_command`: fly to the hover point, yaw along the road (also holding there
   while waiting, and after FAILED).
 * :func:`catch_up_command`: along the road toward a point behind the predicted deck.
-* :func:`abort_command`: climb in place.
+* :func:`abort_command`: climb, flying with the deck while low over it, then in place.
 * :func:`ibvs_servo_command` with :func:`descent_guard`: IBVS + the deck's velocity fed forward.
 * :func:`blind_final_command`: the deck's velocity, steering toward its predicted centre,
   descending.
@@ -239,6 +239,8 @@ class GuidanceParams:
             predicted path through a curve's entry or exit is only as good as the map's
             alignment, m; 0 = off.
         curve_hold_per_m: That threshold on the change of curvature, 1/m.
+        abort_clear_height_m: :func:`abort_command` flies with the deck while lower than this
+            above it, metres; 0 = climbs in place at once.
     """
 
     hover_point_w_m: tuple[float, float]
@@ -281,6 +283,7 @@ class GuidanceParams:
     blind_max_relative_speed_mps: float = 0.0
     curve_hold_height_m: float = 0.0
     curve_hold_per_m: float = math.inf
+    abort_clear_height_m: float = 0.0
 
     @property
     def hover_w_m(self) -> FloatArray:
@@ -355,7 +358,24 @@ def goto_hover_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatA
 
 
 def abort_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray:
-    """Climb at ``abort_climb_mps`` in place (also without odometry: away from the deck)."""
+    """Climb at ``abort_climb_mps``, in place once clear of the deck.
+
+    Lower than ``abort_clear_height_m`` above a deck whose position is known, horizontally as
+    TOUCHDOWN flies (:func:`touchdown_command`: the deck's velocity and a small correction
+    toward its centre): a climb begun low over a moving deck still sinks for a few tenths of a
+    second (the vehicle's response and the command latency), and stopped over the ground the
+    UAV would slide across the deck's rear edge at the deck's speed before it rises clear; if
+    it touches down meanwhile, the nearer the centre the better. Without odometry: in place
+    (away from the deck).
+    """
+    h = belief.height_above_deck_m
+    if (belief.position_w_m is not None and belief.deck_relative_w_m is not None
+            and math.isfinite(h) and h < params.abort_clear_height_m):
+        out: FloatArray = blind_feed_forward(belief, params) + blind_correction_h(
+            belief, params.touchdown_position_gain_per_s, params.touchdown_max_correction_mps
+        )
+        out[2] = params.abort_climb_mps
+        return out
     v_w = np.array([0.0, 0.0, params.abort_climb_mps])
     return track_command(v_w, belief.yaw_rad, params.yaw_rad, params.gains)
 

@@ -944,11 +944,14 @@ class MissionBelief:
         beam; with the deck's estimated position and heading (its velocity's, or the road's)
         that point is placed on the deck. Beyond the square's edge (less
         ``lidar_spot_margin_m``) the range reaches the truck's lower parts or the road: it is
-        not the height above the deck. False without a deck track or a range.
+        not the height above the deck. False without a deck track or a range, and from
+        ``lidar_spot_max_height_m`` up (the last tick's height above the deck).
         """
         cfg = self.config
         r = float(ranges[0])
-        if odom is None or not math.isfinite(r) or self.estimator.n_updates < _MIN_TRACK_UPDATES:
+        h = self.height.height_above_deck_m
+        if (odom is None or not math.isfinite(r) or not h < cfg.lidar_spot_max_height_m
+                or self.estimator.n_updates < _MIN_TRACK_UPDATES):
             return False
         rel = self._deck_relative_w(odom, 0.0)
         if rel is None:

@@ -212,8 +212,13 @@ class MissionConfig:
         lidar_hold_s: While the down lidar's spot lies beyond the deck's edge (the UAV tilted
             beside the deck: the beam reaches the truck's lower parts), the height above the
             deck is the lidar's last one over it, carried by the odometry's vertical velocity,
-            for at most this long, s.
+            for at most this long, then the odometry's corrected by the lidar's bias, s.
         lidar_spot_margin_m: The spot counts as beyond the edge this far inside it, m.
+        lidar_spot_max_height_m: The spot is placed only below this height above the deck,
+            m: close over the deck its estimate is good to centimetres; higher up, the
+            approach's estimate errs by tenths of a metre, and a spot placed beyond the edge
+            was as often on the cab's roof, 0.15 m below the deck, whose range is a better
+            height than the odometry's (at 50 km/h it slowed the landings by a second).
         deck_side_m: Side of the deck's square, metres (MBZIRC 2017: 1.5).
         touchdown_max_correction_mps: Largest horizontal speed TOUCHDOWN's and the blind
             final's correction toward the predicted deck centre may add to the feed-forward,
@@ -234,6 +239,11 @@ class MissionConfig:
         touchdown_abort_range_m: Down range above this in TOUCHDOWN (deck gone) aborts, metres.
         max_retries: Aborts allowed before FAILED (attempts = max_retries + 1).
         abort_climb_mps: Climb speed in ABORT, m/s.
+        abort_clear_height_m: An abort (not following the deck) flies with the deck (as
+            TOUCHDOWN: its velocity and a small correction toward its centre) while lower than
+            this above it, then climbs in place, metres; 0 = in place at
+            once (a climb begun at 0.7 m still sank 0.3 m while the truck drove 3 m on: the
+            UAV slid onto the deck's rear edge).
         estimate_heading_bias: Estimate the compass bias from GPS course vs command in flight.
         velocity_response_tau_s: Time constant of the flight controller's velocity response, s:
             the 63 % rise time of a 2 m/s step from hover (DJI M100 class 0.49; issue 9's
@@ -389,6 +399,7 @@ class MissionConfig:
     touchdown_max_correction_mps: float = 0.25
     lidar_hold_s: float = 1.0
     lidar_spot_margin_m: float = 0.05
+    lidar_spot_max_height_m: float = 1.5
     deck_side_m: float = 1.5
     # [touchdown]
     lidar_landing_height_m: float = 0.6
@@ -403,6 +414,7 @@ class MissionConfig:
     # [abort]
     max_retries: int = 2
     abort_climb_mps: float = 2.0
+    abort_clear_height_m: float = 1.0
     # [heading]
     estimate_heading_bias: bool = True
     # [response]
@@ -488,7 +500,7 @@ class MissionConfig:
             "blind_final_max_offset_m", "blind_position_gain_per_s",
             "blind_descent_mps", "lidar_landing_height_m", "touchdown_descent_mps",
             "commit_offset_m", "touchdown_max_offset_m", "commit_grace_s",
-            "lidar_height_tolerance_m", "lidar_hold_s", "deck_side_m",
+            "lidar_height_tolerance_m", "lidar_hold_s", "deck_side_m", "lidar_spot_max_height_m",
             "cut_ring_sigma_scale",
             "contact_range_m", "contact_vz_mps", "touchdown_timeout_s",
             "touchdown_abort_range_m", "abort_climb_mps", "max_horizontal_speed_mps",
@@ -515,6 +527,7 @@ class MissionConfig:
             "curve_hold_per_m",
             "curve_margin_m",
             "feed_forward_lead_s",
+            "abort_clear_height_m",
             "lidar_spot_margin_m",
         ):
             non_negative_float(getattr(self, name), name)
@@ -665,6 +678,7 @@ class MissionConfig:
             catch_up_gain_per_s=self.catch_up_gain_per_s,
             catch_up_standoff_m=self.catch_up_standoff_m,
             abort_climb_mps=self.abort_climb_mps,
+            abort_clear_height_m=self.abort_clear_height_m,
             blind_position_gain_per_s=self.blind_position_gain_per_s,
             blind_descent_mps=self.blind_descent_mps,
             touchdown_descent_mps=self.touchdown_descent_mps,

@@ -22,7 +22,8 @@ the deck's edge (the UAV tilted beside the deck: the body-fixed beam then reache
 roof or the chassis, 0.15-0.5 m below the deck, and reads that much too long). The range is
 then no height above the deck: for up to ``lidar_hold_s`` the lidar's last height over it,
 carried by the odometry's vertical velocity, stands in for it, for the height and for the
-detections' back-projection.
+detections' back-projection; later, the odometry's height corrected by the lidar's bias over
+the deck (the average difference of its consistent readings from the odometry's).
 
 The detection's own sigma and consistency gates read :attr:`height_above_deck_m` before
 :meth:`update`, i.e. the last tick's height.
@@ -130,6 +131,8 @@ class DeckHeightEstimator:
         held = self._held_height_m(clock_s)
         if math.isfinite(held):  # the lidar's spot off the deck: its last height, carried
             return cfg.deck_plane_z_w_m + held - cfg.laser_mount_z_m
+        if self.spot_off_deck and self._lidar_bias_m is not None:  # ... later: the odometry's,
+            return z_odom + self._lidar_bias_m  # corrected by the lidar's bias over the deck
         over = self.lidar_over_deck
         z_out = z_odom
         if cfg.ring_size_height and not over:
@@ -233,6 +236,9 @@ class DeckHeightEstimator:
         if odom is None:
             return math.nan
         h = float(odom.position_w_m[2]) - self.config.deck_plane_z_w_m
+        if self.spot_off_deck and self._lidar_bias_m is not None:
+            # held longer than lidar_hold_s: the odometry's, corrected by the lidar's bias
+            return h + self._lidar_bias_m + self.config.laser_mount_z_m
         ring = self._ring_height
         if ring is not None and clock_s - ring[1] <= self.config.feature_hold_s:
             return h + ring[0]
