@@ -105,6 +105,27 @@ def test_touchdown_steers_and_descends() -> None:
     np.testing.assert_allclose(touchdown_command(b, p), [4.1, -0.2, -1.6, 0.0], atol=1e-12)
 
 
+def test_an_abort_low_over_the_deck_flies_with_it_then_climbs_in_place() -> None:
+    """0.6 m above a deck moving at 4 m/s, 0.05 m ahead and 0.1 m to the right: the abort
+    climbs with TOUCHDOWN's horizontal command (the deck's velocity plus the correction toward
+    its centre, gain 2 /s); from abort_clear_height_m up it climbs in place."""
+    p = replace(PARAMS, touchdown_position_gain_per_s=2.0, abort_clear_height_m=1.0)
+    b = FakeBelief(position_w_m=np.array([0.0, 0.0, 2.1]),
+                   deck_relative_w_m=np.array([0.05, -0.1]), height_above_deck_m=0.6)
+    np.testing.assert_allclose(abort_command(b, p), [4.1, -0.2, p.abort_climb_mps, 0.0],
+                               atol=1e-12)
+    high = replace(b, height_above_deck_m=1.0)
+    np.testing.assert_allclose(abort_command(high, p)[:3], [0.0, 0.0, p.abort_climb_mps],
+                               atol=1e-12)
+    # 0 turns it off; no deck position: in place
+    off = replace(p, abort_clear_height_m=0.0)
+    np.testing.assert_allclose(abort_command(b, off)[:3], [0.0, 0.0, p.abort_climb_mps],
+                               atol=1e-12)
+    unknown = replace(b, deck_relative_w_m=None)
+    np.testing.assert_allclose(abort_command(unknown, p)[:3], [0.0, 0.0, p.abort_climb_mps],
+                               atol=1e-12)
+
+
 def test_catch_up_aims_behind_the_deck_and_caps_the_speed() -> None:
     p = replace(PARAMS, catch_up_standoff_m=1.0, catch_up_gain_per_s=1.0,
                 catch_up_speed_margin_mps=2.0, road_direction_rad=0.0, hover_height_m=5.0)
