@@ -168,18 +168,3 @@ def test_a_drifting_gps_height_does_not_take_over_from_the_lidar() -> None:
         h.update(odom, t)
     assert h.landing_streak == 0
 
-
-def test_a_spot_placed_off_the_deck_with_a_deck_range_is_the_deck() -> None:
-    """The belief places the spot beyond the edge (its deck estimate errs at speed) but the
-    range is the deck's (not longer than the last height over it, carried): the range is
-    used; one 0.3 m longer (the cab's roof, the chassis) is not."""
-    h = estimator()
-    z0 = CFG.deck_plane_z_w_m + 1.1
-    h.sense(ranges(1.0), odom_at(z0, t_s=0.0), 0.0)
-    h.update(odom_at(z0, t_s=0.0), 0.0)
-    h.sense(ranges(1.02), odom_at(z0, t_s=0.05), 0.05, spot_off_deck=True)
-    h.update(odom_at(z0, t_s=0.05), 0.05)
-    assert h.lidar_over_deck and h.height_above_deck_m == pytest.approx(1.02)
-    h.sense(ranges(1.32), odom_at(z0, t_s=0.1), 0.1, spot_off_deck=True)
-    h.update(odom_at(z0, t_s=0.1), 0.1)
-    assert not h.lidar_over_deck and h.height_above_deck_m == pytest.approx(1.02)

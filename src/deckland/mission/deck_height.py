@@ -47,9 +47,6 @@ __all__ = ["DeckHeightEstimator"]
 
 #: Weight of a new consistent reading in the lidar's bias average (30 Hz: about 0.3 s).
 _BIAS_GAIN = 0.1
-#: A range this much longer than expected, its spot placed beyond the deck's edge, is not the
-#: deck's (the cab's roof lies 0.15 m below it; the range's noise is 0.05-0.1 m), metres.
-_LONG_RANGE_M = 0.1
 
 
 class DeckHeightEstimator:
@@ -104,7 +101,7 @@ class DeckHeightEstimator:
     def lidar_over_deck(self) -> bool:
         """Whether the down lidar sees something well above the road (the deck)."""
         down_m, odom, cfg = self.down_m, self._odom, self.config
-        if not math.isfinite(down_m) or (self.spot_off_deck and self._longer_than_expected()):
+        if not math.isfinite(down_m) or self.spot_off_deck:
             return False
         if odom is None:
             return down_m < cfg.hover_height_m - cfg.ground_height_w_m - cfg.trigger_drop_m
@@ -131,13 +128,12 @@ class DeckHeightEstimator:
         """
         cfg = self.config
         z_odom = float(p_exp[2])
-        over = self.lidar_over_deck
         held = self._held_height_m(clock_s)
         if math.isfinite(held):  # the lidar's spot off the deck: its last height, carried
             return cfg.deck_plane_z_w_m + held - cfg.laser_mount_z_m
-        if self.spot_off_deck and not over and self._lidar_bias_m is not None:
-            # ... later: the odometry's, corrected by the lidar's bias over the deck
-            return z_odom + self._lidar_bias_m
+        if self.spot_off_deck and self._lidar_bias_m is not None:  # ... later: the odometry's,
+            return z_odom + self._lidar_bias_m  # corrected by the lidar's bias over the deck
+        over = self.lidar_over_deck
         z_out = z_odom
         if cfg.ring_size_height and not over:
             z = self._ring_body_z_w_m(det, camera_gimbal, odom, p_exp, yaw_rad)
@@ -248,36 +244,13 @@ class DeckHeightEstimator:
             return h + ring[0]
         return h
 
-    def _longer_than_expected(self) -> bool:
-        """Whether this tick's range exceeds the expected height by ``_LONG_RANGE_M``.
-
-        The expected height is the lidar's last one over the deck, carried, else the
-        odometry's corrected by the lidar's bias (without either, every range counts as
-        long). A beam past the deck's edge meets the cab's roof or the chassis, 0.15-0.5 m
-        below the deck: a spot placed off the deck with a range that is not longer is the
-        estimate's error (the deck's place errs by tenths of a metre at speed), not the edge.
-        """
-        held, odom = self._held, self._odom
-        if held is not None and odom is not None:
-            dt = float(odom.t_s) - held[1]
-            if 0.0 <= dt <= 0.5:
-                expected = held[0] + float(odom.velocity_w_mps[2]) * dt
-                return self.down_m > expected + _LONG_RANGE_M
-        if odom is not None and self._lidar_bias_m is not None:
-            cfg = self.config
-            expected = (float(odom.position_w_m[2]) + self._lidar_bias_m - cfg.deck_plane_z_w_m
-                        + cfg.laser_mount_z_m)
-            return self.down_m > expected + _LONG_RANGE_M
-        return True
-
     def _held_height_m(self, clock_s: float) -> float:
         """The lidar's last height over the deck, carried, m (NaN: none).
 
-        Only while its spot is off the deck (and its range longer than expected) and that
-        height is at most ``lidar_hold_s`` old.
+        Only while its spot is off the deck and that height is at most ``lidar_hold_s`` old.
         """
         held = self._held
-        if not self.spot_off_deck or self.lidar_over_deck or held is None or not (
+        if not self.spot_off_deck or held is None or not (
                 clock_s - held[2] <= self.config.lidar_hold_s):
             return math.nan
         return held[0]
