@@ -371,9 +371,7 @@ def abort_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray:
     h = belief.height_above_deck_m
     if (belief.position_w_m is not None and belief.deck_relative_w_m is not None
             and math.isfinite(h) and h < params.abort_clear_height_m):
-        out: FloatArray = blind_feed_forward(belief, params) + blind_correction_h(
-            belief, params.touchdown_position_gain_per_s, params.touchdown_max_correction_mps
-        )
+        out = _touchdown_horizontal(belief, params)
         out[2] = params.abort_climb_mps
         return out
     v_w = np.array([0.0, 0.0, params.abort_climb_mps])
@@ -909,11 +907,20 @@ def blind_final_command(belief: GuidanceBelief, params: GuidanceParams) -> Float
     return out
 
 
-def touchdown_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray:
-    """The deck's velocity + a correction toward its centre, descending fast."""
+def _touchdown_horizontal(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray:
+    """(4,) TOUCHDOWN's command before its descent (heading frame).
+
+    The deck's velocity plus a correction toward its centre.
+    """
     out: FloatArray = blind_feed_forward(belief, params) + blind_correction_h(
         belief, params.touchdown_position_gain_per_s, params.touchdown_max_correction_mps
     )
+    return out
+
+
+def touchdown_command(belief: GuidanceBelief, params: GuidanceParams) -> FloatArray:
+    """The deck's velocity + a correction toward its centre, descending fast."""
+    out = _touchdown_horizontal(belief, params)
     out[2] -= params.touchdown_descent_mps
     return out
 
