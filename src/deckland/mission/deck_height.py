@@ -162,9 +162,9 @@ class DeckHeightEstimator:
         return abs(z_m - (z_odom_m + bias)) <= self.config.lidar_height_tolerance_m
 
     def _lidar_body_z_m(self) -> float:
-        """The body's ENU z this tick's down range gives over the deck, metres."""
+        """The body's ENU z this tick's down range gives over the deck, metres (NaN: none)."""
         cfg = self.config
-        return float(cfg.deck_plane_z_w_m + self.down_m - cfg.laser_mount_z_m)
+        return lidar_body_z_w_m(cfg.deck_plane_z_w_m, self.down_m, cfg.laser_mount_z_m, 0.0, 0.0)
 
     def _ring_body_z_w_m(
         self, det: DeckDetection, camera_gimbal: GimbalAngles, odom: Odometry,
@@ -213,13 +213,13 @@ class DeckHeightEstimator:
         While the lidar's spot is off the deck, its last height over the deck, carried.
         """
         if self.lidar_over_deck:
-            if odom is not None and self._consistent_body_z(self._lidar_body_z_m(),
-                                                            float(odom.position_w_m[2])):
+            z_lidar = self._lidar_body_z_m()
+            if odom is not None and self._consistent_body_z(z_lidar, float(odom.position_w_m[2])):
                 # (a spurious short return the odometry contradicts is neither held nor
                 # averaged into the bias)
                 self._held = (self.down_m, float(odom.t_s), clock_s)
                 if math.isfinite(self.laser_t_s) and self.laser_t_s != self._bias_t_s:
-                    e = self._lidar_body_z_m() - float(odom.position_w_m[2])
+                    e = z_lidar - float(odom.position_w_m[2])
                     b = self._lidar_bias_m
                     self._lidar_bias_m = e if b is None else b + _BIAS_GAIN * (e - b)
                     self._bias_t_s = self.laser_t_s
