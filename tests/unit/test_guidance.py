@@ -86,6 +86,16 @@ def test_predicted_touchdown_offset_carries_the_relative_velocity() -> None:
     assert predicted_touchdown_offset_m(FakeBelief(), 1.0) == 0.0  # unknown counts as 0
 
 
+def test_predicted_touchdown_offset_adds_the_vertical_response_time() -> None:
+    b = FakeBelief(deck_relative_w_m=np.array([0.1, 0.0]),
+                   deck_relative_velocity_w_mps=np.array([0.0, 0.4]), height_above_deck_m=0.5)
+    # 0.5 s kinematic + 0.1 s response: (0.1, 0.24)
+    assert predicted_touchdown_offset_m(b, 1.0, 0.1) == pytest.approx(math.hypot(0.1, 0.24))
+    # the 1 s cap is on the kinematic part; the response time comes on top
+    high = replace(b, height_above_deck_m=5.0)
+    assert predicted_touchdown_offset_m(high, 1.0, 0.1) == pytest.approx(math.hypot(0.1, 0.44))
+
+
 def test_blind_final_descends_only_when_committed() -> None:
     p = replace(PARAMS, commit_offset_m=0.3, blind_descent_mps=1.0, blind_position_gain_per_s=1.0)
     base = FakeBelief(position_w_m=np.array([0.0, 0.0, 2.5]), yaw_rad=math.pi / 2,

@@ -818,12 +818,15 @@ def blind_correction_h(
     return out
 
 
-def predicted_touchdown_offset_m(belief: GuidanceBelief, descent_mps: float) -> float:
+def predicted_touchdown_offset_m(belief: GuidanceBelief, descent_mps: float,
+                                 response_s: float = 0.0) -> float:
     """Horizontal distance to the deck centre predicted at touchdown, metres (0 if unknown).
 
-    The relative position carried on by the relative velocity over the time to go (the height
-    above the deck at ``descent_mps``, at most 1 s). Unknown counts as 0 so that missing
-    estimates never block a descent by themselves (the states' timeouts still bound it).
+    The relative position carried on by the relative velocity over the time to go: the height
+    above the deck at ``descent_mps`` (at most 1 s), plus ``response_s``, the time the
+    vehicle's vertical response adds to that (latency, the sink's build-up). Unknown counts as
+    0 so that missing estimates never block a descent by themselves (the states' timeouts
+    still bound it).
     """
     rel = belief.deck_relative_w_m
     if rel is None:
@@ -831,7 +834,7 @@ def predicted_touchdown_offset_m(belief: GuidanceBelief, descent_mps: float) -> 
     rv = belief.deck_relative_velocity_w_mps
     h = belief.height_above_deck_m
     if rv is not None and math.isfinite(h) and descent_mps > 0.0:
-        rel = rel + rv * min(max(h, 0.0) / descent_mps, 1.0)
+        rel = rel + rv * (min(max(h, 0.0) / descent_mps, 1.0) + response_s)
     return float(np.hypot(*rel))
 
 

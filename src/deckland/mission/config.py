@@ -207,6 +207,10 @@ class MissionConfig:
             deck faster than this horizontally (0 = off), m/s.
         touchdown_max_offset_m: TOUCHDOWN aborts (climbs) when the predicted touchdown offset
             exceeds this (the feet would leave the deck), m.
+        touchdown_response_s: The time the vehicle's vertical response adds to the fast
+            descent's ``height / touchdown_descent_mps`` (command latency, the sink's build-up),
+            s: the touchdown offset that starts TOUCHDOWN and that aborts it is predicted over
+            the sum (0 = the kinematic time alone).
         touchdown_position_gain_per_s: Gain steering TOUCHDOWN toward the predicted deck
             centre, 1/s.
         lidar_hold_s: While the down lidar's spot lies beyond the deck's edge (the UAV tilted
@@ -395,6 +399,7 @@ class MissionConfig:
     blind_drift_sigma_factor: float = 0.0
     blind_max_relative_speed_mps: float = 0.0
     touchdown_max_offset_m: float = 0.45
+    touchdown_response_s: float = 0.1
     touchdown_position_gain_per_s: float = 1.0
     touchdown_max_correction_mps: float = 0.25
     lidar_hold_s: float = 1.0
@@ -529,6 +534,7 @@ class MissionConfig:
             "feed_forward_lead_s",
             "abort_clear_height_m",
             "lidar_spot_margin_m",
+            "touchdown_response_s",
         ):
             non_negative_float(getattr(self, name), name)
         for name in ("estimator_jerk_sigma_mps3", "estimator_accel_time_constant_s"):

@@ -450,7 +450,8 @@ class ModeLogic:
                 # fast descent would land on its edge (a gust, a frozen camera): climb now
                 self._abort(b, clock, AbortReason.LOST_LOW)
             elif landing_height and not curve_hold(b, self._guidance) and (
-                (pto := predicted_touchdown_offset_m(b, cfg.touchdown_descent_mps))
+                (pto := predicted_touchdown_offset_m(b, cfg.touchdown_descent_mps,
+                                                     cfg.touchdown_response_s))
                 <= cfg.commit_offset_m or pto > cfg.touchdown_max_offset_m
             ):
                 # the fast descent starts only over the deck (the centre predicted within
@@ -494,7 +495,8 @@ class ModeLogic:
         elif st is MissionState.TOUCHDOWN:
             if self.contact(b, in_state_s):
                 self.enter(MissionState.LANDED, clock)
-            elif predicted_touchdown_offset_m(b, cfg.touchdown_descent_mps) > (
+            elif predicted_touchdown_offset_m(b, cfg.touchdown_descent_mps,
+                                              cfg.touchdown_response_s) > (
                 cfg.touchdown_max_offset_m
             ):
                 # the feet would miss the deck: climb
