@@ -232,9 +232,11 @@ def record_mission(name: str, stride: int = 3, t_max_s: float = 150.0) -> Record
 
     ``clean`` (exact detections), ``noisy`` (the simulator's sensor imperfections), ``blind``:
     deck detections vanish 0.3 s into SERVO on every pass and the truck comes back 25 m up the
-    road after each abort, so the mission aborts, retries and ends FAILED; ``blind_low``: they
-    vanish in SERVO below 1.2 m above the deck (the blind final).
+    road after each abort, so the mission aborts, retries from the hover point (not following
+    the deck: ``abort_follow_deck`` off) and ends FAILED; ``blind_low``: they vanish in SERVO
+    below 1.2 m above the deck (the blind final).
     """
+    config = replace(CONFIG, abort_follow_deck=False) if name == "blind" else CONFIG
     kin = _kinematic()
     world = kin.KinematicWorld() if name == "clean" else kin.NoisyWorld(seed=7)
     clock = [0.0]
@@ -252,7 +254,7 @@ def record_mission(name: str, stride: int = 3, t_max_s: float = 150.0) -> Record
         def reset(self) -> None:
             tracker.reset()
 
-    mc = MissionController(CONFIG, CAM, B_T_C_M, _Recorder())
+    mc = MissionController(config, CAM, B_T_C_M, _Recorder())
     if isinstance(tracker, _BlindInServo):
         tracker.mc = mc
     observations: list[Observation] = []
@@ -279,7 +281,7 @@ def record_mission(name: str, stride: int = 3, t_max_s: float = 150.0) -> Record
             break
     replay = ReplayTracker(answers)
     rec = Recording(name, observations, states, replay)
-    mc2 = MissionController(CONFIG, CAM, B_T_C_M, replay)
+    mc2 = MissionController(config, CAM, B_T_C_M, replay)
     for i, obs in enumerate(observations):
         if i % stride == 0:
             rec.snapshots.append((i, copy.deepcopy(mc2, memo={id(replay): replay})))

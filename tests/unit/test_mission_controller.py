@@ -463,7 +463,7 @@ def test_blind_final_timeout_aborts() -> None:
 
 
 def test_abort_climbs_then_retries_until_exhausted() -> None:
-    rig = Rig(max_retries=1, loss_timeout_s=0.5)
+    rig = Rig(max_retries=1, loss_timeout_s=0.5, abort_follow_deck=False)
     rig.to_servo()
     rig.p[2] = 3.0  # 1.5 m above the deck: a high loss
     rig.tracker.next = None
@@ -588,7 +588,7 @@ def test_a_frozen_camera_is_a_lost_deck_not_a_fresh_detection() -> None:
     # The camera repeats its last picture under new time stamps (and a detector would find the
     # same stale deck in it): the mission does not run the detector on it, the deck counts as
     # lost, and high above the deck the loss ends in an abort.
-    rig = Rig(loss_timeout_s=1.0)
+    rig = Rig(loss_timeout_s=1.0, abort_follow_deck=False)
     rig.to_servo()
     calls = rig.tracker.calls
     rig.frozen = True
@@ -847,7 +847,7 @@ def test_an_abort_for_a_diverged_track_does_not_follow_it() -> None:
 
 
 def test_without_abort_follow_an_abort_climbs_in_place() -> None:
-    rig = Rig(loss_timeout_s=0.5)
+    rig = Rig(loss_timeout_s=0.5, abort_follow_deck=False)
     rig.to_servo(deck_rel=(0.5, 0.0, -3.5))
     deck = _drive(rig, rig.p + np.array([0.5, 0.0, -3.5]), 15)
     rig.p[2] = 3.5

@@ -301,8 +301,8 @@ class MissionConfig:
             first detection.
         abort_follow_deck: On an abort, climb keeping pace with the deck (gimbal on it) and
             go back to SERVO when it is re-acquired at the hover height, instead of returning
-            to the hover point (an endless road: the vehicle never passes it again); see
-            :mod:`deckland.mission.modes`.
+            to the hover point (an endless road: the vehicle never passes it again; on a
+            circuit, the retry need not wait a lap for it); see :mod:`deckland.mission.modes`.
         approach_lead_s: The moving start fires this much earlier than a rendezvous from rest
             needs (the velocity loop's lag, the estimate's noise), seconds.
         velocity_trim_gain_per_s: Integral gain of the feed-forward's trim while servoing (the
@@ -454,7 +454,7 @@ class MissionConfig:
     approach_lead_s: float = 0.6
     velocity_trim_gain_per_s: float = 0.0
     offset_trim_gain_per_s2: float = 0.0
-    abort_follow_deck: bool = False
+    abort_follow_deck: bool = True
 
     def __post_init__(self) -> None:
         hp = self.hover_point_w_m
