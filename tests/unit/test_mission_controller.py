@@ -381,23 +381,36 @@ def _settle_low(rig: Rig, ticks: int = 20) -> None:
     rig.tick(deck_rel=np.array([0.0, 0.0, -1.0]), ranges=np.array([0.9, 1.1, 1.1]), n=ticks)
 
 
-def test_touchdown_aborts_when_the_feet_would_miss_the_deck() -> None:
+@pytest.mark.parametrize("down_m", [0.58, 0.5])
+def test_touchdown_aborts_a_miss_only_while_the_climb_clears(down_m: float) -> None:
+    """Sliding off in TOUCHDOWN: at 0.58 m (above contact_range_m + touchdown_abort_loss_m =
+    0.55 m) it climbs (TOUCHDOWN_MISS); at 0.5 m a climb would still sink onto the deck, so
+    TOUCHDOWN goes on, descending fast (and steering toward the deck's centre)."""
     # the rig drops the UAV 2.9 m in a tick: its deck estimate needs a few frames to follow,
     # and the entry check (test_touchdown_starts_only_over_the_deck) is opened wide here
     rig = Rig(commit_offset_m=5.0)
+    ranges = np.array([down_m, 0.6, 0.6])
     rig.to_servo()
     _slide(rig, rig.mc.estimator.velocity_w_mps, ticks=10, deck_rel=np.array([0.5, 0.0, -3.5]))
     rig.p[2] = 1.5 + 0.6
     rig.v[:2] = rig.mc.estimator.velocity_w_mps
-    rig.tick(deck_rel=np.array([0.0, 0.0, -0.6]), ranges=np.array([0.5, 0.6, 0.6]), n=2)
+    rig.tick(deck_rel=np.array([0.0, 0.0, -0.6]), ranges=ranges, n=2)
     assert rig.state is MissionState.TOUCHDOWN
-    # sliding sideways at 1.5 m/s: 0.56 m predicted at contact, beyond 0.45 m
-    _slide(rig, rig.mc.estimator.velocity_w_mps + np.array([0.0, 1.5]), ticks=4,
-           ranges=np.array([0.5, 0.6, 0.6]))
-    assert rig.state is MissionState.ABORT
-    assert rig.mc.abort_reasons == (AbortReason.TOUCHDOWN_MISS,)
-    _, v, _ = rig.tick(ranges=np.array([0.5, 0.6, 0.6]))
-    assert v.vz_mps == pytest.approx(rig.cfg.abort_climb_mps) and not v.motors_off
+    # sliding sideways (+y) at 1.5 m/s: 0.56 m predicted at contact, beyond 0.45 m
+    _slide(rig, rig.mc.estimator.velocity_w_mps + np.array([0.0, 1.5]), ticks=4, ranges=ranges)
+    b = rig.mc.belief.estimate()
+    assert predicted_touchdown_offset_m(
+        b, rig.cfg.touchdown_descent_mps, rig.cfg.touchdown_response_s
+    ) > rig.cfg.touchdown_max_offset_m
+    _, v, _ = rig.tick(ranges=ranges)
+    if down_m > rig.cfg.contact_range_m + rig.cfg.touchdown_abort_loss_m:
+        assert rig.state is MissionState.ABORT
+        assert rig.mc.abort_reasons == (AbortReason.TOUCHDOWN_MISS,)
+        assert v.vz_mps == pytest.approx(rig.cfg.abort_climb_mps) and not v.motors_off
+    else:
+        assert rig.state is MissionState.TOUCHDOWN and rig.mc.abort_reasons == ()
+        assert v.vz_mps == pytest.approx(-rig.cfg.touchdown_descent_mps, abs=0.3)
+        assert not v.motors_off
 
 
 def test_lidar_landing_height_from_servo_directly() -> None:

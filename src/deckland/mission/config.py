@@ -211,6 +211,12 @@ class MissionConfig:
             descent's ``height / touchdown_descent_mps`` (command latency, the sink's build-up),
             s: the touchdown offset that starts TOUCHDOWN and that aborts it is predicted over
             the sum (0 = the kinematic time alone).
+        touchdown_abort_loss_m: The height a climb commanded in TOUCHDOWN still loses before it
+            rises (the command latency, the fast descent's sink building up: 0.2-0.38 m on the
+            simulated vehicle after 0.1-0.3 s of TOUCHDOWN at 0.04-0.15 s of latency), m: lower
+            than ``contact_range_m`` plus this, a predicted miss no longer aborts TOUCHDOWN (the
+            climb would touch down anyway, later and further out), which keeps steering toward
+            the deck's centre (0 = always abort).
         touchdown_position_gain_per_s: Gain steering TOUCHDOWN toward the predicted deck
             centre, 1/s.
         lidar_hold_s: While the down lidar's spot lies beyond the deck's edge (the UAV tilted
@@ -400,6 +406,7 @@ class MissionConfig:
     blind_max_relative_speed_mps: float = 0.0
     touchdown_max_offset_m: float = 0.45
     touchdown_response_s: float = 0.1
+    touchdown_abort_loss_m: float = 0.4
     touchdown_position_gain_per_s: float = 1.0
     touchdown_max_correction_mps: float = 0.25
     lidar_hold_s: float = 1.0
@@ -535,6 +542,7 @@ class MissionConfig:
             "abort_clear_height_m",
             "lidar_spot_margin_m",
             "touchdown_response_s",
+            "touchdown_abort_loss_m",
         ):
             non_negative_float(getattr(self, name), name)
         for name in ("estimator_jerk_sigma_mps3", "estimator_accel_time_constant_s"):

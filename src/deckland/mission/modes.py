@@ -39,12 +39,15 @@ States (:class:`MissionState`) and transitions:
   on contact: the down range at most ``contact_range_m``, or the descent stalled (odometry
   ``|vz| < contact_vz_mps`` after ``contact_min_s``); -> ``ABORT`` after ``touchdown_timeout_s`` or
   when the range exceeds ``touchdown_abort_range_m`` (the deck went away), or when the deck
-  centre predicted at touchdown is more than ``touchdown_max_offset_m`` away.
+  centre predicted at touchdown is more than ``touchdown_max_offset_m`` away while a climb can
+  still clear the deck (the down range above ``contact_range_m + touchdown_abort_loss_m``; lower,
+  the climb would touch down anyway, later and further out, so TOUCHDOWN goes on).
 * ``LANDED``: terminal, ``motors_off = True`` on every later command.
 * ``ABORT``: climb at ``abort_climb_mps`` to the hover height (without odometry: for the time
   that climb takes from the deck), then ``GOTO_HOVER`` for a retry;
-  after ``max_retries`` aborts it goes to ``FAILED`` instead. With ``abort_follow_deck`` (an
-  endless road, where the vehicle never comes back) and a deck track that is still good (the
+  after ``max_retries`` aborts it goes to ``FAILED`` instead. With ``abort_follow_deck`` (the
+  default: on the endless road the vehicle never comes back, and on the figure 8 the next pass
+  is a lap away) and a deck track that is still good (the
   abort was not for a diverged track, a deck too fast or a turn), the climb keeps pace with
   the deck and the gimbal on it; at the hover height, the deck detected again in
   ``vision_switch_detections`` consecutive frames and the handover conditions of the catch-up
@@ -369,6 +372,16 @@ class ModeLogic:
         )
         return touching or stalled
 
+    def climb_clears(self, b: Belief) -> bool:
+        """A climb commanded now rises before the feet reach the deck.
+
+        The height above the deck (the down lidar's range) above ``contact_range_m`` plus
+        ``touchdown_abort_loss_m``, what a climb begun in TOUCHDOWN still sinks; unknown: True.
+        """
+        h = b.height_above_deck_m
+        cfg = self.config
+        return not math.isfinite(h) or h > cfg.contact_range_m + cfg.touchdown_abort_loss_m
+
     def _abort(self, b: Belief, clock_s: float, reason: AbortReason) -> None:
         """Enter ``ABORT`` for ``reason``; follow the deck if allowed (``abort_follow_deck``)."""
         self.enter(MissionState.ABORT, clock_s, reason)
@@ -495,11 +508,11 @@ class ModeLogic:
         elif st is MissionState.TOUCHDOWN:
             if self.contact(b, in_state_s):
                 self.enter(MissionState.LANDED, clock)
-            elif predicted_touchdown_offset_m(b, cfg.touchdown_descent_mps,
-                                              cfg.touchdown_response_s) > (
-                cfg.touchdown_max_offset_m
-            ):
-                # the feet would miss the deck: climb
+            elif self.climb_clears(b) and predicted_touchdown_offset_m(
+                b, cfg.touchdown_descent_mps, cfg.touchdown_response_s
+            ) > cfg.touchdown_max_offset_m:
+                # the feet would miss the deck: climb (lower down the climb would touch down
+                # anyway: TOUCHDOWN keeps steering toward the centre)
                 self._abort(b, clock, AbortReason.TOUCHDOWN_MISS)
             elif in_state_s > cfg.touchdown_timeout_s:
                 self._abort(b, clock, AbortReason.TOUCHDOWN_TIMEOUT)
