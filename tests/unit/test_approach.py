@@ -214,6 +214,7 @@ def test_low_guard_holds_the_descent_while_the_deck_slides_off() -> None:
         deck_relative_lagged_w_m = np.array([0.1, 0.0])
         deck_relative_velocity_w_mps = np.array([0.5, 0.0])  # the deck pulls ahead
         height_above_deck_m = 1.0
+        height_from_odometry = False
         servo_features = None
         lost_s = 0.0
         landing_curve_change_per_m = 0.0
@@ -247,6 +248,7 @@ def test_low_cone_holds_the_descent_beside_the_deck() -> None:
         deck_relative_lagged_w_m = np.array([0.0, 0.6])  # 0.6 m beside the deck
         deck_relative_velocity_w_mps = np.array([0.0, 0.0])
         height_above_deck_m = 1.2
+        height_from_odometry = False
         servo_features = None
         lost_s = 0.0
         landing_curve_change_per_m = 0.0
@@ -270,6 +272,20 @@ def test_low_cone_holds_the_descent_beside_the_deck() -> None:
     assert descent_guard(climb, B(), params)[2] == 0.5
     with pytest.raises(ValueError, match="low_descent_radius_m"):
         MissionConfig(low_descent_radius_m=-0.1)
+    # within the low cone, but the height is the odometry's alone (the lidar's spot off the
+    # deck): held below safe_height_m, free above it, and free with the option off
+    B.deck_relative_lagged_w_m = np.array([0.0, 0.4])
+    B.height_from_odometry = True
+    assert params.low_descent_needs_lidar
+    assert descent_guard(cmd, B(), params)[2] == 0.0
+    assert descent_guard(climb, B(), params)[2] == 0.5
+    B.height_above_deck_m = 1.6
+    assert descent_guard(cmd, B(), params)[2] == -0.8
+    B.height_above_deck_m = 1.2
+    lax = MissionConfig(low_descent_needs_lidar=False).guidance_params()
+    assert descent_guard(cmd, B(), lax)[2] == -0.8
+    with pytest.raises(TypeError, match="low_descent_needs_lidar"):
+        MissionConfig(low_descent_needs_lidar=1)  # type: ignore[arg-type]
 
 
 def test_background_learns_at_the_still_and_the_moving_rate() -> None:

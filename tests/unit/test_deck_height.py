@@ -109,7 +109,7 @@ def test_spot_off_the_deck_carries_the_last_lidar_height() -> None:
                         0.0, 0.3, 0.0)
         h.sense(ranges(1.1 + vz * t + 0.4), odom, t, spot_off_deck=True)
         h.update(odom, t)
-        assert not h.lidar_over_deck
+        assert not h.lidar_over_deck and not h.height_from_odometry
         assert h.height_above_deck_m == pytest.approx(1.1 + vz * t, abs=1e-12)
     assert h.landing_streak == 0
     # the detections' back-projection height: the carried lidar's (body = lidar + mount)
@@ -123,11 +123,13 @@ def test_spot_off_the_deck_carries_the_last_lidar_height() -> None:
     h.sense(ranges(1.35), odom, t, spot_off_deck=True)
     h.update(odom, t)
     assert h.height_above_deck_m == pytest.approx(1.2 - 0.15 + CFG.laser_mount_z_m)
+    assert h.height_from_odometry  # (what SERVO's low descent does not trust)
     # back on the deck (level again): the lidar's
     odom = Odometry(t + 0.05, np.array([0.0, 0.0, z0 - 0.15]), np.zeros(3), 0.0, 0.0, 0.0)
     h.sense(ranges(0.9), odom, t + 0.05)
     h.update(odom, t + 0.05)
     assert h.lidar_over_deck and h.height_above_deck_m == pytest.approx(0.9)
+    assert not h.height_from_odometry
 
 
 def test_a_spurious_short_return_is_not_held() -> None:

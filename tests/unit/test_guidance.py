@@ -37,6 +37,7 @@ class FakeBelief:
     deck_relative_lagged_w_m: FloatArray | None = None
     deck_relative_velocity_w_mps: FloatArray | None = None
     height_above_deck_m: float = math.nan
+    height_from_odometry: bool = False
     servo_features: ServoFeatures | None = None
     lost_s: float = 0.0
     deck_velocity_sigma_mps: float = 0.0

@@ -280,6 +280,9 @@ class Belief:
             0 without a map or a track.
         landing_curvature_per_m: The road's largest curvature (absolute) over the same
             stretch, 1/m; 0 without a map or a track.
+        height_from_odometry: Whether ``height_above_deck_m`` is the odometry's alone: the
+            down lidar's spot beyond the deck's edge for longer than ``lidar_hold_s`` (the UAV
+            tilted beside the deck), so it errs by the GPS height's few tenths of a metre.
     """
 
     t_s: float
@@ -318,6 +321,7 @@ class Belief:
     deck_velocity_sigma_mps: float = 0.0
     landing_curve_change_per_m: float = 0.0
     landing_curvature_per_m: float = 0.0
+    height_from_odometry: bool = False
 
     @property
     def position_w_m(self) -> FloatArray | None:
@@ -555,6 +559,7 @@ class MissionBelief:
             down_m=self.height.down_m,
             lidar_over_deck=self.height.lidar_over_deck,
             height_above_deck_m=self.height.height_above_deck_m,
+            height_from_odometry=self.height.height_from_odometry,
             detection=self._detection,
             detection_s=self._detection_s,
             detection_gimbal=self._detection_gimbal,

@@ -179,6 +179,10 @@ class MissionConfig:
             the deck is estimated within this horizontally (after the vehicle's response
             lag), whatever the descent cone allows there: the cone's 2 m at 1.5 m let a UAV
             held 0.6 m beside the deck in a curve descend onto its edge, m; 0 = off.
+        low_descent_needs_lidar: Below ``safe_height_m`` SERVO does not descend while the
+            height above the deck is the odometry's alone (the down lidar's spot off the deck
+            longer than ``lidar_hold_s``): the deck's offset is measured at that height, and
+            the GPS height's error scales it.
         curve_hold_per_m: With a road map: while the road's curvature changes by more than
             this where the deck drives during the rest of the landing (from the safe height:
             the blind descent's and touchdown's times at the deck's speed, plus
@@ -392,6 +396,7 @@ class MissionConfig:
     estimator_sigma_height_m: float = 3.0
     fast_descent_cone_slope: float = 0.5
     low_descent_radius_m: float = 0.45
+    low_descent_needs_lidar: bool = True
     curve_hold_per_m: float = 0.02
     curve_margin_m: float = 3.0
     # [blind_final]
@@ -477,7 +482,7 @@ class MissionConfig:
             "precompensate_response", "compensate_latency", "intercept_guidance", "face_traffic",
             "road_map_closed", "use_road_map",
             "approach_detection", "abort_follow_deck", "lidar_backprojection",
-            "ring_size_height",
+            "ring_size_height", "low_descent_needs_lidar",
         ):
             if not isinstance(getattr(self, name), bool):
                 raise TypeError(f"{name}: expected a bool, got {getattr(self, name)!r}")
@@ -719,6 +724,7 @@ class MissionConfig:
             low_guard_height_m=self.safe_height_m if self.approach_detection else 0.0,
             low_cone_height_m=self.safe_height_m if self.low_descent_radius_m > 0.0 else 0.0,
             low_cone_radius_m=self.low_descent_radius_m,
+            low_descent_needs_lidar=self.low_descent_needs_lidar,
             curve_hold_height_m=self.safe_height_m if self.curve_hold_per_m > 0.0 else 0.0,
             curve_hold_per_m=self.curve_hold_per_m,
             final_descent_mps=self.servo_final_descent_mps,

@@ -71,6 +71,9 @@ class DeckHeightEstimator:
         self.laser_t_s = math.nan
         self.down_m = math.nan
         self.height_above_deck_m = math.nan
+        # the height is the odometry's alone: the lidar's spot off the deck for longer than
+        # lidar_hold_s (the GPS height, however corrected, errs by a few tenths of a metre)
+        self.height_from_odometry = False
         self.landing_streak = 0
         self.far_streak = 0
         self._lidar_t_s: float | None = None
@@ -205,6 +208,8 @@ class DeckHeightEstimator:
         """After this tick's detection: the height above the deck and the lidar's streaks."""
         self._odom = odom
         self.height_above_deck_m = self._height_above_deck_m(odom, clock_s)
+        self.height_from_odometry = (self.spot_off_deck
+                                     and not math.isfinite(self._held_height_m(clock_s)))
         self._update_lidar_streaks(odom)
 
     def _height_above_deck_m(self, odom: Odometry | None, clock_s: float) -> float:
