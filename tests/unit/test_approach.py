@@ -276,14 +276,19 @@ def test_low_cone_holds_the_descent_beside_the_deck() -> None:
     # deck): held below safe_height_m, free above it, and free with the option off
     B.deck_relative_lagged_w_m = np.array([0.0, 0.4])
     B.height_from_odometry = True
-    assert params.low_descent_needs_lidar
+    assert params.odometry_height_hold_m == cfg.safe_height_m
     assert descent_guard(cmd, B(), params)[2] == 0.0
     assert descent_guard(climb, B(), params)[2] == 0.5
     B.height_above_deck_m = 1.6
     assert descent_guard(cmd, B(), params)[2] == -0.8
     B.height_above_deck_m = 1.2
     lax = MissionConfig(low_descent_needs_lidar=False).guidance_params()
+    assert lax.odometry_height_hold_m == 0.0
     assert descent_guard(cmd, B(), lax)[2] == -0.8
+    # independent of the low cone: with its radius off the odometry's height still holds
+    no_cone = MissionConfig(low_descent_radius_m=0.0).guidance_params()
+    assert no_cone.low_cone_height_m == 0.0
+    assert descent_guard(cmd, B(), no_cone)[2] == 0.0
     with pytest.raises(TypeError, match="low_descent_needs_lidar"):
         MissionConfig(low_descent_needs_lidar=1)  # type: ignore[arg-type]
 

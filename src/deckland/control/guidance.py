@@ -228,8 +228,9 @@ class GuidanceParams:
             deck (after the vehicle's extra response lag) is within ``low_cone_radius_m``
             horizontally, whatever the descent cone allows, m; 0 = off.
         low_cone_radius_m: That radius, m.
-        low_descent_needs_lidar: Below ``low_cone_height_m`` no descent while the height above
-            the deck is the odometry's alone (:attr:`GuidanceBelief.height_from_odometry`).
+        odometry_height_hold_m: Below this height above the deck SERVO does not descend while
+            that height is the odometry's alone (:attr:`GuidanceBelief.height_from_odometry`),
+            m; 0 = off.
         final_descent_mps: With the low guard, below ``low_guard_height_m`` and while the
             deck centre predicted at touchdown is within ``commit_offset_m``, SERVO descends at
             least this fast (the law's own descent slows as it nears ``Z*``: the deck then
@@ -285,7 +286,7 @@ class GuidanceParams:
     low_guard_height_m: float = 0.0
     low_cone_height_m: float = 0.0
     low_cone_radius_m: float = math.inf
-    low_descent_needs_lidar: bool = False
+    odometry_height_hold_m: float = 0.0
     final_descent_mps: float = 0.0
     blind_drift_sigma_factor: float = 0.0
     blind_max_relative_speed_mps: float = 0.0
@@ -641,8 +642,8 @@ def descent_guard(
     predicted at touchdown must be within ``commit_offset_m``. While the landing would cross
     a change of the road's curvature (:func:`curve_hold`) the descent is limited to
     ``servo_vertical_gain_per_s`` times the height above ``curve_hold_height_m`` (a UAV below
-    it climbs back, at most ``_CURVE_HOLD_CLIMB_MPS``). With ``low_descent_needs_lidar``, below
-    ``low_cone_height_m`` no descent on the odometry's height alone: the deck's offset is
+    it climbs back, at most ``_CURVE_HOLD_CLIMB_MPS``). Below ``odometry_height_hold_m`` no
+    descent on the odometry's height alone: the deck's offset is
     measured at that height, and a GPS height a third too low made a UAV 0.55 m beside the deck
     in a curve (banked 30 deg: the lidar's spot on the road) see it 0.4 m away and descend onto
     the deck's edge.
@@ -666,8 +667,7 @@ def descent_guard(
         rel is not None and math.isfinite(h) and h < params.low_cone_height_m
         and float(np.hypot(*rel)) > params.low_cone_radius_m
     ) and not (
-        params.low_descent_needs_lidar and belief.height_from_odometry
-        and math.isfinite(h) and h < params.low_cone_height_m
+        belief.height_from_odometry and math.isfinite(h) and h < params.odometry_height_hold_m
     )
     if command_h[2] >= 0.0 or (low_ok and deck_within(rel, h, params.descent_cone_slope)):
         return command_h

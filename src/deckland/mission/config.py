@@ -724,7 +724,7 @@ class MissionConfig:
             low_guard_height_m=self.safe_height_m if self.approach_detection else 0.0,
             low_cone_height_m=self.safe_height_m if self.low_descent_radius_m > 0.0 else 0.0,
             low_cone_radius_m=self.low_descent_radius_m,
-            low_descent_needs_lidar=self.low_descent_needs_lidar,
+            odometry_height_hold_m=self.safe_height_m if self.low_descent_needs_lidar else 0.0,
             curve_hold_height_m=self.safe_height_m if self.curve_hold_per_m > 0.0 else 0.0,
             curve_hold_per_m=self.curve_hold_per_m,
             final_descent_mps=self.servo_final_descent_mps,

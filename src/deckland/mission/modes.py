@@ -372,6 +372,14 @@ class ModeLogic:
         )
         return touching or stalled
 
+    def touchdown_offset_m(self, b: Belief) -> float:
+        """The deck centre's distance predicted at TOUCHDOWN's contact, metres.
+
+        Over TOUCHDOWN's descent plus the vehicle's vertical response (``touchdown_response_s``).
+        """
+        cfg = self.config
+        return predicted_touchdown_offset_m(b, cfg.touchdown_descent_mps, cfg.touchdown_response_s)
+
     def climb_clears(self, b: Belief) -> bool:
         """A climb commanded now rises before the feet reach the deck.
 
@@ -463,9 +471,8 @@ class ModeLogic:
                 # fast descent would land on its edge (a gust, a frozen camera): climb now
                 self._abort(b, clock, AbortReason.LOST_LOW)
             elif landing_height and not curve_hold(b, self._guidance) and (
-                (pto := predicted_touchdown_offset_m(b, cfg.touchdown_descent_mps,
-                                                     cfg.touchdown_response_s))
-                <= cfg.commit_offset_m or pto > cfg.touchdown_max_offset_m
+                (pto := self.touchdown_offset_m(b)) <= cfg.commit_offset_m
+                or pto > cfg.touchdown_max_offset_m
             ):
                 # the fast descent starts only over the deck (the centre predicted within
                 # commit_offset_m at contact); with the feet predicted off it, climb as
@@ -508,9 +515,9 @@ class ModeLogic:
         elif st is MissionState.TOUCHDOWN:
             if self.contact(b, in_state_s):
                 self.enter(MissionState.LANDED, clock)
-            elif self.climb_clears(b) and predicted_touchdown_offset_m(
-                b, cfg.touchdown_descent_mps, cfg.touchdown_response_s
-            ) > cfg.touchdown_max_offset_m:
+            elif self.climb_clears(b) and (
+                self.touchdown_offset_m(b) > cfg.touchdown_max_offset_m
+            ):
                 # the feet would miss the deck: climb (lower down the climb would touch down
                 # anyway: TOUCHDOWN keeps steering toward the centre)
                 self._abort(b, clock, AbortReason.TOUCHDOWN_MISS)
