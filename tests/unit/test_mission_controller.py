@@ -941,6 +941,37 @@ def test_touchdown_starts_only_over_the_deck() -> None:
 
 
 
+def test_touchdown_does_not_start_on_a_closing_speed_alone() -> None:
+    """At the landing height 0.5 m from the deck's centre, closing on it at 1 m/s: the centre
+    is predicted within commit_offset_m (0.3) at contact, but it is beyond
+    touchdown_max_offset_m (0.45) now, and a curve or a gust may take the closing speed away
+    during the fast descent: SERVO holds correcting. With that bound at 0.6 m TOUCHDOWN starts
+    (the entry rule before: the prediction alone)."""
+    ranges = np.array([0.5, 0.6, 0.6])
+    for overrides, want in (({}, MissionState.SERVO),
+                            ({"touchdown_max_offset_m": 0.6}, MissionState.TOUCHDOWN)):
+        rig = Rig(**overrides)
+        rig.to_servo()
+        v_deck = rig.mc.estimator.velocity_w_mps.copy()
+        _slide(rig, v_deck, ticks=10, deck_rel=np.array([0.7, 0.0, -3.5]))
+        rig.p[2] = 1.5 + 0.6
+        deck_w = rig.p + np.array([0.7, 0.0, -0.6])
+        rig.v[:2] = v_deck + np.array([1.0, 0.0])
+        for _ in range(6):  # both move: the deck at its speed, the UAV 1 m/s faster
+            rig.tick(deck_rel=deck_w - rig.p, ranges=ranges)
+            rig.p[:2] += rig.v[:2] * DT
+            deck_w[:2] += v_deck * DT
+        b = rig.mc.belief.estimate()
+        assert b.deck_offset_m == pytest.approx(0.5, abs=0.03)
+        pto = predicted_touchdown_offset_m(b, rig.cfg.touchdown_descent_mps,
+                                           rig.cfg.touchdown_response_s)
+        assert pto <= rig.cfg.commit_offset_m
+        states = {st for st, _ in rig.history[-3:]}
+        assert want in states, (overrides, states)
+        if want is MissionState.SERVO:
+            assert states == {MissionState.SERVO}
+
+
 @pytest.mark.parametrize("ring", [True, False])
 def test_off_the_deck_the_rings_size_corrects_the_gps_height(ring: bool) -> None:
     """The GPS height 0.4 m high and the lidar off the deck (on the road): the ring's apparent

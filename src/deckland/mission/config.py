@@ -210,7 +210,8 @@ class MissionConfig:
         blind_max_relative_speed_mps: No blind descent while the UAV moves relative to the
             deck faster than this horizontally (0 = off), m/s.
         touchdown_max_offset_m: TOUCHDOWN aborts (climbs) when the predicted touchdown offset
-            exceeds this (the feet would leave the deck), m.
+            exceeds this (the feet would leave the deck); nor does it start while the deck's
+            centre is farther than this now, whatever the prediction, m.
         touchdown_response_s: The time the vehicle's vertical response adds to the fast
             descent's ``height / touchdown_descent_mps`` (command latency, the sink's build-up),
             s: the touchdown offset that starts TOUCHDOWN and that aborts it is predicted over

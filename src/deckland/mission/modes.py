@@ -15,7 +15,8 @@ States (:class:`MissionState`) and transitions:
 * ``SERVO`` (IBVS with constant ``L(s*, Z*)`` + the estimated vehicle velocity as feed-forward;
   the gimbal keeps the deck centre at ``s*``'s row): -> ``TOUCHDOWN`` when the down lidar reads
   at most ``lidar_landing_height_m`` over the deck in ``lidar_confirm_readings`` consecutive
-  readings and the deck centre is predicted at contact within ``commit_offset_m`` (-> ``ABORT``
+  readings and the deck centre is predicted at contact within ``commit_offset_m`` and is within
+  ``touchdown_max_offset_m`` now (not on a closing speed alone) (-> ``ABORT``
   instead if it is predicted beyond ``touchdown_max_offset_m``, or if the deck is lost then
   and a blind descent is not committed; in between SERVO holds); not while the road's
   curvature changes where the deck drives during the landing (``curve_hold_per_m``: SERVO
@@ -471,12 +472,14 @@ class ModeLogic:
                 # fast descent would land on its edge (a gust, a frozen camera): climb now
                 self._abort(b, clock, AbortReason.LOST_LOW)
             elif landing_height and not curve_hold(b, self._guidance) and (
-                (pto := self.touchdown_offset_m(b)) <= cfg.commit_offset_m
+                ((pto := self.touchdown_offset_m(b)) <= cfg.commit_offset_m
+                 and b.deck_offset_m <= cfg.touchdown_max_offset_m)
                 or pto > cfg.touchdown_max_offset_m
             ):
                 # the fast descent starts only over the deck (the centre predicted within
-                # commit_offset_m at contact); with the feet predicted off it, climb as
-                # TOUCHDOWN would; in between SERVO holds correcting at this height
+                # commit_offset_m at contact, and within touchdown_max_offset_m now: not on a
+                # closing speed that a gust or a curve may take away); with the feet predicted
+                # off it, climb as TOUCHDOWN would; in between SERVO holds correcting here
                 if pto <= cfg.commit_offset_m:
                     self.enter(MissionState.TOUCHDOWN, clock)
                 else:
