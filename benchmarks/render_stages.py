@@ -1,10 +1,12 @@
 """Where a rendered frame's time goes: per renderer stage, OpenCV pixel work vs Python/numpy.
 
-Each stage method of :class:`deckland.sim.render.Renderer` is wrapped with a CPU-time
-(``time.thread_time``) timer and every ``cv2`` call the renderer makes is charged to the stage
-that made it, so that per stage the table gives its inclusive time, its own time (without the
-wrapped stages it calls) and how much of that is OpenCV (pixel work) and how much the rest
-(Python and numpy on small arrays: geometry, bookkeeping). The wrappers cost about 1-2 us per
+Each stage method of :class:`deckland.sim.render.Renderer` and of its painters
+(:class:`~deckland.sim.truck_painter.TruckPainter`, :class:`~deckland.sim.shadows.ShadowPainter`)
+is wrapped with a CPU-time (``time.thread_time``) timer and every ``cv2`` call the renderer's
+modules make is charged to the stage that made it, so that per stage the table gives its
+inclusive time, its own time (without the wrapped stages it calls) and how much of that is
+OpenCV (pixel work) and how much the rest (Python and numpy on small arrays: geometry,
+bookkeeping). The wrappers cost about 1-2 us per
 call, so the total is a little above ``sim_render.py``'s. Scaled to the reference core with the
 Canny yardstick (``benchmarks/_reference.py``).
 
@@ -23,17 +25,34 @@ from typing import Any
 import cv2
 import numpy as np
 
+import deckland.sim.raster as raster_mod
 import deckland.sim.render as render_mod
+import deckland.sim.shadows as shadows_mod
+import deckland.sim.truck_painter as truck_mod
 from _reference import reference_canny_ms
 from _views import VIEWS, view_pose
 from deckland.sim.config import load_sim_config
 from deckland.sim.truck import Truck
 from deckland.sim.world import Track
 
-STAGES = ("prepare", "draw", "_deck_cover_px", "_warp_ground", "_fill_sky", "_truck_shadows",
-          "_uav_shadow", "_uav_shadow_masked", "_draw_truck", "_draw_faces_batched",
-          "_draw_faces_loop", "_draw_deck_top", "_warp_deck_pieces", "_glare", "_deck_mask",
-          "_blur")
+#: (class, method) of each stage, in the table's order
+STAGES = (
+    (render_mod.Renderer, "prepare"), (render_mod.Renderer, "draw"),
+    (render_mod.Renderer, "_deck_cover_px"), (render_mod.Renderer, "_warp_ground"),
+    (render_mod.Renderer, "_fill_sky"), (shadows_mod.ShadowPainter, "truck_shadows"),
+    (shadows_mod.ShadowPainter, "uav_shadow"), (shadows_mod.ShadowPainter, "_uav_shadow_masked"),
+    (truck_mod.TruckPainter, "draw"), (truck_mod.TruckPainter, "_draw_faces_batched"),
+    (truck_mod.TruckPainter, "_draw_faces_loop"), (truck_mod.TruckPainter, "_draw_deck_top"),
+    (truck_mod.TruckPainter, "_warp_deck_pieces"), (render_mod.Renderer, "_glare"),
+    (render_mod.Renderer, "_deck_mask"), (render_mod.Renderer, "_blur"),
+)
+#: the modules whose cv2 calls are timed
+CV2_MODULES = (render_mod, raster_mod, shadows_mod, truck_mod)
+
+
+def stage_name(cls: type, method: str) -> str:
+    """The table's name of a stage: the painters' methods prefixed by their class."""
+    return method if cls is render_mod.Renderer else f"{cls.__name__}.{method}"
 
 
 class _Clock:
@@ -96,40 +115,41 @@ def main() -> None:
         st = truck.state
         poses.append((st, *view_pose(st, VIEWS[args.view], b_t_c)))
     clock = _Clock()
-    cls = render_mod.Renderer
-    originals = {n: getattr(cls, n) for n in STAGES if hasattr(cls, n)}
-    for n, f in originals.items():
-        setattr(cls, n, clock.stage(n, f))
-    render_mod.cv2 = _TimedCv2(clock)  # type: ignore[assignment]
+    originals = {(c, n): getattr(c, n) for c, n in STAGES}
+    for (c, n), f in originals.items():
+        setattr(c, n, clock.stage(stage_name(c, n), f))
+    for m in CV2_MODULES:
+        m.cv2 = _TimedCv2(clock)  # type: ignore[attr-defined]
     try:
-        r = cls(cfg, np.random.default_rng(0))
+        r = render_mod.Renderer(cfg, np.random.default_rng(0))
         t0 = time.thread_time()
         for i, (st, w_R_c, w_t_c, p, yaw) in enumerate(poses):
             r.render(w_R_c, w_t_c, st, uav_position_w_m=p, uav_yaw_rad=yaw,
                      blur_px=(2.0, 0.5) if i % 4 == 0 else (0.0, 0.0))
         total = time.thread_time() - t0
     finally:
-        render_mod.cv2 = cv2
-        for n, f in originals.items():
-            setattr(cls, n, f)
+        for m in CV2_MODULES:
+            m.cv2 = cv2  # type: ignore[attr-defined]
+        for (c, n), f in originals.items():
+            setattr(c, n, f)
     canny = reference_canny_ms()
     n = args.frames
     ms = 1e3 / n
     print(f"view: {args.view}; {n} frames, all effects on, blur every 4th frame; "
           f"cv2.Canny reference frame here {canny:.2f} ms")
-    print(f"{'stage':22s} {'inclusive':>9s} {'own':>7s} {'own cv2':>8s} {'own rest':>8s}   "
+    print(f"{'stage':32s} {'inclusive':>9s} {'own':>7s} {'own cv2':>8s} {'own rest':>8s}   "
           f"(ms/frame here; reference core = here / {canny:.2f})")
     tot_cv = tot_rest = 0.0
-    for name in STAGES:
+    for name in (stage_name(c, n) for c, n in STAGES):
         if name not in clock.incl:
             continue
         own = clock.incl[name] - clock.child[name]
         cvt = clock.cv[name]
         tot_cv += cvt
         tot_rest += own - cvt
-        print(f"{name:22s} {clock.incl[name] * ms:9.3f} {own * ms:7.3f} {cvt * ms:8.3f} "
+        print(f"{name:32s} {clock.incl[name] * ms:9.3f} {own * ms:7.3f} {cvt * ms:8.3f} "
               f"{(own - cvt) * ms:8.3f}")
-    print(f"{'all stages':22s} {total * ms:9.3f} {'':7s} {tot_cv * ms:8.3f} {tot_rest * ms:8.3f}"
+    print(f"{'all stages':32s} {total * ms:9.3f} {'':7s} {tot_cv * ms:8.3f} {tot_rest * ms:8.3f}"
           f"   -> {total * ms / canny:.3f} ms/frame on the reference core "
           f"({n / total * canny:.0f} frames/s; cv2 {tot_cv * ms / canny:.3f} ms, rest "
           f"{tot_rest * ms / canny:.3f} ms)")

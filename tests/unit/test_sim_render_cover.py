@@ -13,7 +13,7 @@ import cv2
 import numpy as np
 import pytest
 
-import deckland.sim.render as render_mod
+import deckland.sim.raster as raster
 from deckland.messages import GimbalAngles
 from deckland.sim.config import load_sim_config
 from deckland.sim.render import Renderer, camera_pose_w
@@ -67,13 +67,13 @@ def test_uncovered_pieces_hold_every_pixel_not_well_inside() -> None:
         rad = rng.uniform(50, 500)
         ang = np.sort(rng.uniform(0, 2 * np.pi, 4))
         quad = c + rad * np.column_stack([np.cos(ang), np.sin(ang) * rng.uniform(0.3, 1.0)])
-        pieces = render_mod._uncovered_pieces(quad, w, h)
+        pieces = raster.uncovered_pieces(quad, w, h)
         count = np.zeros((h, w), np.int32)
         for x0, y0, x1, y1 in pieces:
             assert 0 <= x0 < x1 <= w and 0 <= y0 < y1 <= h
             count[y0:y1, x0:x1] += 1
         assert count.max() <= 1
-        inside = render_mod._inside_convex(quad, grid, render_mod._COVER_MARGIN_PX).reshape(h, w)
+        inside = raster.inside_convex(quad, grid, raster.COVER_MARGIN_PX).reshape(h, w)
         assert np.all(inside[count == 0])  # what is skipped is hidden by the deck
 
 
@@ -82,7 +82,7 @@ def test_inside_convex_matches_point_polygon_test() -> None:
     quad = np.array([[100.0, 50.0], [400.0, 80.0], [380.0, 300.0], [90.0, 260.0]])
     pts = rng.uniform(0, 500, (500, 2))
     for poly in (quad, quad[::-1]):
-        got = render_mod._inside_convex(poly, pts, 2.0)
+        got = raster.inside_convex(poly, pts, 2.0)
         want = [cv2.pointPolygonTest(poly.astype(np.float32), (float(x), float(y)), True) >= 2.0
                 for x, y in pts]
         d = np.array([cv2.pointPolygonTest(poly.astype(np.float32), (float(x), float(y)), True)
@@ -102,7 +102,7 @@ def test_shadow_parts_fill_as_a_union() -> None:
     w_R_c, w_t_c = camera_pose_w(above_shadow, np.eye(3), 0.0,
                                  GimbalAngles(0.0, math.pi / 2, 0.0), np.zeros(3))
     r._light.fill(255)
-    r._uav_shadow(uav, 0.0, 0.0, w_R_c.T, w_t_c, None)
+    r.shadows.uav_shadow(uav, 0.0, 0.0, w_R_c.T, w_t_c, None)
     shade = round(255.0 * r._ambient)
     # body point (0.12, 0.12): inside the plate and the front-left disc; and the plate's centre
     for body_xy in ((0.12, 0.12), (0.0, 0.0), (0.23, 0.23)):

@@ -14,29 +14,30 @@ import cv2
 import numpy as np
 import pytest
 
-import deckland.sim.render as render_mod
+import deckland.sim.raster as raster
 import deckland.sim.world as world_mod
 from deckland.messages import GimbalAngles
 from deckland.sim.config import WorldConfig, load_sim_config
 from deckland.sim.render import Renderer, camera_pose_w
 from deckland.sim.truck import Truck
+from deckland.sim.truck_painter import TruckPainter
 from deckland.sim.world import GroundMap, Track
 
 VIEWS = [((-0.6, 0.0, 2.5), 80.0), ((-0.4, 0.1, 1.9), 88.0), ((-0.9, 0.2, 3.5), 75.0),
          ((0.0, 0.0, 6.0), 90.0), ((-6.0, 0.0, 4.0), 45.0), ((-1.5, 1.0, 2.2), 60.0)]
 
 
-def _single_warp(self: Renderer, H: np.ndarray, M: np.ndarray, x0: int, y0: int, x1: int,
+def _single_warp(self: TruckPainter, H: np.ndarray, M: np.ndarray, x0: int, y0: int, x1: int,
                  y1: int) -> None:
     cv2.warpPerspective(self.deck_texture, M, (x1 - x0, y1 - y0),
-                        dst=self._albedo[y0:y1, x0:x1], flags=cv2.INTER_LINEAR,
+                        dst=self.canvas.albedo[y0:y1, x0:x1], flags=cv2.INTER_LINEAR,
                         borderMode=cv2.BORDER_TRANSPARENT)
 
 
 def _frames(monkeypatch: pytest.MonkeyPatch, single: bool) -> list[np.ndarray]:
     cfg = load_sim_config()
     if single:
-        monkeypatch.setattr(Renderer, "_warp_deck_pieces", _single_warp)
+        monkeypatch.setattr(TruckPainter, "_warp_deck_pieces", _single_warp)
     r = Renderer(cfg, np.random.default_rng(0), ground=GroundMap(
         np.full((64, 64), 90, np.uint8), 0.5, -64.0, 64.0, 90))
     truck = Truck(cfg.truck, Track.from_config(cfg.world), np.random.default_rng(1))
@@ -82,15 +83,15 @@ def test_inner_bands_are_inside_and_cover_the_inner_part() -> None:
         rad = rng.uniform(80, 500)
         ang = np.sort(rng.uniform(0, 2 * np.pi, 4))
         quad = c + rad * np.column_stack([np.cos(ang), np.sin(ang) * rng.uniform(0.3, 1.0)])
-        bands = render_mod._inner_bands(quad, 0, 0, w, h, 30, 1.0, 24, 1500)
+        bands = raster.inner_bands(quad, 0, 0, w, h, 30, 1.0, 24, 1500)
         assert bands[0][0] == 0 and bands[-1][1] == h
         inner = np.zeros((h, w), bool)
         for (ya, yb, xa, xb), nxt in zip(bands, [*bands[1:], (h, h, 0, 0)], strict=True):
             assert ya < yb == nxt[0] and 0 <= xa <= xb <= w
             inner[ya:yb, xa:xb] = True
-        inside = render_mod._inside_convex(quad, grid, 1.0).reshape(h, w)
+        inside = raster.inside_convex(quad, grid, 1.0).reshape(h, w)
         assert np.all(inside[inner])
-        deep = render_mod._inside_convex(quad, grid, 30.0).reshape(h, w)
+        deep = raster.inside_convex(quad, grid, 30.0).reshape(h, w)
         if deep.sum() > 20000:
             assert inner[deep].mean() > 0.8
 
@@ -98,9 +99,9 @@ def test_inner_bands_are_inside_and_cover_the_inner_part() -> None:
 def test_row_spans_match_the_scalar_row_span() -> None:
     quad = np.array([[42.6, -61.4], [-52.4, 521.8], [623.7, 521.8], [546.0, -61.4]])
     ys = np.linspace(-100.0, 600.0, 141)
-    lo, hi = render_mod._row_spans(quad, ys)
+    lo, hi = raster.row_spans(quad, ys)
     for y, a, b in zip(ys, lo, hi, strict=True):
-        ea, eb = render_mod._row_span(quad, float(y))
+        ea, eb = raster.row_span(quad, float(y))
         if ea > eb:
             assert a > b
         else:
@@ -145,7 +146,7 @@ def test_in_place_ground_build_is_the_full_size_formula() -> None:
     np.testing.assert_array_equal(got, want)
 
 
-def _loop_instead(self: Renderer, truck, c_R_w, w_t_c, order, uv, cam_t, lits,  # type: ignore[no-untyped-def]
+def _loop_instead(self: TruckPainter, truck, c_R_w, w_t_c, order, uv, cam_t, lits,  # type: ignore[no-untyped-def]
                   out_view, hidden_box, hidden_corner):
     nb = len(self.boxes)
     return self._draw_faces_loop(truck, c_R_w, w_t_c, order, uv, cam_t, lits, [True] * nb,
@@ -157,7 +158,7 @@ def test_batched_face_selection_draws_the_per_face_loops_pixels(
     """The faces selected in one batch (every corner in front) are the box-by-box loop's: the
     same frames, bit for bit, from close above the deck to the catch-up view."""
     batched = _frames(monkeypatch, single=False)
-    monkeypatch.setattr(Renderer, "_draw_faces_batched", _loop_instead)
+    monkeypatch.setattr(TruckPainter, "_draw_faces_batched", _loop_instead)
     looped = _frames(monkeypatch, single=False)
     assert len(batched) == len(looped) == 3 * len(VIEWS)
     for a, b in zip(batched, looped, strict=True):
@@ -184,16 +185,16 @@ def test_batched_face_selection_is_used_and_agrees_on_random_poses(
             0.0, math.radians(float(rng.uniform(20.0, 90.0))), 0.0), b_t_c))
     ground = GroundMap(np.full((64, 64), 90, np.uint8), 0.5, -64.0, 64.0, 90)
     calls = []
-    orig = Renderer._draw_faces_batched
+    orig = TruckPainter._draw_faces_batched
 
-    def counting(self: Renderer, *a: object) -> object:
+    def counting(self: TruckPainter, *a: object) -> object:
         calls.append(1)
         return orig(self, *a)  # type: ignore[arg-type]
 
-    monkeypatch.setattr(Renderer, "_draw_faces_batched", counting)
+    monkeypatch.setattr(TruckPainter, "_draw_faces_batched", counting)
     r = Renderer(cfg, np.random.default_rng(0), ground=ground)
     batched = [r.render(R, t, st, effects=False) for R, t in poses]
-    monkeypatch.setattr(Renderer, "_draw_faces_batched", _loop_instead)
+    monkeypatch.setattr(TruckPainter, "_draw_faces_batched", _loop_instead)
     r = Renderer(cfg, np.random.default_rng(0), ground=ground)
     looped = [r.render(R, t, st, effects=False) for R, t in poses]
     assert len(calls) >= 20
@@ -210,10 +211,10 @@ def test_python_shrink_equals_the_batched_one_and_numpys_rounding() -> None:
         quads = np.stack([base * rng.uniform(0.01, 3.0) + rng.normal(0, 2.0, (4, 2))
                           + rng.uniform(-50, 600, 2) for _ in range(k)])
         quads[0] = quads[0][::-1]  # the other winding
-        each = render_mod._fixed_each(quads)
-        batch = render_mod._fixed_quads(quads)
+        each = raster.fixed_each(quads)
+        batch = raster.fixed_quads(quads)
         for q, a, b in zip(quads, each, batch, strict=True):
-            s = render_mod._shrink_convex(q)
+            s = raster.shrink_convex(q)
             want = None if s is None else np.round(np.array(s) * 16.0).astype(
                 np.int32).reshape(-1, 1, 2)
             for got in (a, b):
@@ -221,4 +222,4 @@ def test_python_shrink_equals_the_batched_one_and_numpys_rounding() -> None:
                 if want is not None:
                     assert got is not None and np.array_equal(got, want)
     flat = np.array([[[0.0, 0.0], [5.0, 0.0], [10.0, 0.0], [3.0, 0.0]]])  # no area: nothing
-    assert render_mod._fixed_each(flat) == [None]
+    assert raster.fixed_each(flat) == [None]

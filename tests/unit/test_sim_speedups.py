@@ -11,7 +11,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
+import deckland.sim.raster as raster
 import deckland.sim.render as render_mod
+import deckland.sim.truck_painter as truck_painter
 from deckland.eval.stage_profile import TOTAL, stage_frame, stage_table
 from deckland.messages import (
     CameraFrame,
@@ -116,9 +118,9 @@ def test_batched_quad_shrink_equals_the_scalar_one() -> None:
         q[0, 1] = q[0, 0]  # repeated vertex
         q[1, 2] = 0.5 * (q[1, 1] + q[1, 3])  # collinear corner
         q[2] = q[2, 0] + rng.normal(0.0, 0.2, (4, 2))  # vanishes when shrunk
-        got = render_mod._fixed_quads(q)
+        got = raster.fixed_quads(q)
         for i in range(k):
-            ref = render_mod._fixed([q[i]])
+            ref = raster.fixed([q[i]])
             if not ref:
                 assert got[i] is None
             else:
@@ -154,7 +156,7 @@ def test_offscreen_face_culling_changes_no_pixel(monkeypatch: pytest.MonkeyPatch
         return out
 
     culled = frames()
-    monkeypatch.setattr(render_mod, "_OFFSCREEN_MARGIN_PX", math.inf)
+    monkeypatch.setattr(truck_painter, "_OFFSCREEN_MARGIN_PX", math.inf)
     for a, b in zip(culled, frames(), strict=True):
         np.testing.assert_array_equal(a, b)
 
