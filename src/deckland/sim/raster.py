@@ -363,7 +363,7 @@ class FrameCanvas:
         return round(255.0 * (a + (1.0 - a) * max(0.0, float(normal_w @ self.sun_w))))
 
     def poly_px(self, points_w: FloatArray, c_R_w: FloatArray, w_t_c: FloatArray
-                 ) -> FloatArray | None:
+                ) -> FloatArray | None:
         """Clip a world polygon to the near plane; (N, 2) float dst-index coordinates."""
         pc = (points_w - w_t_c) @ c_R_w.T
         if (pc[:, 2] < NEAR_M).all():
@@ -379,7 +379,7 @@ class FrameCanvas:
         return out
 
     def plane_homography(self, c_R_w: FloatArray, w_t_c: FloatArray, w_R_p: FloatArray,
-                          w_t_p: FloatArray) -> FloatArray:
+                         w_t_p: FloatArray) -> FloatArray:
         """Plane (x, y, 1) in plane frame p -> camera pixel (camera.py convention)."""
         cols = np.column_stack([c_R_w @ w_R_p[:, 0], c_R_w @ w_R_p[:, 1],
                                 c_R_w @ (w_t_p - w_t_c)])

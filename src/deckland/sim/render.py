@@ -9,6 +9,12 @@ disjoint boxes of :func:`deckland.sim.truck.truck_boxes`). From above the deck, 
 hides (ground, ground shadows, the boxes and faces below it) is not drawn at all
 (:meth:`Renderer._deck_cover_px`); the pixels are the same.
 
+:class:`Renderer` composes the frame's passes; the truck's boxes and the deck's top are drawn by
+:class:`deckland.sim.truck_painter.TruckPainter`, the shadows by
+:class:`deckland.sim.shadows.ShadowPainter`, both into the
+:class:`deckland.sim.raster.FrameCanvas` the renderer owns (its albedo and light buffers, with
+the anti-aliased fills of :mod:`deckland.sim.raster`).
+
 Image formation: ``pixel = albedo * light / 255 * exposure * 1.1`` where ``light`` is Lambert
 shading (``ambient + (1 - ambient) * max(0, n . sun)``, with the ground in shadow at
 ``ambient``); shadows of the truck and the UAV are cast onto the ground and deck along the sun;
