@@ -192,7 +192,6 @@ class Renderer:
         self._albedo, self._light = self.canvas.albedo, self.canvas.light
         self.truck_painter = TruckPainter(config, self.canvas)
         self.boxes: tuple[Box, ...] = self.truck_painter.boxes
-        self.deck_texture = self.truck_painter.deck_texture
         self.shadows = ShadowPainter(config, self.canvas, self.boxes)
         g = np.arange(-48, 49, dtype=np.float32) / 16.0  # +-3 sigma in 97 samples
         gauss = np.exp(-0.5 * (g[:, None] ** 2 + g[None, :] ** 2))
