@@ -62,8 +62,11 @@ def test_external_autopilot_proxy(tmp_path: Path) -> None:
         down = [m for m in c.seen[-300:] if m.get_type() == "DISTANCE_SENSOR" and m.id == 0]
         assert down and all(m.get_srcSystem() == 1 and m.get_srcComponent() == 1 for m in down)
         # ray-cast from the reported pose: body height minus the 10 cm mount, +-0.5 m
-        # (the autopilot's estimate drifts against the truth the world sees)
-        assert down[-1].current_distance / 100.0 == pytest.approx(-lp.z - 0.1, abs=0.6)
+        # (the autopilot's estimate drifts against the truth the world sees); a dropout (2% of
+        # the readings) is sent as max_distance + 1 cm, no return (the MAVLink convention)
+        returns = [m for m in down if m.current_distance <= m.max_distance]
+        assert len(returns) >= 0.8 * len(down)
+        assert returns[-1].current_distance / 100.0 == pytest.approx(-lp.z - 0.1, abs=0.6)
         # the gimbal command is the world's: acknowledged, and reported
         assert c.command(1000, -30.0, 0.0, math.nan, math.nan, 0) == 0
         c.pump(1.5)
