@@ -11,8 +11,10 @@ import math
 import numpy as np
 
 from deckland.messages import GimbalAngles
+from deckland.sim.config import SimConfig
 from deckland.sim.render import camera_pose_w
-from deckland.sim.truck import TruckState
+from deckland.sim.truck import Truck, TruckState
+from deckland.sim.world import Track
 
 #: name: (UAV offset in the truck frame (x forward, y left, z up) m, yaw offset rad,
 #: gimbal pitch deg). The deck's top is 1.5 m up: "servo close" has the camera 1.0 m above it
@@ -49,3 +51,21 @@ def view_pose(
     w_R_c, w_t_c = camera_pose_w(p, np.eye(3), yaw,
                                  GimbalAngles(0.0, math.radians(pitch_deg), 0.0), b_t_c_m)
     return w_R_c, w_t_c, p, yaw
+
+
+def view_poses(
+    config: SimConfig, view: tuple[tuple[float, float, float], float, float], n: int
+) -> list[tuple[TruckState, np.ndarray, np.ndarray, np.ndarray, float]]:
+    """``n`` frames of one view of the default truck driving at 30 frames/s (seed 1).
+
+    Returns:
+        Per frame ``(truck_state, w_R_c, w_t_c, uav_position_w_m, uav_yaw_rad)``.
+    """
+    truck = Truck(config.truck, Track.from_config(config.world), np.random.default_rng(1))
+    b_t_c = np.array(config.camera.b_t_c_m)
+    poses = []
+    for _ in range(n):
+        truck.step(1.0 / 30.0)
+        st = truck.state
+        poses.append((st, *view_pose(st, view, b_t_c)))
+    return poses

@@ -30,10 +30,8 @@ import deckland.sim.render as render_mod
 import deckland.sim.shadows as shadows_mod
 import deckland.sim.truck_painter as truck_mod
 from _reference import reference_canny_ms
-from _views import VIEWS, view_pose
+from _views import VIEWS, view_poses
 from deckland.sim.config import load_sim_config
-from deckland.sim.truck import Truck
-from deckland.sim.world import Track
 
 #: (class, method) of each stage, in the table's order
 STAGES = (
@@ -107,13 +105,7 @@ def main() -> None:
     args = ap.parse_args()
     cv2.setNumThreads(1)
     cfg = load_sim_config(imaging__glare_probability=1.0)
-    truck = Truck(cfg.truck, Track.from_config(cfg.world), np.random.default_rng(1))
-    b_t_c = np.array(cfg.camera.b_t_c_m)
-    poses = []
-    for _ in range(args.frames):
-        truck.step(1.0 / 30.0)
-        st = truck.state
-        poses.append((st, *view_pose(st, VIEWS[args.view], b_t_c)))
+    poses = view_poses(cfg, VIEWS[args.view], args.frames)
     clock = _Clock()
     originals = {(c, n): getattr(c, n) for c, n in STAGES}
     for (c, n), f in originals.items():
