@@ -16,6 +16,7 @@ from deckland.vision.ring_arc import (
     RingArcParams,
     _solve_sym3,
     band_support,
+    boundary_gap_px,
     edge_points,
     extends_beyond_frame,
     fit_ring_arc,
@@ -293,3 +294,65 @@ def test_edge_points_threshold_matches_the_float_magnitude() -> None:
     mag = np.hypot(gx.astype(np.float64), gy.astype(np.float64))[1:-1:k, 1:-1:k]
     assert pts.x_px.size == int((mag >= p.min_gradient).sum()) > 100
     np.testing.assert_allclose(np.hypot(pts.ux, pts.uy), 1.0, atol=1e-6)
+
+
+def test_boundary_gap_is_the_distance_between_the_curves() -> None:
+    """Analytic: a circle of radius r moved by d has its farthest point from the other inside
+    it, on the line of the move, at radius r - d, where the circle's Sampson distance is
+    d (2r - d) / (2 (r - d)); the gap does not depend on how an ellipse is parameterized."""
+    r, d = 100.0, 3.0
+    a = Ellipse((300.0 + d, 180.0), (2 * r, 2 * r), 0.0)
+    b = Ellipse((300.0, 180.0), (2 * r, 2 * r), 0.0)
+    assert boundary_gap_px(a, b) == pytest.approx(d * (2 * r - d) / (2 * (r - d)), rel=1e-9)
+    assert boundary_gap_px(b, b) == pytest.approx(0.0, abs=1e-12)
+    e = Ellipse((320.0, 170.0), (260.0, 200.0), 20.0)
+    swapped = Ellipse((320.0, 170.0), (200.0, 260.0), 110.0)  # the same ellipse
+    wrapped = Ellipse((320.0, 170.0), (260.0, 200.0), 200.0)
+    assert boundary_gap_px(e, swapped) == pytest.approx(0.0, abs=1e-9)
+    assert boundary_gap_px(e, wrapped) == pytest.approx(0.0, abs=1e-9)
+    grown = Ellipse((320.0, 170.0), (266.0, 206.0), 20.0)  # each semi-axis 3 px longer
+    assert 2.9 < boundary_gap_px(e, grown) < 3.1
+
+
+def _refit_calls(tracker: DeckTracker, monkeypatch: pytest.MonkeyPatch
+                 ) -> tuple[list[list[Ellipse]], list[tuple[float, float] | None]]:
+    """The hypotheses fitted in each window-search frame of the growing, sliding deck, and
+    the detected centres."""
+    import deckland.vision.tracker as tracker_mod
+
+    fitted: list[Ellipse] = []
+    fit0 = tracker_mod.fit_ring_arc
+
+    def fit(gray: np.ndarray, guess: Ellipse, *args: Any, **kwargs: Any) -> Any:
+        fitted.append(guess)
+        return fit0(gray, guess, *args, **kwargs)
+
+    monkeypatch.setattr(tracker_mod, "fit_ring_arc", fit)
+    per_frame, centres = [], []
+    for i in range(12):
+        img, _ = deck_image((320.0 + 6.0 * i, 180.0 + 1.5 * i), 150.0 + 25.0 * i, 10.0)
+        fitted.clear()
+        det = tracker.update(img, i / 30.0)
+        if tracker.last_mode is SearchMode.ROI and det is not None and det.arc_fit:
+            per_frame.append(list(fitted))
+            centres.append(det.center_px)
+    return per_frame, centres
+
+
+def test_a_refit_fits_the_prediction_only_where_it_disagrees(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A cut ring the window search found is refitted from its contour fit alone when the
+    track's prediction lies within ``refit_agree_px`` of it, from both otherwise; the one fit
+    lands where the two did."""
+    both, centres_both = _refit_calls(DeckTracker(refit_agree_px=0.0), monkeypatch)
+    assert both and all(len(f) == 2 for f in both)
+    one, centres_one = _refit_calls(DeckTracker(refit_agree_px=1e6), monkeypatch)
+    assert len(one) == len(both) and all(len(f) == 1 for f in one)
+    for (x0, y0), (x1, y1) in zip(centres_both, centres_one, strict=True):
+        assert math.hypot(x1 - x0, y1 - y0) < 0.5
+    default = DeckTracker()
+    frames, _ = _refit_calls(default, monkeypatch)
+    for f in frames:  # two fits only where the prediction is farther than the tolerance
+        assert len(f) == 1 or boundary_gap_px(f[0], f[1]) > default.refit_agree_px
+    with pytest.raises(ValueError, match="refit_agree_px"):
+        DeckTracker(refit_agree_px=-1.0)

@@ -37,6 +37,7 @@ __all__ = [
     "RingArcFit",
     "RingArcParams",
     "band_support",
+    "boundary_gap_px",
     "edge_points",
     "extends_beyond_frame",
     "fit_ring_arc",
@@ -109,6 +110,19 @@ def extends_beyond_frame(ell: Ellipse, shape_px: tuple[int, int]) -> bool:
         (pts[:, 0] < 0.0).any() or (pts[:, 0] > w - 1).any()
         or (pts[:, 1] < 0.0).any() or (pts[:, 1] > h - 1).any()
     )
+
+
+def boundary_gap_px(a: Ellipse, b: Ellipse, n: int = 36) -> float:
+    """Largest distance of ``n`` boundary points of ``a`` to ellipse ``b`` (Sampson), pixels.
+
+    Independent of how either ellipse is parameterized (axis order, angle wraps): 0 for the
+    same ellipse, about the largest gap between the two curves when they are close.
+    """
+    pts = _boundary(a, n)
+    th = math.radians(b.angle_deg)
+    *_, dist = _geometry(pts[:, 0], pts[:, 1], b.center_px[0], b.center_px[1],
+                         0.5 * b.axes_px[0], 0.5 * b.axes_px[1], math.cos(th), math.sin(th))
+    return float(np.abs(dist).max())
 
 
 def _boundary(ell: Ellipse, n: int) -> np.ndarray:

@@ -83,6 +83,7 @@ from deckland.vision.pattern import visible_parts
 from deckland.vision.ring_arc import (
     RingArcParams,
     band_support,
+    boundary_gap_px,
     edge_points,
     extends_beyond_frame,
     fit_ring_arc,
@@ -216,6 +217,12 @@ class DeckTracker:
         ring_arc: Parameters of the arc fit (default :class:`RingArcParams`).
         refine_cut_rings: A ring the window search found cut by the border (at the same
             close range) is refitted to its arc too (the contour fit of a cut ring drifts).
+        refit_agree_px: That refit starts from the contour fit alone when the track's
+            prediction agrees with it within this many pixels (no point of either ellipse
+            farther from the other, :func:`~deckland.vision.ring_arc.boundary_gap_px`; the
+            default is the fit's final band, :attr:`RingArcParams.final_band_px`): both
+            starts then converge onto the same arc, and the second fit would only cost
+            another millisecond. 0 always fits both.
     """
 
     def __init__(
@@ -233,6 +240,7 @@ class DeckTracker:
         continuation_center_margin: float = 1.0,
         ring_arc: RingArcParams | None = None,
         refine_cut_rings: bool = True,
+        refit_agree_px: float = 4.0,
     ) -> None:
         self.max_failed_frames = positive_int(max_failed_frames, "max_failed_frames")
         self.continuation_min_minor_px = non_negative_float(
@@ -243,6 +251,7 @@ class DeckTracker:
             continuation_center_margin, "continuation_center_margin", 0.0, 2.0)
         self.ring_arc = ring_arc if ring_arc is not None else RingArcParams()
         self.refine_cut_rings = bool(refine_cut_rings)
+        self.refit_agree_px = non_negative_float(refit_agree_px, "refit_agree_px")
         self._last_ellipse: Ellipse | None = None
         self._arc_fitted = False
         self._failed_frames = 0
@@ -337,13 +346,20 @@ class DeckTracker:
             return []
         grow = major / max(last.axes_px)
         guesses = [] if found is None else [found]
-        guesses.append(Ellipse((float(cx), float(cy)), (float(last.axes_px[0] * grow),
-                                                        float(last.axes_px[1] * grow)),
-                               last.angle_deg))
+        predicted = Ellipse((float(cx), float(cy)), (float(last.axes_px[0] * grow),
+                                                     float(last.axes_px[1] * grow)),
+                            last.angle_deg)
+        if found is None or not self._agrees(found, predicted):
+            guesses.append(predicted)
         if found is None and not prediction_only:
             guesses += [Ellipse(last.center_px, (last.axes_px[0] * k, last.axes_px[1] * k),
                                 last.angle_deg) for k in _CONTINUATION_GROWTH]
         return [g for g in guesses if extends_beyond_frame(g, shape_px)]
+
+    def _agrees(self, found: Ellipse, predicted: Ellipse) -> bool:
+        """Whether the prediction is within ``refit_agree_px`` of the contour fit."""
+        tol = self.refit_agree_px
+        return tol > 0.0 and boundary_gap_px(found, predicted) <= tol
 
     def _arc_fit(self, gray: np.ndarray, t_s: float, found: Ellipse | None,
                  prediction_only: bool = False) -> Ellipse | None:
