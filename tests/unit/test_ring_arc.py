@@ -356,29 +356,3 @@ def test_a_refit_fits_the_prediction_only_where_it_disagrees(
         assert len(f) == 1 or boundary_gap_px(f[0], f[1]) > default.refit_agree_px
     with pytest.raises(ValueError, match="refit_agree_px"):
         DeckTracker(refit_agree_px=-1.0)
-
-
-@pytest.mark.parametrize("first_pass", [True, False])
-def test_the_window_search_of_a_cut_ring_runs_the_first_pass(first_pass: bool) -> None:
-    """While the predicted ring is large and cut by the border (the arc fit applies), the
-    window search runs only the detector's first threshold pass; otherwise, or with
-    ``cut_ring_first_pass`` off, every stage."""
-    from deckland.vision.tracker import FIRST_PASS_STAGES
-
-    tracker = DeckTracker(cut_ring_first_pass=first_pass)
-    seen: list[tuple[bool, Any]] = []
-    find0 = tracker.detector.find_in_roi
-
-    def find(gray: np.ndarray, roi: Any, *args: Any, **kwargs: Any) -> Any:
-        if roi is not None and "downscale" in kwargs:  # the window search
-            seen.append((applies, kwargs.get("stages")))
-        return find0(gray, roi, *args, **kwargs)
-
-    tracker.detector.find_in_roi = find  # type: ignore[method-assign]
-    for i in range(12):
-        img, _ = deck_image((320.0 + 6.0 * i, 180.0 + 1.5 * i), 150.0 + 25.0 * i, 10.0)
-        applies = bool(tracker._history) and tracker._continuation_applies(i / 30.0, SHAPE)
-        tracker.update(img, i / 30.0)
-    assert any(a for a, _ in seen) and any(not a for a, _ in seen)
-    for a, stages in seen:
-        assert stages == (FIRST_PASS_STAGES if a and first_pass else None)

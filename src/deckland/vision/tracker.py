@@ -31,13 +31,10 @@ the frame after one that fails runs the window search again. Below about a metre
 search loses a ring of which only arcs remain, while the arc still fixes the centre to a few
 pixels. A cut ring the contour search does find there is refitted the same way in the same
 frame, from its own fit and the track's prediction (the contour fit of a ring cut by the border
-drifts by tens of pixels; from its own fit alone where the prediction agrees with it to
-``refit_agree_px``). Both have ``arc_fit`` True. While the ring predicted is large and cut, the
-window search runs the detector's first threshold pass only (``cut_ring_first_pass``). A frame
-thus runs the window search (with at most a refit of two hypotheses) or the continuation of
-every hypothesis, never both: the frame whose window search first fails on the cut ring
-continues it from the track's prediction alone (one fit), and the continuation of every
-hypothesis takes over in the next frames.
+drifts by tens of pixels). Both have ``arc_fit`` True. A frame thus runs the window search (with
+at most a refit of two hypotheses) or the continuation of every hypothesis, never both: the
+frame whose window search first fails on the cut ring continues it from the track's prediction
+alone (one fit), and the continuation of every hypothesis takes over in the next frames.
 A refitted cut ring has at least ``continuation_confidence`` (its contour fit's, capped for an
 unverified pattern, is often lower: such a ring is as well supported as a continued one). The
 fitted ring's centre may lie outside the image by up to ``continuation_center_margin`` of its
@@ -112,8 +109,6 @@ def search_scale(minor_px: float, downscale: int, coarse: bool = False) -> int:
 _CONTINUATION_GROWTH = (1.0, 1.08, 1.16, 1.25)
 #: Hypotheses fitted per frame (the best supported by the edges' first count).
 _ARC_FITS = 2
-#: The detector's stages of its first threshold pass (closed blobs, border arcs, inner edges).
-FIRST_PASS_STAGES = (0, 1, 2)
 
 
 #: Horizontal bands (with overlap) in which a later threshold pass searches, one per frame.
@@ -160,7 +155,7 @@ def acquisition_steps(detector: DeckDetector) -> list[AcquisitionStep]:
 
 @functools.lru_cache(maxsize=8)
 def _acquisition_steps(n_pass: int, n_stages: int) -> tuple[AcquisitionStep, ...]:
-    first = AcquisitionStep(FIRST_PASS_STAGES)
+    first = AcquisitionStep((0, 1, 2))
     others = [AcquisitionStep((k,)) for k in range(3 * n_pass, n_stages)]
     for k in range(1, n_pass):
         for b in range(ACQUISITION_BANDS):
@@ -222,11 +217,6 @@ class DeckTracker:
         ring_arc: Parameters of the arc fit (default :class:`RingArcParams`).
         refine_cut_rings: A ring the window search found cut by the border (at the same
             close range) is refitted to its arc too (the contour fit of a cut ring drifts).
-        cut_ring_first_pass: While the predicted ring is that large and cut by the border, the
-            window search runs only the detector's first threshold pass: on 20 rendered
-            landings the later pass found the deck in 1 of 766 such frames, and cost about
-            1.5 ms in each of the 97 whose search failed, where the arc continuation takes
-            over.
         refit_agree_px: That refit starts from the contour fit alone when the track's
             prediction agrees with it within this many pixels (no point of either ellipse
             farther from the other, :func:`~deckland.vision.ring_arc.boundary_gap_px`; the
@@ -250,7 +240,6 @@ class DeckTracker:
         continuation_center_margin: float = 1.0,
         ring_arc: RingArcParams | None = None,
         refine_cut_rings: bool = True,
-        cut_ring_first_pass: bool = True,
         refit_agree_px: float = 4.0,
     ) -> None:
         self.max_failed_frames = positive_int(max_failed_frames, "max_failed_frames")
@@ -263,7 +252,6 @@ class DeckTracker:
         self.ring_arc = ring_arc if ring_arc is not None else RingArcParams()
         self.refine_cut_rings = bool(refine_cut_rings)
         self.refit_agree_px = non_negative_float(refit_agree_px, "refit_agree_px")
-        self.cut_ring_first_pass = bool(cut_ring_first_pass)
         self._last_ellipse: Ellipse | None = None
         self._arc_fitted = False
         self._failed_frames = 0
@@ -513,10 +501,8 @@ class DeckTracker:
             scale = search_scale(minor, self.detector.params.downscale, self.coarse_large_decks)
             # Threshold window about half the deck's minor axis (at the search scale).
             block = int(np.clip(0.5 * minor / scale, 11, 31))
-            cut = self.cut_ring_first_pass and self._continuation_applies(t, (hgt, wid))
             det = self.detector.find_in_roi(
-                gray, window, downscale=scale, block_px=block,
-                stages=FIRST_PASS_STAGES if cut else None, keep_failed=True
+                gray, window, downscale=scale, block_px=block, keep_failed=True
             )
             self.last_mode = SearchMode.ROI
             if det is not None and not det[2] and self._shows_every_part(det[1], (hgt, wid)):
