@@ -972,6 +972,49 @@ def test_touchdown_does_not_start_on_a_closing_speed_alone() -> None:
             assert states == {MissionState.SERVO}
 
 
+def _fly(rig: Rig, vx_mps: float, ticks: int, **tick: object) -> None:
+    """``ticks`` ticks at ``vx_mps`` along x, the UAV moving with it (the deck's truth holds)."""
+    for _ in range(ticks):
+        rig.v[0] = vx_mps
+        rig.tick(**tick)  # type: ignore[arg-type]
+        rig.p[:2] += rig.v[:2] * DT
+
+
+def test_blind_touchdown_does_not_start_on_a_closing_speed_alone() -> None:
+    """As from SERVO: the blind final reaching the landing height 0.5 m from the deck's
+    dead-reckoned centre, closing on it at 1 m/s (predicted within commit_offset_m at
+    contact): beyond touchdown_max_offset_m now, it climbs (BLIND_OFF_DECK) instead of starting
+    the fast descent (stress seed 16 trial 49: TOUCHDOWN began blind 0.79 m off the centre, the
+    dead reckoning saying 0.5 m, and the UAV sank onto the deck's edge). With that bound at
+    0.6 m TOUCHDOWN starts (the rule before)."""
+    for overrides, want in (({}, MissionState.ABORT),
+                            ({"touchdown_max_offset_m": 0.6}, MissionState.TOUCHDOWN)):
+        rig = Rig(low_loss_timeout_s=0.1, safe_height_m=1.5, use_speed_prior=False,
+                  commit_grace_s=5.0, blind_final_max_offset_m=2.0, blind_final_duration_s=5.0,
+                  **overrides)
+        _to_blind(rig)
+        deck_w = rig.p.copy()  # the deck holds still, under the UAV when it was lost
+
+        # blind, the UAV drifts 0.6 m off the deck, then closes on it at 1 m/s
+        for vx, ticks in ((-0.5, 1), (-1.0, 17), (-0.5, 1), (0.0, 1), (0.5, 1), (1.0, 1)):
+            _fly(rig, vx, ticks)
+        assert rig.state is MissionState.BLIND_FINAL
+        rig.p[2] = 1.5 + 0.6
+        for _ in range(6):
+            _fly(rig, 1.0, 1, ranges=np.array([0.5, 0.6, 0.6]))
+            if rig.state is not MissionState.BLIND_FINAL:
+                break
+        assert rig.state is want, (overrides, rig.history[-6:])
+        b = rig.mc.belief.estimate()
+        assert b.deck_offset_m == pytest.approx(float(np.hypot(*(deck_w - rig.p)[:2])), abs=0.05)
+        assert 0.45 < b.deck_offset_m < 0.6
+        pto = predicted_touchdown_offset_m(b, rig.cfg.touchdown_descent_mps,
+                                           rig.cfg.touchdown_response_s)
+        assert pto <= rig.cfg.commit_offset_m
+        if want is MissionState.ABORT:
+            assert rig.mc.abort_reasons == (AbortReason.BLIND_OFF_DECK,)
+
+
 @pytest.mark.parametrize("ring", [True, False])
 def test_off_the_deck_the_rings_size_corrects_the_gps_height(ring: bool) -> None:
     """The GPS height 0.4 m high and the lidar off the deck (on the road): the ring's apparent

@@ -28,7 +28,9 @@ States (:class:`MissionState`) and transitions:
   high, or the deck's track diverging while high (also in CATCH_UP) -> ``ABORT``. While the
   deck is briefly lost the UAV keeps the vehicle's velocity at constant height.
 * ``BLIND_FINAL`` (keep the vehicle's velocity, descend at ``blind_descent_mps``) -> ``TOUCHDOWN``
-  at the lidar's landing height; -> ``SERVO`` if the deck is detected again; -> ``ABORT`` after
+  at the lidar's landing height with the deck centre within ``touchdown_max_offset_m`` (as from
+  ``SERVO``, not on a closing speed alone; farther, -> ``ABORT``); -> ``SERVO`` if the deck is
+  detected again; -> ``ABORT`` after
   ``blind_final_duration_s``, or when the predicted deck centre is still more than
   ``blind_final_max_offset_m`` away after a short grace. It descends only while the deck centre
   predicted at touchdown is within ``commit_offset_m``, and within ``touchdown_max_offset_m``
@@ -497,7 +499,12 @@ class ModeLogic:
                 self._abort(b, clock, AbortReason.TRACK_DIVERGED)
         elif st is MissionState.BLIND_FINAL:
             if landing_height:
-                self.enter(MissionState.TOUCHDOWN, clock)
+                if b.deck_offset_m <= cfg.touchdown_max_offset_m:
+                    self.enter(MissionState.TOUCHDOWN, clock)
+                else:
+                    # as from SERVO, the fast descent starts only over the deck, not on a
+                    # closing speed that the dead reckoning may have wrong: climb while it can
+                    self._abort(b, clock, AbortReason.BLIND_OFF_DECK)
             elif b.detection is not None:
                 self.enter(MissionState.SERVO, clock)
             elif in_state_s > cfg.blind_final_duration_s:
