@@ -218,11 +218,12 @@ class DeckTracker:
         refine_cut_rings: A ring the window search found cut by the border (at the same
             close range) is refitted to its arc too (the contour fit of a cut ring drifts).
         refit_agree_px: That refit starts from the contour fit alone when the track's
-            prediction agrees with it within this many pixels (no point of either ellipse
-            farther from the other, :func:`~deckland.vision.ring_arc.boundary_gap_px`; the
-            default is the fit's final band, :attr:`RingArcParams.final_band_px`): both
-            starts then converge onto the same arc, and the second fit would only cost
-            another millisecond. 0 always fits both.
+            prediction agrees with it within this many pixels (no boundary point of the
+            contour fit farther from the predicted ellipse,
+            :func:`~deckland.vision.ring_arc.boundary_gap_px`; the default, 4 px, is the
+            default :attr:`RingArcParams.final_band_px`): both starts then converge onto the
+            same arc, and the second fit would only cost another millisecond. 0 always fits
+            both.
     """
 
     def __init__(
