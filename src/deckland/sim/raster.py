@@ -372,11 +372,18 @@ class FrameCanvas:
             pc = clip_near(pc)
             if pc.shape[0] < 3:
                 return None
-        uv = pc @ self.K.T
-        px = uv[:, :2] / uv[:, 2:3] - 0.5
+        return self.pixels_px(pc)
+
+    def pixels_px(self, points_c: FloatArray) -> FloatArray:
+        """(N, 3) camera-frame points in front of the camera -> (N, 2) dst-index pixels.
+
+        Clipped to +-1e5 px (a point just past the near plane far off axis stays finite for
+        the fixed-point fills).
+        """
+        uvw = points_c @ self.K.T
+        px: FloatArray = uvw[:, :2] / uvw[:, 2:3] - 0.5
         np.clip(px, -1e5, 1e5, out=px)
-        out: FloatArray = px
-        return out
+        return px
 
     def plane_homography(self, c_R_w: FloatArray, w_t_c: FloatArray, w_R_p: FloatArray,
                          w_t_p: FloatArray) -> FloatArray:

@@ -106,7 +106,7 @@ class ShadowPainter:
                 if all(hidden):
                     return
             uv32 = uv.astype(np.float32)
-            np.clip(uv, -1e5, 1e5, out=uv)
+            np.clip(uv, -1e5, 1e5, out=uv)  # (the hull from the unclipped points)
             for k, hid in enumerate(hidden):
                 if not hid:
                     idx = cv2.convexHull(uv32[8 * k:8 * k + 8], returnPoints=False).ravel()
@@ -196,9 +196,7 @@ class ShadowPainter:
             xy -= ((uav_p[2] - plane_z) / s[2]) * s[np.newaxis, :2]
             pc = (np.column_stack([xy, np.full(len(xy), plane_z)]) - w_t_c) @ c_R_w.T
             if (pc[:, 2] > raster.NEAR_M).all():
-                uvw = pc @ self.canvas.K.T
-                uv = uvw[:, :2] / uvw[:, 2:3] - 0.5
-                np.clip(uv, -1e5, 1e5, out=uv)
+                uv = self.canvas.pixels_px(pc)
                 fx = np.round(uv * raster.SCALE).astype(np.int32)
                 raster.fill_union(self.canvas.light, [fx[a:b].reshape(-1, 1, 2)
                                           for a, b in _UAV_SHADOW_SPANS], shade)
@@ -216,9 +214,7 @@ class ShadowPainter:
             a_xy = np.abs(pt[:, :2])
             inside = np.maximum(a_xy[:, 0], a_xy[:, 1]) < hs - 1e-3
             if bool((pc[:, 2] >= raster.NEAR_M).all()):
-                uvw = pc @ self.canvas.K.T
-                uv = uvw[:, :2] / uvw[:, 2:3] - 0.5
-                np.clip(uv, -1e5, 1e5, out=uv)
+                uv = self.canvas.pixels_px(pc)
                 if cover is not None and self._uav_shadow_masked(uv, cover, shade,
                                                                  bool(inside.all())):
                     return
